@@ -1,0 +1,15 @@
+"""oc-jax: Option-Critic with intra-option PPO, end-to-end in JAX (MJX envs on device).
+
+Importing the package sets one XLA:CPU flag (unless the user set it): with jax 0.10's CPU
+"concurrency-optimized" scheduler, programs that run an MJX reset beside other independent work
+intermittently deadlock on their first execution (all XLA threads parked; seen on 2-core machines).
+`--xla_cpu_enable_concurrency_optimized_scheduler=false` avoids it; it touches only the CPU backend.
+"""
+
+import os
+
+_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
+if _FLAG not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {_FLAG}=false").strip()
+
+__version__ = "0.1.0"

@@ -1,0 +1,5 @@
+import sys
+
+from oc_jax.cli import main
+
+sys.exit(main())

@@ -1,0 +1,245 @@
+"""Run configuration as data: one frozen, validated `Config`, split into two parts for JAX.
+
+`Config` holds every setting a run reads, loaded from YAML and `--set KEY=VALUE` overrides. Each field
+is one of three kinds (see `FIELD_KINDS`):
+
+* ``static``  -- sets array shapes or program structure (num_options, num_envs, horizon, network sizes,
+  epochs, ...). Changing one recompiles. They are read from the hashable `Config` that `make_train`
+  closes over.
+* ``traced``  -- hyper-parameters that enter the compiled program as arrays (`HParams`: lr, epsilon, eta,
+  clip, gamma, deliberation cost, ...). One compiled program can `jax.vmap` over seeds *and* over these.
+* ``host``    -- read only by the host shell (seed, number of seeds, logging).
+
+Every invalid value raises `ConfigError` with one line naming the field and the allowed values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+from typing import Any
+
+import jax.numpy as jnp
+import yaml
+from flax import struct
+
+
+class ConfigError(ValueError):
+    """A config value (or key) is invalid; the message is one line naming the field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    # --- static: shapes and program structure -------------------------------------------------
+    env: str = "inverted_pendulum"
+    num_options: int = 2
+    total_steps: int = 150_000  # env steps per seed
+    num_envs: int = 8  # parallel envs per seed
+    horizon: int = 2048  # env steps per update per seed, across its envs (paper: T)
+    update_epochs: int = 10  # K
+    num_minibatches: int = 32  # M minibatches per epoch
+    hidden_sizes: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    episode_length: int = 1000
+    init_log_std: float = 0.0
+    iters_per_chunk: int = 5  # updates per compiled host-loop chunk (largest divisor <= this is used)
+    # --- traced: hyper-parameters (HParams) ---------------------------------------------------
+    lr: float = 3e-4
+    epsilon: float = 0.15  # epsilon-greedy policy over options
+    eta: float = 0.01  # termination margin, eq. (2)
+    deliberation_cost: float = 0.0  # c, charged on option termination (r_hat = r - c)
+    clip_eps: float = 0.2  # PPO clip range, eq. (3)
+    gamma: float = 0.99
+    ent_coef: float = 0.0  # intra-option entropy bonus
+    max_grad_norm: float = 0.5  # per network and per option; inf disables
+    # --- host ------------------------------------------------------------------------------------
+    seed: int = 0
+    num_seeds: int = 1
+    tensorboard: bool = False
+
+    # ----------------------------------------------------------------------------------------------
+    def __post_init__(self) -> None:
+        _validate(self)
+
+    @property
+    def rollout_length(self) -> int:
+        """Sequential env steps per update (horizon / num_envs)."""
+        return self.horizon // self.num_envs
+
+    @property
+    def num_iterations(self) -> int:
+        """Number of updates per seed (total_steps // horizon)."""
+        return self.total_steps // self.horizon
+
+    @property
+    def minibatch_size(self) -> int:
+        return self.horizon // self.num_minibatches
+
+    @property
+    def chunk_iterations(self) -> int:
+        """Updates per compiled chunk: the largest divisor of num_iterations <= iters_per_chunk,
+        so every chunk has the same shape and the host loop never recompiles."""
+        n = self.num_iterations
+        return max(d for d in range(1, min(self.iters_per_chunk, n) + 1) if n % d == 0)
+
+    def hparams(self) -> HParams:
+        return HParams(**{k: jnp.float32(getattr(self, k)) for k in TRACED_FIELDS})
+
+    def replace(self, **kw: Any) -> Config:
+        return from_dict({**to_dict(self), **kw})
+
+
+@struct.dataclass
+class HParams:
+    """Traced hyper-parameters: every leaf is a float32 array (scalar, or [n] when vmapped)."""
+
+    lr: jnp.ndarray
+    epsilon: jnp.ndarray
+    eta: jnp.ndarray
+    deliberation_cost: jnp.ndarray
+    clip_eps: jnp.ndarray
+    gamma: jnp.ndarray
+    ent_coef: jnp.ndarray
+    max_grad_norm: jnp.ndarray
+
+
+TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams))
+HOST_FIELDS = ("seed", "num_seeds", "tensorboard")
+FIELD_KINDS = {
+    f.name: "traced" if f.name in TRACED_FIELDS else "host" if f.name in HOST_FIELDS else "static"
+    for f in dataclasses.fields(Config)
+}
+ACTIVATIONS = ("tanh", "relu", "elu", "gelu")
+
+
+def _check(ok: bool, field: str, allowed: str, value: Any) -> None:
+    if not ok:
+        raise ConfigError(f"config field '{field}': must be {allowed} (got {value!r})")
+
+
+def _validate(c: Config) -> None:
+    from oc_jax.envs.registry import known_envs  # late import: envs import config-free modules only
+
+    _check(c.env in known_envs(), "env", f"one of {', '.join(known_envs())}", c.env)
+    for name in ("num_options", "total_steps", "num_envs", "horizon", "update_epochs",
+                 "num_minibatches", "episode_length", "iters_per_chunk", "num_seeds"):
+        v = getattr(c, name)
+        _check(isinstance(v, int) and not isinstance(v, bool) and v >= 1, name,
+               "an integer >= 1", v)
+    _check(isinstance(c.seed, int) and not isinstance(c.seed, bool) and c.seed >= 0, "seed",
+           "an integer >= 0", c.seed)
+    _check(c.horizon % c.num_envs == 0, "horizon",
+           f"a multiple of num_envs={c.num_envs} (horizon = num_envs x rollout length)", c.horizon)
+    _check(c.horizon % c.num_minibatches == 0, "num_minibatches",
+           f"a divisor of horizon={c.horizon}", c.num_minibatches)
+    _check(c.total_steps >= c.horizon, "total_steps", f">= horizon={c.horizon}", c.total_steps)
+    _check(len(c.hidden_sizes) >= 1 and all(isinstance(h, int) and h >= 1 for h in c.hidden_sizes),
+           "hidden_sizes", "a non-empty list of integers >= 1", list(c.hidden_sizes))
+    _check(c.activation in ACTIVATIONS, "activation", f"one of {', '.join(ACTIVATIONS)}",
+           c.activation)
+    for name in TRACED_FIELDS + ("init_log_std",):
+        v = getattr(c, name)
+        _check(isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v), name,
+               "a number", v)
+    _check(c.lr > 0 and math.isfinite(c.lr), "lr", "a finite number > 0", c.lr)
+    _check(0.0 <= c.epsilon <= 1.0, "epsilon", "in [0, 1]", c.epsilon)
+    _check(0.0 <= c.gamma <= 1.0, "gamma", "in [0, 1]", c.gamma)
+    _check(0.0 < c.clip_eps < 1.0, "clip_eps", "in (0, 1)", c.clip_eps)
+    _check(c.deliberation_cost >= 0 and math.isfinite(c.deliberation_cost), "deliberation_cost",
+           "a finite number >= 0", c.deliberation_cost)
+    _check(math.isfinite(c.eta), "eta", "a finite number", c.eta)
+    _check(c.ent_coef >= 0 and math.isfinite(c.ent_coef), "ent_coef", "a finite number >= 0",
+           c.ent_coef)
+    _check(c.max_grad_norm > 0, "max_grad_norm", "a number > 0 (inf disables clipping)",
+           c.max_grad_norm)
+    _check(isinstance(c.tensorboard, bool), "tensorboard", "true or false", c.tensorboard)
+
+
+_FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}
+
+
+def _coerce(key: str, value: Any) -> Any:
+    """Coerce YAML / CLI values to the field's type, with a one-line error on mismatch."""
+    t = _FIELD_TYPES[key]
+    default = getattr(Config, key, None) if key != "hidden_sizes" else (64, 64)
+    if key == "hidden_sizes":
+        if isinstance(value, str):
+            value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"config field 'hidden_sizes': must be a list of integers (got {value!r})")
+        try:
+            return tuple(int(v) for v in value)
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"config field 'hidden_sizes': must be a list of integers (got {value!r})") from None
+    if isinstance(default, bool) or t == "bool":
+        if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
+            return value.lower() in ("true", "1", "yes")
+        return value
+    if isinstance(default, int) or t == "int":
+        if isinstance(value, str):
+            try:
+                return int(float(value)) if float(value).is_integer() else value
+            except ValueError:
+                return value
+        if isinstance(value, float) and value.is_integer():
+            return int(value)
+        return value
+    if isinstance(default, float) or t == "float":
+        if isinstance(value, str):
+            try:
+                return float(value)
+            except ValueError:
+                return value
+        if isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        return value
+    return value
+
+
+def from_dict(d: dict[str, Any]) -> Config:
+    """Build a validated Config; unknown keys are an error listing the known ones."""
+    unknown = sorted(set(d) - set(_FIELD_TYPES))
+    if unknown:
+        raise ConfigError(
+            f"unknown config key '{unknown[0]}': known keys are {', '.join(_FIELD_TYPES)}")
+    return Config(**{k: _coerce(k, v) for k, v in d.items()})
+
+
+def to_dict(c: Config) -> dict[str, Any]:
+    d = dataclasses.asdict(c)
+    d["hidden_sizes"] = list(c.hidden_sizes)
+    return d
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """Parse ``KEY=VALUE`` strings (values read as YAML scalars/lists)."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ConfigError(f"override '{item}': must be KEY=VALUE, e.g. num_options=4")
+        k, v = item.split("=", 1)
+        try:
+            out[k.strip()] = yaml.safe_load(v)
+        except yaml.YAMLError:
+            out[k.strip()] = v
+    return out
+
+
+def load(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
+    """Load a YAML config (or the built-in defaults when `path` is None) and apply overrides."""
+    d: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ConfigError(f"config file '{path}': not found")
+        try:
+            loaded = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ConfigError(f"config file '{path}': not valid YAML ({str(e).splitlines()[0]})") from None
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"config file '{path}': must be a mapping of key: value")
+        d.update(loaded)
+    d.update(overrides or {})
+    return from_dict(d)

@@ -1,0 +1,192 @@
+"""The on-device environment interface (Brax's `Env`/`State`/`Wrapper` model) and its wrappers.
+
+An `Env` is a pair of pure functions on one (unbatched) environment: `reset(rng) -> EnvState` and
+`step(state, action) -> EnvState`. `EnvState` keeps **termination and truncation apart** and carries
+`final_obs`, the true s_{t+1} of the last step, which differs from `obs` only when the episode just
+ended and the state was auto-reset. The wrappers here own the episode bookkeeping:
+
+* `TimeLimit`      -- truncates (never terminates) after `episode_length` steps;
+* `AutoReset`      -- on termination or truncation, resets with a *fresh* random key (unlike brax's
+                      `AutoResetWrapper`, which replays a cached first state), keeping `final_obs`;
+* `EpisodeStats`   -- running return/length, and the finished episode's values on its last step.
+
+Batching over envs and seeds is done by the caller with `jax.vmap`.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class EnvState:
+    """State of one environment after `reset` or `step`.
+
+    inner:       backend state (e.g. a brax `State` holding the MJX `mjx.Data`).
+    obs:         [obs_dim] observation the agent acts on next (a new episode's first one after reset).
+    reward:      [] reward of the last step.
+    terminated:  [] bool, the last step reached a terminal state (no bootstrap).
+    truncated:   [] bool, the last step hit a time limit (bootstrap from `final_obs`).
+    final_obs:   [obs_dim] true s_{t+1} of the last step (== obs unless the episode ended).
+    info:        dict of wrapper bookkeeping (step counter, reset key, episode statistics).
+    """
+
+    inner: Any
+    obs: jax.Array
+    reward: jax.Array
+    terminated: jax.Array
+    truncated: jax.Array
+    final_obs: jax.Array
+    info: dict = struct.field(default_factory=dict)
+
+    @property
+    def done(self) -> jax.Array:
+        return self.terminated | self.truncated
+
+
+class Env(abc.ABC):
+    """A single environment as pure functions; actions are expected in [action_low, action_high]."""
+
+    @abc.abstractmethod
+    def reset(self, rng: jax.Array) -> EnvState: ...
+
+    @abc.abstractmethod
+    def step(self, state: EnvState, action: jax.Array) -> EnvState: ...
+
+    @property
+    @abc.abstractmethod
+    def observation_size(self) -> int: ...
+
+    @property
+    @abc.abstractmethod
+    def action_size(self) -> int: ...
+
+    @property
+    def action_low(self) -> float:
+        return -1.0
+
+    @property
+    def action_high(self) -> float:
+        return 1.0
+
+    @property
+    def unwrapped(self) -> Env:
+        return self
+
+
+class Wrapper(Env):
+    def __init__(self, env: Env):
+        self.env = env
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        return self.env.reset(rng)
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        return self.env.step(state, action)
+
+    @property
+    def observation_size(self) -> int:
+        return self.env.observation_size
+
+    @property
+    def action_size(self) -> int:
+        return self.env.action_size
+
+    @property
+    def action_low(self) -> float:
+        return self.env.action_low
+
+    @property
+    def action_high(self) -> float:
+        return self.env.action_high
+
+    @property
+    def unwrapped(self) -> Env:
+        return self.env.unwrapped
+
+
+def initial_state(inner: Any, obs: jax.Array) -> EnvState:
+    """EnvState right after a backend reset: zero reward, not done, final_obs = obs."""
+    false = jnp.zeros((), dtype=bool)
+    return EnvState(inner=inner, obs=obs, reward=jnp.zeros((), jnp.float32), terminated=false,
+                    truncated=false, final_obs=obs, info={})
+
+
+class TimeLimit(Wrapper):
+    """Truncate after `episode_length` steps; a step that terminates is never also a truncation."""
+
+    def __init__(self, env: Env, episode_length: int):
+        super().__init__(env)
+        self.episode_length = episode_length
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        s = self.env.reset(rng)
+        return s.replace(info={**s.info, "steps": jnp.zeros((), jnp.int32)})
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        s = self.env.step(state, action)
+        steps = state.info["steps"] + 1
+        truncated = (s.truncated | (steps >= self.episode_length)) & ~s.terminated
+        return s.replace(truncated=truncated, info={**s.info, "steps": steps})
+
+
+class AutoReset(Wrapper):
+    """Reset with a fresh random key when an episode ends; keep the true s_{t+1} in `final_obs`.
+
+    The reset is computed every step and selected with `jnp.where` (under `vmap` a `lax.cond` would
+    run both branches anyway). `reward`, `terminated`, `truncated` and `final_obs` describe the step
+    that was taken; `obs`, `inner` and the inner wrappers' info belong to the new episode.
+    """
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        rng, key = jax.random.split(rng)
+        s = self.env.reset(key)
+        return s.replace(info={**s.info, "reset_rng": rng})
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        info = dict(state.info)
+        rng, key = jax.random.split(info.pop("reset_rng"))
+        s = self.env.step(state.replace(info=info), action)
+        fresh = self.env.reset(key)
+        done = s.done
+
+        def pick(a, b):
+            return jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - done.ndim)), a, b)
+
+        inner = jax.tree.map(pick, fresh.inner, s.inner)
+        new_info = {k: pick(fresh.info[k], v) if k in fresh.info else v for k, v in s.info.items()}
+        return s.replace(inner=inner, obs=pick(fresh.obs, s.obs), final_obs=s.obs,
+                         info={**new_info, "reset_rng": rng})
+
+
+class EpisodeStats(Wrapper):
+    """Track the undiscounted return and length of the running episode.
+
+    After each step `info["episode_return"]` / `info["episode_length"]` hold the values *including*
+    this step; when `done` they are the finished episode's totals, and the next step starts from zero.
+    """
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        s = self.env.reset(rng)
+        return s.replace(info={**s.info, "episode_return": jnp.zeros((), jnp.float32),
+                               "episode_length": jnp.zeros((), jnp.int32)})
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        info = dict(state.info)
+        ret, length = info.pop("episode_return"), info.pop("episode_length")
+        was_done = state.done
+        ret = jnp.where(was_done, 0.0, ret)
+        length = jnp.where(was_done, 0, length)
+        s = self.env.step(state.replace(info=info), action)
+        return s.replace(info={**s.info, "episode_return": ret + s.reward,
+                               "episode_length": length + 1})
+
+
+def wrap(env: Env, episode_length: int) -> Env:
+    """The standard stack: time limit inside, fresh auto-reset, episode statistics outside."""
+    return EpisodeStats(AutoReset(TimeLimit(env, episode_length)))

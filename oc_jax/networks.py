@@ -1,0 +1,135 @@
+"""Networks of the option agent (flax linen), with parameters as plain pytrees.
+
+Three separate networks, each a small MLP (default 64x64 tanh, the SB3 defaults the paper compared
+against), orthogonally initialised as in SB3/CleanRL:
+
+* `OptionPolicies`   -- pi_w(a|s): one Gaussian MLP per option, stacked over the option axis with
+  `nn.vmap` (every parameter leaf has a leading [num_options] axis); state-independent log-std.
+* `Terminations`     -- beta_w(s): one sigmoid MLP per option, stacked the same way.
+* `Critic`           -- Q_Omega(s, .): one MLP with one output per option.
+
+Stacking over options makes "update option w" a slice of the option axis, so the learner can give
+each option its own optimizer state with `jax.vmap` (see learner.py).
+
+Actions: the Gaussian sample is *clipped* to the env's bounds before it is sent to the env (SB3's
+choice); the log-probability is that of the unclipped sample, which is what the PPO ratio needs.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple, Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+ACTIVATION_FNS: dict[str, Callable] = {"tanh": nn.tanh, "relu": nn.relu, "elu": nn.elu,
+                                       "gelu": nn.gelu}
+
+
+class MLP(nn.Module):
+    hidden_sizes: Sequence[int]
+    out_dim: int
+    activation: str = "tanh"
+    out_scale: float = 1.0
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        act = ACTIVATION_FNS[self.activation]
+        for h in self.hidden_sizes:
+            x = act(nn.Dense(h, kernel_init=nn.initializers.orthogonal(np.sqrt(2)))(x))
+        return nn.Dense(self.out_dim, kernel_init=nn.initializers.orthogonal(self.out_scale))(x)
+
+
+def _stacked_mlp(num_options: int) -> type[nn.Module]:
+    return nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
+                   out_axes=-2, axis_size=num_options)
+
+
+class OptionPolicies(nn.Module):
+    """obs [..., D] -> (mean [..., O, A], log_std [O, A])."""
+
+    num_options: int
+    action_size: int
+    hidden_sizes: Sequence[int]
+    activation: str = "tanh"
+    init_log_std: float = 0.0
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        mean = _stacked_mlp(self.num_options)(self.hidden_sizes, self.action_size, self.activation,
+                                              0.01, name="mean")(obs)
+        log_std = self.param("log_std", nn.initializers.constant(self.init_log_std),
+                             (self.num_options, self.action_size))
+        return mean, log_std
+
+
+class Terminations(nn.Module):
+    """obs [..., D] -> beta [..., O] in (0, 1)."""
+
+    num_options: int
+    hidden_sizes: Sequence[int]
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        logits = _stacked_mlp(self.num_options)(self.hidden_sizes, 1, self.activation, 0.01,
+                                                name="logit")(obs)
+        return nn.sigmoid(logits[..., 0])
+
+
+class Critic(nn.Module):
+    """obs [..., D] -> Q_Omega(s, .) [..., O]."""
+
+    num_options: int
+    hidden_sizes: Sequence[int]
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return MLP(self.hidden_sizes, self.num_options, self.activation, 1.0, name="q")(obs)
+
+
+class OptionCriticNets(NamedTuple):
+    """The three modules; params are a dict {'policy', 'termination', 'critic'} of their params."""
+
+    policy: OptionPolicies
+    termination: Terminations
+    critic: Critic
+
+    def init(self, rng: jax.Array, obs_size: int) -> dict:
+        k1, k2, k3 = jax.random.split(rng, 3)
+        x = jnp.zeros((obs_size,), jnp.float32)
+        return {"policy": self.policy.init(k1, x), "termination": self.termination.init(k2, x),
+                "critic": self.critic.init(k3, x)}
+
+    def pi(self, params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        return self.policy.apply(params["policy"], obs)
+
+    def beta(self, params: dict, obs: jax.Array) -> jax.Array:
+        return self.termination.apply(params["termination"], obs)
+
+    def q(self, params: dict, obs: jax.Array) -> jax.Array:
+        return self.critic.apply(params["critic"], obs)
+
+
+def make_networks(num_options: int, action_size: int, hidden_sizes: Sequence[int] = (64, 64),
+                  activation: str = "tanh", init_log_std: float = 0.0) -> OptionCriticNets:
+    hs = tuple(hidden_sizes)
+    return OptionCriticNets(
+        policy=OptionPolicies(num_options, action_size, hs, activation, init_log_std),
+        termination=Terminations(num_options, hs, activation),
+        critic=Critic(num_options, hs, activation),
+    )
+
+
+def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:
+    """Diagonal Gaussian log-density, summed over the last (action) axis."""
+    z = (x - mean) * jnp.exp(-log_std)
+    return jnp.sum(-0.5 * z**2 - log_std - 0.5 * jnp.log(2 * jnp.pi), axis=-1)
+
+
+def gaussian_entropy(log_std: jax.Array) -> jax.Array:
+    """Entropy of a diagonal Gaussian, summed over the last axis."""
+    return jnp.sum(log_std + 0.5 * jnp.log(2 * jnp.pi * jnp.e), axis=-1)

@@ -1,0 +1,186 @@
+"""The thin host shell around the compiled program: run folder, progress bar, metrics, plot.
+
+`run(config, out_dir)` compiles `init` and `train_chunk` once (seeds vmapped), then loops over
+chunks: each call runs `config.chunk_iterations` updates on the device, after which the host pulls
+that chunk's metrics, appends them per seed to `metrics.jsonl` (and TensorBoard, if enabled),
+and updates the progress bar. Nothing in the loop changes shapes, so nothing recompiles. At the
+end it writes `summary.json` and `reward_curve.png`. The run folder also holds the resolved
+`config.yaml`; an existing non-empty folder is refused unless `overwrite=True`.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import yaml
+
+from oc_jax.config import Config, to_dict
+from oc_jax.train import make_train, seed_keys
+
+
+class RunDirError(ValueError):
+    pass
+
+
+def prepare_run_dir(out_dir: str | Path, overwrite: bool = False) -> Path:
+    out = Path(out_dir)
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not overwrite:
+            raise RunDirError(f"run folder '{out}' already exists and is not empty: choose another "
+                              "--out or pass --overwrite")
+        shutil.rmtree(out) if out.is_dir() else out.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def default_out_dir(config: Config) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{config.env}-{config.num_options}opt-{stamp}"
+
+
+def _to_py(x: Any) -> Any:
+    x = np.asarray(x)
+    if x.ndim == 0:
+        v = x.item()
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+    return [_to_py(v) for v in x]
+
+
+def metric_rows(metrics: dict[str, np.ndarray], seeds: list[int]) -> list[dict[str, Any]]:
+    """[seeds, iters] metric arrays -> one JSON-able row per (seed, update)."""
+    n_iter = np.asarray(metrics["env_steps"]).shape[1]
+    rows = []
+    for i, seed in enumerate(seeds):
+        for t in range(n_iter):
+            rows.append({"seed": seed, **{k: _to_py(np.asarray(v)[i, t]) for k, v in metrics.items()}})
+    return rows
+
+
+def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
+    with open(Path(run_dir) / "metrics.jsonl") as f:
+        return [json.loads(line) for line in f if line.strip()]
+
+
+def forward_fill(values: np.ndarray) -> np.ndarray:
+    """Carry the last finite value forward (updates in which no episode ended log NaN)."""
+    out = np.array(values, dtype=float)
+    for i in range(1, len(out)):
+        if not np.isfinite(out[i]):
+            out[i] = out[i - 1]
+    return out
+
+
+def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    curves = []
+    for seed in sorted({r["seed"] for r in rows}):
+        rs = [r for r in rows if r["seed"] == seed]
+        x = np.array([r["env_steps"] for r in rs])
+        y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
+                                   for r in rs]))
+        curves.append(y)
+        ax.plot(x, y, lw=0.8, alpha=0.4)
+    ys = np.array(curves)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ax.plot(x, np.nanmean(ys, 0), color="k", lw=2, label=f"mean of {len(curves)} seed(s)")
+    ax.set_xlabel("env steps (per seed)")
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
+        progress: bool = True) -> dict[str, Any]:
+    """Train `config.num_seeds` seeds (vmapped) and write the run folder; returns the summary."""
+    out = prepare_run_dir(out_dir or default_out_dir(config), overwrite)
+    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+    seeds = list(range(config.seed, config.seed + config.num_seeds))
+    trainer = make_train(config)
+    hp = config.hparams()
+    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
+    chunk = jax.jit(jax.vmap(trainer.train_chunk, in_axes=(0, None)), donate_argnums=0)
+
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(init(seed_keys(config.seed, config.num_seeds), hp))
+    compiled_chunk = chunk.lower(state, hp).compile()
+    compile_s = time.perf_counter() - t0
+
+    writer = None
+    if config.tensorboard:
+        from tensorboardX import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"))
+    n_chunks = config.num_iterations // config.chunk_iterations
+    steps_per_chunk = config.chunk_iterations * config.horizon
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_chunks * steps_per_chunk, unit="step", unit_scale=True,
+                   desc=f"{config.env} {config.num_options}opt x{config.num_seeds}")
+    last_return = float("nan")
+    t_train = time.perf_counter()
+    with open(out / "metrics.jsonl", "w") as f:
+        for _ in range(n_chunks):
+            state, metrics = compiled_chunk(state, hp)
+            metrics = jax.device_get(metrics)
+            rows = metric_rows(metrics, seeds)
+            for r in rows:
+                f.write(json.dumps(r) + "\n")
+            f.flush()
+            with warnings.catch_warnings():  # no episode ended in this chunk -> NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ret = np.nanmean(np.asarray(metrics["episode_return"], dtype=float))
+            last_return = ret if np.isfinite(ret) else last_return
+            if writer is not None:
+                for r in rows:
+                    for k, v in r.items():
+                        if isinstance(v, (int, float)) and k not in ("seed", "env_steps"):
+                            writer.add_scalar(f"seed{r['seed']}/{k}", v, r["env_steps"])
+            if bar is not None:
+                bar.update(steps_per_chunk)
+                bar.set_postfix(ret=f"{last_return:.1f}",
+                                sps=f"{config.num_seeds * bar.n / (time.perf_counter() - t_train):.0f}")
+    train_s = time.perf_counter() - t_train
+    if bar is not None:
+        bar.close()
+    if writer is not None:
+        writer.close()
+
+    rows = read_metrics(out)
+    final = {}
+    for seed in seeds:
+        y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
+                                   for r in rows if r["seed"] == seed]))
+        final[seed] = float(y[-1]) if np.isfinite(y[-1]) else None
+    total_steps = n_chunks * steps_per_chunk * config.num_seeds
+    summary = {
+        "env": config.env, "num_options": config.num_options, "seeds": seeds,
+        "env_steps_per_seed": n_chunks * steps_per_chunk,
+        "compile_seconds": round(compile_s, 2), "train_seconds": round(train_s, 2),
+        "steps_per_second": round(total_steps / train_s, 1),
+        "final_return": final, "device": str(jax.devices()[0]),
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    plot_curve(rows, out / "reward_curve.png",
+               f"{config.env}, {config.num_options} option(s), {config.num_seeds} seed(s)")
+    summary["out_dir"] = str(out)
+    return summary

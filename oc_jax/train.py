@@ -1,0 +1,112 @@
+"""`make_train(config)`: the pure, jittable training program (PureJaxRL's model).
+
+    trainer = make_train(config)
+    state, metrics = jax.jit(trainer.train)(rng, config.hparams())          # one seed
+    jax.jit(jax.vmap(trainer.train, in_axes=(0, None)))(rngs, hp)            # seeds vmapped
+    jax.jit(jax.vmap(trainer.train))(rngs, hp_batch)                         # and hyper-parameters
+
+The static part of the config (shapes, epochs, network sizes) is closed over; the traced part
+(`HParams`) and the key are arguments, so seeds and lr/epsilon/eta/... vmap through one program.
+The host shell (runner.py) calls `init` once and `train_chunk` repeatedly (fixed shapes: compiled
+once), observing metrics between chunks. Metrics are per update ([iterations] per seed).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from oc_jax.config import Config, HParams
+from oc_jax.envs import Env, make_env
+from oc_jax.learner import init_opt_state, update
+from oc_jax.networks import OptionCriticNets, make_networks
+from oc_jax.rollout import ActorState, StepLog, Transition, init_actor, rollout
+
+
+@struct.dataclass
+class TrainState:
+    params: dict
+    opt_state: dict
+    actor: ActorState  # env states [N] and current options
+    rng: jax.Array
+    env_steps: jax.Array  # int32, env steps taken so far (this seed)
+    iteration: jax.Array  # int32, updates done so far
+
+
+def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    """Mean of x where mask (NaN when the mask is empty, e.g. no episode finished)."""
+    m = mask.astype(jnp.float32)
+    return jnp.where(m.sum() > 0, (x * m).sum() / jnp.maximum(m.sum(), 1.0), jnp.nan)
+
+
+def rollout_metrics(tr: Transition, log: StepLog, num_options: int) -> dict[str, jax.Array]:
+    """Scalars (and [O] vectors) summarising one horizon of acting."""
+    usage = jax.nn.one_hot(tr.option, num_options).reshape(-1, num_options).mean(0)
+    return {
+        "episode_return": _masked_mean(log.episode_return, log.done),
+        "episode_length": _masked_mean(log.episode_length.astype(jnp.float32), log.done),
+        "episodes": log.done.sum(),
+        "option_duration": _masked_mean(log.option_duration.astype(jnp.float32), log.option_ended),
+        "termination_rate": _masked_mean(tr.option_terminated.astype(jnp.float32),
+                                         ~(tr.terminated | tr.truncated)),
+        "option_usage": usage,
+        "reward_mean": tr.reward.mean(),
+    }
+
+
+class Trainer(NamedTuple):
+    config: Config
+    env: Env
+    nets: OptionCriticNets
+    init: Callable[[jax.Array, HParams], TrainState]
+    iteration: Callable[[TrainState, HParams], tuple[TrainState, dict]]
+    train_chunk: Callable[[TrainState, HParams], tuple[TrainState, dict]]
+    train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
+
+
+def make_train(config: Config, env: Env | None = None) -> Trainer:
+    """Build the pure training functions for `config` (env from the registry unless given)."""
+    env = env if env is not None else make_env(config.env, config.episode_length)
+    nets = make_networks(config.num_options, env.action_size, config.hidden_sizes,
+                         config.activation, config.init_log_std)
+    n_envs, t_len = config.num_envs, config.rollout_length
+
+    def init(rng: jax.Array, hp: HParams) -> TrainState:
+        k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
+        params = nets.init(k_params, env.observation_size)
+        env_state = jax.vmap(env.reset)(jax.random.split(k_env, n_envs))
+        actor = init_actor(nets, params, env_state, hp.epsilon, k_opt)
+        return TrainState(params=params, opt_state=init_opt_state(params, hp), actor=actor,
+                          rng=rng, env_steps=jnp.zeros((), jnp.int32),
+                          iteration=jnp.zeros((), jnp.int32))
+
+    def iteration(state: TrainState, hp: HParams) -> tuple[TrainState, dict]:
+        rng, k_roll, k_upd = jax.random.split(state.rng, 3)
+        actor, tr, log = rollout(env, nets, state.params, hp.epsilon, state.actor, k_roll, t_len)
+        params, opt_state, upd_metrics = update(nets, state.params, state.opt_state, tr, hp, k_upd,
+                                                config.update_epochs, config.num_minibatches)
+        state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
+                           env_steps=state.env_steps + config.horizon,
+                           iteration=state.iteration + 1)
+        metrics = {**rollout_metrics(tr, log, config.num_options), **upd_metrics,
+                   "env_steps": state.env_steps}
+        return state, metrics
+
+    def run(state: TrainState, hp: HParams, n: int) -> tuple[TrainState, dict]:
+        return jax.lax.scan(lambda s, _: iteration(s, hp), state, None, length=n)
+
+    def train_chunk(state: TrainState, hp: HParams) -> tuple[TrainState, dict]:
+        return run(state, hp, config.chunk_iterations)
+
+    def train(rng: jax.Array, hp: HParams) -> tuple[TrainState, dict]:
+        return run(init(rng, hp), hp, config.num_iterations)
+
+    return Trainer(config, env, nets, init, iteration, train_chunk, train)
+
+
+def seed_keys(seed: int, num_seeds: int) -> jax.Array:
+    """Keys of seeds seed, seed+1, ...: seed s gets the same key alone or inside a sweep."""
+    return jax.vmap(jax.random.PRNGKey)(jnp.arange(seed, seed + num_seeds))
