@@ -23,6 +23,7 @@ import numpy as np
 import yaml
 
 from oc_jax.config import Config, to_dict
+from oc_jax.envs.registry import is_host_env
 from oc_jax.train import make_train, seed_keys
 
 
@@ -110,6 +111,10 @@ def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
 def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
         progress: bool = True) -> dict[str, Any]:
     """Train `config.num_seeds` seeds (vmapped) and write the run folder; returns the summary."""
+    if is_host_env(config.env):  # gym:/pyflyt: envs are stepped on the host (same learner)
+        from oc_jax.host_train import run_host
+
+        return run_host(config, out_dir, overwrite, progress)
     out = prepare_run_dir(out_dir or default_out_dir(config), overwrite)
     (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
     seeds = list(range(config.seed, config.seed + config.num_seeds))

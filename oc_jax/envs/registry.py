@@ -1,7 +1,8 @@
 """`make_env(name)`: the one place that maps env names to constructors, with the standard wrappers.
 
 Known names: brax MJX ports (`inverted_pendulum`, `walker2d`) and the probe envs used by tests
-(`probe_constant`, `probe_counter`). An unknown name is a `UnknownEnvError` listing the known ones.
+(`probe_constant`, `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
+stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a `UnknownEnvError` listing the known ones.
 """
 
 from __future__ import annotations
@@ -44,12 +45,31 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
 }
 
 
+HOST_PREFIXES = ("gym:", "pyflyt:")  # host-stepped envs (oc_jax/envs/host.py, oc_jax/host_train.py)
+
+
+def is_host_env(name: str) -> bool:
+    """`gym:<gymnasium id>` / `pyflyt:<PyFlyt id>`: stepped on the host, not inside jit."""
+    return isinstance(name, str) and name.startswith(HOST_PREFIXES) and len(name.split(":", 1)[1]) > 0
+
+
+class _KnownEnvs(tuple):
+    """Iterates as the registry's (device) names; `in` also accepts any host env name, so config
+    validation (`env in known_envs()`) admits `gym:...` / `pyflyt:...` without listing them."""
+
+    def __contains__(self, name: object) -> bool:
+        return super().__contains__(name) or (isinstance(name, str) and is_host_env(name))
+
+
 def known_envs() -> tuple[str, ...]:
-    return tuple(_REGISTRY)
+    return _KnownEnvs(_REGISTRY)
 
 
 def make_env(name: str, episode_length: int = 1000) -> Env:
     """Build env `name` wrapped with TimeLimit(episode_length) -> fresh AutoReset -> EpisodeStats."""
+    if is_host_env(name):
+        raise UnknownEnvError(f"env '{name}' is a host env: it runs through oc_jax.host_train "
+                              "(oc-jax train dispatches to it), not make_env")
     if name not in _REGISTRY:
         raise UnknownEnvError(f"unknown env '{name}': known envs are {', '.join(known_envs())}")
     return wrap(_REGISTRY[name](), episode_length)

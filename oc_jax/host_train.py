@@ -1,0 +1,321 @@
+"""The host-side driver: a gymnasium vector env (PyFlyt, gymnasium MuJoCo, ...) through the SAME learner.
+
+Only env stepping differs from the on-device path (train.py + rollout.py). Per env step the host calls
+
+* ``act``         -- oc_jax.rollout.act, jitted once with the nets bound (a_t, log pi(a_t|s_t));
+* the env         -- `HostVecEnv.step` on numpy actions (clipped to [-1, 1], rescaled to the Box);
+* ``after_step``  -- oc_jax.rollout.after_step, jitted once (termination, next option, Q, beta);
+
+fills numpy buffers with the same `Transition` / `StepLog` fields [T, N, ...] as `rollout`, and after
+each horizon calls the same `oc_jax.learner.update` and `oc_jax.train.rollout_metrics`, jitted once.
+
+Key discipline is the device path's, so a host run is reproducible from its seed:
+``init``: k_params, k_env, k_opt, rng = split(rng, 4) (k_env seeds the gymnasium envs' reset);
+per update: rng, k_roll, k_upd = split(rng, 3); step t uses split(k_roll, T)[t] -> (k_act, k_after).
+Fed the same observations, the host and device drivers produce the same transitions and parameters
+(tests/test_host.py checks this on a constant-observation probe env).
+
+One seed per run (num_seeds must be 1): seeds of a host env are separate processes/runs.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import warnings
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import yaml
+
+from oc_jax.config import Config, ConfigError, to_dict
+from oc_jax.learner import init_opt_state, update
+from oc_jax.networks import make_networks
+from oc_jax.rollout import StepLog, Transition, act, after_step, init_actor
+from oc_jax.train import rollout_metrics, seed_keys
+
+
+class _Obs(NamedTuple):  # the only EnvState field `init_actor` reads
+    obs: jax.Array
+
+
+class HostState(NamedTuple):
+    """What the host loop carries between updates (params/opt_state/rng as in TrainState)."""
+
+    params: dict
+    opt_state: dict
+    rng: jax.Array
+    obs: np.ndarray  # [N, D] float32 observation to act on
+    option: np.ndarray  # [N] int32
+    option_steps: np.ndarray  # [N] int32
+    env_steps: int
+    iteration: int
+
+
+class HostRollout(NamedTuple):
+    transitions: Transition  # numpy [T, N, ...]
+    log: StepLog  # numpy [T, N]
+    crashed: np.ndarray  # bool [T, N]
+    episode_info: dict[str, np.ndarray]  # float32 [T, N] (NaN where not done / not reported)
+
+
+def check_host_config(config: Config) -> None:
+    if config.num_seeds != 1:
+        raise ConfigError(f"config field 'num_seeds': must be 1 for host env '{config.env}' (got "
+                          f"{config.num_seeds}); run seeds as separate runs (--set seed=N)")
+
+
+class HostTrainer:
+    """Builds the host env and the jitted policy step / update for `config` (one seed)."""
+
+    def __init__(self, config: Config, env: Any | None = None, vector: str = "sync"):
+        check_host_config(config)
+        from oc_jax.envs.host import HostVecEnv
+
+        self.config = config
+        self.env = env if env is not None else HostVecEnv(config.env, config.num_envs,
+                                                           config.episode_length, vector)
+        if self.env.num_envs != config.num_envs:
+            raise ConfigError(f"config field 'num_envs': host env has {self.env.num_envs} envs "
+                              f"(got {config.num_envs})")
+        self.nets = nets = make_networks(config.num_options, self.env.action_size,
+                                         config.hidden_sizes, config.activation,
+                                         config.init_log_std)
+        self.hp = config.hparams()
+        self.T, self.N = config.rollout_length, config.num_envs
+        epochs, mbs, n_opt = config.update_epochs, config.num_minibatches, config.num_options
+
+        def init_fn(rng):
+            k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
+            return k_params, k_env, k_opt, rng
+
+        def act_fn(params, obs, option, keys, t):
+            k_act, k_after = jax.random.split(keys[t])
+            action, log_prob = act(nets, params, obs, option, k_act)
+            return action, log_prob, k_after
+
+        def after_fn(params, epsilon, option, next_obs, reset_obs, done, k_after):
+            return after_step(nets, params, epsilon, option, next_obs, reset_obs, done, k_after)
+
+        def first_options(params, obs, epsilon, k_opt):
+            return init_actor(nets, params, _Obs(obs), epsilon, k_opt).option
+
+        def keys_fn(rng):
+            rng, k_roll, k_upd = jax.random.split(rng, 3)
+            return rng, jax.random.split(k_roll, self.T), k_upd
+
+        def update_fn(params, opt_state, tr, log, hp, k_upd):
+            params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs)
+            return params, opt_state, {**rollout_metrics(tr, log, n_opt), **metrics}
+
+        self._split_init = jax.jit(init_fn)
+        self._params_init = jax.jit(nets.init, static_argnums=1)
+        self._opt_init = jax.jit(init_opt_state)
+        self._first_options = jax.jit(first_options)
+        self._keys = jax.jit(keys_fn)
+        self._act = jax.jit(act_fn)
+        self._after = jax.jit(after_fn)
+        self.update = jax.jit(update_fn)  # the learner update (+ rollout metrics), compiled once
+        self._update_compiled = None
+        self.timings = {"acting": 0.0, "update": 0.0}  # seconds, accumulated by `iteration`
+
+    # -- state ---------------------------------------------------------------------------------
+    def init(self, rng: jax.Array) -> HostState:
+        k_params, k_env, k_opt, rng = self._split_init(rng)
+        params = self._params_init(k_params, self.env.observation_size)
+        env_seed = int(jax.random.randint(k_env, (), 0, 2**31 - 1))
+        obs = self.env.reset(env_seed)
+        option = np.asarray(self._first_options(params, obs, self.hp.epsilon, k_opt))
+        opt_state = self._opt_init(params, self.hp)
+        if self._update_compiled is None:  # compile the update ahead (counted as compile time)
+            T, N, D, A, O = self.T, self.N, obs.shape[1], self.env.action_size, self.config.num_options
+            sd = jax.ShapeDtypeStruct
+            f32, i32, b = jnp.float32, jnp.int32, jnp.bool_
+            tr = Transition(sd((T, N, D), f32), sd((T, N), i32), sd((T, N, A), f32),
+                            sd((T, N), f32), sd((T, N), f32), sd((T, N), b), sd((T, N), b),
+                            sd((T, N, D), f32), sd((T, N, O), f32), sd((T, N, O), f32),
+                            sd((T, N), b))
+            lg = StepLog(sd((T, N), b), sd((T, N), f32), sd((T, N), i32), sd((T, N), b),
+                         sd((T, N), i32))
+            self._update_compiled = self.update.lower(params, opt_state, tr, lg, self.hp,
+                                                      jax.random.PRNGKey(0)).compile()
+            # and the per-step functions (pure: the warm-up results are discarded)
+            _, keys, _ = self._keys(rng)
+            a, _, k = self._act(params, obs, option, keys, np.int32(0))
+            done = np.zeros(self.N, bool)
+            jax.block_until_ready(self._after(params, self.hp.epsilon, option, obs, obs, done, k))
+        return HostState(params=params, opt_state=opt_state, rng=rng,
+                         obs=obs, option=option, option_steps=np.zeros(self.N, np.int32),
+                         env_steps=0, iteration=0)
+
+    # -- acting --------------------------------------------------------------------------------
+    def rollout(self, state: HostState, step_keys: jax.Array) -> tuple[HostState, HostRollout]:
+        """T host steps with fixed params -> numpy Transition / StepLog [T, N] (like `rollout`)."""
+        T, N, D, A = self.T, self.N, self.env.observation_size, self.env.action_size
+        O = self.config.num_options
+        f32 = np.float32
+        buf = {"obs": np.empty((T, N, D), f32), "option": np.empty((T, N), np.int32),
+               "action": np.empty((T, N, A), f32), "log_prob": np.empty((T, N), f32),
+               "reward": np.empty((T, N), f32), "terminated": np.empty((T, N), bool),
+               "truncated": np.empty((T, N), bool), "next_obs": np.empty((T, N, D), f32),
+               "next_q": np.empty((T, N, O), f32), "next_beta": np.empty((T, N, O), f32),
+               "option_terminated": np.empty((T, N), bool)}
+        lg = {"done": np.empty((T, N), bool), "episode_return": np.empty((T, N), f32),
+              "episode_length": np.empty((T, N), np.int32), "option_ended": np.empty((T, N), bool),
+              "option_duration": np.empty((T, N), np.int32)}
+        crashed = np.zeros((T, N), bool)
+        ep_info = {k: np.full((T, N), np.nan, f32) for k in self.env.episode_info_keys}
+        params, eps = state.params, self.hp.epsilon
+        obs, option, option_steps = state.obs, state.option, state.option_steps
+        for t in range(T):
+            action, log_prob, k_after = self._act(params, obs, option, step_keys, np.int32(t))
+            action = np.asarray(action)
+            s = self.env.step(action)
+            done = s.terminated | s.truncated
+            opt_term, next_option, next_q, next_beta = self._after(
+                params, eps, option, s.final_obs, s.obs, done, k_after)
+            opt_term = np.asarray(opt_term)
+            buf["obs"][t], buf["option"][t], buf["action"][t] = obs, option, action
+            buf["log_prob"][t], buf["reward"][t] = np.asarray(log_prob), s.reward
+            buf["terminated"][t], buf["truncated"][t] = s.terminated, s.truncated
+            buf["next_obs"][t], buf["next_q"][t] = s.final_obs, np.asarray(next_q)
+            buf["next_beta"][t], buf["option_terminated"][t] = np.asarray(next_beta), opt_term & ~done
+            ended = opt_term | done
+            steps = option_steps + 1
+            lg["done"][t], lg["episode_return"][t] = done, s.episode_return
+            lg["episode_length"][t], lg["option_ended"][t] = s.episode_length, ended
+            lg["option_duration"][t] = steps
+            crashed[t] = s.crashed
+            for k in ep_info:
+                ep_info[k][t] = s.episode_info[k]
+            obs, option = s.obs, np.asarray(next_option)
+            option_steps = np.where(ended, 0, steps).astype(np.int32)
+        state = state._replace(obs=obs, option=option, option_steps=option_steps)
+        return state, HostRollout(Transition(**buf), StepLog(**lg), crashed, ep_info)
+
+    # -- one update ----------------------------------------------------------------------------
+    def iteration(self, state: HostState) -> tuple[HostState, dict[str, Any], HostRollout]:
+        """Rollout one horizon on the host, then the shared update. -> (state, metrics, rollout)."""
+        t0 = time.perf_counter()
+        rng, step_keys, k_upd = self._keys(state.rng)
+        state, ro = self.rollout(state, step_keys)
+        t1 = time.perf_counter()
+        upd = self._update_compiled if self._update_compiled is not None else self.update
+        params, opt_state, metrics = upd(state.params, state.opt_state, ro.transitions, ro.log,
+                                         self.hp, k_upd)
+        metrics = jax.device_get(metrics)
+        self.timings["acting"] += t1 - t0
+        self.timings["update"] += time.perf_counter() - t1
+        env_steps = state.env_steps + self.config.horizon
+        state = state._replace(params=params, opt_state=opt_state, rng=rng, env_steps=env_steps,
+                               iteration=state.iteration + 1)
+        metrics = {k: np.asarray(v) for k, v in metrics.items()}
+        metrics.update(host_metrics(ro, self.env.restarts))
+        metrics["env_steps"] = np.asarray(env_steps)
+        return state, metrics, ro
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def host_metrics(ro: HostRollout, restarts: int) -> dict[str, np.ndarray]:
+    """Host-only scalars: finished-episode means of the env's episode info (e.g. PyFlyt's
+    `num_targets_reached` as `episode_num_targets_reached`), crashed episodes, restarts so far."""
+    done = ro.log.done
+    out = {}
+    for k, v in ro.episode_info.items():
+        vals = v[done & np.isfinite(v)]
+        out[f"episode_{k}"] = np.asarray(vals.mean() if vals.size else np.nan, np.float32)
+    out["crashed_episodes"] = np.asarray(int(ro.crashed.sum()))
+    out["worker_restarts"] = np.asarray(int(restarts))
+    return out
+
+
+def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
+             progress: bool = True, vector: str = "sync") -> dict[str, Any]:
+    """Train one seed on a host env and write the same run folder as `runner.run`."""
+    from oc_jax.runner import (default_out_dir, forward_fill, metric_rows, plot_curve,
+                               prepare_run_dir, read_metrics)
+
+    check_host_config(config)
+    out = prepare_run_dir(out_dir or default_out_dir(config).with_name(
+        default_out_dir(config).name.replace(":", "_").replace("/", "_")), overwrite)
+    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+    seed = config.seed
+    t0 = time.perf_counter()
+    trainer = HostTrainer(config, vector=vector)
+    state = trainer.init(seed_keys(seed, 1)[0])
+    build_s = time.perf_counter() - t0
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=config.num_iterations * config.horizon, unit="step", unit_scale=True,
+                   desc=f"{config.env} {config.num_options}opt (host)")
+    last_return = float("nan")
+    t_train = time.perf_counter()
+    try:
+        with open(out / "metrics.jsonl", "w") as f:
+            for _ in range(config.num_iterations):
+                state, metrics, _ = trainer.iteration(state)
+                rows = metric_rows({k: v[None, None] for k, v in metrics.items()}, [seed])
+                for r in rows:
+                    f.write(json.dumps(r) + "\n")
+                f.flush()
+                ret = float(metrics["episode_return"])
+                last_return = ret if np.isfinite(ret) else last_return
+                if bar is not None:
+                    bar.update(config.horizon)
+                    bar.set_postfix(ret=f"{last_return:.1f}",
+                                    sps=f"{bar.n / (time.perf_counter() - t_train):.0f}")
+    finally:
+        if bar is not None:
+            bar.close()
+        restarts = trainer.env.restarts
+        trainer.close()
+    train_s = time.perf_counter() - t_train
+    act_s, upd_s = trainer.timings["acting"], trainer.timings["update"]
+
+    rows = read_metrics(out)
+    y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
+                               for r in rows]))
+    total = config.num_iterations * config.horizon
+    summary = {
+        "env": config.env, "num_options": config.num_options, "seeds": [seed],
+        "env_steps_per_seed": total,
+        "compile_seconds": round(build_s, 2), "train_seconds": round(train_s, 2),
+        "steps_per_second": round(total / train_s, 1),
+        "final_return": {seed: float(y[-1]) if len(y) and np.isfinite(y[-1]) else None},
+        "device": str(jax.devices()[0]),
+        "host": {"vector": vector, "num_envs": config.num_envs,
+                 "acting_seconds": round(act_s, 2), "update_seconds": round(upd_s, 2),
+                 "acting_steps_per_second": round(total / max(act_s, 1e-9), 1),
+                 "worker_restarts": restarts, "env_versions": env_versions(config.env)},
+    }
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    plot_curve(rows, out / "reward_curve.png",
+               f"{config.env}, {config.num_options} option(s), 1 seed (host)")
+    summary["out_dir"] = str(out)
+    return summary
+
+
+def env_versions(name: str) -> dict[str, str]:
+    """Package versions behind a host env (recorded in summary.json)."""
+    from importlib import metadata
+
+    out = {}
+    for pkg in ("gymnasium", "pyflyt", "pybullet", "mujoco") if name.startswith("pyflyt:") else (
+            "gymnasium", "mujoco"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
