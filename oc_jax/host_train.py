@@ -237,8 +237,14 @@ def host_metrics(ro: HostRollout, restarts: int) -> dict[str, np.ndarray]:
 def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
              progress: bool = True, vector: str = "sync") -> dict[str, Any]:
     """Train one seed on a host env and write the same run folder as `runner.run`."""
-    from oc_jax.runner import (default_out_dir, forward_fill, metric_rows, plot_curve,
-                               prepare_run_dir, read_metrics)
+    from oc_jax.runner import (
+        default_out_dir,
+        forward_fill,
+        metric_rows,
+        plot_curve,
+        prepare_run_dir,
+        read_metrics,
+    )
 
     check_host_config(config)
     out = prepare_run_dir(out_dir or default_out_dir(config).with_name(
@@ -272,12 +278,12 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
                     bar.update(config.horizon)
                     bar.set_postfix(ret=f"{last_return:.1f}",
                                     sps=f"{bar.n / (time.perf_counter() - t_train):.0f}")
+        train_s = time.perf_counter() - t_train
     finally:
         if bar is not None:
             bar.close()
         restarts = trainer.env.restarts
         trainer.close()
-    train_s = time.perf_counter() - t_train
     act_s, upd_s = trainer.timings["acting"], trainer.timings["update"]
 
     rows = read_metrics(out)

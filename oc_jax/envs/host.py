@@ -31,14 +31,16 @@ Semantics of `HostVecEnv.step`, per env (leading axis [N]):
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable, NamedTuple
+from collections.abc import Callable
+from functools import partial
+from typing import Any, NamedTuple
 
 import gymnasium
 import numpy as np
 
 log = logging.getLogger("oc_jax.host")
 
-EXTRA_HINT = {"pyflyt": "pip install -e .[pyflyt]", "mujoco": "pip install 'gymnasium[mujoco]'"}
+EXTRA_HINT = {"pyflyt": "pip install -e .[pyflyt] && pip install --no-deps pyflyt==0.29.0", "mujoco": "pip install 'gymnasium[mujoco]'"}
 # Info keys reported per finished episode (when the env provides them).
 EPISODE_INFO_KEYS = ("num_targets_reached", "env_complete", "collision", "out_of_bounds")
 
@@ -106,7 +108,7 @@ class CrashGuard(gymnasium.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs = obs
-        return obs, info
+        return obs, dict(info)  # a copy: PyFlyt reuses one info dict across reset/step
 
     def step(self, action):
         try:
@@ -122,7 +124,7 @@ class CrashGuard(gymnasium.Wrapper):
             self.env = self._make()
             return self._last_obs, 0.0, False, True, {"worker_crashed": True}
         self._last_obs = obs
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, dict(info)
 
 
 class HostStep(NamedTuple):
@@ -173,13 +175,9 @@ class HostVecEnv:
         if self.vector == "sync":
             fns = [lambda: CrashGuard(make_one) for _ in range(self.num_envs)]
             return gv.SyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP)
-        return gv.AsyncVectorEnv([make_one] * self.num_envs,
-                                 autoreset_mode=gv.AutoresetMode.SAME_STEP)
-
-    def _guard_restarts(self) -> int:
-        if self.vector != "sync":
-            return 0
-        return sum(e.restarts for e in self._vec.envs)
+        # spawn: no fork of a process running XLA threads; CrashGuard runs inside each worker
+        return gv.AsyncVectorEnv([partial(CrashGuard, make_one) for _ in range(self.num_envs)],
+                                 autoreset_mode=gv.AutoresetMode.SAME_STEP, context="spawn")
 
     # -- interface ---------------------------------------------------------------------------
     def scale_action(self, action: np.ndarray) -> np.ndarray:
@@ -206,7 +204,6 @@ class HostVecEnv:
     def step(self, action: np.ndarray) -> HostStep:
         """Step all envs with a network action [N, A] (scaled here); see the module docstring."""
         n = self.num_envs
-        before = self._guard_restarts()
         try:
             obs, reward, term, trunc, info = self._vec.step(self.scale_action(action))
         except Exception as e:  # noqa: BLE001 - a dead async worker, or a failing sync env
@@ -229,7 +226,6 @@ class HostVecEnv:
             ones = np.ones(n, bool)
             return HostStep(self._obs, np.zeros(n, np.float32), ~ones, ones, final, ret, length,
                             ones, nan)
-        self.restarts += self._guard_restarts() - before
         obs = self._flat(obs)
         reward = np.asarray(reward, np.float64)
         term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
@@ -249,6 +245,7 @@ class HostVecEnv:
                     v = _masked(f_info, k, i, None)
                     if v is not None:
                         ep_info[k][i] = float(v)
+        self.restarts += int(crashed.sum())
         self._ret += reward
         self._len += 1
         ret, length = self._ret.astype(np.float32), self._len.copy()
