@@ -18,8 +18,7 @@ import jax.numpy as jnp
 import optax
 
 from oc_jax.config import HParams
-from oc_jax.losses import (LossInputs, option_critic_loss, q_u_target, take,
-                           termination_advantage)
+from oc_jax.losses import LossInputs, option_critic_loss, q_u_target, take, termination_advantage
 from oc_jax.networks import OptionCriticNets
 from oc_jax.rollout import Transition
 

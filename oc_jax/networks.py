@@ -17,7 +17,8 @@ choice); the log-probability is that of the unclipped sample, which is what the 
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple, Sequence
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import flax.linen as nn
 import jax

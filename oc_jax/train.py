@@ -13,7 +13,8 @@ once), observing metrics between chunks. Metrics are per update ([iterations] pe
 
 from __future__ import annotations
 
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp

@@ -115,7 +115,8 @@ def test_update_runs_epochs_and_minibatches_and_is_finite():
     r = np.random.default_rng(5)
     T, N = 8, 4
     tr = Transition(
-        obs=jnp.asarray(r.normal(size=(T, N, D)), jnp.float32), option=jnp.asarray(r.integers(0, O, (T, N)), jnp.int32),
+        obs=jnp.asarray(r.normal(size=(T, N, D)), jnp.float32),
+        option=jnp.asarray(r.integers(0, O, (T, N)), jnp.int32),
         action=jnp.asarray(r.normal(size=(T, N, A)), jnp.float32), log_prob=jnp.full((T, N), -2.0),
         reward=jnp.ones((T, N)), terminated=jnp.zeros((T, N), bool), truncated=jnp.zeros((T, N), bool),
         next_obs=jnp.asarray(r.normal(size=(T, N, D)), jnp.float32), next_q=jnp.zeros((T, N, O)),

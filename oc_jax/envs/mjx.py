@@ -38,7 +38,8 @@ class BraxMJXEnv(Env):
         s = self.brax_env.step(state.inner, action)
         return state.replace(inner=s, obs=s.obs, final_obs=s.obs,
                              reward=jnp.asarray(s.reward, jnp.float32),
-                             terminated=jax.lax.convert_element_type(s.done > 0.5, bool), truncated=jnp.zeros((), bool))
+                             terminated=jax.lax.convert_element_type(s.done > 0.5, bool),
+                             truncated=jnp.zeros((), bool))
 
     @property
     def observation_size(self) -> int:

@@ -1,0 +1,77 @@
+"""Config validation, overrides, YAML loading, and the CLI's one-line errors."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from oc_jax import config as cfg
+from oc_jax.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("num_options", 0, "num_options.*integer >= 1"),
+    ("lr", 0.0, "'lr'.*> 0"),
+    ("lr", -1e-3, "'lr'.*> 0"),
+    ("epsilon", 1.5, r"'epsilon'.*\[0, 1\]"),
+    ("horizon", 1001, "'horizon'.*multiple of num_envs=8"),
+    ("num_minibatches", 7, "'num_minibatches'.*divisor of horizon"),
+    ("env", "cartpole", "'env'.*inverted_pendulum"),
+    ("activation", "swish", "'activation'.*tanh"),
+    ("gamma", "high", "'gamma'.*number"),
+    ("total_steps", 100, "'total_steps'.*>= horizon"),
+])
+def test_invalid_values_name_the_field(key, value, match):
+    with pytest.raises(cfg.ConfigError, match=match) as e:
+        cfg.from_dict({key: value})
+    assert "\n" not in str(e.value)
+
+
+def test_unknown_key_is_rejected():
+    with pytest.raises(cfg.ConfigError, match="unknown config key 'learning_rate'"):
+        cfg.from_dict({"learning_rate": 1e-3})
+
+
+def test_paper_configs_load_with_overrides():
+    c = cfg.load(ROOT / "configs/walker2d.yaml", cfg.parse_overrides(["num_options=4"]))
+    assert (c.env, c.num_options, c.lr, c.epsilon, c.horizon, c.total_steps) == (
+        "walker2d", 4, 1e-4, 0.15, 5000, 500_000)
+    assert c.rollout_length * c.num_envs == c.horizon
+    assert c.num_iterations % c.chunk_iterations == 0
+    c = cfg.load(ROOT / "configs/inverted_pendulum.yaml")
+    assert c.env == "inverted_pendulum"
+    assert cfg.load(ROOT / "configs/default.yaml") == cfg.Config()
+
+
+def test_overrides_are_typed():
+    o = cfg.parse_overrides(["lr=1e-4", "num_options=4", "hidden_sizes=[32,32]", "tensorboard=true"])
+    c = cfg.from_dict(o)
+    assert c.lr == 1e-4 and c.num_options == 4 and c.hidden_sizes == (32, 32) and c.tensorboard
+
+
+def test_chunk_iterations_divide_the_run():
+    c = cfg.Config(total_steps=2048 * 7, iters_per_chunk=5)
+    assert c.chunk_iterations == 1 or c.num_iterations % c.chunk_iterations == 0
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["train", "--set", "lr=-1"], "config field 'lr'"),
+    (["train", "--set", "env=nope"], "config field 'env'"),
+    (["train", "--set", "foo=1"], "unknown config key 'foo'"),
+    (["train", "--config", "missing.yaml"], "config file 'missing.yaml': not found"),
+])
+def test_cli_errors_are_one_line(argv, match, capsys):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("oc-jax: error:") and match in err and "\n" not in err
+
+
+def test_cli_refuses_to_overwrite_a_run_folder(tmp_path):
+    (tmp_path / "keep.txt").write_text("precious")
+    r = subprocess.run([sys.executable, "-m", "oc_jax", "train", "--out", str(tmp_path)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "already exists" in r.stderr and "Traceback" not in r.stderr
+    assert (tmp_path / "keep.txt").read_text() == "precious"

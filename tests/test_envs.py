@@ -1,0 +1,75 @@
+"""Env wrappers: termination vs truncation, fresh auto-resets, final_obs, episode stats, registry."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from oc_jax.envs import UnknownEnvError, make_env, wrap
+from oc_jax.envs.probe import CounterEnv
+
+
+def run_steps(env, n, seed=0):
+    state = env.reset(jax.random.PRNGKey(seed))
+    step = jax.jit(env.step)
+    out = []
+    for _ in range(n):
+        state = step(state, jnp.zeros(env.action_size))
+        out.append(jax.device_get(state))
+    return out
+
+
+def test_termination_is_not_truncation_and_final_obs_is_kept():
+    env = wrap(CounterEnv(terminate_at=3), episode_length=5)
+    s = run_steps(env, 7)
+    flags = [(bool(x.terminated), bool(x.truncated)) for x in s]
+    assert flags == [(False, False), (False, False), (True, False)] * 2 + [(False, False)]
+    assert s[2].final_obs[0] == 3.0 and s[2].obs[0] == 0.0  # true s_{t+1}; then a fresh episode
+    assert s[2].info["episode_return"] == 1 + 2 + 3 and s[2].info["episode_length"] == 3
+    assert s[3].info["episode_return"] == 1 and s[3].info["episode_length"] == 1
+
+
+def test_time_limit_truncates_and_keeps_true_final_state():
+    env = wrap(CounterEnv(terminate_at=0), episode_length=4)
+    s = run_steps(env, 9)
+    assert [bool(x.truncated) for x in s] == [False, False, False, True] * 2 + [False]
+    assert not any(bool(x.terminated) for x in s)
+    assert s[3].final_obs[0] == 4.0 and s[3].obs[0] == 0.0
+
+
+def test_terminal_step_at_time_limit_is_termination_only():
+    s = run_steps(wrap(CounterEnv(terminate_at=4), episode_length=4), 4)
+    assert bool(s[3].terminated) and not bool(s[3].truncated)
+
+
+def test_fresh_resets_differ_between_episodes():
+    env = wrap(CounterEnv(terminate_at=2), episode_length=100)
+    s = run_steps(env, 12)
+    firsts = [float(x.obs[1]) for x in s if bool(x.terminated)]
+    assert len(firsts) == 6 and len(set(firsts)) == 6  # brax's AutoResetWrapper would repeat one
+
+
+def test_unknown_env_lists_known_names():
+    with pytest.raises(UnknownEnvError, match="unknown env 'cartpole': known envs are .*inverted_pendulum"):
+        make_env("cartpole")
+
+
+def test_mjx_inverted_pendulum_flags_dtypes_and_fresh_reset():
+    env = make_env("inverted_pendulum", episode_length=1000)
+    assert (env.observation_size, env.action_size) == (4, 1)
+    reset = jax.jit(jax.vmap(env.reset))
+    step = jax.jit(jax.vmap(env.step))
+    s0 = reset(jax.random.split(jax.random.PRNGKey(0), 4))
+    s = s0
+    ends = []
+    for _ in range(40):  # full push to one side: the pole falls within a few dozen steps
+        s = step(s, jnp.ones((4, 1)))
+        ends.append(np.asarray(s.terminated))
+        if np.all(np.any(ends, 0)):
+            break
+    assert np.all(np.any(ends, 0)), "pendulum should terminate under a constant push"
+    assert s.terminated.dtype == jnp.bool_ and s.truncated.dtype == jnp.bool_
+    # types must not drift between reset and step, or a jitted loop would recompile
+    assert jax.tree.structure(s0) == jax.tree.structure(s)
+    for a, b in zip(jax.tree.leaves(s0), jax.tree.leaves(s)):
+        assert a.dtype == b.dtype and a.shape == b.shape and a.weak_type == b.weak_type

@@ -1,0 +1,86 @@
+"""The training program: probe critic values, seed equivalences, determinism, learning."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from oc_jax.config import Config
+from oc_jax.rollout import rollout
+from oc_jax.train import make_train, seed_keys
+
+PROBE = dict(env="probe_constant", num_options=2, num_envs=4, horizon=64, num_minibatches=4,
+             update_epochs=4, hidden_sizes=(16, 16), iters_per_chunk=4)
+
+
+def test_probe_critic_learns_discounted_value_with_truncation_bootstrap():
+    """Reward 1 forever, time limit 5: Q = 1/(1-gamma) = 2 only if truncation bootstraps."""
+    cfg = Config(**PROBE, gamma=0.5, lr=3e-3, total_steps=64 * 60, episode_length=5)
+    tr = make_train(cfg)
+    state, metrics = jax.jit(tr.train)(jax.random.PRNGKey(0), cfg.hparams())
+    obs = jax.random.uniform(jax.random.PRNGKey(1), (256, 2), minval=-1, maxval=1)
+    q = np.asarray(tr.nets.q(state.params, obs))
+    np.testing.assert_allclose(q.mean(), 2.0, atol=0.1)
+    assert q.std() < 0.2
+
+
+def test_probe_counter_transitions_never_cross_episode_boundaries():
+    cfg = Config(**{**PROBE, "env": "probe_counter"}, total_steps=64, episode_length=7)
+    tr = make_train(cfg)
+    hp = cfg.hparams()
+    state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
+    _, t, _ = jax.jit(lambda s: rollout(tr.env, tr.nets, s.params, hp.epsilon, s.actor,
+                                        jax.random.PRNGKey(1), 30))(state)
+    np.testing.assert_array_equal(t.next_obs[..., 0], t.obs[..., 0] + 1)  # s_{t+1} is s_t's successor
+    np.testing.assert_array_equal(np.asarray(t.truncated), np.asarray(t.next_obs[..., 0] == 7))
+    assert not np.asarray(t.terminated).any()
+
+
+def _run(cfg, keys):
+    tr = make_train(cfg)
+    return jax.jit(jax.vmap(tr.train, in_axes=(0, None)))(keys, cfg.hparams())
+
+
+def test_vmapped_seeds_equal_separate_runs_and_same_seed_is_deterministic():
+    cfg = Config(**PROBE, total_steps=64 * 4)
+    keys = seed_keys(3, 3)
+    _, m_vmapped = _run(cfg, keys)
+    for i in range(3):
+        _, m_alone = _run(cfg, keys[i : i + 1])
+        for k in ("loss/critic", "loss/policy", "loss/termination", "episode_return", "adv/mean"):
+            np.testing.assert_allclose(m_vmapped[k][i], m_alone[k][0], rtol=1e-4, atol=1e-5)
+    _, m_again = _run(cfg, keys)
+    for k in m_vmapped:
+        np.testing.assert_array_equal(np.asarray(m_vmapped[k]), np.asarray(m_again[k]))
+    assert not np.allclose(m_vmapped["loss/critic"][0], m_vmapped["loss/critic"][1])
+
+
+def test_hyperparameters_vmap_through_one_program():
+    cfg = Config(**PROBE, total_steps=64 * 2)
+    tr = make_train(cfg)
+    hp = cfg.hparams()
+    hps = jax.tree.map(lambda x: jnp.stack([x, x]), hp).replace(lr=jnp.asarray([1e-4, 1e-2]))
+    keys = jnp.stack([jax.random.PRNGKey(0)] * 2)
+    _, m = jax.jit(jax.vmap(tr.train))(keys, hps)
+    assert not np.allclose(m["loss/critic"][0, -1], m["loss/critic"][1, -1])
+    _, m_lo = jax.jit(tr.train)(keys[0], hp.replace(lr=jnp.float32(1e-4)))
+    np.testing.assert_allclose(m["loss/critic"][0], m_lo["loss/critic"], rtol=1e-4, atol=1e-6)
+
+
+def test_train_state_types_are_stable_so_chunks_do_not_recompile():
+    cfg = Config(**PROBE, total_steps=64 * 4)
+    tr = make_train(cfg)
+    hp = cfg.hparams()
+    s0 = jax.eval_shape(tr.init, jax.random.PRNGKey(0), hp)
+    s1, _ = jax.eval_shape(tr.train_chunk, s0, hp)
+    assert jax.tree.structure(s0) == jax.tree.structure(s1)
+    assert jax.tree.leaves(s0) == jax.tree.leaves(s1)
+
+
+def test_inverted_pendulum_one_option_learns():
+    """Measured (seed 0, 2-core CPU): return ~5 at the first update and ~177 after 40,960 steps."""
+    cfg = Config(env="inverted_pendulum", num_options=1, total_steps=2048 * 20, num_envs=8,
+                 horizon=2048, num_minibatches=32, lr=3e-4, iters_per_chunk=20)
+    _, m = _run(cfg, seed_keys(0, 1))
+    ret = np.asarray(m["episode_return"][0])
+    assert ret[0] < 15
+    assert np.nanmean(ret[-3:]) > 50, ret
