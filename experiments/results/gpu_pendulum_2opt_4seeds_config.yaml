@@ -1,0 +1,25 @@
+env: inverted_pendulum
+num_options: 2
+total_steps: 327680
+num_envs: 256
+horizon: 16384
+update_epochs: 10
+num_minibatches: 32
+hidden_sizes:
+- 64
+- 64
+activation: tanh
+episode_length: 1000
+init_log_std: 0.0
+iters_per_chunk: 5
+lr: 0.0003
+epsilon: 0.15
+eta: 0.01
+deliberation_cost: 0.0
+clip_eps: 0.2
+gamma: 0.99
+ent_coef: 0.0
+max_grad_norm: 0.5
+seed: 0
+num_seeds: 4
+tensorboard: false
