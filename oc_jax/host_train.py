@@ -5,6 +5,7 @@ Only env stepping differs from the on-device path (train.py + rollout.py). Per e
 * ``act``         -- oc_jax.rollout.act, jitted once with the nets bound (a_t, log pi(a_t|s_t));
 * the env         -- `HostVecEnv.step` on numpy actions (clipped to [-1, 1], rescaled to the Box);
 * ``after_step``  -- oc_jax.rollout.after_step, jitted once (termination, next option, Q, beta);
+  after_step of step t and act of step t+1 run as one jitted call (one dispatch per env step);
 
 fills numpy buffers with the same `Transition` / `StepLog` fields [T, N, ...] as `rollout`, and after
 each horizon calls the same `oc_jax.learner.update` and `oc_jax.train.rollout_metrics`, jitted once.
@@ -100,6 +101,11 @@ class HostTrainer:
         def after_fn(params, epsilon, option, next_obs, reset_obs, done, k_after):
             return after_step(nets, params, epsilon, option, next_obs, reset_obs, done, k_after)
 
+        def after_act_fn(params, epsilon, option, next_obs, reset_obs, done, k_after, keys, t):
+            # after_step of step t-1 fused with act of step t: one dispatch per env step
+            out = after_step(nets, params, epsilon, option, next_obs, reset_obs, done, k_after)
+            return out, act_fn(params, reset_obs, out[1], keys, t)
+
         def first_options(params, obs, epsilon, k_opt):
             return init_actor(nets, params, _Obs(obs), epsilon, k_opt).option
 
@@ -118,6 +124,7 @@ class HostTrainer:
         self._keys = jax.jit(keys_fn)
         self._act = jax.jit(act_fn)
         self._after = jax.jit(after_fn)
+        self._after_act = jax.jit(after_act_fn)
         self.update = jax.jit(update_fn)  # the learner update (+ rollout metrics), compiled once
         self._update_compiled = None
         self.timings = {"acting": 0.0, "update": 0.0}  # seconds, accumulated by `iteration`
@@ -147,6 +154,8 @@ class HostTrainer:
             a, _, k = self._act(params, obs, option, keys, np.int32(0))
             done = np.zeros(self.N, bool)
             jax.block_until_ready(self._after(params, self.hp.epsilon, option, obs, obs, done, k))
+            jax.block_until_ready(self._after_act(params, self.hp.epsilon, option, obs, obs, done,
+                                                  k, keys, np.int32(0)))
         return HostState(params=params, opt_state=opt_state, rng=rng,
                          obs=obs, option=option, option_steps=np.zeros(self.N, np.int32),
                          env_steps=0, iteration=0)
@@ -170,13 +179,18 @@ class HostTrainer:
         ep_info = {k: np.full((T, N), np.nan, f32) for k in self.env.episode_info_keys}
         params, eps = state.params, self.hp.epsilon
         obs, option, option_steps = state.obs, state.option, state.option_steps
+        action, log_prob, k_after = self._act(params, obs, option, step_keys, np.int32(0))
         for t in range(T):
-            action, log_prob, k_after = self._act(params, obs, option, step_keys, np.int32(t))
             action = np.asarray(action)
             s = self.env.step(action)
             done = s.terminated | s.truncated
-            opt_term, next_option, next_q, next_beta = self._after(
-                params, eps, option, s.final_obs, s.obs, done, k_after)
+            if t + 1 < T:  # termination/next option at s_{t+1}, then a_{t+1} ~ pi(.|s_{t+1})
+                (opt_term, next_option, next_q, next_beta), (action_n, log_prob_n, k_after_n) = \
+                    self._after_act(params, eps, option, s.final_obs, s.obs, done, k_after,
+                                    step_keys, np.int32(t + 1))
+            else:
+                opt_term, next_option, next_q, next_beta = self._after(
+                    params, eps, option, s.final_obs, s.obs, done, k_after)
             opt_term = np.asarray(opt_term)
             buf["obs"][t], buf["option"][t], buf["action"][t] = obs, option, action
             buf["log_prob"][t], buf["reward"][t] = np.asarray(log_prob), s.reward
@@ -192,6 +206,8 @@ class HostTrainer:
             for k in ep_info:
                 ep_info[k][t] = s.episode_info[k]
             obs, option = s.obs, np.asarray(next_option)
+            if t + 1 < T:
+                action, log_prob, k_after = action_n, log_prob_n, k_after_n
             option_steps = np.where(ended, 0, steps).astype(np.int32)
         state = state._replace(obs=obs, option=option, option_steps=option_steps)
         return state, HostRollout(Transition(**buf), StepLog(**lg), crashed, ep_info)

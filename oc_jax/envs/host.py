@@ -40,7 +40,8 @@ import numpy as np
 
 log = logging.getLogger("oc_jax.host")
 
-EXTRA_HINT = {"pyflyt": "pip install -e .[pyflyt] && pip install --no-deps pyflyt==0.29.0", "mujoco": "pip install 'gymnasium[mujoco]'"}
+EXTRA_HINT = {"pyflyt": "pip install -e .[pyflyt] && pip install --no-deps pyflyt==0.29.0",
+              "mujoco": "pip install 'gymnasium[mujoco]'"}
 # Info keys reported per finished episode (when the env provides them).
 EPISODE_INFO_KEYS = ("num_targets_reached", "env_complete", "collision", "out_of_bounds")
 

@@ -2,12 +2,13 @@
 
 Known names: brax MJX ports (`inverted_pendulum`, `walker2d`) and the probe envs used by tests
 (`probe_constant`, `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
-stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a `UnknownEnvError` listing the known ones.
+stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a
+`UnknownEnvError` listing the known ones.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 from oc_jax.envs.base import Env, wrap
 
