@@ -57,6 +57,7 @@ class Config:
     seed: int = 0
     num_seeds: int = 1
     tensorboard: bool = False
+    checkpoint_every: int = 10  # chunks between checkpoints (0: only at the end)
 
     # ----------------------------------------------------------------------------------------------
     def __post_init__(self) -> None:
@@ -105,7 +106,7 @@ class HParams:
 
 
 TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams))
-HOST_FIELDS = ("seed", "num_seeds", "tensorboard")
+HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every")
 FIELD_KINDS = {
     f.name: "traced" if f.name in TRACED_FIELDS else "host" if f.name in HOST_FIELDS else "static"
     for f in dataclasses.fields(Config)
@@ -127,8 +128,9 @@ def _validate(c: Config) -> None:
         v = getattr(c, name)
         _check(isinstance(v, int) and not isinstance(v, bool) and v >= 1, name,
                "an integer >= 1", v)
-    _check(isinstance(c.seed, int) and not isinstance(c.seed, bool) and c.seed >= 0, "seed",
-           "an integer >= 0", c.seed)
+    for name in ("seed", "checkpoint_every"):
+        v = getattr(c, name)
+        _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, name, "an integer >= 0", v)
     _check(c.horizon % c.num_envs == 0, "horizon",
            f"a multiple of num_envs={c.num_envs} (horizon = num_envs x rollout length)", c.horizon)
     _check(c.horizon % c.num_minibatches == 0, "num_minibatches",

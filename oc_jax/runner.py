@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import yaml
 
@@ -108,23 +109,81 @@ def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+class NumericalError(RuntimeError):
+    pass
+
+
+def _finite_by_seed(metrics: dict[str, np.ndarray], params_ok: np.ndarray) -> dict[str, np.ndarray]:
+    """Per metric that must be finite, a [seeds] bool array (episode_return may be NaN: no episode)."""
+    checks = {k: np.all(np.isfinite(np.asarray(v, dtype=float)), axis=1)
+              for k, v in metrics.items() if k.startswith(("loss/", "adv/", "q_u/"))}
+    checks["params"] = params_ok
+    return checks
+
+
+class _StopSignal:
+    """SIGINT/SIGTERM set a flag; the loop checkpoints at the next chunk boundary and exits."""
+
+    def __init__(self):
+        self.signum = None
+
+    def __enter__(self):
+        import signal
+
+        self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _handle(self, signum, frame):
+        self.signum = signum
+
+    def __exit__(self, *exc):
+        import signal
+
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
 def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
-        progress: bool = True) -> dict[str, Any]:
-    """Train `config.num_seeds` seeds (vmapped) and write the run folder; returns the summary."""
+        progress: bool = True, resume: bool = False,
+        stop_after: int | None = None) -> dict[str, Any]:
+    """Train `config.num_seeds` seeds (vmapped) and write the run folder; returns the summary.
+
+    With `resume=True`, `out_dir` must be a run folder with a checkpoint: training continues from it
+    and the result is bit-identical to an uninterrupted run on the same device. `stop_after=k` runs
+    at most k chunks in this call, then checkpoints and returns as if interrupted (time-sliced jobs).
+    """
     if is_host_env(config.env):  # gym:/pyflyt: envs are stepped on the host (same learner)
         from oc_jax.host_train import run_host
 
         return run_host(config, out_dir, overwrite, progress)
-    out = prepare_run_dir(out_dir or default_out_dir(config), overwrite)
-    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+    from oc_jax import checkpoint
+
+    if resume:
+        out = Path(out_dir)
+    else:
+        out = prepare_run_dir(out_dir or default_out_dir(config), overwrite)
+        (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
     seeds = list(range(config.seed, config.seed + config.num_seeds))
     trainer = make_train(config)
     hp = config.hparams()
     init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
     chunk = jax.jit(jax.vmap(trainer.train_chunk, in_axes=(0, None)), donate_argnums=0)
+    params_finite = jax.jit(jax.vmap(lambda p: jnp.all(jnp.stack(
+        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))))
 
     t0 = time.perf_counter()
-    state = jax.block_until_ready(init(seed_keys(config.seed, config.num_seeds), hp))
+    keys = seed_keys(config.seed, config.num_seeds)
+    start_chunk, rows_written = 0, 0
+    if resume:
+        abstract = jax.eval_shape(init, keys, hp)
+        state, meta = checkpoint.restore(out, abstract)
+        if meta.get("config") != to_dict(config):
+            raise checkpoint.CheckpointError(
+                f"checkpoint in '{out}' was written with a different config than its config.yaml")
+        start_chunk, rows_written = meta["chunk"], meta["metric_rows"]
+        state = jax.device_put(state)
+    else:
+        state = jax.block_until_ready(init(keys, hp))
     compiled_chunk = chunk.lower(state, hp).compile()
     compile_s = time.perf_counter() - t0
 
@@ -139,18 +198,42 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n_chunks * steps_per_chunk, unit="step", unit_scale=True,
+        bar = tqdm(total=n_chunks * steps_per_chunk, initial=start_chunk * steps_per_chunk,
+                   unit="step", unit_scale=True,
                    desc=f"{config.env} {config.num_options}opt x{config.num_seeds}")
+
+    def save(done_chunks: int, state) -> None:
+        checkpoint.save(out, done_chunks, state, {
+            "chunk": done_chunks, "env_steps": done_chunks * steps_per_chunk,
+            "metric_rows": rows_written, "config": to_dict(config)})
+
+    metrics_path = out / "metrics.jsonl"
+    if resume:  # drop rows written after the checkpoint, so none is duplicated
+        kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
+            if metrics_path.exists() else []
+        metrics_path.write_text("".join(kept))
     last_return = float("nan")
+    interrupted = None
     t_train = time.perf_counter()
-    with open(out / "metrics.jsonl", "w") as f:
-        for _ in range(n_chunks):
+    done = start_chunk
+    with open(metrics_path, "a") as f, _StopSignal() as stop:
+        for done in range(start_chunk + 1, n_chunks + 1):
             state, metrics = compiled_chunk(state, hp)
             metrics = jax.device_get(metrics)
+            finite = _finite_by_seed(metrics, np.asarray(params_finite(state.params)))
+            bad = {k: [seeds[i] for i in np.nonzero(~v)[0]] for k, v in finite.items() if not v.all()}
+            if bad:
+                k, bad_seeds = next(iter(bad.items()))
+                last = checkpoint.latest(out)
+                raise NumericalError(
+                    f"non-finite {k} for seed(s) {bad_seeds} in the updates up to env step "
+                    f"{done * steps_per_chunk}; stopped. Last good checkpoint: "
+                    f"{'none' if last is None else f'chunk {last} in {out / checkpoint.CKPT_DIR}'}")
             rows = metric_rows(metrics, seeds)
             for r in rows:
                 f.write(json.dumps(r) + "\n")
             f.flush()
+            rows_written += len(rows)
             with warnings.catch_warnings():  # no episode ended in this chunk -> NaN
                 warnings.simplefilter("ignore", RuntimeWarning)
                 ret = np.nanmean(np.asarray(metrics["episode_return"], dtype=float))
@@ -162,8 +245,15 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
                             writer.add_scalar(f"seed{r['seed']}/{k}", v, r["env_steps"])
             if bar is not None:
                 bar.update(steps_per_chunk)
-                bar.set_postfix(ret=f"{last_return:.1f}",
-                                sps=f"{config.num_seeds * bar.n / (time.perf_counter() - t_train):.0f}")
+                bar.set_postfix(ret=f"{last_return:.1f}", sps=f"{config.num_seeds * (done - start_chunk) * steps_per_chunk / (time.perf_counter() - t_train):.0f}")  # noqa: E501
+            if stop_after is not None and done - start_chunk >= stop_after and done < n_chunks:
+                stop.signum = 0
+            if done == n_chunks or stop.signum is not None or (
+                    config.checkpoint_every and done % config.checkpoint_every == 0):
+                save(done, state)
+            if stop.signum is not None:
+                interrupted = stop.signum
+                break
     train_s = time.perf_counter() - t_train
     if bar is not None:
         bar.close()
@@ -175,17 +265,22 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     for seed in seeds:
         y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
                                    for r in rows if r["seed"] == seed]))
-        final[seed] = float(y[-1]) if np.isfinite(y[-1]) else None
-    total_steps = n_chunks * steps_per_chunk * config.num_seeds
+        final[seed] = float(y[-1]) if len(y) and np.isfinite(y[-1]) else None
+    total_steps = (done - start_chunk) * steps_per_chunk * config.num_seeds
     summary = {
         "env": config.env, "num_options": config.num_options, "seeds": seeds,
-        "env_steps_per_seed": n_chunks * steps_per_chunk,
+        "env_steps_per_seed": done * steps_per_chunk,
         "compile_seconds": round(compile_s, 2), "train_seconds": round(train_s, 2),
-        "steps_per_second": round(total_steps / train_s, 1),
+        "steps_per_second": round(total_steps / max(train_s, 1e-9), 1),
         "final_return": final, "device": str(jax.devices()[0]),
+        "resumed_from_chunk": start_chunk if resume else None,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    summary["out_dir"] = str(out)
+    if interrupted is not None:
+        summary["interrupted"] = int(interrupted)
+        return summary
+    (out / "summary.json").write_text(json.dumps({k: v for k, v in summary.items() if k != "out_dir"},
+                                                 indent=2))
     plot_curve(rows, out / "reward_curve.png",
                f"{config.env}, {config.num_options} option(s), {config.num_seeds} seed(s)")
-    summary["out_dir"] = str(out)
     return summary

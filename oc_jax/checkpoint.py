@@ -1,0 +1,66 @@
+"""Checkpoints of the whole training state with orbax (atomic: written to a temporary folder, then
+renamed), plus the host loop's position, for bit-identical resume.
+
+A checkpoint `RUN_DIR/checkpoints/<chunk>/` holds `state` (params, optimizer states, env states, current
+options, RNG keys, step counters -- the whole vmapped `TrainState`) and `meta` (the chunk index, env
+steps, how many metric rows were written, and the static config it belongs to). Missing, partial or
+incompatible checkpoints raise `CheckpointError` with one line; nothing falls back to a fresh start.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import jax
+
+CKPT_DIR = "checkpoints"
+
+
+class CheckpointError(ValueError):
+    pass
+
+
+def _manager(run_dir: Path, create: bool):
+    import orbax.checkpoint as ocp
+
+    return ocp.CheckpointManager(
+        (Path(run_dir) / CKPT_DIR).absolute(),
+        options=ocp.CheckpointManagerOptions(max_to_keep=2, create=create,
+                                             enable_async_checkpointing=False))
+
+
+def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
+    """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards)."""
+    import orbax.checkpoint as ocp
+
+    with _manager(run_dir, create=True) as mngr:
+        mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(jax.device_get(state)),
+                                                 meta=ocp.args.JsonSave(meta)))
+        mngr.wait_until_finished()
+
+
+def latest(run_dir: Path) -> int | None:
+    if not (Path(run_dir) / CKPT_DIR).is_dir():
+        return None
+    with _manager(run_dir, create=False) as mngr:
+        return mngr.latest_step()
+
+
+def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
+    """Restore the latest checkpoint into the structure/dtypes of `abstract_state`."""
+    import orbax.checkpoint as ocp
+
+    step = latest(run_dir)
+    if step is None:
+        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
+                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    try:
+        with _manager(run_dir, create=False) as mngr:
+            out = mngr.restore(step, args=ocp.args.Composite(
+                state=ocp.args.StandardRestore(abstract_state), meta=ocp.args.JsonRestore()))
+    except Exception as e:  # orbax raises many types for partial/corrupt/mismatched trees
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be restored "
+                              f"(partial, corrupt or from a different config): {msg[:200]}") from None
+    return out["state"], out["meta"]

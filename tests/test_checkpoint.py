@@ -1,0 +1,118 @@
+"""Checkpoint / resume: bit-identical continuation, signals, numerical faults, bad checkpoints."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from oc_jax import checkpoint, runner
+from oc_jax.cli import main
+from oc_jax.config import Config
+from oc_jax.train import make_train, seed_keys
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = dict(env="probe_counter", num_envs=4, horizon=64, num_minibatches=4, total_steps=64 * 8,
+             iters_per_chunk=2, episode_length=10, hidden_sizes=(8,), num_seeds=2, checkpoint_every=1)
+SET = ["env=probe_counter", "num_envs=4", "horizon=64", "num_minibatches=4", "iters_per_chunk=1",
+       "episode_length=10", "hidden_sizes=[8]", "checkpoint_every=1"]
+
+
+def final_state(run_dir, cfg):
+    tr = make_train(cfg)
+    abstract = jax.eval_shape(jax.vmap(tr.init, in_axes=(0, None)), seed_keys(0, cfg.num_seeds),
+                              cfg.hparams())
+    return checkpoint.restore(run_dir, abstract)
+
+
+def test_interrupted_then_resumed_equals_uninterrupted(tmp_path):
+    cfg = Config(**SMALL)
+    runner.run(cfg, tmp_path / "a", progress=False)
+    part = runner.run(cfg, tmp_path / "b", progress=False, stop_after=2)
+    assert part["interrupted"] == 0 and part["env_steps_per_seed"] == 2 * 128
+    assert checkpoint.latest(tmp_path / "b") == 2
+    runner.run(cfg, tmp_path / "b", progress=False, resume=True)
+    rows_a = (tmp_path / "a/metrics.jsonl").read_text()
+    rows_b = (tmp_path / "b/metrics.jsonl").read_text()
+    assert rows_a == rows_b and len(rows_a.splitlines()) == 2 * 8
+    (sa, ma), (sb, mb) = final_state(tmp_path / "a", cfg), final_state(tmp_path / "b", cfg)
+    assert ma["chunk"] == mb["chunk"] == 4
+    for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_resume_without_checkpoint_and_with_corrupt_checkpoint_fail_clearly(tmp_path, capsys):
+    run_dir = tmp_path / "r"
+    run_dir.mkdir()
+    (run_dir / "config.yaml").write_text("env: probe_counter\n")
+    assert main(["train", "--resume", str(run_dir)]) == 2
+    assert "has no checkpoint to resume from" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path / "nowhere")]) == 2
+    assert "is not a run folder" in capsys.readouterr().err
+
+    cfg = Config(**SMALL)
+    runner.run(cfg, tmp_path / "c", progress=False, stop_after=1)
+    for f in (tmp_path / "c" / checkpoint.CKPT_DIR).rglob("*"):
+        if f.is_file() and "state" in f.parts and f.stat().st_size > 0:
+            f.write_bytes(b"garbage")
+    with pytest.raises(checkpoint.CheckpointError, match="cannot be restored"):
+        runner.run(cfg, tmp_path / "c", progress=False, resume=True)
+
+
+def test_resume_refuses_a_checkpoint_from_another_config(tmp_path):
+    cfg = Config(**SMALL)
+    runner.run(cfg, tmp_path / "d", progress=False, stop_after=1)
+    (tmp_path / "d/config.yaml").write_text((tmp_path / "d/config.yaml").read_text()
+                                            .replace("lr: 0.0003", "lr: 0.001"))
+    assert main(["train", "--resume", str(tmp_path / "d")]) == 2
+
+
+def test_non_finite_loss_stops_with_metric_seed_and_step(tmp_path, monkeypatch):
+    real = runner.make_train
+
+    def poisoned(config):
+        tr = real(config)
+
+        def chunk(state, hp):
+            state, m = tr.train_chunk(state, hp)
+            bad = state.env_steps > 2 * config.horizon * config.chunk_iterations
+            m["loss/critic"] = jnp.where(bad, jnp.nan, m["loss/critic"])
+            return state, m
+
+        return tr._replace(train_chunk=chunk)
+
+    monkeypatch.setattr(runner, "make_train", poisoned)
+    with pytest.raises(runner.NumericalError,
+                       match=r"non-finite loss/critic for seed\(s\) \[0, 1\] .* env step 384.*chunk 2"):
+        runner.run(Config(**SMALL), tmp_path / "n", progress=False)
+    assert checkpoint.latest(tmp_path / "n") == 2  # the last good checkpoint is kept
+
+
+def test_sigterm_checkpoints_and_the_run_resumes(tmp_path):
+    out = tmp_path / "s"
+    cmd = [sys.executable, "-m", "oc_jax", "train", "--no-progress", "--out", str(out), "--set",
+           *SET, "total_steps=640000"]
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 240
+    while time.time() < deadline and not (out / "metrics.jsonl").exists() or \
+            (out / "metrics.jsonl").stat().st_size == 0:
+        time.sleep(0.5)
+        assert p.poll() is None, p.communicate()
+    os.kill(p.pid, signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert "Resume with: oc-jax train --resume" in err and "Traceback" not in err
+    step = checkpoint.latest(out)
+    assert step is not None
+    rows = len((out / "metrics.jsonl").read_text().splitlines())
+    meta = json.loads(next((out / checkpoint.CKPT_DIR / str(step)).rglob("*meta*/*")).read_text()) \
+        if list((out / checkpoint.CKPT_DIR / str(step)).rglob("*meta*/*")) else None
+    if meta is not None:
+        assert meta["metric_rows"] == rows
