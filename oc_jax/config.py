@@ -120,9 +120,11 @@ def _check(ok: bool, field: str, allowed: str, value: Any) -> None:
 
 
 def _validate(c: Config) -> None:
-    from oc_jax.envs.registry import known_envs  # late import: envs import config-free modules only
+    from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs  # late: no cycle
 
-    _check(c.env in known_envs(), "env", f"one of {', '.join(known_envs())}", c.env)
+    _check(c.env in known_envs() or is_host_env(c.env), "env",
+           f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}",
+           c.env)
     for name in ("num_options", "total_steps", "num_envs", "horizon", "update_epochs",
                  "num_minibatches", "episode_length", "iters_per_chunk", "num_seeds"):
         v = getattr(c, name)

@@ -96,7 +96,7 @@ def host_trainer(config, make, name="toy"):
 def test_host_names_validate():
     assert is_host_env("gym:InvertedPendulum-v5") and is_host_env("pyflyt:QuadX-Waypoints-v4")
     assert not is_host_env("inverted_pendulum") and not is_host_env("gym:")
-    assert "gym:Walker2d-v5" in known_envs() and "walker2d" in known_envs()
+    assert "walker2d" in known_envs() and "gym:Walker2d-v5" not in known_envs()
     assert Config(env="gym:Walker2d-v5").env == "gym:Walker2d-v5"
     with pytest.raises(ConfigError, match="num_seeds"):
         HostTrainer(Config(**SMALL, env="gym:InvertedPendulum-v5", num_seeds=2))

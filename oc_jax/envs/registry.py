@@ -54,16 +54,9 @@ def is_host_env(name: str) -> bool:
     return isinstance(name, str) and name.startswith(HOST_PREFIXES) and len(name.split(":", 1)[1]) > 0
 
 
-class _KnownEnvs(tuple):
-    """Iterates as the registry's (device) names; `in` also accepts any host env name, so config
-    validation (`env in known_envs()`) admits `gym:...` / `pyflyt:...` without listing them."""
-
-    def __contains__(self, name: object) -> bool:
-        return super().__contains__(name) or (isinstance(name, str) and is_host_env(name))
-
-
 def known_envs() -> tuple[str, ...]:
-    return _KnownEnvs(_REGISTRY)
+    """Names of the on-device envs (host envs are any `gym:<id>` / `pyflyt:<id>`)."""
+    return tuple(_REGISTRY)
 
 
 def make_env(name: str, episode_length: int = 1000) -> Env:
