@@ -1,28 +1,99 @@
-"""Throughput benchmark: our training steps/s against the raw env-stepping ceiling, in one process.
+"""Throughput benchmark: our training steps/s against the raw env-stepping ceiling and brax's own
+PPO trainer, in one process.
 
 For each (env, num_envs, seeds, num_options) it measures, on the same device:
   * ceiling -- raw stepping of the same wrapped, vmapped env (seeds x envs) with random actions
                inside a jitted `lax.scan` (env steps/s, after compilation);
   * ours    -- full training (rollout + update) steps/s of `train_chunk` after compilation, with
-               the compile time reported separately.
-and prints a table with the ratio ours/ceiling, writing the rows as JSON.
+               the compile time reported separately;
+  * peer    -- (with --brax-ppo) `brax.training.agents.ppo.train` on the same brax env, backend
+               "mjx", same num_envs: its steady-state `training/sps` (mean over the epochs after the
+               first, which includes compilation) and its wall time (compilation included);
+  * peak device memory of the process so far (`memory_stats()["peak_bytes_in_use"]`; None on CPU).
+and prints a table with the ratios ours/ceiling and ours/brax, writing the rows as JSON (and a
+markdown table with --md) after every row, so a cut-off run keeps what it measured.
 
     python experiments/bench.py --env inverted_pendulum --num-envs 8 128 --seeds 1 --out bench.json
+
+--gpu-lock PATH serialises the GPU-executing (timed) sections of several bench processes that share
+one device through an exclusive file lock, so their compilations (host CPU) overlap but no timed
+section shares the device with another process's execution.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import datetime
+import fcntl
 import json
+import platform
 import time
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.config import Config
 from oc_jax.envs import make_env
 from oc_jax.train import make_train, seed_keys
+
+# ---------------------------------------------------------------------------------------------
+# COMPATIBILITY SHIM (benchmark only; brax itself is not changed). brax 0.14.2's trainers call
+# `jax.device_put_replicated` / `jax.device_put_sharded`, which were removed from jax (0.10). We
+# define them on the `jax` module only if missing: replicate = stack the value along a new leading
+# axis (one slice per device), sharded = stack the list of shards; then place the leading axis
+# across the given devices.
+# ---------------------------------------------------------------------------------------------
+def _put_leading_axis(stacked, devices):
+    devices = list(devices)
+    if len(devices) == 1:
+        return jax.device_put(stacked, devices[0])
+    mesh = jax.sharding.Mesh(np.array(devices), ("d",))
+    return jax.device_put(stacked, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("d")))
+
+
+def _device_put_replicated(x, devices):
+    devices = list(devices)
+    return jax.tree.map(
+        lambda a: _put_leading_axis(jnp.stack([jnp.asarray(a)] * len(devices)), devices), x)
+
+
+def _device_put_sharded(shards, devices):
+    return jax.tree.map(lambda *xs: _put_leading_axis(jnp.stack([jnp.asarray(v) for v in xs]),
+                                                      devices), *shards)
+
+
+if not hasattr(jax, "device_put_replicated"):
+    jax.device_put_replicated = _device_put_replicated
+if not hasattr(jax, "device_put_sharded"):
+    jax.device_put_sharded = _device_put_sharded
+# ----------------------------- end of compatibility shim -------------------------------------
+
+_LOCK_PATH: str | None = None
+
+
+@contextlib.contextmanager
+def device_lock():
+    """Exclusive file lock around GPU-executing sections (no-op without --gpu-lock)."""
+    if _LOCK_PATH is None:
+        yield
+        return
+    with open(_LOCK_PATH, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def peak_bytes() -> int | None:
+    try:
+        stats = jax.devices()[0].memory_stats()
+    except Exception:  # noqa: BLE001  (backends without memory stats)
+        return None
+    return None if not stats else stats.get("peak_bytes_in_use")
 
 
 def raw_steps_per_second(env_name: str, num_envs: int, seeds: int, steps: int = 200) -> float:
@@ -30,7 +101,6 @@ def raw_steps_per_second(env_name: str, num_envs: int, seeds: int, steps: int = 
     batch = seeds * num_envs
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
 
-    @jax.jit
     def run(state, key):
         def f(s, k):
             a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
@@ -38,30 +108,111 @@ def raw_steps_per_second(env_name: str, num_envs: int, seeds: int, steps: int = 
 
         return jax.lax.scan(f, state, jax.random.split(key, steps))[0]
 
-    jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
-    t = time.perf_counter()
-    jax.block_until_ready(run(state, jax.random.PRNGKey(2)))
-    return steps * batch / (time.perf_counter() - t)
+    run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
+    with device_lock():
+        jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
+        t = time.perf_counter()
+        jax.block_until_ready(run(state, jax.random.PRNGKey(2)))
+        return steps * batch / (time.perf_counter() - t)
 
 
 def train_steps_per_second(cfg: Config, repeats: int = 2) -> tuple[float, float]:
     tr = make_train(cfg)
     hp = cfg.hparams()
     t0 = time.perf_counter()
-    state = jax.block_until_ready(
-        jax.jit(jax.vmap(tr.init, in_axes=(0, None)))(seed_keys(0, cfg.num_seeds), hp))
+    init = jax.jit(jax.vmap(tr.init, in_axes=(0, None))).lower(seed_keys(0, cfg.num_seeds), hp).compile()
+    state = jax.block_until_ready(init(seed_keys(0, cfg.num_seeds), hp))
     chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None))).lower(state, hp).compile()
     compile_s = time.perf_counter() - t0
-    state, _ = jax.block_until_ready(chunk(state, hp))  # warm-up
-    t = time.perf_counter()
-    for _ in range(repeats):
-        state, m = chunk(state, hp)
-    jax.block_until_ready(m)
-    dt = time.perf_counter() - t
+    with device_lock():
+        state, _ = jax.block_until_ready(chunk(state, hp))  # warm-up
+        t = time.perf_counter()
+        for _ in range(repeats):
+            state, m = chunk(state, hp)
+        jax.block_until_ready(m)
+        dt = time.perf_counter() - t
     return repeats * cfg.chunk_iterations * cfg.horizon * cfg.num_seeds / dt, compile_s
 
 
+def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: int,
+             num_evals: int = 4, update_epochs: int = 10, hidden=(64, 64), seed: int = 0,
+             backend: str | None = "mjx") -> dict:
+    """brax's own PPO on `brax.envs.get_environment(env_name, backend="mjx")`, same num_envs.
+
+    One training step collects num_envs x unroll_length env steps (batch_size * num_minibatches ==
+    num_envs) and does `update_epochs` passes over `num_minibatches` minibatches -- the same shape
+    of update as ours (32 minibatches, 10 epochs, 64x64 tanh MLPs through brax's factory). No
+    evaluations are run (run_evals=False); `training/sps` is brax's own per-epoch figure."""
+    import functools
+
+    from brax import envs as brax_envs
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as ppo
+
+    env = brax_envs.get_environment(env_name, **({} if backend is None else dict(backend=backend)))
+    num_minibatches = min(32, num_envs)
+    batch_size = num_envs // num_minibatches
+    per_step = batch_size * num_minibatches * unroll_length
+    num_timesteps = max(num_timesteps, (max(num_evals - 1, 1)) * per_step)
+    sps: list[float] = []
+    locked, held = contextlib.ExitStack(), []
+
+    def progress(step, metrics):
+        if "training/sps" in metrics:
+            sps.append(float(metrics["training/sps"]))
+
+    def hold_device(step, *_):  # called before the first epoch: take the GPU for the whole run
+        if step == 0 and not held:
+            held.append(locked.enter_context(device_lock()))
+
+    t = time.perf_counter()
+    try:
+        ppo.train(environment=env, num_timesteps=num_timesteps, num_envs=num_envs,
+                  episode_length=1000, action_repeat=1, unroll_length=unroll_length,
+                  batch_size=batch_size, num_minibatches=num_minibatches,
+                  num_updates_per_batch=update_epochs, learning_rate=3e-4, entropy_cost=0.0,
+                  discounting=0.99, gae_lambda=0.95, clipping_epsilon=0.2,
+                  normalize_observations=False, num_evals=num_evals, run_evals=False,
+                  network_factory=functools.partial(ppo_networks.make_ppo_networks,
+                                                    policy_hidden_layer_sizes=hidden,
+                                                    value_hidden_layer_sizes=hidden,
+                                                    activation=jnp.tanh),
+                  seed=seed, progress_fn=progress, policy_params_fn=hold_device)
+    finally:
+        locked.close()
+    wall = time.perf_counter() - t
+    steady = sps[1:] if len(sps) > 1 else sps
+    return dict(brax_sps=float(np.mean(steady)) if steady else None, brax_sps_epochs=sps,
+                brax_wall_s=wall, brax_num_timesteps=num_timesteps,
+                brax_unroll_length=unroll_length, brax_batch_size=batch_size,
+                brax_num_minibatches=num_minibatches)
+
+
+def _fmt(v, spec):
+    return "-" if v is None else format(v, spec)
+
+
+def write_md(path: str, rows: list[dict], meta: dict) -> None:
+    lines = [f"# oc-jax throughput benchmark ({meta['date']})", "",
+             f"Device: {meta['device']} ({meta['device_kind']}); host {meta['host_cpus']} CPUs; "
+             f"jax {meta['jax']}, brax {meta['brax']}, mujoco-mjx {meta['mjx']}; "
+             f"rollout length {meta['rollout_length']}, iters/chunk {meta['iters_per_chunk']}.", "",
+             "| env | envs | seeds | opts | ceiling steps/s | ours steps/s | ours/ceiling | "
+             "brax PPO steps/s | ours/brax | compile s | brax wall s | peak MiB |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        pk = None if r.get("peak_bytes") is None else r["peak_bytes"] / 2**20
+        lines.append(f"| {r['env']} | {r['num_envs']} | {r['seeds']} | {r['num_options']} | "
+                     f"{_fmt(r['ceiling_sps'], ',.0f')} | {_fmt(r['train_sps'], ',.0f')} | "
+                     f"{_fmt(r['ratio'], '.2f')} | {_fmt(r.get('brax_sps'), ',.0f')} | "
+                     f"{_fmt(r.get('ours_over_brax'), '.2f')} | {_fmt(r['compile_s'], '.1f')} | "
+                     f"{_fmt(r.get('brax_wall_s'), '.1f')} | {_fmt(pk, ',.0f')} |")
+    with open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
 def main() -> None:
+    global _LOCK_PATH
     p = argparse.ArgumentParser()
     p.add_argument("--env", nargs="+", default=["inverted_pendulum"])
     p.add_argument("--num-envs", nargs="+", type=int, default=[8])
@@ -69,14 +220,49 @@ def main() -> None:
     p.add_argument("--options", nargs="+", type=int, default=[2])
     p.add_argument("--rollout-length", type=int, default=256, help="steps per env per update")
     p.add_argument("--iters-per-chunk", type=int, default=2)
+    p.add_argument("--brax-ppo", action="store_true", help="also run brax's PPO trainer (peer)")
+    p.add_argument("--brax-timesteps", type=int, default=300_000)
+    p.add_argument("--brax-evals", type=int, default=4, help="brax num_evals (epochs = this - 1)")
+    p.add_argument("--brax-unroll", type=int, default=None, help="default: --rollout-length")
+    p.add_argument("--gpu-lock", default=None, help="file lock shared by concurrent bench runs")
     p.add_argument("--out", default=None)
+    p.add_argument("--md", default=None, help="also write a markdown table here")
     a = p.parse_args()
+    _LOCK_PATH = a.gpu_lock
+    import brax
+    import mujoco.mjx as mjx
+
+    dev = jax.devices()[0]
+    meta = dict(date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                device=str(dev), device_kind=getattr(dev, "device_kind", "?"), jax=jax.__version__,
+                brax=getattr(brax, "__version__", "?"), mjx=getattr(mjx, "__version__", "?"),
+                host_cpus=__import__("os").cpu_count(), python=platform.python_version(),
+                rollout_length=a.rollout_length, iters_per_chunk=a.iters_per_chunk)
     rows = []
-    print(f"device: {jax.devices()[0]} (jax {jax.__version__})")
+    print(f"device: {dev} {meta['device_kind']} (jax {jax.__version__})")
     print(f"{'env':18s} {'envs':>6s} {'seeds':>5s} {'opts':>4s} {'ceiling/s':>11s} {'ours/s':>11s} "
-          f"{'ratio':>6s} {'compile s':>9s}")
+          f"{'ratio':>6s} {'brax/s':>11s} {'o/brax':>6s} {'compile s':>9s} {'peak MiB':>9s}")
+
+    def emit(row):
+        rows.append(row)
+        pk = row.get("peak_bytes")
+        print(f"{row['env']:18s} {row['num_envs']:6d} {row['seeds']:5d} {row['num_options']:4d} "
+              f"{_fmt(row['ceiling_sps'], '11.0f')} {_fmt(row['train_sps'], '11.0f')} "
+              f"{_fmt(row['ratio'], '6.2f')} {_fmt(row.get('brax_sps'), '11.0f')} "
+              f"{_fmt(row.get('ours_over_brax'), '6.2f')} {_fmt(row['compile_s'], '9.1f')} "
+              f"{_fmt(None if pk is None else pk / 2**20, '9.0f')}", flush=True)
+        rewrite()
+
+    def rewrite():
+        if a.out:
+            with open(a.out, "w") as f:
+                json.dump(dict(meta=meta, rows=rows), f, indent=2)
+        if a.md:
+            write_md(a.md, rows, meta)
+
     for env in a.env:
         for n in a.num_envs:
+            mine = []
             for s in a.seeds:
                 ceiling = raw_steps_per_second(env, n, s)
                 for o in a.options:
@@ -87,14 +273,27 @@ def main() -> None:
                     ours, comp = train_steps_per_second(cfg)
                     row = dict(env=env, num_envs=n, seeds=s, num_options=o, ceiling_sps=ceiling,
                                train_sps=ours, ratio=ours / ceiling, compile_s=comp,
-                               device=str(jax.devices()[0]), jax=jax.__version__)
-                    rows.append(row)
-                    print(f"{env:18s} {n:6d} {s:5d} {o:4d} {ceiling:11.0f} {ours:11.0f} "
-                          f"{ours / ceiling:6.2f} {comp:9.1f}", flush=True)
-                    if a.out:  # rewritten after every row, so a cut-off run keeps what it measured
-                        with open(a.out, "w") as f:
-                            json.dump(rows, f, indent=2)
-
+                               peak_bytes=peak_bytes(), device=str(dev), jax=jax.__version__)
+                    mine.append(row)
+                    emit(row)
+            if a.brax_ppo:  # after our rows, so a failing or cut-off peer loses none of them
+                try:
+                    peer = brax_ppo(env, n, a.brax_unroll or a.rollout_length, a.brax_timesteps,
+                                    num_evals=a.brax_evals)
+                except Exception as e:  # noqa: BLE001
+                    peer = dict(brax_sps=None, brax_error=f"{type(e).__name__}: {e}")
+                print(f"brax PPO {env} envs={n}: sps={peer.get('brax_sps')} "
+                      f"wall={peer.get('brax_wall_s')} {peer.get('brax_error', '')}", flush=True)
+                for row in mine:
+                    if row["seeds"] == 1:  # brax PPO trains one seed
+                        row.update(peer, peak_bytes_after_brax=peak_bytes())
+                        if peer.get("brax_sps"):
+                            row["ours_over_brax"] = row["train_sps"] / peer["brax_sps"]
+                for row in mine:
+                    if row["seeds"] == 1:
+                        print(f"  {env} envs={n} opts={row['num_options']}: ours/brax = "
+                              f"{_fmt(row.get('ours_over_brax'), '.2f')}", flush=True)
+                rewrite()
 
 if __name__ == "__main__":
     jnp.zeros(())  # initialise the backend after the flag is set
