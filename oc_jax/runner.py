@@ -155,6 +155,12 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     if is_host_env(config.env):  # gym:/pyflyt: envs are stepped on the host (same learner)
         from oc_jax.host_train import run_host
 
+        if resume:
+            from oc_jax.checkpoint import CheckpointError
+
+            raise CheckpointError(f"--resume is not supported yet for host env '{config.env}' "
+                                  "(host runs write no checkpoints)")
+
         return run_host(config, out_dir, overwrite, progress)
     from oc_jax import checkpoint
 

@@ -11,7 +11,8 @@ def test_train_cli_writes_run_folder(tmp_path):
     out = tmp_path / "run"
     rc = main(["train", "--seeds", "2", "--out", str(out), "--no-progress", "--set",
                "env=probe_counter", "num_envs=4", "horizon=64", "num_minibatches=4",
-               "total_steps=512", "iters_per_chunk=2", "episode_length=10", "hidden_sizes=[8]"])
+               "total_steps=512", "iters_per_chunk=2", "episode_length=10", "hidden_sizes=[8]",
+               "tensorboard=true"])
     assert rc == 0
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert len(rows) == 2 * 8 and {r["seed"] for r in rows} == {0, 1}
@@ -24,3 +25,4 @@ def test_train_cli_writes_run_folder(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["seeds"] == [0, 1] and summary["env_steps_per_seed"] == 512
     assert (out / "reward_curve.png").stat().st_size > 1000
+    assert any((out / "tb").glob("events.out.tfevents.*"))
