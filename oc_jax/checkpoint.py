@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
 CKPT_DIR = "checkpoints"
 
@@ -30,12 +31,20 @@ def _manager(run_dir: Path, create: bool):
                                              enable_async_checkpointing=False))
 
 
+def _leaves(tree: Any) -> dict[str, Any]:
+    """The non-empty leaves as {"<index>": leaf}. orbax refuses zero-size arrays (MJX data has
+    some, e.g. `act` for models without activations); those are rebuilt from the target on restore."""
+    return {str(i): x for i, x in enumerate(jax.tree.leaves(tree)) if x.size > 0}
+
+
 def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
     """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards)."""
     import orbax.checkpoint as ocp
 
+    host = jax.device_get(state)
+    meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
     with _manager(run_dir, create=True) as mngr:
-        mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(jax.device_get(state)),
+        mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
                                                  meta=ocp.args.JsonSave(meta)))
         mngr.wait_until_finished()
 
@@ -55,12 +64,21 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
     if step is None:
         raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
                               f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    leaves, treedef = jax.tree.flatten(abstract_state)
+    target = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in _leaves(abstract_state).items()}
     try:
         with _manager(run_dir, create=False) as mngr:
             out = mngr.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(abstract_state), meta=ocp.args.JsonRestore()))
+                state=ocp.args.StandardRestore(target), meta=ocp.args.JsonRestore()))
+        if out["meta"].get("num_leaves") != len(leaves):
+            raise ValueError("the training state has a different structure")
+        restored = [out["state"][str(i)] if str(i) in target else np.zeros(x.shape, x.dtype)
+                    for i, x in enumerate(leaves)]
+        for i, (r, x) in enumerate(zip(restored, leaves)):
+            if r.shape != x.shape or r.dtype != x.dtype:
+                raise ValueError(f"leaf {i} is {r.dtype}{list(r.shape)}, expected {x.dtype}{list(x.shape)}")
     except Exception as e:  # orbax raises many types for partial/corrupt/mismatched trees
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be restored "
                               f"(partial, corrupt or from a different config): {msg[:200]}") from None
-    return out["state"], out["meta"]
+    return jax.tree.unflatten(treedef, restored), out["meta"]

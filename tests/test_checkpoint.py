@@ -116,3 +116,19 @@ def test_sigterm_checkpoints_and_the_run_resumes(tmp_path):
         if list((out / checkpoint.CKPT_DIR / str(step)).rglob("*meta*/*")) else None
     if meta is not None:
         assert meta["metric_rows"] == rows
+
+
+def test_mjx_env_state_with_zero_size_arrays_round_trips(tmp_path):
+    """MJX data holds zero-size arrays (e.g. `act` of the pendulum), which orbax cannot store."""
+    from oc_jax.envs import make_env
+
+    env = make_env("inverted_pendulum")
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 2))
+    assert any(x.size == 0 for x in jax.tree.leaves(state))
+    checkpoint.save(tmp_path, 1, state, {"chunk": 1})
+    restored, meta = checkpoint.restore(tmp_path, jax.eval_shape(lambda: state))
+    assert meta["chunk"] == 1
+    assert jax.tree.structure(restored) == jax.tree.structure(state)
+    for x, y in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
+        assert x.shape == y.shape and x.dtype == y.dtype
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
