@@ -8,7 +8,7 @@ For each (env, num_envs, seeds, num_options) it measures, on the same device:
                the compile time reported separately;
   * peer    -- (with --brax-ppo) `brax.training.agents.ppo.train` on the same brax env, backend
                "mjx", same num_envs: its steady-state `training/sps` (mean over the epochs after the
-               first, which includes compilation) and its wall time (compilation included);
+               second; the first two compile) and its wall time (compilation included);
   * peak device memory of the process so far (`memory_stats()["peak_bytes_in_use"]`; None on CPU).
 and prints a table with the ratios ours/ceiling and ours/brax, writing the rows as JSON (and a
 markdown table with --md) after every row, so a cut-off run keeps what it measured.
@@ -44,14 +44,13 @@ from oc_jax.train import make_train, seed_keys
 # `jax.device_put_replicated` / `jax.device_put_sharded`, which were removed from jax (0.10). We
 # define them on the `jax` module only if missing: replicate = stack the value along a new leading
 # axis (one slice per device), sharded = stack the list of shards; then place the leading axis
-# across the given devices.
+# across the given devices (through an identity pmap).
 # ---------------------------------------------------------------------------------------------
 def _put_leading_axis(stacked, devices):
-    devices = list(devices)
-    if len(devices) == 1:
-        return jax.device_put(stacked, devices[0])
-    mesh = jax.sharding.Mesh(np.array(devices), ("d",))
-    return jax.device_put(stacked, jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("d")))
+    # Through an identity pmap, so the arrays carry exactly the sharding that brax's pmapped
+    # functions produce: a plain device_put (single-device or NamedSharding over a user mesh) makes
+    # the training epoch retrace and recompile on its second call (measured: epoch 2 as slow as 1).
+    return jax.pmap(lambda x: x, devices=list(devices))(stacked)
 
 
 def _device_put_replicated(x, devices):
@@ -155,7 +154,7 @@ def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: in
     per_step = batch_size * num_minibatches * unroll_length
     num_timesteps = max(num_timesteps, (max(num_evals - 1, 1)) * per_step)
     sps: list[float] = []
-    locked, held = contextlib.ExitStack(), []
+    locked, held, wait = contextlib.ExitStack(), [], [0.0]
 
     def progress(step, metrics):
         if "training/sps" in metrics:
@@ -163,7 +162,9 @@ def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: in
 
     def hold_device(step, *_):  # called before the first epoch: take the GPU for the whole run
         if step == 0 and not held:
+            t_wait = time.perf_counter()
             held.append(locked.enter_context(device_lock()))
+            wait[0] = time.perf_counter() - t_wait
 
     t = time.perf_counter()
     try:
@@ -180,10 +181,15 @@ def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: in
                   seed=seed, progress_fn=progress, policy_params_fn=hold_device)
     finally:
         locked.close()
-    wall = time.perf_counter() - t
-    steady = sps[1:] if len(sps) > 1 else sps
+    wall = time.perf_counter() - t - wait[0]  # not counting the wait for --gpu-lock
+    # Steady state = the epochs after the second: on jax 0.10/0.11 brax's pmapped training epoch
+    # is compiled twice, on its first and again on its second call, with identical shapes and
+    # shardings (seen with jax_log_compiles on CPU; on the GPU epoch 2 was as slow as epoch 1,
+    # epoch 3 5-9x faster). Hence num_evals >= 4 (3 epochs); with fewer, the last epoch is used.
+    steady = sps[2:] if len(sps) > 2 else sps[-1:]
     return dict(brax_sps=float(np.mean(steady)) if steady else None, brax_sps_epochs=sps,
-                brax_wall_s=wall, brax_num_timesteps=num_timesteps,
+                brax_sps_last=sps[-1] if sps else None, brax_wall_s=wall,
+                brax_lock_wait_s=wait[0], brax_num_timesteps=num_timesteps,
                 brax_unroll_length=unroll_length, brax_batch_size=batch_size,
                 brax_num_minibatches=num_minibatches)
 
