@@ -39,6 +39,7 @@ from oc_jax.config import Config
 from oc_jax.envs import make_env
 from oc_jax.train import make_train, seed_keys
 
+
 # ---------------------------------------------------------------------------------------------
 # COMPATIBILITY SHIM (benchmark only; brax itself is not changed). brax 0.14.2's trainers call
 # `jax.device_put_replicated` / `jax.device_put_sharded`, which were removed from jax (0.10). We
@@ -239,7 +240,7 @@ def main() -> None:
     import mujoco.mjx as mjx
 
     dev = jax.devices()[0]
-    meta = dict(date=datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    meta = dict(date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                 device=str(dev), device_kind=getattr(dev, "device_kind", "?"), jax=jax.__version__,
                 brax=getattr(brax, "__version__", "?"), mjx=getattr(mjx, "__version__", "?"),
                 host_cpus=__import__("os").cpu_count(), python=platform.python_version(),
