@@ -75,3 +75,13 @@ def test_cli_refuses_to_overwrite_a_run_folder(tmp_path):
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "already exists" in r.stderr and "Traceback" not in r.stderr
     assert (tmp_path / "keep.txt").read_text() == "precious"
+
+
+def test_replace_revalidates_and_field_kinds_cover_every_field():
+    c = cfg.Config()
+    assert c.replace(num_options=4).num_options == 4
+    with pytest.raises(cfg.ConfigError, match="'epsilon'"):
+        c.replace(epsilon=-0.1)
+    kinds = cfg.FIELD_KINDS
+    assert kinds["num_options"] == "static" and kinds["lr"] == "traced" and kinds["seed"] == "host"
+    assert set(k for k, v in kinds.items() if v == "traced") == set(cfg.TRACED_FIELDS)
