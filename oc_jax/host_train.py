@@ -255,7 +255,7 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
     """Train one seed on a host env and write the same run folder as `runner.run`."""
     from oc_jax.runner import (
         default_out_dir,
-        forward_fill,
+        final_returns,
         metric_rows,
         plot_curve,
         prepare_run_dir,
@@ -303,15 +303,13 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
     act_s, upd_s = trainer.timings["acting"], trainer.timings["update"]
 
     rows = read_metrics(out)
-    y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
-                               for r in rows]))
     total = config.num_iterations * config.horizon
     summary = {
         "env": config.env, "num_options": config.num_options, "seeds": [seed],
         "env_steps_per_seed": total,
         "compile_seconds": round(build_s, 2), "train_seconds": round(train_s, 2),
         "steps_per_second": round(total / train_s, 1),
-        "final_return": {seed: float(y[-1]) if len(y) and np.isfinite(y[-1]) else None},
+        "final_return": final_returns(rows, [seed]),
         "device": str(jax.devices()[0]),
         "host": {"vector": vector, "num_envs": config.num_envs,
                  "acting_seconds": round(act_s, 2), "update_seconds": round(upd_s, 2),

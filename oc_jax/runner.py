@@ -80,6 +80,16 @@ def forward_fill(values: np.ndarray) -> np.ndarray:
     return out
 
 
+def final_returns(rows: list[dict[str, Any]], seeds: list[int]) -> dict[int, float | None]:
+    """Last logged episode return per seed (forward-filled over updates where none ended)."""
+    final = {}
+    for seed in seeds:
+        y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
+                                   for r in rows if r["seed"] == seed]))
+        final[seed] = float(y[-1]) if len(y) and np.isfinite(y[-1]) else None
+    return final
+
+
 def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     import matplotlib
 
@@ -267,11 +277,7 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
         writer.close()
 
     rows = read_metrics(out)
-    final = {}
-    for seed in seeds:
-        y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
-                                   for r in rows if r["seed"] == seed]))
-        final[seed] = float(y[-1]) if len(y) and np.isfinite(y[-1]) else None
+    final = final_returns(rows, seeds)
     total_steps = (done - start_chunk) * steps_per_chunk * config.num_seeds
     summary = {
         "env": config.env, "num_options": config.num_options, "seeds": seeds,
