@@ -15,8 +15,9 @@ import math
 import shutil
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -153,6 +154,98 @@ class _StopSignal:
             signal.signal(s, h)
 
 
+class Program(NamedTuple):
+    """One compiled batch program: `init(keys, hp)` and `chunk(state, hp)`, vmapped over B elements
+    (seeds, or seeds x hyper-parameter settings in a sweep); `chunk` donates its state."""
+
+    trainer: Any
+    init: Any
+    chunk: Any
+    params_finite: Any  # params [B, ...] -> [B] bool
+    abstract_state: Any
+    compile_seconds: float
+
+
+def compile_program(config: Config, keys: jax.Array, hp: Any, hp_batched: bool = False) -> Program:
+    """Trace and compile `init` and `train_chunk` for keys [B] and hp (leaves [B] if hp_batched).
+
+    Thread-safe, so a sweep can compile several static shapes at once."""
+    t0 = time.perf_counter()
+    trainer = make_train(config)
+    axis = 0 if hp_batched else None
+    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, axis)))
+    chunk = jax.jit(jax.vmap(trainer.train_chunk, in_axes=(0, axis)), donate_argnums=0)
+    abstract = jax.eval_shape(init, keys, hp)
+    init_c = init.lower(keys, hp).compile()
+    chunk_c = chunk.lower(abstract, hp).compile()
+    params_finite = jax.jit(jax.vmap(lambda p: jnp.all(jnp.stack(
+        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))))
+    return Program(trainer, init_c, chunk_c, params_finite, abstract, time.perf_counter() - t0)
+
+
+class LoopResult(NamedTuple):
+    state: Any
+    done: int  # chunks done in total (including those before a resume)
+    interrupted: int | None  # signal number (0: stop_after), None if it ran to the end
+    train_seconds: float
+
+
+def run_chunks(config: Config, program: Program, state: Any, hp: Any, *,
+               on_chunk: Callable[[int, dict[str, np.ndarray], dict[str, np.ndarray]], np.ndarray],
+               start_chunk: int = 0, save: Callable[[int, Any], None] | None = None,
+               desc: str = "", progress: bool = True, stop_after: int | None = None) -> LoopResult:
+    """The host loop shared by `run` and the sweep: chunk after chunk on the device, then on the host.
+
+    After each chunk, `on_chunk(done, metrics, finite)` gets the chunk's metrics ([B, iters] numpy)
+    and the per-element finite checks ({name: [B] bool}); it writes rows, may raise, and returns the
+    [B] mask of elements still running (the loop ends early when none is). `save(done, state)` is
+    called every `config.checkpoint_every` chunks, at the end and on SIGINT/SIGTERM (then the loop
+    stops). `stop_after=k` stops after k chunks as if interrupted (signal 0).
+    """
+    n_chunks = config.num_iterations // config.chunk_iterations
+    steps_per_chunk = config.chunk_iterations * config.horizon
+    batch = int(np.prod(program.abstract_state.env_steps.shape))
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_chunks * steps_per_chunk, initial=start_chunk * steps_per_chunk,
+                   unit="step", unit_scale=True, desc=desc)
+    last_return = float("nan")
+    interrupted = None
+    t_train = time.perf_counter()
+    done = start_chunk
+    with _StopSignal() as stop:
+        for done in range(start_chunk + 1, n_chunks + 1):
+            state, metrics = program.chunk(state, hp)
+            metrics = jax.device_get(metrics)
+            finite = _finite_by_seed(metrics, np.asarray(program.params_finite(state.params)))
+            live = np.asarray(on_chunk(done, metrics, finite), dtype=bool)
+            with warnings.catch_warnings():  # no episode ended in this chunk -> NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ret = np.nanmean(np.asarray(metrics["episode_return"], dtype=float)[live]) \
+                    if live.any() else np.nan
+            last_return = ret if np.isfinite(ret) else last_return
+            if bar is not None:
+                bar.update(steps_per_chunk)
+                sps = batch * (done - start_chunk) * steps_per_chunk / (time.perf_counter() - t_train)
+                bar.set_postfix(ret=f"{last_return:.1f}", sps=f"{sps:.0f}")
+            if not live.any():
+                break
+            if stop_after is not None and done - start_chunk >= stop_after and done < n_chunks:
+                stop.signum = 0
+            if save is not None and (done == n_chunks or stop.signum is not None or (
+                    config.checkpoint_every and done % config.checkpoint_every == 0)):
+                save(done, state)
+            if stop.signum is not None:
+                interrupted = stop.signum
+                break
+    train_s = time.perf_counter() - t_train
+    if bar is not None:
+        bar.close()
+    return LoopResult(state, done, interrupted, train_s)
+
+
 def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
         progress: bool = True, resume: bool = False,
         stop_after: int | None = None) -> dict[str, Any]:
@@ -180,63 +273,41 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
         out = prepare_run_dir(out_dir or default_out_dir(config), overwrite)
         (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
     seeds = list(range(config.seed, config.seed + config.num_seeds))
-    trainer = make_train(config)
     hp = config.hparams()
-    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))
-    chunk = jax.jit(jax.vmap(trainer.train_chunk, in_axes=(0, None)), donate_argnums=0)
-    params_finite = jax.jit(jax.vmap(lambda p: jnp.all(jnp.stack(
-        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))))
-
-    t0 = time.perf_counter()
     keys = seed_keys(config.seed, config.num_seeds)
+    program = compile_program(config, keys, hp)
     start_chunk, rows_written = 0, 0
     if resume:
-        abstract = jax.eval_shape(init, keys, hp)
-        state, meta = checkpoint.restore(out, abstract)
+        state, meta = checkpoint.restore(out, program.abstract_state)
         if meta.get("config") != to_dict(config):
             raise checkpoint.CheckpointError(
                 f"checkpoint in '{out}' was written with a different config than its config.yaml")
         start_chunk, rows_written = meta["chunk"], meta["metric_rows"]
         state = jax.device_put(state)
     else:
-        state = jax.block_until_ready(init(keys, hp))
-    compiled_chunk = chunk.lower(state, hp).compile()
-    compile_s = time.perf_counter() - t0
+        state = jax.block_until_ready(program.init(keys, hp))
+    compile_s = program.compile_seconds
 
     writer = None
     if config.tensorboard:
         from tensorboardX import SummaryWriter
 
         writer = SummaryWriter(str(out / "tb"))
-    n_chunks = config.num_iterations // config.chunk_iterations
     steps_per_chunk = config.chunk_iterations * config.horizon
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_chunks * steps_per_chunk, initial=start_chunk * steps_per_chunk,
-                   unit="step", unit_scale=True,
-                   desc=f"{config.env} {config.num_options}opt x{config.num_seeds}")
+    written = [rows_written]
 
     def save(done_chunks: int, state) -> None:
         checkpoint.save(out, done_chunks, state, {
             "chunk": done_chunks, "env_steps": done_chunks * steps_per_chunk,
-            "metric_rows": rows_written, "config": to_dict(config)})
+            "metric_rows": written[0], "config": to_dict(config)})
 
     metrics_path = out / "metrics.jsonl"
     if resume:  # drop rows written after the checkpoint, so none is duplicated
         kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
             if metrics_path.exists() else []
         metrics_path.write_text("".join(kept))
-    last_return = float("nan")
-    interrupted = None
-    t_train = time.perf_counter()
-    done = start_chunk
-    with open(metrics_path, "a") as f, _StopSignal() as stop:
-        for done in range(start_chunk + 1, n_chunks + 1):
-            state, metrics = compiled_chunk(state, hp)
-            metrics = jax.device_get(metrics)
-            finite = _finite_by_seed(metrics, np.asarray(params_finite(state.params)))
+    with open(metrics_path, "a") as f:
+        def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
             bad = {k: [seeds[i] for i in np.nonzero(~v)[0]] for k, v in finite.items() if not v.all()}
             if bad:
                 k, bad_seeds = next(iter(bad.items()))
@@ -249,32 +320,20 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
             for r in rows:
                 f.write(json.dumps(r) + "\n")
             f.flush()
-            rows_written += len(rows)
-            with warnings.catch_warnings():  # no episode ended in this chunk -> NaN
-                warnings.simplefilter("ignore", RuntimeWarning)
-                ret = np.nanmean(np.asarray(metrics["episode_return"], dtype=float))
-            last_return = ret if np.isfinite(ret) else last_return
+            written[0] += len(rows)
             if writer is not None:
                 for r in rows:
                     for k, v in r.items():
                         if isinstance(v, (int, float)) and k not in ("seed", "env_steps"):
                             writer.add_scalar(f"seed{r['seed']}/{k}", v, r["env_steps"])
-            if bar is not None:
-                bar.update(steps_per_chunk)
-                bar.set_postfix(ret=f"{last_return:.1f}", sps=f"{config.num_seeds * (done - start_chunk) * steps_per_chunk / (time.perf_counter() - t_train):.0f}")  # noqa: E501
-            if stop_after is not None and done - start_chunk >= stop_after and done < n_chunks:
-                stop.signum = 0
-            if done == n_chunks or stop.signum is not None or (
-                    config.checkpoint_every and done % config.checkpoint_every == 0):
-                save(done, state)
-            if stop.signum is not None:
-                interrupted = stop.signum
-                break
-    train_s = time.perf_counter() - t_train
-    if bar is not None:
-        bar.close()
+            return np.ones(len(seeds), dtype=bool)
+
+        loop = run_chunks(config, program, state, hp, on_chunk=on_chunk, start_chunk=start_chunk,
+                          save=save, progress=progress, stop_after=stop_after,
+                          desc=f"{config.env} {config.num_options}opt x{config.num_seeds}")
     if writer is not None:
         writer.close()
+    done, train_s = loop.done, loop.train_seconds
 
     rows = read_metrics(out)
     final = final_returns(rows, seeds)
@@ -288,8 +347,8 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
         "resumed_from_chunk": start_chunk if resume else None,
     }
     summary["out_dir"] = str(out)
-    if interrupted is not None:
-        summary["interrupted"] = int(interrupted)
+    if loop.interrupted is not None:
+        summary["interrupted"] = int(loop.interrupted)
         return summary
     (out / "summary.json").write_text(json.dumps({k: v for k, v in summary.items() if k != "out_dir"},
                                                  indent=2))
