@@ -120,6 +120,46 @@ def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def draw_curves(ax, stats: dict[str, Any], colors: dict[str, Any] | None = None) -> None:
+    """Draw {label: stats.CurveStats} on `ax`: binned mean over seeds and its 95 % bootstrap band."""
+    for label, cs in stats.items():
+        n = len(cs.seeds)
+        color = (colors or {}).get(label)
+        (line,) = ax.plot(cs.edges, cs.mean, lw=1.8, color=color, label=f"{label} (n={n})")
+        if n >= 2:
+            ax.fill_between(cs.edges, cs.lo, cs.hi, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("env steps (per seed)")
+    ax.set_ylabel("episode return")
+    ax.grid(alpha=0.3)
+
+
+def plot_curves(curves: dict[str, list[dict[str, Any]]], path: str | Path, title: str,
+                total_steps: int | None = None, bin_steps: int | None = None) -> dict[str, Any]:
+    """Labelled groups of metric rows (several seeds each) -> one PNG (and PDF if path ends .pdf):
+    curves binned over `bin_steps` env steps (the paper's 5000), mean and 95 % bootstrap band over
+    seeds. Returns {label: stats.CurveStats}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oc_jax import stats
+
+    bin_steps = bin_steps or stats.BIN_STEPS
+    cs = {k: stats.curve_stats(v, total_steps, bin_steps) for k, v in curves.items() if v}
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    draw_curves(ax, cs)
+    ax.set_title(title, fontsize=10)
+    if cs:
+        ax.legend(fontsize=8)
+    ax.text(0.99, 0.01, f"{bin_steps}-step bins; band: 95% bootstrap CI of the mean",
+            transform=ax.transAxes, ha="right", va="bottom", fontsize=7, alpha=0.7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return cs
+
+
 class NumericalError(RuntimeError):
     pass
 

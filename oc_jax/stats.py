@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy import stats as sps
@@ -135,3 +135,26 @@ def summarize(finals: Iterable[float], confidence: float = 0.95, n_resamples: in
         lo, hi = bootstrap_ci(x[:, None], fn, confidence, n_resamples, seed)
         out[f"{name}_lo"], out[f"{name}_hi"] = float(lo[0]), float(hi[0])
     return out
+
+
+class CurveStats(NamedTuple):
+    """Binned curves of one labelled group of seeds and their across-seed statistics."""
+
+    edges: np.ndarray  # [B] bin right edges (env steps per seed)
+    seeds: list[int]
+    per_seed: np.ndarray  # [S, B] binned return
+    mean: np.ndarray  # [B]
+    lo: np.ndarray  # [B] 95 % bootstrap CI of the mean
+    hi: np.ndarray
+
+
+def curve_stats(rows: list[dict[str, Any]], total_steps: int | None = None,
+                bin_steps: int = BIN_STEPS, seed: int = 0) -> CurveStats:
+    """metrics rows of one group (several seeds) -> CurveStats (total_steps: the largest env_steps)."""
+    if total_steps is None:
+        total_steps = max((int(r["env_steps"]) for r in rows), default=bin_steps)
+    edges, by_seed = binned_seeds(rows, total_steps, bin_steps)
+    seeds = sorted(by_seed)
+    y = np.stack([by_seed[s] for s in seeds]) if seeds else np.zeros((0, len(edges)))
+    mean, lo, hi = mean_ci(y, seed=seed) if seeds else (np.full(len(edges), np.nan),) * 3
+    return CurveStats(edges, seeds, y, mean, lo, hi)

@@ -1,0 +1,458 @@
+"""Seed and hyper-parameter sweeps: a grid of cells, one compiled program per static shape.
+
+A sweep is a base config, a grid of values (`num_options`, traced `HParams` keys such as lr /
+epsilon / eta, or other static keys) and a list of seeds. A *cell* is one grid point x one seed,
+i.e. one training run. Cells whose static fields agree (e.g. the same `num_options`) form a *group*
+that runs as ONE compiled program: their keys and hyper-parameters are stacked and `jax.vmap`ped
+(B = settings x seeds), through the same host loop as `oc-jax train` (`runner.run_chunks`). Seed s
+gets the key it gets in `oc-jax train --set seed=s`, so a cell can be rerun alone.
+
+    SWEEP_DIR/sweep.yaml                 the resolved sweep: base config, grid, seeds
+    SWEEP_DIR/cells.csv                  one line per cell: status, setting, seed, final return, timing
+    SWEEP_DIR/curves.png                 5000-step binned mean +- 95 % bootstrap band per setting
+    SWEEP_DIR/cells/<cell>/config.yaml   the cell's resolved config (seed=s, num_seeds=1)
+    SWEEP_DIR/cells/<cell>/metrics.jsonl one row per update, as `oc-jax train` writes
+    SWEEP_DIR/cells/<cell>/summary.json  status done | failed (+ error), final return, group timing
+
+A cell whose losses or parameters go non-finite is marked failed and stops logging; the others
+in its program finish. `resume` skips cells that have a summary (done or failed) and reruns the
+rest from scratch (resumption is per whole cell: sweeps write no mid-run checkpoints). Host-stepped
+envs (gym:, pyflyt:) cannot be vmapped; their cells run one after another through `run_host`.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as futures
+import csv
+import io
+import itertools
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from oc_jax.config import (
+    FIELD_KINDS,
+    HOST_FIELDS,
+    Config,
+    ConfigError,
+    from_dict,
+    load,
+    parse_overrides,
+    to_dict,
+)
+from oc_jax.envs.registry import is_host_env
+
+SPEC_KEYS = ("config", "set", "options", "seeds", "grid")
+SWEEP_FILE = "sweep.yaml"
+
+
+class SweepError(ValueError):
+    """Bad sweep spec or sweep folder (one line)."""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    base: dict[str, Any]  # resolved base config (to_dict)
+    grid: dict[str, list[Any]]  # key -> values, in order (num_options first when given)
+    seeds: list[int]
+
+
+@dataclass(frozen=True)
+class Cell:
+    name: str
+    setting: dict[str, Any]  # grid key -> value
+    seed: int
+    config: Config  # resolved: base + setting, seed=s, num_seeds=1
+
+
+def _fmt(v: Any) -> str:
+    s = repr(v) if isinstance(v, float) else str(v)
+    return s.replace("/", "_").replace(" ", "")
+
+
+def _plain(v: Any) -> Any:
+    return list(v) if isinstance(v, tuple) else v
+
+
+def setting_label(setting: dict[str, Any]) -> str:
+    return ", ".join(f"{k}={_fmt(v)}" for k, v in setting.items()) or "base"
+
+
+def make_spec(spec_path: str | Path | None = None, config: str | None = None,
+              overrides: dict[str, Any] | None = None, options: list[int] | None = None,
+              seeds: int | list[int] | None = None,
+              grid: dict[str, list[Any]] | None = None) -> SweepSpec:
+    """Sweep spec from a YAML file and/or arguments (arguments win)."""
+    d: dict[str, Any] = {}
+    if spec_path is not None:
+        p = Path(spec_path)
+        if not p.is_file():
+            raise SweepError(f"sweep spec '{spec_path}': not found")
+        try:
+            d = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise SweepError(f"sweep spec '{spec_path}': not valid YAML ({str(e).splitlines()[0]})") \
+                from None
+        if not isinstance(d, dict):
+            raise SweepError(f"sweep spec '{spec_path}': must be a mapping with keys {', '.join(SPEC_KEYS)}")
+        unknown = sorted(set(d) - set(SPEC_KEYS))
+        if unknown:
+            raise SweepError(f"sweep spec key '{unknown[0]}': known keys are {', '.join(SPEC_KEYS)}")
+    base_path = config if config is not None else d.get("config")
+    sets = {**(d.get("set") or {}), **(overrides or {})}
+    base = load(base_path, sets)
+    g: dict[str, list[Any]] = {}
+    opts = options if options is not None else d.get("options")
+    if opts is not None:
+        g["num_options"] = list(opts) if isinstance(opts, (list, tuple)) else [opts]
+    for k, v in {**(d.get("grid") or {}), **(grid or {})}.items():
+        g[k] = list(v) if isinstance(v, (list, tuple)) else [v]
+    for k, vals in g.items():
+        if k not in FIELD_KINDS:
+            raise SweepError(f"grid key '{k}': not a config key (known: {', '.join(FIELD_KINDS)})")
+        if k in HOST_FIELDS:
+            raise SweepError(f"grid key '{k}': host keys cannot be swept (use 'seeds' for seeds)")
+        try:  # coerce to the field's type as the config does (YAML reads 1e-4 as a string)
+            vals = g[k] = [_plain(getattr(from_dict({**to_dict(base), k: v}), k)) for v in vals]
+        except ConfigError as e:
+            raise ConfigError(f"grid key '{k}': {e}") from None
+        if not vals or len(set(map(repr, vals))) != len(vals):
+            raise SweepError(f"grid key '{k}': needs a non-empty list of distinct values (got {vals})")
+    s = seeds if seeds is not None else d.get("seeds", 1)
+    if isinstance(s, bool) or not (isinstance(s, int) and s >= 1 or isinstance(s, list) and s and all(
+            isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in s)):
+        raise SweepError(f"sweep field 'seeds': must be a count >= 1 or a list of seeds >= 0 (got {s!r})")
+    seed_list = list(range(base.seed, base.seed + s)) if isinstance(s, int) else list(s)
+    if len(set(seed_list)) != len(seed_list):
+        raise SweepError(f"sweep field 'seeds': seeds must be distinct (got {seed_list})")
+    spec = SweepSpec(to_dict(base), g, seed_list)
+    cells(spec)  # validates every cell's config
+    return spec
+
+
+def parse_grid(items: list[str]) -> dict[str, list[Any]]:
+    """CLI `KEY=V1,V2,...` -> {key: [values]} (values read as YAML scalars)."""
+    out = {}
+    for item in items:
+        if "=" not in item:
+            raise SweepError(f"grid '{item}': must be KEY=V1,V2,..., e.g. lr=1e-4,3e-4")
+        k, v = item.split("=", 1)
+        out[k.strip()] = [parse_overrides([f"x={x}"])["x"] for x in v.split(",") if x.strip()]
+    return out
+
+
+def cells(spec: SweepSpec) -> list[Cell]:
+    """Every grid point x seed, in grid order, seeds innermost."""
+    keys = list(spec.grid)
+    out = []
+    for values in itertools.product(*(spec.grid[k] for k in keys)):
+        setting = dict(zip(keys, values))
+        for seed in spec.seeds:
+            try:
+                cfg = from_dict({**spec.base, **setting, "seed": seed, "num_seeds": 1})
+            except ConfigError as e:
+                raise ConfigError(f"sweep cell {setting_label(setting)}: {e}") from None
+            name = ",".join([f"{k}={_fmt(v)}" for k, v in setting.items()] + [f"seed={seed}"])
+            out.append(Cell(name, setting, seed, cfg))
+    return out
+
+
+def static_key(config: Config) -> str:
+    """What must agree for cells to share one compiled program (everything but traced/host keys)."""
+    d = {k: v for k, v in to_dict(config).items() if FIELD_KINDS[k] == "static"}
+    return json.dumps(d, sort_keys=True)
+
+
+def groups(cs: list[Cell]) -> list[list[Cell]]:
+    by: dict[str, list[Cell]] = {}
+    for c in cs:
+        by.setdefault(static_key(c.config), []).append(c)
+    return list(by.values())
+
+
+def parse_only(items: list[str] | None) -> dict[str, str]:
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise SweepError(f"--only '{item}': must be KEY=VALUE, e.g. num_options=2")
+        k, v = item.split("=", 1)
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _matches(cell: Cell, only: dict[str, str]) -> bool:
+    vals = {**{k: _fmt(v) for k, v in cell.setting.items()}, "seed": str(cell.seed)}
+    for k, v in only.items():
+        if k not in vals:
+            raise SweepError(f"--only key '{k}': not a grid key of this sweep (grid: "
+                             f"{', '.join(list(vals))})")
+        want = _fmt(parse_overrides([f"x={v}"])["x"])
+        if vals[k] != want and vals[k] != v:
+            return False
+    return True
+
+
+# ------------------------------------------------------------------------------------------------
+# sweep folder
+
+
+def write_spec(spec: SweepSpec, out: Path) -> None:
+    (out / SWEEP_FILE).write_text(yaml.safe_dump(
+        {"base": spec.base, "grid": spec.grid, "seeds": spec.seeds}, sort_keys=False))
+
+
+def read_spec(sweep_dir: str | Path) -> SweepSpec:
+    p = Path(sweep_dir) / SWEEP_FILE
+    if not p.is_file():
+        raise SweepError(f"'{sweep_dir}' is not a sweep folder (no {SWEEP_FILE})")
+    d = yaml.safe_load(p.read_text())
+    spec = SweepSpec(d["base"], d["grid"], d["seeds"])
+    cells(spec)
+    return spec
+
+
+def cell_dir(sweep_dir: Path, cell: Cell) -> Path:
+    return Path(sweep_dir) / "cells" / cell.name
+
+
+def cell_status(sweep_dir: Path, cell: Cell) -> str:
+    """'done', 'failed' (finished) or 'pending' (not run, or cut off mid-run)."""
+    p = cell_dir(sweep_dir, cell) / "summary.json"
+    if not p.is_file():
+        return "pending"
+    try:
+        return json.loads(p.read_text()).get("status", "done")
+    except json.JSONDecodeError:
+        return "pending"
+
+
+def _start_cell(sweep_dir: Path, cell: Cell) -> Path:
+    d = cell_dir(sweep_dir, cell)
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text(yaml.safe_dump(to_dict(cell.config), sort_keys=False))
+    return d
+
+
+def _write_summary(d: Path, summary: dict[str, Any]) -> None:
+    tmp = d / "summary.json.tmp"
+    tmp.write_text(json.dumps(summary, indent=2))
+    os.replace(tmp, d / "summary.json")
+
+
+def write_table(sweep_dir: Path, spec: SweepSpec) -> Path:
+    """cells.csv from the cell folders (atomic, so parallel sweep processes never tear it)."""
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    keys = list(spec.grid)
+    w.writerow(["cell", "status", *keys, "seed", "final_return", "env_steps", "compile_seconds",
+                "train_seconds", "group_size", "steps_per_second", "error"])
+    for c in cells(spec):
+        p = cell_dir(sweep_dir, c) / "summary.json"
+        s = json.loads(p.read_text()) if p.is_file() else {}
+        fr = (s.get("final_return") or {}).get(str(c.seed))
+        w.writerow([c.name, cell_status(sweep_dir, c), *[c.setting[k] for k in keys], c.seed,
+                    "" if fr is None else fr, s.get("env_steps_per_seed", ""),
+                    s.get("compile_seconds", ""), s.get("train_seconds", ""), s.get("group_size", ""),
+                    s.get("steps_per_second", ""), s.get("error", "")])
+    tmp = Path(sweep_dir) / f"cells.csv.{os.getpid()}.tmp"
+    tmp.write_text(buf.getvalue())
+    os.replace(tmp, Path(sweep_dir) / "cells.csv")
+    return Path(sweep_dir) / "cells.csv"
+
+
+def curves(sweep_dir: str | Path, by: list[str] | None = None) -> dict[str, list[dict[str, Any]]]:
+    """Finished cells' metric rows grouped by setting (all grid keys, or those in `by`), seeds merged."""
+    from oc_jax.runner import read_metrics
+
+    spec = read_spec(sweep_dir)
+    out: dict[str, list[dict[str, Any]]] = {}
+    for c in cells(spec):
+        if cell_status(Path(sweep_dir), c) != "done":
+            continue
+        setting = {k: v for k, v in c.setting.items() if by is None or k in by}
+        out.setdefault(setting_label(setting), []).extend(read_metrics(cell_dir(Path(sweep_dir), c)))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# running
+
+
+def _batch(cs: list[Cell]):
+    import jax
+    import jax.numpy as jnp
+
+    from oc_jax.train import seed_keys
+
+    keys = jnp.concatenate([seed_keys(c.seed, 1) for c in cs])
+    hp = jax.tree.map(lambda *xs: jnp.stack(xs), *[c.config.hparams() for c in cs])
+    return keys, hp
+
+
+def _compile(cs: list[Cell]):
+    from oc_jax.runner import compile_program
+
+    keys, hp = _batch(cs)
+    return compile_program(cs[0].config, keys, hp, hp_batched=True), keys, hp
+
+
+def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int | None:
+    """Train one group (one program, cells vmapped); returns the signal number if interrupted."""
+    import jax
+
+    from oc_jax.runner import final_returns, metric_rows, read_metrics, run_chunks
+
+    program, keys, hp = compiled
+    cfg = cs[0].config
+    dirs = [_start_cell(sweep_dir, c) for c in cs]
+    files = [open(d / "metrics.jsonl", "w") for d in dirs]
+    live = np.ones(len(cs), dtype=bool)
+    steps_per_chunk = cfg.chunk_iterations * cfg.horizon
+    timing = {"compile_seconds": round(program.compile_seconds, 2), "group_size": len(cs),
+              "device": str(jax.devices()[0])}
+
+    def base_summary(c: Cell) -> dict[str, Any]:
+        return {"env": cfg.env, "num_options": cfg.num_options, "setting": c.setting,
+                "seeds": [c.seed], **timing}
+
+    def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
+        for i in np.nonzero(live)[0]:
+            bad = [k for k, v in finite.items() if not v[i]]
+            if bad:
+                live[i] = False
+                files[i].close()
+                _write_summary(dirs[i], {**base_summary(cs[i]), "status": "failed",
+                                         "error": f"non-finite {bad[0]} in the updates up to env step "
+                                                  f"{done * steps_per_chunk}",
+                                         "env_steps_per_seed": done * steps_per_chunk})
+                continue
+            for r in metric_rows({k: np.asarray(v)[i:i + 1] for k, v in metrics.items()}, [cs[i].seed]):
+                files[i].write(json.dumps(r) + "\n")
+            files[i].flush()
+        return live
+
+    try:
+        state = program.init(keys, hp)
+        desc = f"{cfg.env} {cfg.num_options}opt x{len(cs)}"
+        loop = run_chunks(cfg, program, state, hp, on_chunk=on_chunk, progress=progress, desc=desc)
+    finally:
+        for f in files:
+            f.close()
+    if loop.interrupted is not None:
+        return loop.interrupted
+    steps = loop.done * steps_per_chunk
+    for i in np.nonzero(live)[0]:
+        rows = read_metrics(dirs[i])
+        _write_summary(dirs[i], {
+            **base_summary(cs[i]), "status": "done", "env_steps_per_seed": steps,
+            "final_return": {str(k): v for k, v in final_returns(rows, [cs[i].seed]).items()},
+            "train_seconds": round(loop.train_seconds, 2),
+            "steps_per_second": round(len(cs) * steps / max(loop.train_seconds, 1e-9), 1)})
+    return None
+
+
+def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> None:
+    from oc_jax.host_train import run_host
+    from oc_jax.runner import NumericalError
+
+    d = _start_cell(sweep_dir, c)
+    (d / "config.yaml").unlink()  # run_host writes it
+    try:
+        s = run_host(c.config, d, overwrite=True, progress=progress)
+    except NumericalError as e:
+        _write_summary(d, {"env": c.config.env, "num_options": c.config.num_options,
+                           "setting": c.setting, "seeds": [c.seed], "status": "failed",
+                           "error": str(e)})
+        return
+    s = {k: v for k, v in s.items() if k != "out_dir"}
+    _write_summary(d, {**s, "setting": c.setting, "status": "done", "group_size": 1,
+                       "final_return": {str(k): v for k, v in s["final_return"].items()}})
+
+
+def default_compile_workers(n_groups: int) -> int:
+    """Compile the next programs while one trains on an accelerator; on a CPU, one thing at a time."""
+    import jax
+
+    if jax.default_backend() == "cpu":
+        return 0
+    return max(1, min(n_groups, 4, (os.cpu_count() or 2) // 2))
+
+
+def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = False,
+              overwrite: bool = False, only: dict[str, str] | None = None, progress: bool = True,
+              compile_workers: int | None = None) -> dict[str, Any]:
+    """Run every pending cell of the sweep (those matching `only`); returns counts and the folder.
+
+    Fresh (`resume=False`): creates `out_dir` (refusing a non-empty one unless `overwrite`) and writes
+    sweep.yaml. `resume=True`: reads `out_dir`/sweep.yaml and skips finished cells.
+    """
+    from oc_jax.runner import prepare_run_dir
+
+    out = Path(out_dir)
+    if resume:
+        spec = read_spec(out)
+    else:
+        if spec is None:
+            raise SweepError("no sweep spec given")
+        prepare_run_dir(out, overwrite)
+        write_spec(spec, out)
+    only = only or {}
+    every = cells(spec)
+    chosen = [c for c in every if _matches(c, only)]
+    if not chosen:
+        raise SweepError(f"--only {' '.join(f'{k}={v}' for k, v in only.items())}: matches no cell")
+    pending = [c for c in chosen if cell_status(out, c) == "pending"]
+    todo = groups(pending)
+    device = [g for g in todo if not is_host_env(g[0].config.env)]
+    host = [g for g in todo if is_host_env(g[0].config.env)]
+    workers = default_compile_workers(len(device)) if compile_workers is None else compile_workers
+    t0 = time.perf_counter()
+    interrupted = None
+    pool = futures.ThreadPoolExecutor(workers) if workers > 0 and device else None
+    try:
+        jobs = [pool.submit(_compile, g) for g in device] if pool else [None] * len(device)
+        for g, job in zip(device, jobs):
+            compiled = job.result() if job is not None else _compile(g)
+            interrupted = _run_group(out, g, compiled, progress)
+            del compiled
+            write_table(out, spec)
+            if interrupted is not None:
+                break
+        if interrupted is None:
+            for g in host:
+                for c in g:
+                    _run_host_cell(out, c, progress)
+                    write_table(out, spec)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=interrupted is None, cancel_futures=True)
+    write_table(out, spec)
+    status = [cell_status(out, c) for c in every]
+    summary = {"out_dir": str(out), "cells": len(every), "ran": len(pending),
+               "skipped": len(chosen) - len(pending), "done": status.count("done"),
+               "failed": status.count("failed"), "pending": status.count("pending"),
+               "wall_seconds": round(time.perf_counter() - t0, 1), "interrupted": interrupted}
+    if status.count("done"):
+        plot_sweep(out)
+    return summary
+
+
+def plot_sweep(sweep_dir: str | Path, path: str | Path | None = None) -> Path:
+    from oc_jax.runner import plot_curves
+
+    spec = read_spec(sweep_dir)
+    path = Path(path) if path is not None else Path(sweep_dir) / "curves.png"
+    env = spec.base["env"]
+    plot_curves(curves(sweep_dir), path, f"{env}: mean and 95% bootstrap CI over seeds",
+                total_steps=spec.base["total_steps"])
+    return path
+
