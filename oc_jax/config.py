@@ -4,10 +4,13 @@
 is one of three kinds (see `FIELD_KINDS`):
 
 * ``static``  -- sets array shapes or program structure (num_options, num_envs, horizon, network sizes,
-  epochs, ...). Changing one recompiles. They are read from the hashable `Config` that `make_train`
-  closes over.
+  epochs, algo, option_policy, ...). Changing one recompiles. They are read from the hashable `Config`
+  that `make_train` closes over.
 * ``traced``  -- hyper-parameters that enter the compiled program as arrays (`HParams`: lr, epsilon, eta,
-  clip, gamma, deliberation cost, ...). One compiled program can `jax.vmap` over seeds *and* over these.
+  clip, gamma, deliberation cost, GAE lambda, ...). One compiled program can `jax.vmap` over seeds *and*
+  over these. The PPO techniques' on/off switches (`TRACED_SWITCHES`: observation / reward / advantage
+  normalisation, value clipping, global gradient clipping, lr annealing) are traced too, as 0/1
+  floats, so an ablation of them is one compiled program vmapped over the switch settings.
 * ``host``    -- read only by the host shell (seed, number of seeds, logging).
 
 Every invalid value raises `ConfigError` with one line naming the field and the allowed values.
@@ -44,6 +47,9 @@ class Config:
     episode_length: int = 1000
     init_log_std: float = 0.0
     iters_per_chunk: int = 5  # updates per compiled host-loop chunk (largest divisor <= this is used)
+    algo: str = "oc"  # oc: option-critic; ppo: PPO = one option that never terminates (no beta net)
+    option_policy: str = "epsilon_greedy"  # policy over options: epsilon_greedy (paper) | softmax (PPOC)
+    advantage: str = "one_step"  # one_step: Q_U - Q (paper) | gae: lambda-returns (PPOC / PPO)
     # --- traced: hyper-parameters (HParams) ---------------------------------------------------
     lr: float = 3e-4
     epsilon: float = 0.15  # epsilon-greedy policy over options
@@ -52,7 +58,16 @@ class Config:
     clip_eps: float = 0.2  # PPO clip range, eq. (3)
     gamma: float = 0.99
     ent_coef: float = 0.0  # intra-option entropy bonus
-    max_grad_norm: float = 0.5  # per network and per option; inf disables
+    max_grad_norm: float = 0.5  # per network and option (or global_grad_clip); inf disables
+    gae_lambda: float = 0.95  # lambda of the lambda-returns (advantage: gae); 0 gives one_step
+    vf_coef: float = 1.0  # critic loss weight (matters with grad_clip: global; PPO uses 0.5)
+    option_ent_coef: float = 0.01  # entropy bonus of the softmax policy over options
+    normalize_obs: bool = False  # running mean/std observation normalisation (clipped to +-10)
+    normalize_reward: bool = False  # scale rewards by the running std of the discounted return
+    normalize_advantage: bool = False  # per-minibatch advantage standardisation
+    clip_value_loss: bool = False  # PPO's clipped value loss (clip range clip_eps)
+    global_grad_clip: bool = False  # one gradient norm over all networks and options (PPO)
+    anneal_lr: bool = False  # linear decay of lr to 0 over the run (CleanRL)
     # --- host ------------------------------------------------------------------------------------
     seed: int = 0
     num_seeds: int = 1
@@ -103,15 +118,29 @@ class HParams:
     gamma: jnp.ndarray
     ent_coef: jnp.ndarray
     max_grad_norm: jnp.ndarray
+    gae_lambda: jnp.ndarray
+    vf_coef: jnp.ndarray
+    option_ent_coef: jnp.ndarray
+    normalize_obs: jnp.ndarray  # switches: 0.0 off / 1.0 on
+    normalize_reward: jnp.ndarray
+    normalize_advantage: jnp.ndarray
+    clip_value_loss: jnp.ndarray
+    global_grad_clip: jnp.ndarray
+    anneal_lr: jnp.ndarray
 
 
 TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams))
+TRACED_SWITCHES = ("normalize_obs", "normalize_reward", "normalize_advantage", "clip_value_loss",
+                   "global_grad_clip", "anneal_lr")
 HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every")
 FIELD_KINDS = {
     f.name: "traced" if f.name in TRACED_FIELDS else "host" if f.name in HOST_FIELDS else "static"
     for f in dataclasses.fields(Config)
 }
 ACTIVATIONS = ("tanh", "relu", "elu", "gelu")
+ALGOS = ("oc", "ppo")
+OPTION_POLICIES = ("epsilon_greedy", "softmax")
+ADVANTAGES = ("one_step", "gae")
 
 
 def _check(ok: bool, field: str, allowed: str, value: Any) -> None:
@@ -142,7 +171,18 @@ def _validate(c: Config) -> None:
            "hidden_sizes", "a non-empty list of integers >= 1", list(c.hidden_sizes))
     _check(c.activation in ACTIVATIONS, "activation", f"one of {', '.join(ACTIVATIONS)}",
            c.activation)
-    for name in TRACED_FIELDS + ("init_log_std",):
+    for name, allowed in (("algo", ALGOS), ("option_policy", OPTION_POLICIES),
+                          ("advantage", ADVANTAGES)):
+        v = getattr(c, name)
+        _check(v in allowed, name, f"one of {', '.join(allowed)}", v)
+    if c.algo == "ppo":
+        _check(c.num_options == 1, "num_options", "1 with algo: ppo (PPO is the one-option agent)",
+               c.num_options)
+        _check(c.option_policy == "epsilon_greedy", "option_policy",
+               "epsilon_greedy with algo: ppo (one option: nothing to choose)", c.option_policy)
+    for name in ("tensorboard",) + TRACED_SWITCHES:
+        _check(isinstance(getattr(c, name), bool), name, "true or false", getattr(c, name))
+    for name in tuple(n for n in TRACED_FIELDS if n not in TRACED_SWITCHES) + ("init_log_std",):
         v = getattr(c, name)
         _check(isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v), name,
                "a number", v)
@@ -157,7 +197,10 @@ def _validate(c: Config) -> None:
            c.ent_coef)
     _check(c.max_grad_norm > 0, "max_grad_norm", "a number > 0 (inf disables clipping)",
            c.max_grad_norm)
-    _check(isinstance(c.tensorboard, bool), "tensorboard", "true or false", c.tensorboard)
+    _check(0.0 <= c.gae_lambda <= 1.0, "gae_lambda", "in [0, 1]", c.gae_lambda)
+    _check(c.vf_coef >= 0 and math.isfinite(c.vf_coef), "vf_coef", "a finite number >= 0", c.vf_coef)
+    _check(c.option_ent_coef >= 0 and math.isfinite(c.option_ent_coef), "option_ent_coef",
+           "a finite number >= 0", c.option_ent_coef)
 
 
 _FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}

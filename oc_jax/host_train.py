@@ -4,8 +4,8 @@ Only env stepping differs from the on-device path (train.py + rollout.py). Per e
 
 * ``act``         -- oc_jax.rollout.act, jitted once with the nets bound (a_t, log pi(a_t|s_t));
 * the env         -- `HostVecEnv.step` on numpy actions (clipped to [-1, 1], rescaled to the Box);
-* ``after_step``  -- oc_jax.rollout.after_step, jitted once (termination, next option, Q, beta);
-  after_step of step t and act of step t+1 run as one jitted call (one dispatch per env step);
+* ``arrive``      -- oc_jax.rollout.arrive, jitted once (normalisers, termination, next option, Q,
+  beta); arrive of step t and act of step t+1 run as one jitted call (one dispatch per env step);
 
 fills numpy buffers with the same `Transition` / `StepLog` fields [T, N, ...] as `rollout`, and after
 each horizon calls the same `oc_jax.learner.update` and `oc_jax.train.rollout_metrics`, jitted once.
@@ -34,13 +34,10 @@ import yaml
 
 from oc_jax.config import Config, ConfigError, to_dict
 from oc_jax.learner import init_opt_state, update
-from oc_jax.networks import make_networks
-from oc_jax.rollout import StepLog, Transition, act, after_step, init_actor
-from oc_jax.train import rollout_metrics, seed_keys
-
-
-class _Obs(NamedTuple):  # the only EnvState field `init_actor` reads
-    obs: jax.Array
+from oc_jax.networks import networks_for
+from oc_jax.normalize import NormState
+from oc_jax.rollout import StepLog, Transition, act, arrive, choose_option, first_observation
+from oc_jax.train import lr_schedule, rollout_metrics, seed_keys
 
 
 class HostState(NamedTuple):
@@ -49,7 +46,8 @@ class HostState(NamedTuple):
     params: dict
     opt_state: dict
     rng: jax.Array
-    obs: np.ndarray  # [N, D] float32 observation to act on
+    obs: np.ndarray  # [N, D] float32 observation to act on (the agent's view: normalised if on)
+    norm: NormState  # observation / reward normaliser statistics
     option: np.ndarray  # [N] int32
     option_steps: np.ndarray  # [N] int32
     env_steps: int
@@ -82,9 +80,7 @@ class HostTrainer:
         if self.env.num_envs != config.num_envs:
             raise ConfigError(f"config field 'num_envs': host env has {self.env.num_envs} envs "
                               f"(got {config.num_envs})")
-        self.nets = nets = make_networks(config.num_options, self.env.action_size,
-                                         config.hidden_sizes, config.activation,
-                                         config.init_log_std)
+        self.nets = nets = networks_for(config, self.env.action_size)
         self.hp = config.hparams()
         self.T, self.N = config.rollout_length, config.num_envs
         epochs, mbs, n_opt = config.update_epochs, config.num_minibatches, config.num_options
@@ -98,23 +94,27 @@ class HostTrainer:
             action, log_prob = act(nets, params, obs, option, k_act)
             return action, log_prob, k_after
 
-        def after_fn(params, epsilon, option, next_obs, reset_obs, done, k_after):
-            return after_step(nets, params, epsilon, option, next_obs, reset_obs, done, k_after)
+        def after_fn(params, hp, norm, option, final_obs, reset_obs, reward, done, k_after):
+            return arrive(nets, params, hp, norm, option, final_obs, reset_obs, reward, done, k_after)
 
-        def after_act_fn(params, epsilon, option, next_obs, reset_obs, done, k_after, keys, t):
-            # after_step of step t-1 fused with act of step t: one dispatch per env step
-            out = after_step(nets, params, epsilon, option, next_obs, reset_obs, done, k_after)
-            return out, act_fn(params, reset_obs, out[1], keys, t)
+        def after_act_fn(params, hp, norm, option, final_obs, reset_obs, reward, done, k_after, keys,
+                         t):
+            # arrive of step t-1 fused with act of step t: one dispatch per env step
+            norm, arr = arrive(nets, params, hp, norm, option, final_obs, reset_obs, reward, done,
+                               k_after)
+            return (norm, arr), act_fn(params, arr.obs, arr.next_option, keys, t)
 
-        def first_options(params, obs, epsilon, k_opt):
-            return init_actor(nets, params, _Obs(obs), epsilon, k_opt).option
+        def first_options(params, raw_obs, hp, k_opt):  # as rollout.init_actor
+            norm, obs = first_observation(hp, raw_obs)
+            return norm, obs, choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt)
 
         def keys_fn(rng):
             rng, k_roll, k_upd = jax.random.split(rng, 3)
             return rng, jax.random.split(k_roll, self.T), k_upd
 
-        def update_fn(params, opt_state, tr, log, hp, k_upd):
-            params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs)
+        def update_fn(params, opt_state, tr, log, hp, k_upd, lr_scale):
+            params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs,
+                                                config.advantage, lr_scale)
             return params, opt_state, {**rollout_metrics(tr, log, n_opt), **metrics}
 
         self._split_init = jax.jit(init_fn)
@@ -134,8 +134,9 @@ class HostTrainer:
         k_params, k_env, k_opt, rng = self._split_init(rng)
         params = self._params_init(k_params, self.env.observation_size)
         env_seed = int(jax.random.randint(k_env, (), 0, 2**31 - 1))
-        obs = self.env.reset(env_seed)
-        option = np.asarray(self._first_options(params, obs, self.hp.epsilon, k_opt))
+        raw_obs = self.env.reset(env_seed)
+        norm, obs, option = self._first_options(params, raw_obs, self.hp, k_opt)
+        obs, option = np.asarray(obs), np.asarray(option)
         opt_state = self._opt_init(params, self.hp)
         if self._update_compiled is None:  # compile the update ahead (counted as compile time)
             T, N, D, A, O = self.T, self.N, obs.shape[1], self.env.action_size, self.config.num_options
@@ -148,16 +149,18 @@ class HostTrainer:
             lg = StepLog(sd((T, N), b), sd((T, N), f32), sd((T, N), i32), sd((T, N), b),
                          sd((T, N), i32))
             self._update_compiled = self.update.lower(params, opt_state, tr, lg, self.hp,
-                                                      jax.random.PRNGKey(0)).compile()
+                                                      jax.random.PRNGKey(0),
+                                                      lr_schedule(self.config, self.hp, 0)).compile()
             # and the per-step functions (pure: the warm-up results are discarded)
             _, keys, _ = self._keys(rng)
             a, _, k = self._act(params, obs, option, keys, np.int32(0))
-            done = np.zeros(self.N, bool)
-            jax.block_until_ready(self._after(params, self.hp.epsilon, option, obs, obs, done, k))
-            jax.block_until_ready(self._after_act(params, self.hp.epsilon, option, obs, obs, done,
-                                                  k, keys, np.int32(0)))
-        return HostState(params=params, opt_state=opt_state, rng=rng,
-                         obs=obs, option=option, option_steps=np.zeros(self.N, np.int32),
+            done, rew = np.zeros(self.N, bool), np.zeros(self.N, np.float32)
+            jax.block_until_ready(self._after(params, self.hp, norm, option, raw_obs, raw_obs, rew,
+                                              done, k))
+            jax.block_until_ready(self._after_act(params, self.hp, norm, option, raw_obs, raw_obs,
+                                                  rew, done, k, keys, np.int32(0)))
+        return HostState(params=params, opt_state=opt_state, rng=rng, obs=obs, norm=norm,
+                         option=option, option_steps=np.zeros(self.N, np.int32),
                          env_steps=0, iteration=0)
 
     # -- acting --------------------------------------------------------------------------------
@@ -177,27 +180,29 @@ class HostTrainer:
               "option_duration": np.empty((T, N), np.int32)}
         crashed = np.zeros((T, N), bool)
         ep_info = {k: np.full((T, N), np.nan, f32) for k in self.env.episode_info_keys}
-        params, eps = state.params, self.hp.epsilon
+        params, hp, norm = state.params, self.hp, state.norm
         obs, option, option_steps = state.obs, state.option, state.option_steps
         action, log_prob, k_after = self._act(params, obs, option, step_keys, np.int32(0))
         for t in range(T):
             action = np.asarray(action)
             s = self.env.step(action)
             done = s.terminated | s.truncated
+            reward = np.asarray(s.reward, np.float32)
             if t + 1 < T:  # termination/next option at s_{t+1}, then a_{t+1} ~ pi(.|s_{t+1})
-                (opt_term, next_option, next_q, next_beta), (action_n, log_prob_n, k_after_n) = \
-                    self._after_act(params, eps, option, s.final_obs, s.obs, done, k_after,
-                                    step_keys, np.int32(t + 1))
+                (norm, arr), (action_n, log_prob_n, k_after_n) = self._after_act(
+                    params, hp, norm, option, s.final_obs, s.obs, reward, done, k_after, step_keys,
+                    np.int32(t + 1))
             else:
-                opt_term, next_option, next_q, next_beta = self._after(
-                    params, eps, option, s.final_obs, s.obs, done, k_after)
-            opt_term = np.asarray(opt_term)
+                norm, arr = self._after(params, hp, norm, option, s.final_obs, s.obs, reward, done,
+                                        k_after)
+            opt_term = np.asarray(arr.option_terminated)
             buf["obs"][t], buf["option"][t], buf["action"][t] = obs, option, action
-            buf["log_prob"][t], buf["reward"][t] = np.asarray(log_prob), s.reward
+            buf["log_prob"][t], buf["reward"][t] = np.asarray(log_prob), np.asarray(arr.reward)
             buf["terminated"][t], buf["truncated"][t] = s.terminated, s.truncated
-            buf["next_obs"][t], buf["next_q"][t] = s.final_obs, np.asarray(next_q)
-            buf["next_beta"][t], buf["option_terminated"][t] = np.asarray(next_beta), opt_term & ~done
+            buf["next_obs"][t], buf["next_q"][t] = np.asarray(arr.next_obs), np.asarray(arr.next_q)
+            buf["next_beta"][t], buf["option_terminated"][t] = np.asarray(arr.next_beta), opt_term
             ended = opt_term | done
+            next_option = arr.next_option
             steps = option_steps + 1
             lg["done"][t], lg["episode_return"][t] = done, s.episode_return
             lg["episode_length"][t], lg["option_ended"][t] = s.episode_length, ended
@@ -205,11 +210,11 @@ class HostTrainer:
             crashed[t] = s.crashed
             for k in ep_info:
                 ep_info[k][t] = s.episode_info[k]
-            obs, option = s.obs, np.asarray(next_option)
+            obs, option = np.asarray(arr.obs), np.asarray(next_option)
             if t + 1 < T:
                 action, log_prob, k_after = action_n, log_prob_n, k_after_n
             option_steps = np.where(ended, 0, steps).astype(np.int32)
-        state = state._replace(obs=obs, option=option, option_steps=option_steps)
+        state = state._replace(obs=obs, option=option, option_steps=option_steps, norm=norm)
         return state, HostRollout(Transition(**buf), StepLog(**lg), crashed, ep_info)
 
     # -- one update ----------------------------------------------------------------------------
@@ -221,7 +226,8 @@ class HostTrainer:
         t1 = time.perf_counter()
         upd = self._update_compiled if self._update_compiled is not None else self.update
         params, opt_state, metrics = upd(state.params, state.opt_state, ro.transitions, ro.log,
-                                         self.hp, k_upd)
+                                         self.hp, k_upd,
+                                         lr_schedule(self.config, self.hp, state.iteration))
         metrics = jax.device_get(metrics)
         self.timings["acting"] += t1 - t0
         self.timings["update"] += time.perf_counter() - t1

@@ -5,8 +5,15 @@ Here all options are updated in one compiled pass: the policy and termination pa
 over the option axis (networks.py), so `jax.vmap(tx.update)` gives each option its *own* Adam state
 (moments and step count) and its own gradient-norm clip, and an option with no samples in a
 minibatch keeps its parameters and optimizer state unchanged (no Adam-momentum drift while starved).
-The shared critic Q_Omega takes one step on the sum of the options' critic losses. The result equals
-a per-option loop for pi and beta exactly (tests/test_learner.py).
+The shared critic Q_Omega (and the softmax policy over options, when learned) takes one step on the
+sum of the options' losses. The result equals a per-option loop for pi and beta exactly
+(tests/test_learner.py).
+
+Targets (`prepare`): the paper's one-step Q_U (`advantage: one_step`) or option-aware lambda-returns
+(`advantage: gae`, lambda = hp.gae_lambda), from the acting-time networks, fixed over the K epochs.
+Gradient clipping: each network (and each option) is clipped to max_grad_norm, or, with the traced
+switch `global_grad_clip`, the norm of all gradients together is, as PPO implementations do.
+`anneal_lr` scales lr linearly to 0 over the run (train.lr_schedule passes the scale).
 """
 
 from __future__ import annotations
@@ -18,23 +25,35 @@ import jax.numpy as jnp
 import optax
 
 from oc_jax.config import HParams
-from oc_jax.losses import LossInputs, option_critic_loss, q_u_target, take, termination_advantage
+from oc_jax.losses import (
+    LossInputs,
+    bootstrap_value,
+    continuation,
+    lambda_returns,
+    option_critic_loss,
+    option_probs,
+    option_value,
+    reward_hat,
+    take,
+    termination_advantage,
+)
 from oc_jax.networks import OptionCriticNets
 from oc_jax.rollout import Transition
 
-PER_OPTION = ("policy", "termination")  # param groups stacked over options
+PER_OPTION = ("policy", "termination")  # param groups stacked over options (when present)
 
 
-def make_optimizer(hp: HParams) -> optax.GradientTransformation:
-    """Adam(lr) after global-norm clipping; built from traced hyper-parameters inside jit."""
-    return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), optax.adam(hp.lr, eps=1e-5))
+def make_optimizer(hp: HParams, lr_scale: jax.Array | float = 1.0) -> optax.GradientTransformation:
+    """Adam(lr * lr_scale) after clipping each network's (and option's) gradient norm to
+    max_grad_norm (to inf, a no-op, under global_grad_clip); built from traced hyper-parameters
+    inside jit (the state depends on neither, so lr and the clip may change per step)."""
+    per_network = jnp.where(hp.global_grad_clip > 0.5, jnp.inf, hp.max_grad_norm)
+    return optax.chain(optax.clip_by_global_norm(per_network), optax.adam(hp.lr * lr_scale, eps=1e-5))
 
 
 def init_opt_state(params: dict, hp: HParams) -> dict:
     tx = make_optimizer(hp)
-    state = {k: jax.vmap(tx.init)(params[k]) for k in PER_OPTION}
-    state["critic"] = tx.init(params["critic"])
-    return state
+    return {k: jax.vmap(tx.init)(v) if k in PER_OPTION else tx.init(v) for k, v in params.items()}
 
 
 def _select(mask: jax.Array, new: Any, old: Any) -> Any:
@@ -44,46 +63,64 @@ def _select(mask: jax.Array, new: Any, old: Any) -> Any:
 
 
 def apply_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams,
-                    counts: dict[str, jax.Array]) -> tuple[dict, dict]:
+                    counts: dict[str, jax.Array],
+                    lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict]:
     """One optimizer step; `counts[group]` [O] gates each option's step for per-option groups."""
-    tx = make_optimizer(hp)
+    norm = optax.tree.norm(grads)
+    scale = jnp.where(hp.global_grad_clip > 0.5,
+                      jnp.minimum(1.0, hp.max_grad_norm / jnp.maximum(norm, 1e-12)), 1.0)
+    grads = jax.tree.map(lambda g: g * scale, grads)
+    tx = make_optimizer(hp, lr_scale)
     new_params, new_state = {}, {}
-    for k in PER_OPTION:
-        upd, st = jax.vmap(tx.update)(grads[k], opt_state[k], params[k])
-        p = optax.apply_updates(params[k], upd)
-        has = counts[k] > 0
-        new_params[k], new_state[k] = _select(has, p, params[k]), _select(has, st, opt_state[k])
-    upd, new_state["critic"] = tx.update(grads["critic"], opt_state["critic"], params["critic"])
-    new_params["critic"] = optax.apply_updates(params["critic"], upd)
+    for k in params:
+        if k in PER_OPTION:
+            upd, st = jax.vmap(tx.update)(grads[k], opt_state[k], params[k])
+            p = optax.apply_updates(params[k], upd)
+            has = counts[k] > 0
+            new_params[k], new_state[k] = _select(has, p, params[k]), _select(has, st, opt_state[k])
+        else:
+            upd, new_state[k] = tx.update(grads[k], opt_state[k], params[k])
+            new_params[k] = optax.apply_updates(params[k], upd)
     return new_params, new_state
 
 
-def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams) -> LossInputs:
-    """Flatten [T, N] -> [B] and fix this update's targets with the rollout-time networks."""
-    flat = jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), batch)
-    target = q_u_target(flat.reward, flat.terminated, flat.option_terminated, flat.next_q,
-                        flat.next_beta, flat.option, hp.gamma, hp.deliberation_cost)
-    q_old = take(nets.q(params, flat.obs), flat.option)
-    return LossInputs(
-        obs=flat.obs, next_obs=flat.next_obs, option=flat.option, action=flat.action,
-        log_prob=flat.log_prob, terminated=flat.terminated, advantage=target - q_old,
-        target=target,
-        termination_advantage=termination_advantage(flat.next_q, flat.option, hp.epsilon, hp.eta))
+def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams,
+            advantage: str = "one_step") -> LossInputs:
+    """Fix this update's targets with the rollout-time networks, then flatten [T, N] -> [B]."""
+    v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q)  # [T, N]
+    cont = continuation(batch.next_q, batch.next_beta, batch.option, v_star)  # U(s', w)
+    r_hat = reward_hat(batch.reward, batch.option_terminated, hp.deliberation_cost)
+    if advantage == "gae":
+        target = lambda_returns(r_hat, batch.terminated, batch.terminated | batch.truncated, cont,
+                                hp.gamma, hp.gae_lambda)
+    else:  # the paper's one-step Q_U (section 1.1)
+        target = r_hat + hp.gamma * (1.0 - batch.terminated.astype(r_hat.dtype)) * cont
+    v_next = option_value(batch.next_q,
+                          option_probs(nets, params, batch.next_obs, batch.next_q, hp.epsilon))
+    q_old = take(nets.q(params, batch.obs), batch.option)
+    data = LossInputs(
+        obs=batch.obs, next_obs=batch.next_obs, option=batch.option, action=batch.action,
+        log_prob=batch.log_prob, terminated=batch.terminated, advantage=target - q_old,
+        target=target, q_old=q_old,
+        termination_advantage=termination_advantage(batch.next_q, batch.option, v_next, hp.eta),
+        next_q=batch.next_q, next_beta=take(batch.next_beta, batch.option))
+    return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), data)
 
 
-def sgd_step(nets: OptionCriticNets, params: dict, opt_state: dict, mb: LossInputs,
-             hp: HParams) -> tuple[dict, dict, dict]:
+def sgd_step(nets: OptionCriticNets, params: dict, opt_state: dict, mb: LossInputs, hp: HParams,
+             lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict, dict]:
     """One minibatch: gradients of the summed option-critic loss, then the per-option step."""
     grads, metrics = jax.grad(option_critic_loss, has_aux=True)(params, nets, mb, hp)
     counts = {"policy": metrics.pop("counts"), "termination": metrics.pop("term_counts")}
-    params, opt_state = apply_gradients(params, opt_state, grads, hp, counts)
+    params, opt_state = apply_gradients(params, opt_state, grads, hp, counts, lr_scale)
     return params, opt_state, metrics
 
 
 def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transition, hp: HParams,
-           rng: jax.Array, epochs: int, num_minibatches: int) -> tuple[dict, dict, dict]:
+           rng: jax.Array, epochs: int, num_minibatches: int, advantage: str = "one_step",
+           lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict, dict]:
     """K epochs x M shuffled minibatches over one horizon of transitions -> (params, opt, metrics)."""
-    data = prepare(nets, params, batch, hp)
+    data = prepare(nets, params, batch, hp, advantage)
     n = data.obs.shape[0]
 
     def epoch(carry, key):
@@ -92,7 +129,7 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
 
         def minibatch(carry, mb):
             p, s = carry
-            p, s, m = sgd_step(nets, p, s, mb, hp)
+            p, s, m = sgd_step(nets, p, s, mb, hp, lr_scale)
             return (p, s), m
 
         carry, m = jax.lax.scan(minibatch, carry, mbs)

@@ -6,7 +6,13 @@ against), orthogonally initialised as in SB3/CleanRL:
 * `OptionPolicies`   -- pi_w(a|s): one Gaussian MLP per option, stacked over the option axis with
   `nn.vmap` (every parameter leaf has a leading [num_options] axis); state-independent log-std.
 * `Terminations`     -- beta_w(s): one sigmoid MLP per option, stacked the same way.
-* `Critic`           -- Q_Omega(s, .): one MLP with one output per option.
+* `Critic`           -- Q_Omega(s, .): one MLP with one output per option (with one option and
+  `algo: ppo` this is the state-value critic V(s)).
+* `OptionSelector`   -- logits of a learned softmax policy over options pi_Omega(w|s) (PPOC;
+  `option_policy: softmax`); absent for the paper's epsilon-greedy policy over options.
+
+`algo: ppo` has no terminations (beta = 0 everywhere, no parameters): PPO is the option agent with one
+option that never terminates, so both share every loss and update function.
 
 Stacking over options makes "update option w" a slice of the option axis, so the learner can give
 each option its own optimizer state with `jax.vmap` (see learner.py).
@@ -92,37 +98,78 @@ class Critic(nn.Module):
         return MLP(self.hidden_sizes, self.num_options, self.activation, 1.0, name="q")(obs)
 
 
+class OptionSelector(nn.Module):
+    """obs [..., D] -> logits of pi_Omega(.|s) [..., O] (small output init: near-uniform start)."""
+
+    num_options: int
+    hidden_sizes: Sequence[int]
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return MLP(self.hidden_sizes, self.num_options, self.activation, 0.01, name="logits")(obs)
+
+
 class OptionCriticNets(NamedTuple):
-    """The three modules; params are a dict {'policy', 'termination', 'critic'} of their params."""
+    """The modules; params are a dict {'policy', 'termination', 'critic'[, 'selector']}.
+
+    `termination` is None for `algo: ppo` (beta = 0, no 'termination' params); `selector` is None
+    for the epsilon-greedy policy over options (no 'selector' params).
+    """
 
     policy: OptionPolicies
-    termination: Terminations
+    termination: Terminations | None
     critic: Critic
+    selector: OptionSelector | None = None
+
+    @property
+    def num_options(self) -> int:
+        return self.critic.num_options
 
     def init(self, rng: jax.Array, obs_size: int) -> dict:
         k1, k2, k3 = jax.random.split(rng, 3)
+        k4 = jax.random.fold_in(rng, 3)  # selector key apart: the other keys match earlier versions
         x = jnp.zeros((obs_size,), jnp.float32)
-        return {"policy": self.policy.init(k1, x), "termination": self.termination.init(k2, x),
-                "critic": self.critic.init(k3, x)}
+        params = {"policy": self.policy.init(k1, x), "critic": self.critic.init(k3, x)}
+        if self.termination is not None:
+            params["termination"] = self.termination.init(k2, x)
+        if self.selector is not None:
+            params["selector"] = self.selector.init(k4, x)
+        return params
 
     def pi(self, params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         return self.policy.apply(params["policy"], obs)
 
     def beta(self, params: dict, obs: jax.Array) -> jax.Array:
+        if self.termination is None:
+            return jnp.zeros(obs.shape[:-1] + (self.num_options,), jnp.float32)
         return self.termination.apply(params["termination"], obs)
 
     def q(self, params: dict, obs: jax.Array) -> jax.Array:
         return self.critic.apply(params["critic"], obs)
 
+    def option_logits(self, params: dict, obs: jax.Array) -> jax.Array:
+        """Logits of the learned policy over options (only with a selector)."""
+        return self.selector.apply(params["selector"], obs)
+
 
 def make_networks(num_options: int, action_size: int, hidden_sizes: Sequence[int] = (64, 64),
-                  activation: str = "tanh", init_log_std: float = 0.0) -> OptionCriticNets:
+                  activation: str = "tanh", init_log_std: float = 0.0, terminations: bool = True,
+                  option_policy: str = "epsilon_greedy") -> OptionCriticNets:
     hs = tuple(hidden_sizes)
     return OptionCriticNets(
         policy=OptionPolicies(num_options, action_size, hs, activation, init_log_std),
-        termination=Terminations(num_options, hs, activation),
+        termination=Terminations(num_options, hs, activation) if terminations else None,
         critic=Critic(num_options, hs, activation),
+        selector=OptionSelector(num_options, hs, activation) if option_policy == "softmax" else None,
     )
+
+
+def networks_for(config, action_size: int) -> OptionCriticNets:
+    """The networks a `Config` asks for (algo, option_policy, sizes)."""
+    return make_networks(config.num_options, action_size, config.hidden_sizes, config.activation,
+                         config.init_log_std, terminations=config.algo != "ppo",
+                         option_policy=config.option_policy)
 
 
 def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:

@@ -4,13 +4,16 @@ The agent's side of one env step is two pure functions, used unchanged by the MJ
 any host-side driver:
 
 * `act`         -- a_t ~ pi_{w_t}(.|s_t) and its log-prob                 (Algorithm 1, line 6);
-* `after_step`  -- on arrival at s_{t+1}: beta_{w_t}(s_{t+1}), Q_Omega(s_{t+1}, .), a sampled
-                   termination, and the next option: epsilon-greedy over Q_Omega at the new
-                   episode's first state if the episode ended, over Q_Omega(s_{t+1}) if w_t
+* `arrive`      -- on arrival at s_{t+1}, from the env's raw outputs: the observation/reward
+                   normalisers (normalize.py), then `after_step`: beta_{w_t}(s_{t+1}),
+                   Q_Omega(s_{t+1}, .), a sampled termination, and the next option -- drawn from
+                   the policy over options (epsilon-greedy over Q_Omega, or the learned softmax) at
+                   the new episode's first state if the episode ended, at s_{t+1} if w_t
                    terminated, else w_t                                    (lines 9-14, 4).
 
 `rollout` scans them with `jax.vmap(env.step)` for `rollout_length` steps and returns a `Transition`
 pytree [T, N, ...] holding everything the update needs, plus per-step logging (`StepLog`).
+Observations in a `Transition` are the agent's view (normalised when `normalize_obs` is on).
 """
 
 from __future__ import annotations
@@ -21,9 +24,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from oc_jax.config import HParams
 from oc_jax.envs.base import Env, EnvState
-from oc_jax.losses import select_option, take
+from oc_jax.losses import sample_option, select_option, take
 from oc_jax.networks import OptionCriticNets, gaussian_log_prob
+from oc_jax.normalize import NormState, init_norm, normalize_obs, scale_reward, update_obs
 
 
 class Transition(NamedTuple):
@@ -33,7 +38,8 @@ class Transition(NamedTuple):
     option: jax.Array  # [N] int32 w_t
     action: jax.Array  # [N, A] unclipped Gaussian sample a_t
     log_prob: jax.Array  # [N] log pi_{w_t}(a_t|s_t) at acting time
-    reward: jax.Array  # [N] r_t (raw env reward; the deliberation cost is applied in the target)
+    reward: jax.Array  # [N] r_t (env reward, scaled if normalize_reward; the deliberation cost is
+    #                    applied in the target)
     terminated: jax.Array  # [N] bool: s_{t+1} is terminal (no bootstrap)
     truncated: jax.Array  # [N] bool: time limit at s_{t+1} (bootstrap from next_obs)
     next_obs: jax.Array  # [N, D] true s_{t+1} (before auto-reset)
@@ -57,8 +63,10 @@ class ActorState:
     """What the acting loop carries between steps, per env ([N] leading)."""
 
     env_state: EnvState
+    obs: jax.Array  # [N, D] the agent's view of env_state.obs (normalised when switched on)
     option: jax.Array  # [N] int32 current option
     option_steps: jax.Array  # [N] int32 steps the current option has run
+    norm: NormState  # observation / reward normaliser statistics
 
 
 def act(nets: OptionCriticNets, params: dict, obs: jax.Array, option: jax.Array,
@@ -71,10 +79,18 @@ def act(nets: OptionCriticNets, params: dict, obs: jax.Array, option: jax.Array,
     return action, gaussian_log_prob(action, mean, log_std)
 
 
-def after_step(nets: OptionCriticNets, params: dict, epsilon: jax.Array, option: jax.Array,
+def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
+                  epsilon: jax.Array, rng: jax.Array) -> jax.Array:
+    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D]."""
+    if nets.selector is None:
+        return select_option(rng, q, epsilon)
+    return sample_option(rng, nets.option_logits(params, obs))
+
+
+def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,
                next_obs: jax.Array, reset_obs: jax.Array, done: jax.Array,
                rng: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """Termination and next option on arrival at s_{t+1}.
+    """Termination and next option on arrival at s_{t+1} (observations as the agent sees them).
 
     next_obs [N, D] is the true s_{t+1}; reset_obs [N, D] the observation the env continues from
     (== next_obs unless done). Returns (option_terminated [N] bool, next_option [N], next_q [N, O],
@@ -84,47 +100,80 @@ def after_step(nets: OptionCriticNets, params: dict, epsilon: jax.Array, option:
     next_q = nets.q(params, next_obs)
     next_beta = nets.beta(params, next_obs)
     terminated = jax.random.uniform(k_term, option.shape) < take(next_beta, option)
+    choose_obs = jnp.where(done[:, None], reset_obs, next_obs)
     q_choose = jnp.where(done[:, None], nets.q(params, reset_obs), next_q)
-    new_option = select_option(k_opt, q_choose, epsilon)
+    new_option = choose_option(nets, params, choose_obs, q_choose, hp.epsilon, k_opt)
     next_option = jnp.where(done | terminated, new_option, option)
     return terminated, next_option, next_q, next_beta
 
 
-def init_actor(nets: OptionCriticNets, params: dict, env_state: EnvState, epsilon: jax.Array,
+class Arrival(NamedTuple):
+    """The agent's side of arriving at s_{t+1} (all [N, ...])."""
+
+    next_obs: jax.Array  # agent's view of the true s_{t+1}
+    obs: jax.Array  # agent's view of the observation the env continues from
+    reward: jax.Array  # the learner's reward
+    option_terminated: jax.Array  # bool, w_t terminated at s_{t+1} (episode not over)
+    next_option: jax.Array
+    next_q: jax.Array  # [N, O]
+    next_beta: jax.Array  # [N, O]
+
+
+def arrive(nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState, option: jax.Array,
+           final_obs: jax.Array, reset_obs: jax.Array, reward: jax.Array, done: jax.Array,
+           rng: jax.Array) -> tuple[NormState, Arrival]:
+    """From the env's raw outputs of one step (final_obs: true s_{t+1} [N, D]; reset_obs: the
+    observation the env continues from; reward, done [N]) to the agent's arrival: normalisers
+    updated (normalize.py), then `after_step`. Used by every env driver."""
+    norm = update_obs(norm, reset_obs)
+    next_in, obs_in = normalize_obs(norm, final_obs, hp), normalize_obs(norm, reset_obs, hp)
+    norm, reward_in = scale_reward(norm, reward, done, hp)
+    opt_term, next_option, next_q, next_beta = after_step(nets, params, hp, option, next_in, obs_in,
+                                                          done, rng)
+    return norm, Arrival(next_in, obs_in, reward_in, opt_term & ~done, next_option, next_q,
+                         next_beta)
+
+
+def first_observation(hp: HParams, raw_obs: jax.Array) -> tuple[NormState, jax.Array]:
+    """Normaliser initialised with the first observations [N, D] -> (state, agent's view)."""
+    norm = update_obs(init_norm(raw_obs.shape[-1], raw_obs.shape[0]), raw_obs)
+    return norm, normalize_obs(norm, raw_obs, hp)
+
+
+def init_actor(nets: OptionCriticNets, params: dict, env_state: EnvState, hp: HParams,
                rng: jax.Array) -> ActorState:
-    """Pick the first options epsilon-greedily over Q_Omega(s_0, .) (Algorithm 1, line 4)."""
-    option = select_option(rng, nets.q(params, env_state.obs), epsilon)
-    return ActorState(env_state, option, jnp.zeros_like(option))
+    """Pick the first options from pi_Omega at s_0 (Algorithm 1, line 4)."""
+    norm, obs = first_observation(hp, env_state.obs)
+    option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, rng)
+    return ActorState(env_state, obs, option, jnp.zeros_like(option), norm)
 
 
 def clip_action(env: Env, action: jax.Array) -> jax.Array:
     return jnp.clip(action, env.action_low, env.action_high)
 
 
-def rollout(env: Env, nets: OptionCriticNets, params: dict, epsilon: jax.Array,
-            actor: ActorState, rng: jax.Array,
-            length: int) -> tuple[ActorState, Transition, StepLog]:
+def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: ActorState,
+            rng: jax.Array, length: int) -> tuple[ActorState, Transition, StepLog]:
     """Run `length` steps of all envs with fixed params: -> (actor, Transition [T, N], StepLog)."""
     step_env = jax.vmap(env.step)
 
     def one_step(actor: ActorState, key: jax.Array):
         k_act, k_after = jax.random.split(key)
-        s = actor.env_state
-        action, log_prob = act(nets, params, s.obs, actor.option, k_act)
-        s2 = step_env(s, clip_action(env, action))
+        action, log_prob = act(nets, params, actor.obs, actor.option, k_act)
+        s2 = step_env(actor.env_state, clip_action(env, action))
         done = s2.terminated | s2.truncated
-        opt_term, next_option, next_q, next_beta = after_step(
-            nets, params, epsilon, actor.option, s2.final_obs, s2.obs, done, k_after)
-        tr = Transition(obs=s.obs, option=actor.option, action=action, log_prob=log_prob,
-                        reward=s2.reward, terminated=s2.terminated, truncated=s2.truncated,
-                        next_obs=s2.final_obs, next_q=next_q, next_beta=next_beta,
-                        option_terminated=opt_term & ~done)
-        ended = opt_term | done
+        norm, arr = arrive(nets, params, hp, actor.norm, actor.option, s2.final_obs, s2.obs,
+                           s2.reward, done, k_after)
+        tr = Transition(obs=actor.obs, option=actor.option, action=action, log_prob=log_prob,
+                        reward=arr.reward, terminated=s2.terminated, truncated=s2.truncated,
+                        next_obs=arr.next_obs, next_q=arr.next_q, next_beta=arr.next_beta,
+                        option_terminated=arr.option_terminated)
+        ended = arr.option_terminated | done
         steps = actor.option_steps + 1
         log = StepLog(done=done, episode_return=s2.info["episode_return"],
                       episode_length=s2.info["episode_length"], option_ended=ended,
                       option_duration=steps)
-        new_actor = ActorState(s2, next_option, jnp.where(ended, 0, steps))
+        new_actor = ActorState(s2, arr.obs, arr.next_option, jnp.where(ended, 0, steps), norm)
         return new_actor, (tr, log)
 
     actor, (transitions, logs) = jax.lax.scan(one_step, actor, jax.random.split(rng, length))

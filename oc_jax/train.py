@@ -23,7 +23,7 @@ from flax import struct
 from oc_jax.config import Config, HParams
 from oc_jax.envs import Env, make_env
 from oc_jax.learner import init_opt_state, update
-from oc_jax.networks import OptionCriticNets, make_networks
+from oc_jax.networks import OptionCriticNets, networks_for
 from oc_jax.rollout import ActorState, StepLog, Transition, init_actor, rollout
 
 
@@ -58,6 +58,12 @@ def rollout_metrics(tr: Transition, log: StepLog, num_options: int) -> dict[str,
     }
 
 
+def lr_schedule(config: Config, hp: HParams, iteration: jax.Array) -> jax.Array:
+    """lr multiplier of update `iteration` (0-based): 1, or linear to 0 with `anneal_lr` (CleanRL)."""
+    frac = 1.0 - jnp.asarray(iteration, jnp.float32) / config.num_iterations
+    return jnp.where(hp.anneal_lr > 0.5, frac, 1.0)
+
+
 class Trainer(NamedTuple):
     config: Config
     env: Env
@@ -71,24 +77,24 @@ class Trainer(NamedTuple):
 def make_train(config: Config, env: Env | None = None) -> Trainer:
     """Build the pure training functions for `config` (env from the registry unless given)."""
     env = env if env is not None else make_env(config.env, config.episode_length)
-    nets = make_networks(config.num_options, env.action_size, config.hidden_sizes,
-                         config.activation, config.init_log_std)
+    nets = networks_for(config, env.action_size)
     n_envs, t_len = config.num_envs, config.rollout_length
 
     def init(rng: jax.Array, hp: HParams) -> TrainState:
         k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
         params = nets.init(k_params, env.observation_size)
         env_state = jax.vmap(env.reset)(jax.random.split(k_env, n_envs))
-        actor = init_actor(nets, params, env_state, hp.epsilon, k_opt)
+        actor = init_actor(nets, params, env_state, hp, k_opt)
         return TrainState(params=params, opt_state=init_opt_state(params, hp), actor=actor,
                           rng=rng, env_steps=jnp.zeros((), jnp.int32),
                           iteration=jnp.zeros((), jnp.int32))
 
     def iteration(state: TrainState, hp: HParams) -> tuple[TrainState, dict]:
         rng, k_roll, k_upd = jax.random.split(state.rng, 3)
-        actor, tr, log = rollout(env, nets, state.params, hp.epsilon, state.actor, k_roll, t_len)
-        params, opt_state, upd_metrics = update(nets, state.params, state.opt_state, tr, hp, k_upd,
-                                                config.update_epochs, config.num_minibatches)
+        actor, tr, log = rollout(env, nets, state.params, hp, state.actor, k_roll, t_len)
+        params, opt_state, upd_metrics = update(
+            nets, state.params, state.opt_state, tr, hp, k_upd, config.update_epochs,
+            config.num_minibatches, config.advantage, lr_schedule(config, hp, state.iteration))
         state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
                            env_steps=state.env_steps + config.horizon,
                            iteration=state.iteration + 1)

@@ -127,7 +127,7 @@ def test_host_and_device_give_identical_updates():
     d_iter = jax.jit(dev.iteration)
     for _ in range(2):
         _, k_roll, k_upd = jax.random.split(d_state.rng, 3)
-        _, d_tr, d_log = rollout(dev.env, dev.nets, d_state.params, hp.epsilon, d_state.actor,
+        _, d_tr, d_log = rollout(dev.env, dev.nets, d_state.params, hp, d_state.actor,
                                  k_roll, config.rollout_length)
         d_state, d_metrics = d_iter(d_state, hp)
         h_state, h_metrics, ro = host.iteration(h_state)

@@ -26,7 +26,10 @@ def random_minibatch(seed, present_options=(0, 1, 2)):
         terminated=jnp.asarray(r.random(B) < 0.2),
         advantage=jnp.asarray(r.normal(size=B), jnp.float32),
         target=jnp.asarray(r.normal(size=B), jnp.float32),
+        q_old=jnp.asarray(r.normal(size=B), jnp.float32),
         termination_advantage=jnp.asarray(r.normal(size=B), jnp.float32),
+        next_q=jnp.asarray(r.normal(size=(B, O)), jnp.float32),
+        next_beta=jnp.asarray(r.random(B), jnp.float32),
     )
 
 

@@ -21,7 +21,8 @@ def test_epsilon_greedy_value_matches_numpy():
     q = rng.normal(size=(B, O)).astype(np.float32)
     for eps in (0.0, 0.15, 1.0):
         ref = (np_eps_greedy_probs(q, eps) * q).sum(-1)
-        np.testing.assert_allclose(losses.option_value(jnp.asarray(q), eps), ref, rtol=1e-5, atol=1e-6)
+        probs = losses.epsilon_greedy_probs(jnp.asarray(q), eps)
+        np.testing.assert_allclose(losses.option_value(jnp.asarray(q), probs), ref, rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(losses.epsilon_greedy_probs(jnp.asarray(q), eps).sum(-1), 1.0,
                                    rtol=1e-6)
 
@@ -68,7 +69,8 @@ def test_termination_advantage_and_loss_match_numpy():
     eps, eta = 0.15, 0.01
     v = (np_eps_greedy_probs(next_q, eps) * next_q).sum(-1)
     ref_adv = next_q[np.arange(B), option] - v + eta
-    adv = losses.termination_advantage(jnp.asarray(next_q), jnp.asarray(option), eps, eta)
+    v_jax = losses.option_value(jnp.asarray(next_q), losses.epsilon_greedy_probs(jnp.asarray(next_q), eps))
+    adv = losses.termination_advantage(jnp.asarray(next_q), jnp.asarray(option), v_jax, eta)
     np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-6)
     beta = rng.random(B).astype(np.float32)
     np.testing.assert_allclose(losses.termination_loss(beta, adv), beta * ref_adv, rtol=1e-5)

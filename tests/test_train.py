@@ -28,7 +28,7 @@ def test_probe_counter_transitions_never_cross_episode_boundaries():
     tr = make_train(cfg)
     hp = cfg.hparams()
     state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
-    _, t, _ = jax.jit(lambda s: rollout(tr.env, tr.nets, s.params, hp.epsilon, s.actor,
+    _, t, _ = jax.jit(lambda s: rollout(tr.env, tr.nets, s.params, hp, s.actor,
                                         jax.random.PRNGKey(1), 30))(state)
     np.testing.assert_array_equal(t.next_obs[..., 0], t.obs[..., 0] + 1)  # s_{t+1} is s_t's successor
     np.testing.assert_array_equal(np.asarray(t.truncated), np.asarray(t.next_obs[..., 0] == 7))

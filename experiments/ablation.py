@@ -1,0 +1,204 @@
+"""Ablation (issue 4): from the paper's option agent to PPO, one technique at a time.
+
+Rows (cumulative ladder; all at PPO's batch shape: horizon 2048 = num_envs x rollout, 10 epochs x 32
+minibatches, so only the named technique changes between consecutive rows):
+
+  paper OC         2 options, one-step Q_U advantage, epsilon-greedy (0.15), lr 1e-4, eta 0.01
+  + lr 3e-4        PPO's learning rate
+  + GAE(0.95)      option-aware lambda-returns (PPOC)
+  + obs norm       running observation normalisation
+  + reward norm    reward / running std of the discounted return
+  + adv norm       per-minibatch advantage standardisation
+  + value clip     PPO's clipped value loss, vf_coef 0.5
+  + global clip    one global grad-norm clip, lr annealed to 0 (= every PPO technique)
+  + softmax PoO    learned softmax policy over options (PPOC) instead of epsilon-greedy
+  PPO              algo: ppo (configs/ppo_<env>.yaml): the one-option agent, every technique
+
+Rows whose differences are traced hyper-parameters (lr, lambda and the technique switches) share one
+compiled program, vmapped over (row x seed); the softmax row and PPO are one program each. The
+one-step rows run as `advantage: gae` with gae_lambda = 0, which is exactly the one-step Q_U
+(tests/test_algorithms.py).
+
+    python experiments/ablation.py --env walker2d --steps 1000000 --seeds 5 --num-envs 128 --out DIR
+    python experiments/ablation.py --small --out /tmp/abl          # CPU smoke size
+
+Writes DIR/ablation.json (per-run final returns, per-row mean and 95% bootstrap CI, curves),
+DIR/ablation.md (table) and DIR/ablation.png (curves), after each program (partial results survive a
+time limit).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import oc_jax  # noqa: F401  (sets the XLA CPU flag)
+from oc_jax.config import HParams, load
+from oc_jax.train import make_train, seed_keys
+
+ROOT = Path(__file__).resolve().parents[1]
+
+LADDER = [  # (label, overrides), cumulative
+    ("paper OC", dict(lr=1e-4, gae_lambda=0.0)),
+    ("+ lr 3e-4", dict(lr=3e-4)),
+    ("+ GAE(0.95)", dict(gae_lambda=0.95)),
+    ("+ obs norm", dict(normalize_obs=True)),
+    ("+ reward norm", dict(normalize_reward=True)),
+    ("+ adv norm", dict(normalize_advantage=True)),
+    ("+ value clip", dict(clip_value_loss=True, vf_coef=0.5)),
+    ("+ global clip, anneal", dict(global_grad_clip=True, anneal_lr=True)),
+]
+OC_BASE = dict(algo="oc", num_options=2, option_policy="epsilon_greedy", advantage="gae",
+               epsilon=0.15, eta=0.01, deliberation_cost=0.0, ent_coef=0.0, vf_coef=1.0,
+               normalize_obs=False, normalize_reward=False, normalize_advantage=False,
+               clip_value_loss=False, global_grad_clip=False, anneal_lr=False)
+
+
+def ladder_configs(ppo_cfg):
+    rows, kw = [], dict(OC_BASE)
+    for label, over in LADDER:
+        kw = {**kw, **over}
+        rows.append((label, ppo_cfg.replace(**kw)))
+    return rows
+
+
+def bootstrap_ci(x: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
+    r = np.random.default_rng(seed)
+    means = r.choice(x, (n, len(x)), replace=True).mean(1)
+    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
+
+
+def final_return(curve: np.ndarray, frac: float = 0.05) -> float:
+    """Mean finished-episode return over the last `frac` of updates (NaN-free updates)."""
+    tail = curve[-max(1, int(round(len(curve) * frac))):]
+    tail = tail[np.isfinite(tail)]
+    return float(tail.mean()) if tail.size else float("nan")
+
+
+def run_program(label_cfgs, seeds: int, seed0: int):
+    """One compiled program for rows that differ only in traced hyper-parameters."""
+    cfg0 = label_cfgs[0][1]
+    tr = make_train(cfg0)
+    hps = [c.hparams() for _, c in label_cfgs]
+    hp = jax.tree.map(lambda *x: jnp.repeat(jnp.stack(x), seeds, axis=0), *hps)  # [R*S]
+    keys = jnp.tile(seed_keys(seed0, seeds), (len(label_cfgs), 1))
+    fn = jax.jit(jax.vmap(lambda k, h: tr.train(k, h)[1]["episode_return"]))
+    t0 = time.perf_counter()
+    compiled = fn.lower(keys, hp).compile()
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    curves = np.asarray(jax.block_until_ready(compiled(keys, hp)))  # [R*S, iters]
+    run_s = time.perf_counter() - t0
+    steps = len(label_cfgs) * seeds * cfg0.num_iterations * cfg0.horizon
+    return curves.reshape(len(label_cfgs), seeds, -1), compile_s, run_s, steps / run_s
+
+
+def _check_same_program(rows):
+    """Rows of one program may differ only in traced fields."""
+    from oc_jax.config import FIELD_KINDS, to_dict
+
+    d0 = to_dict(rows[0][1])
+    for _, c in rows[1:]:
+        for k, v in to_dict(c).items():
+            if FIELD_KINDS[k] == "static" and v != d0[k]:
+                raise AssertionError(f"ablation rows differ in static field {k}")
+    assert all(isinstance(getattr(rows[0][1].hparams(), f), jax.Array) for f in HParams.__annotations__)
+
+
+def write(out: Path, results: dict) -> None:
+    (out / "ablation.json").write_text(json.dumps(results, indent=1))
+    lines = [f"| row | final return (mean ± 95% CI, {results['seeds']} seeds) | per-seed |",
+             "|---|---|---|"]
+    for r in results["rows"]:
+        lo, hi = r["ci95"]
+        lines.append(f"| {r['label']} | {r['mean']:.0f} [{lo:.0f}, {hi:.0f}] | "
+                     + ", ".join(f"{x:.0f}" for x in r["final"]) + " |")
+    meta = (f"\n{results['env']} (MJX), {results['steps_per_seed']:,} steps per seed, "
+            f"{results['num_envs']} envs x rollout {results['rollout']} per seed; final return = mean "
+            f"of the last 5% of updates; device {results['device']}; jax {results['jax']}.\n")
+    (out / "ablation.md").write_text("\n".join(lines) + meta + "\n" + "\n".join(
+        f"- program `{p['rows'][0]}`..: {len(p['rows'])} rows x {results['seeds']} seeds, compile "
+        f"{p['compile_s']:.0f} s, run {p['run_s']:.0f} s ({p['sps']:,.0f} env steps/s)"
+        for p in results["programs"]) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for r in results["rows"]:
+        c = np.asarray(r["curves"], dtype=float)  # [S, iters]
+        x = np.arange(1, c.shape[1] + 1) * results["horizon"]
+        with np.errstate(all="ignore"):
+            m = np.nanmean(c, 0)
+        ax.plot(x, m, label=r["label"], lw=2.0 if r["label"] in ("PPO", "paper OC") else 1.2)
+    ax.set_xlabel("env steps (per seed)")
+    ax.set_ylabel("episode return (mean over seeds)")
+    ax.set_title(f"{results['env']}: paper OC -> PPO, one technique at a time "
+                 f"({results['seeds']} seeds)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "ablation.png", dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="walker2d")
+    ap.add_argument("--steps", type=int, default=1_000_000)
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--num-envs", type=int, default=128, help="envs per seed (horizon stays 2048)")
+    ap.add_argument("--small", action="store_true", help="CPU smoke size: pendulum, 2 seeds, 20k")
+    ap.add_argument("--only", nargs="+", choices=("ppo", "ladder", "softmax"),
+                    default=("ppo", "ladder", "softmax"), help="programs to run (results merge)")
+    ap.add_argument("--out", required=True)
+    a = ap.parse_args()
+    if a.small:
+        a.env, a.steps, a.seeds, a.num_envs = "inverted_pendulum", 20480, 2, 8
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ppo_cfg = load(ROOT / "configs" / f"ppo_{a.env}.yaml",
+                   {"total_steps": a.steps, "num_envs": a.num_envs})
+    ladder = ladder_configs(ppo_cfg)
+    _check_same_program(ladder)
+    softmax = [("+ softmax PoO", ladder[-1][1].replace(option_policy="softmax"))]
+    programs = [p for name, p in (("ppo", [("PPO", ppo_cfg)]), ("ladder", ladder),
+                                  ("softmax", softmax)) if name in a.only]
+    results = {"env": a.env, "steps_per_seed": ppo_cfg.num_iterations * ppo_cfg.horizon,
+               "seeds": a.seeds, "num_envs": a.num_envs, "rollout": ppo_cfg.rollout_length,
+               "horizon": ppo_cfg.horizon, "device": str(jax.devices()[0].device_kind),
+               "jax": jax.__version__, "rows": [], "programs": []}
+    if (out / "ablation.json").exists():  # merge with rows run earlier (other programs)
+        old = json.loads((out / "ablation.json").read_text())
+        if {k: old[k] for k in ("env", "steps_per_seed", "seeds", "num_envs")} == {
+                k: results[k] for k in ("env", "steps_per_seed", "seeds", "num_envs")}:
+            ran = {r[0] for p in programs for r in p}
+            results["rows"] = [r for r in old["rows"] if r["label"] not in ran]
+            results["programs"] = [p for p in old["programs"] if p["rows"][0] not in ran]
+    for rows in programs:
+        curves, compile_s, run_s, sps = run_program(rows, a.seeds, a.seed)
+        for (label, _), c in zip(rows, curves):
+            finals = np.array([final_return(s) for s in c])
+            results["rows"].append({"label": label, "final": finals.tolist(),
+                                    "mean": float(np.nanmean(finals)),
+                                    "ci95": bootstrap_ci(finals[np.isfinite(finals)]),
+                                    "curves": np.where(np.isfinite(c), c, None).tolist()})
+        results["programs"].append({"rows": [r[0] for r in rows], "compile_s": compile_s,
+                                    "run_s": run_s, "sps": sps})
+        print(f"[ablation] {rows[0][0]}..: compile {compile_s:.0f}s run {run_s:.0f}s "
+              f"({sps:,.0f} steps/s)", flush=True)
+        order = ["PPO"] + [r[0] for r in ladder] + ["+ softmax PoO"]
+        results["rows"].sort(key=lambda r: order.index(r["label"]))
+        write(out, results)
+    print((out / "ablation.md").read_text())
+
+
+if __name__ == "__main__":
+    main()
