@@ -35,9 +35,11 @@ import jax.numpy as jnp
 import numpy as np
 
 import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
-from oc_jax.config import Config
+from oc_jax.config import Config, load
 from oc_jax.envs import make_env
 from oc_jax.train import make_train, seed_keys
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -209,7 +211,8 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         pk = None if r.get("peak_bytes") is None else r["peak_bytes"] / 2**20
-        lines.append(f"| {r['env']} | {r['num_envs']} | {r['seeds']} | {r['num_options']} | "
+        opts = "PPO" if r.get("algo") == "ppo" else r["num_options"]
+        lines.append(f"| {r['env']} | {r['num_envs']} | {r['seeds']} | {opts} | "
                      f"{_fmt(r['ceiling_sps'], ',.0f')} | {_fmt(r['train_sps'], ',.0f')} | "
                      f"{_fmt(r['ratio'], '.2f')} | {_fmt(r.get('brax_sps'), ',.0f')} | "
                      f"{_fmt(r.get('ours_over_brax'), '.2f')} | {_fmt(r['compile_s'], '.1f')} | "
@@ -224,7 +227,9 @@ def main() -> None:
     p.add_argument("--env", nargs="+", default=["inverted_pendulum"])
     p.add_argument("--num-envs", nargs="+", type=int, default=[8])
     p.add_argument("--seeds", nargs="+", type=int, default=[1])
-    p.add_argument("--options", nargs="+", type=int, default=[2])
+    p.add_argument("--options", nargs="+", default=["2"],
+                   help="option counts of the option agent, and/or 'ppo' for our PPO baseline "
+                        "(configs/ppo_<env>.yaml's techniques at the benchmark's shape)")
     p.add_argument("--rollout-length", type=int, default=256, help="steps per env per update")
     p.add_argument("--iters-per-chunk", type=int, default=2)
     p.add_argument("--brax-ppo", action="store_true", help="also run brax's PPO trainer (peer)")
@@ -253,7 +258,8 @@ def main() -> None:
     def emit(row):
         rows.append(row)
         pk = row.get("peak_bytes")
-        print(f"{row['env']:18s} {row['num_envs']:6d} {row['seeds']:5d} {row['num_options']:4d} "
+        opts = "ppo" if row.get("algo") == "ppo" else str(row["num_options"])
+        print(f"{row['env']:18s} {row['num_envs']:6d} {row['seeds']:5d} {opts:>4s} "
               f"{_fmt(row['ceiling_sps'], '11.0f')} {_fmt(row['train_sps'], '11.0f')} "
               f"{_fmt(row['ratio'], '6.2f')} {_fmt(row.get('brax_sps'), '11.0f')} "
               f"{_fmt(row.get('ours_over_brax'), '6.2f')} {_fmt(row['compile_s'], '9.1f')} "
@@ -274,11 +280,16 @@ def main() -> None:
                 ceiling = raw_steps_per_second(env, n, s)
                 for o in a.options:
                     horizon = n * a.rollout_length
-                    cfg = Config(env=env, num_options=o, num_envs=n, horizon=horizon,
-                                 num_minibatches=32, total_steps=horizon * a.iters_per_chunk * 4,
-                                 num_seeds=s, iters_per_chunk=a.iters_per_chunk)
+                    shape = dict(env=env, num_envs=n, horizon=horizon, num_minibatches=32,
+                                 total_steps=horizon * a.iters_per_chunk * 4, num_seeds=s,
+                                 iters_per_chunk=a.iters_per_chunk)
+                    if o == "ppo":
+                        cfg = load(ROOT / "configs" / f"ppo_{env}.yaml", shape)
+                    else:
+                        cfg = Config(**shape, num_options=int(o))
                     ours, comp = train_steps_per_second(cfg)
-                    row = dict(env=env, num_envs=n, seeds=s, num_options=o, ceiling_sps=ceiling,
+                    row = dict(env=env, num_envs=n, seeds=s, num_options=cfg.num_options,
+                               algo=cfg.algo, ceiling_sps=ceiling,
                                train_sps=ours, ratio=ours / ceiling, compile_s=comp,
                                peak_bytes=peak_bytes(), device=str(dev), jax=jax.__version__)
                     mine.append(row)
