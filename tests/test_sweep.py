@@ -113,3 +113,88 @@ def test_existing_sweep_folder_is_not_overwritten(swept, capsys):
     assert main(["sweep", "--set", *TINY, "--out", str(swept), "--no-progress"]) == 2
     assert "already exists" in capsys.readouterr().err
     assert (swept / "sweep.yaml").is_file()
+
+
+# ------------------------------------------------------------------------------------------------
+# experiments/figures.py, drawn from synthetic finished runs (no training)
+
+
+def _load(name):
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"experiments_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _figures():
+    return _load("figures")
+
+
+def _fake_sweep(d, options, seeds, total, horizon, level):
+    """A sweep folder whose cells hold made-up curves: return = level(k) * t / total + seed."""
+    spec = sweep.make_spec(config="configs/inverted_pendulum.yaml", overrides={"total_steps": total},
+                           options=options, seeds=seeds)
+    d.mkdir(parents=True)
+    sweep.write_spec(spec, d)
+    for c in sweep.cells(spec)[:-1]:  # the last cell stays pending
+        cd = sweep.cell_dir(d, c)
+        cd.mkdir(parents=True)
+        with open(cd / "metrics.jsonl", "w") as f:
+            for t in range(horizon, total + 1, horizon):
+                f.write(json.dumps({"seed": c.seed, "env_steps": t, "episodes": 2,
+                                    "episode_return": level(c.config.num_options) * t / total + c.seed})
+                        + "\n")
+        (cd / "summary.json").write_text(json.dumps({"status": "done"}))
+    return spec
+
+
+def test_figure1_draws_finished_runs_marks_missing_panels_and_writes_csv(tmp_path):
+    figs = _figures()
+    _fake_sweep(tmp_path / "figure1" / "inverted_pendulum", [1, 2], [0, 1, 2], 50_000, 5000,
+                lambda k: 1000 / k)
+    assert figs.main(["figure1", "--draw-only", "--out", str(tmp_path), "--small"]) == 0
+    for f in ("figure1.png", "figure1.pdf", "figure1_curves.csv", "figure1_seeds.csv",
+              "figure1_final.csv", "figure1_final.md"):
+        assert (tmp_path / f).stat().st_size > 100, f
+    rows = list(csv.DictReader(open(tmp_path / "figure1_curves.csv")))
+    one = [r for r in rows if r["curve"] == "1 option"]
+    two = [r for r in rows if r["curve"] == "2 options"]
+    assert len(one) == 10 and one[-1]["n_seeds"] == "3" and two[-1]["n_seeds"] == "2"  # 1 pending
+    np.testing.assert_allclose([float(r["mean"]) for r in one], 1000 * np.arange(1, 11) / 10 + 1.0,
+                               rtol=1e-3)  # seeds 0,1,2 -> +1 on average
+    assert all(float(r["ci_low"]) <= float(r["mean"]) <= float(r["ci_high"]) for r in one)
+    assert {r["task"] for r in rows} == {"inverted_pendulum"}  # walker2d / quadx: missing panels
+    final = {r["curve"]: r for r in csv.DictReader(open(tmp_path / "figure1_final.csv"))}
+    np.testing.assert_allclose(float(final["1 option"]["mean"]), 1001.0, rtol=1e-3)  # last 10 %: 1 bin
+    np.testing.assert_allclose(float(final["2 options"]["iqm"]), 500.5, rtol=1e-3)
+
+
+def test_figure2_draws_ours_beside_sb3_from_run_folders(tmp_path):
+    figs = _figures()
+    _fake_sweep(tmp_path / "figure2" / "walker2d", None, [0, 1, 2], 20_000, 5000, lambda k: 100)
+    for s in (0, 1):
+        d = tmp_path / "figure2" / "sb3" / "walker2d" / f"seed={s}"
+        d.mkdir(parents=True)
+        (d / "metrics.jsonl").write_text("".join(
+            json.dumps({"seed": s, "env_steps": t, "episode_return": 300.0, "episodes": 1}) + "\n"
+            for t in range(2048, 20_481, 2048)))
+        (d / "summary.json").write_text(json.dumps({"status": "done", "env_steps_per_seed": 20480}))
+    assert figs.main(["figure2", "--draw-only", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "figure2.png").stat().st_size > 1000
+    final = {r["curve"]: r for r in csv.DictReader(open(tmp_path / "figure2_final.csv"))}
+    assert set(final) == {"ours: PPO", "SB3 PPO"} and final["SB3 PPO"]["n"] == "2"
+    np.testing.assert_allclose(float(final["SB3 PPO"]["mean"]), 300.0)
+
+
+def test_sb3_ppo_writes_a_run_folder(tmp_path):
+    pytest.importorskip("stable_baselines3", reason="the sb3 extra is not installed")
+    s = _load("sb3_ppo").run_sb3("gym:InvertedPendulum-v5", 2048, 0, tmp_path / "sb3")
+    rows = _rows(tmp_path / "sb3")
+    assert s["status"] == "done" and rows[0]["env_steps"] == 2048 and rows[0]["episodes"] > 10
+    assert 1 <= rows[0]["episode_return"] < 100  # random-ish policy: the pole falls quickly

@@ -1,0 +1,5 @@
+# Figure 2, our PPO on MJX InvertedPendulum, --small (a 2-core CPU): 2 seeds x 150k steps.
+config: configs/ppo_inverted_pendulum.yaml
+set:
+  total_steps: 150000
+seeds: 2

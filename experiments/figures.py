@@ -1,0 +1,408 @@
+"""Reproduce the paper's Figure 1 (Option-Critic with intra-option PPO, 1/2/4 options) and Figure 2
+(PPO: ours beside Stable-Baselines3) as PNG + PDF + CSV, with honest across-seed statistics.
+
+    python experiments/figures.py figure1 [--small] [--out DIR] [--tasks T ...] [--seeds N] [--gpus N]
+    python experiments/figures.py figure2 [--small] [--out DIR] [--tasks T ...] [--no-sb3] [--no-ours]
+    python experiments/figures.py figure1 --draw-only --out DIR        # redraw from what finished
+
+Each task's runs are one `oc-jax sweep` folder (configs/sweeps/figure*_<task>[_small].yaml), so a
+rerun with the same --out resumes: finished cells are skipped. Curves are binned over 5000 env steps
+(the paper's smoothing), drawn as the mean over seeds with a 95 % percentile-bootstrap band; the
+final-return table (mean and IQM over seeds, each with a 95 % bootstrap CI) uses each seed's mean
+binned return over the last 10 % of training. A task with no finished run is drawn as a marked
+empty panel saying how to produce it (QuadX-Waypoints is host-stepped: ~2.4 h per 1.5M-step seed on
+a 2-core CPU, so it is only run when asked for with --tasks quadx_waypoints).
+
+--small: the whole figure on a 2-core CPU in <= 30 min: fewer seeds, fewer steps (stamped on the
+figure). Default: the full figure for a GPU, 16 seeds per curve, the paper's step budgets.
+--gpus N runs one sweep group (task x option count) per GPU, N at a time, in subprocesses.
+
+Outputs in OUT (default experiments/results/figures[_small]):
+    figureK.png / .pdf           the figure
+    figureK_curves.csv           task, curve, env_steps (bin right edge), mean, ci_low, ci_high, n_seeds
+    figureK_seeds.csv            task, curve, seed, env_steps, binned return (the data under the curves)
+    figureK_final.csv / .md      task, curve, n, mean [95 % CI], IQM [95 % CI]
+    figureK_timing.json          per task: wall time of this call, per-program compile / train seconds
+    figureK/<task>/              the sweep folders (cells with config.yaml, metrics.jsonl, summary.json)
+    figure2/sb3/<task>/seed=S/   SB3 runs, same files
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import queue
+import subprocess
+import sys
+import time
+from concurrent import futures
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from oc_jax import stats  # noqa: E402
+from oc_jax import sweep as sw  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    title: str
+    steps: int  # the paper's budget (env steps per seed)
+    options: tuple[int, ...]  # Figure 1's option counts
+    sb3_env: str | None  # host env for Figure 2's SB3 PPO
+    host: bool = False  # host-stepped in our trainer (not vmappable; slow)
+
+
+TASKS = {
+    "inverted_pendulum": Task("inverted_pendulum", "InvertedPendulum", 500_000, (1, 2, 4),
+                              "gym:InvertedPendulum-v5"),
+    "walker2d": Task("walker2d", "Walker2d", 500_000, (1, 2, 4), "gym:Walker2d-v5"),
+    "quadx_waypoints": Task("quadx_waypoints", "QuadX-Waypoints", 1_500_000, (1, 2),
+                            "pyflyt:QuadX-Waypoints-v4", host=True),
+}
+DEFAULT_TASKS = ("inverted_pendulum", "walker2d")  # MJX: run by default; QuadX only when asked
+SMALL = {  # --small: SB3 steps / seeds per task (our runs: configs/sweeps/*_small.yaml)
+    "inverted_pendulum": (150_000, 2), "walker2d": (50_000, 2), "quadx_waypoints": (20_000, 1)}
+COLORS = {"1 option": "C0", "2 options": "C1", "4 options": "C2", "ours: PPO": "C3",
+          "SB3 PPO": "C4"}
+
+
+def spec_path(fig: str, task: str, small: bool, kind: str = "") -> Path:
+    return ROOT / "configs" / "sweeps" / f"{fig}{kind}_{task}{'_small' if small else ''}.yaml"
+
+
+# ------------------------------------------------------------------------------------------------
+# running
+
+
+def _prepare(spec: sw.SweepSpec, out: Path) -> None:
+    """Create the sweep folder, or check an existing one holds this very sweep (then it resumes)."""
+    if (out / sw.SWEEP_FILE).is_file():
+        old = sw.read_spec(out)
+        if (old.base, old.grid, old.seeds) != (spec.base, spec.grid, spec.seeds):
+            raise SystemExit(f"figures: '{out}' holds a different sweep (other size or settings); "
+                             "use another --out")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    sw.write_spec(spec, out)
+
+
+def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, progress: bool) -> float:
+    """Run (or resume) one task's sweep; returns the wall seconds of this call."""
+    spec = sw.make_spec(spec_file, seeds=seeds)
+    _prepare(spec, out)
+    t0 = time.perf_counter()
+    if gpus <= 1:
+        s = sw.run_sweep(None, out, resume=True, progress=progress)
+        if s["interrupted"] is not None:
+            raise SystemExit(f"figures: interrupted; rerun the same command to resume {out}")
+    else:  # one subprocess per static group (e.g. option count), each pinned to a free GPU
+        keys = [k for k in spec.grid if sw.FIELD_KINDS[k] == "static"]
+        jobs = sorted({tuple((k, sw._fmt(c.setting[k])) for k in keys) for c in sw.cells(spec)})
+        free: queue.Queue[int] = queue.Queue()
+        for i in range(gpus):
+            free.put(i)
+
+        def one(job):
+            gpu = free.get()
+            try:
+                cmd = [sys.executable, "-m", "oc_jax", "sweep", "--resume", str(out), "--no-progress",
+                       *(["--only", *[f"{k}={v}" for k, v in job]] if job else [])]
+                env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu), "PYTHONPATH": str(ROOT)}
+                return subprocess.run(cmd, env=env, cwd=ROOT).returncode
+            finally:
+                free.put(gpu)
+
+        with futures.ThreadPoolExecutor(gpus) as pool:
+            rcs = list(pool.map(one, jobs))
+        sw.write_table(out, spec)
+        if any(rcs):
+            print(f"figures: {sum(1 for r in rcs if r)} sweep process(es) failed in {out}", file=sys.stderr)
+    return time.perf_counter() - t0
+
+
+def _sb3_job(args: tuple[str, int, int, str]) -> str:
+    from experiments.sb3_ppo import run_sb3
+
+    env, steps, seed, out = args
+    run_sb3(env, steps, seed, out)
+    return out
+
+
+def run_sb3_task(task: Task, out: Path, steps: int, seeds: int, workers: int) -> float:
+    """SB3 PPO seeds 0..seeds-1 on task.sb3_env (finished seeds are skipped)."""
+    todo = [(task.sb3_env, steps, s, str(out / f"seed={s}")) for s in range(seeds)
+            if not (out / f"seed={s}" / "summary.json").is_file()]
+    t0 = time.perf_counter()
+    if workers <= 1:
+        for job in todo:
+            _sb3_job(job)
+    else:
+        with futures.ProcessPoolExecutor(workers) as pool:
+            list(pool.map(_sb3_job, todo))
+    return time.perf_counter() - t0
+
+
+# ------------------------------------------------------------------------------------------------
+# collecting and drawing
+
+
+def _option_label(k: int) -> str:
+    return f"{k} option{'s' if k != 1 else ''}"
+
+
+def sweep_curves(d: Path, label_fn) -> tuple[dict[str, list[dict]], dict[str, Any]]:
+    """Finished cells' rows of a sweep folder grouped by `label_fn(cell)`; plus a status summary."""
+    from oc_jax.runner import read_metrics
+
+    if not (d / sw.SWEEP_FILE).is_file():
+        return {}, {"missing": True}
+    spec = sw.read_spec(d)
+    groups: dict[str, list[dict]] = {}
+    status = {"done": 0, "failed": 0, "pending": 0, "total_steps": spec.base["total_steps"],
+              "num_envs": spec.base["num_envs"], "seeds": len(spec.seeds)}
+    for c in sw.cells(spec):
+        st = sw.cell_status(d, c)
+        status[st] += 1
+        if st == "done":
+            groups.setdefault(label_fn(c), []).extend(read_metrics(sw.cell_dir(d, c)))
+    return groups, status
+
+
+def sb3_curves(d: Path) -> tuple[list[dict], dict[str, Any]]:
+    from oc_jax.runner import read_metrics
+
+    rows, n, steps = [], 0, 0
+    for s in sorted(d.glob("seed=*")):
+        if (s / "summary.json").is_file():
+            rows.extend(read_metrics(s))
+            n += 1
+            steps = max(steps, json.loads((s / "summary.json").read_text())["env_steps_per_seed"])
+    return rows, {"done": n, "missing": n == 0, "total_steps": steps}
+
+
+class Panel:
+    def __init__(self, task: Task, curves: dict[str, stats.CurveStats], note: str, missing: str):
+        self.task, self.curves, self.note, self.missing = task, curves, note, missing
+
+
+def draw(panels: list[Panel], fig_name: str, suptitle: str, small_note: str | None, out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oc_jax.runner import draw_curves
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
+    for ax, p in zip(axes[0], panels):
+        if p.curves:
+            draw_curves(ax, p.curves, COLORS)
+            ax.legend(fontsize=8, loc="lower right")
+        else:
+            ax.set_xticks([])
+            ax.set_yticks([])
+        ax.set_title(f"{p.task.title}\n{p.note}", fontsize=9)
+        if p.missing:
+            ax.text(0.5, 0.5, p.missing, transform=ax.transAxes, ha="center", va="center", fontsize=8,
+                    wrap=True, color="firebrick",
+                    bbox=dict(boxstyle="round", fc="mistyrose", ec="firebrick", alpha=0.9))
+    fig.suptitle(suptitle, fontsize=10)
+    if small_note:
+        fig.text(0.5, 0.005, small_note, ha="center", va="bottom", fontsize=9, color="darkred",
+                 weight="bold")
+    fig.tight_layout(rect=(0, 0.04 if small_note else 0, 1, 0.93))
+    for ext in ("png", "pdf"):
+        fig.savefig(out / f"{fig_name}.{ext}", dpi=130)
+    plt.close(fig)
+
+
+def write_tables(panels: list[Panel], fig_name: str, out: Path) -> list[dict[str, Any]]:
+    finals = []
+    with open(out / f"{fig_name}_curves.csv", "w", newline="") as fc, \
+            open(out / f"{fig_name}_seeds.csv", "w", newline="") as fs:
+        wc, ws = csv.writer(fc), csv.writer(fs)
+        wc.writerow(["task", "curve", "env_steps", "mean", "ci_low", "ci_high", "n_seeds"])
+        ws.writerow(["task", "curve", "seed", "env_steps", "return"])
+        for p in panels:
+            for label, cs in p.curves.items():
+                for j, x in enumerate(cs.edges):
+                    wc.writerow([p.task.name, label, int(x), _num(cs.mean[j]), _num(cs.lo[j]),
+                                 _num(cs.hi[j]), len(cs.seeds)])
+                    for i, s in enumerate(cs.seeds):
+                        ws.writerow([p.task.name, label, s, int(x), _num(cs.per_seed[i, j])])
+                last = stats.final_returns(cs.per_seed)
+                finals.append({"task": p.task.name, "curve": label,
+                               "final_window_steps": int(round(0.1 * len(cs.edges))) * stats.BIN_STEPS,
+                               **stats.summarize(last)})
+    keys = ["task", "curve", "n", "mean", "mean_lo", "mean_hi", "iqm", "iqm_lo", "iqm_hi",
+            "final_window_steps"]
+    with open(out / f"{fig_name}_final.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows({k: _num(r[k]) if isinstance(r[k], float) else r[k] for k in keys} for r in finals)
+    lines = ["| task | curve | seeds | final return, mean [95% CI] | IQM [95% CI] |",
+             "|---|---|---|---|---|"]
+    for r in finals:
+        lines.append(f"| {r['task']} | {r['curve']} | {r['n']} | {_ci(r, 'mean')} | {_ci(r, 'iqm')} |")
+    lines.append("")
+    lines.append("Final return: each seed's mean 5000-step-binned episode return over the last 10 % of "
+                 "training; CIs: percentile bootstrap over seeds (2000 resamples).")
+    (out / f"{fig_name}_final.md").write_text("\n".join(lines) + "\n")
+    return finals
+
+
+def _num(v: float) -> str:
+    return "" if v is None or not np.isfinite(v) else f"{v:.4g}"
+
+
+def _ci(r: dict[str, Any], k: str) -> str:
+    if not np.isfinite(r[k]):
+        return "n/a"
+    if not np.isfinite(r[f"{k}_lo"]):
+        return f"{r[k]:.1f} [n/a]"
+    return f"{r[k]:.1f} [{r[f'{k}_lo']:.1f}, {r[f'{k}_hi']:.1f}]"
+
+
+def _status_note(st: dict[str, Any], envs: bool = True) -> str:
+    if st.get("missing"):
+        return ""
+    bits = [f"{st['total_steps'] / 1e3:.0f}k steps"]
+    if envs and "num_envs" in st:
+        bits.append(f"{st['num_envs']} envs/seed")
+    if st.get("pending") or st.get("failed"):
+        bits.append(f"{st['done']} done, {st.get('failed', 0)} failed, {st.get('pending', 0)} pending cells")
+    return ", ".join(bits)
+
+
+def _stats(groups: dict[str, list[dict]], total: int) -> dict[str, stats.CurveStats]:
+    return {k: stats.curve_stats(v, total) for k, v in groups.items() if v}
+
+
+def figure1(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any]]:
+    panels = []
+    for t in TASKS.values():
+        d = out / "figure1" / t.name
+        groups, st = sweep_curves(d, lambda c: _option_label(c.config.num_options))
+        order = {_option_label(k): k for k in (1, 2, 4)}
+        groups = dict(sorted(groups.items(), key=lambda kv: order.get(kv[0], 99)))
+        missing = ""
+        if not groups:
+            missing = (f"not run: {t.title} ({t.steps / 1e6:g}M steps, {'/'.join(map(str, t.options))} "
+                       "options)\n" + ("host-stepped (PyBullet): ~2.4 h per seed on a 2-core CPU;\n"
+                                       if t.host else "") +
+                       f"run: experiments/figures.py figure1 --tasks {t.name}{' --small' if small else ''}")
+        panels.append(Panel(t, _stats(groups, st.get("total_steps", t.steps)), _status_note(st), missing))
+    title = ("Figure 1 (reproduction): Option-Critic with intra-option PPO, lr 1e-4, eps 0.15, T = 5000\n"
+             "mean over seeds (n per curve) and 95% bootstrap CI; 5000-step bins")
+    draw(panels, "figure1", title, size_note, out)
+    return write_tables(panels, "figure1", out)
+
+
+def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any]]:
+    panels = []
+    for t in TASKS.values():
+        d = out / "figure2" / t.name
+        groups, st = sweep_curves(d, lambda c: "ours: PPO")
+        rows, st_sb3 = sb3_curves(out / "figure2" / "sb3" / t.name)
+        total = max(st.get("total_steps", 0), st_sb3.get("total_steps", 0)) or t.steps
+        if rows:
+            groups["SB3 PPO"] = rows
+        cs = _stats(groups, total)
+        missing = []
+        if st.get("missing"):
+            missing.append(f"ours (algo: ppo) not run: experiments/figures.py figure2 --tasks {t.name}"
+                           f"{' --small' if small else ''}")
+        if st_sb3["missing"]:
+            missing.append(f"SB3 PPO ({t.sb3_env}) not run (needs the sb3 extra)")
+        note = ", ".join(x for x in [_status_note(st) and f"ours: {_status_note(st)}",
+                                     st_sb3["done"] and f"SB3: {st_sb3['done']} seeds, "
+                                                        f"{st_sb3['total_steps'] / 1e3:.0f}k steps"] if x)
+        panels.append(Panel(t, cs, note, "\n".join(missing)))
+    title = ("Figure 2 (reproduction): PPO, ours (same JAX program, algo: ppo) beside Stable-Baselines3 "
+             "PPO (defaults, gymnasium v5 envs)\nmean over seeds and 95% bootstrap CI; 5000-step bins")
+    draw(panels, "figure2", title, size_note, out)
+    return write_tables(panels, "figure2", out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="Reproduce the paper's Figure 1 / Figure 2")
+    p.add_argument("figure", choices=("figure1", "figure2"))
+    p.add_argument("--small", action="store_true", help="2-core-CPU size (<= 30 min): fewer seeds/steps")
+    p.add_argument("--out", help="output folder (default experiments/results/figures[_small])")
+    p.add_argument("--tasks", nargs="+", choices=tuple(TASKS),
+                   help=f"tasks to run (default {' '.join(DEFAULT_TASKS)}); all are drawn")
+    p.add_argument("--seeds", type=int, help="seeds per curve (default: 16, or the small spec's)")
+    p.add_argument("--gpus", type=int, default=1, help="run sweep groups on this many GPUs at once")
+    p.add_argument("--draw-only", action="store_true", help="run nothing; draw from finished runs")
+    p.add_argument("--no-sb3", action="store_true", help="figure2: skip Stable-Baselines3 runs")
+    p.add_argument("--no-ours", action="store_true", help="figure2: skip our PPO runs")
+    p.add_argument("--sb3-workers", type=int, default=max(1, min(16, (os.cpu_count() or 2) - 1)),
+                   help="SB3 runs in parallel processes (default: cores - 1)")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    out = Path(a.out) if a.out else ROOT / "experiments" / "results" / f"figures{'_small' if a.small else ''}"
+    out.mkdir(parents=True, exist_ok=True)
+    tasks = [TASKS[t] for t in (a.tasks or DEFAULT_TASKS)]
+    timing_path = out / f"{a.figure}_timing.json"
+    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
+    if not a.draw_only:
+        for t in tasks:
+            if a.figure == "figure1":
+                wall = run_task_sweep(spec_path("figure1", t.name, a.small), out / "figure1" / t.name,
+                                      a.seeds, a.gpus, not a.no_progress)
+                timing.setdefault(t.name, []).append({"wall_seconds": round(wall, 1), "gpus": a.gpus})
+            else:
+                if not a.no_ours:
+                    spec = spec_path("figure2", t.name, a.small, "_ppo")
+                    try:
+                        wall = run_task_sweep(spec, out / "figure2" / t.name, a.seeds, a.gpus,
+                                              not a.no_progress)
+                        timing.setdefault(t.name, []).append({"ours_wall_seconds": round(wall, 1)})
+                    except (sw.SweepError, sw.ConfigError) as e:  # e.g. algo: ppo not on main yet
+                        print(f"figures: our PPO on {t.name} not run: {e}", file=sys.stderr)
+                if not a.no_sb3 and t.sb3_env:
+                    try:
+                        import stable_baselines3  # noqa: F401
+                    except ImportError:
+                        print("figures: SB3 not installed (pip install -e '.[sb3]'); SB3 curves skipped",
+                              file=sys.stderr)
+                        continue
+                    steps, seeds = SMALL[t.name] if a.small else (t.steps, 16)
+                    seeds = a.seeds or seeds
+                    wall = run_sb3_task(t, out / "figure2" / "sb3" / t.name, steps, seeds,
+                                        min(a.sb3_workers, seeds))
+                    timing.setdefault(t.name, []).append({"sb3_wall_seconds": round(wall, 1),
+                                                          "sb3_workers": min(a.sb3_workers, seeds)})
+        for t in tasks:  # per-program compile/train seconds, from the cells
+            for fig_dir in (out / a.figure / t.name,):
+                if (fig_dir / "cells.csv").is_file():
+                    rows = list(csv.DictReader(open(fig_dir / "cells.csv")))
+                    progs = {(r.get("num_options"), r["compile_seconds"], r["train_seconds"])
+                             for r in rows if r["status"] == "done"}
+                    timing[f"{t.name}_programs"] = [
+                        {"num_options": k, "compile_seconds": c, "train_seconds": tr} for k, c, tr in
+                        sorted(progs)]
+        timing_path.write_text(json.dumps(timing, indent=2))
+    note = None
+    if a.small:
+        note = ("SMALL CPU VERSION (--small): few seeds, fewer steps and envs than the paper -- a smoke "
+                "test of the pipeline, not the paper's statistics")
+    finals = (figure1 if a.figure == "figure1" else figure2)(out, a.small, note)
+    print(f"{a.figure}: {out / (a.figure + '.png')} (+ .pdf, _curves.csv, _seeds.csv, _final.csv/.md)")
+    for r in finals:
+        print(f"  {r['task']:18s} {r['curve']:12s} n={r['n']:2d}  final mean {_ci(r, 'mean'):28s} "
+              f"IQM {_ci(r, 'iqm')}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,118 @@
+"""Stable-Baselines3 PPO on the gymnasium versions of the paper's tasks, logged like an oc-jax run.
+
+The paper's Figure 2 is SB3's PPO (Raffin et al. 2021) on the same tasks. This runs it with SB3's
+default PPO hyper-parameters (what "PPO from stable baselines 3" means without further detail:
+n_steps 2048, batch 64, 10 epochs, lr 3e-4, GAE 0.95, clip 0.2, 64x64 tanh MLPs), one env, on the CPU
+(torch, one thread per run), and writes a run folder that `oc-jax plot` and experiments/figures.py
+read like ours:
+
+    OUT/config.yaml    env id, steps, seed, SB3 hyper-parameters, package versions
+    OUT/metrics.jsonl  one row per SB3 rollout: seed, env_steps, episode_return (mean of the episodes
+                       that ended in it, NaN if none), episode_length, episodes
+    OUT/summary.json   status, final return, wall time, steps/s
+
+    python experiments/sb3_ppo.py --env gym:InvertedPendulum-v5 --steps 500000 --seed 0 --out DIR
+
+Needs the `sb3` extra (`pip install -e '.[sb3]'`; CPU torch is enough).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {}
+    for p in ("stable-baselines3", "torch", "gymnasium", "mujoco"):
+        try:
+            out[p] = version(p)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
+            episode_length: int = 1000) -> dict[str, Any]:
+    """Train SB3 PPO on host env `env` (e.g. 'gym:Walker2d-v5') and write the run folder."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.env_util import make_vec_env
+
+    from oc_jax.envs.host import env_factory
+
+    torch.set_num_threads(1)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    vec = make_vec_env(env_factory(env, episode_length), n_envs=1, seed=seed)
+    model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0)
+    hp = {k: getattr(model, k) for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda",
+                                         "ent_coef", "vf_coef", "max_grad_norm")}
+    hp["learning_rate"] = model.learning_rate
+    hp["clip_range"] = model.clip_range(1.0)
+    (out / "config.yaml").write_text(yaml.safe_dump(
+        {"algo": "sb3_ppo", "env": env, "total_steps": total_steps, "seed": seed,
+         "sb3_hparams": hp, "versions": _versions()}, sort_keys=False))
+    f = open(out / "metrics.jsonl", "w")
+
+    class Log(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            self.rets, self.lens = [], []
+
+        def _on_step(self) -> bool:
+            for info in self.locals["infos"]:
+                if "episode" in info:  # Monitor (added by make_vec_env) reports finished episodes
+                    self.rets.append(float(info["episode"]["r"]))
+                    self.lens.append(float(info["episode"]["l"]))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            n = len(self.rets)
+            f.write(json.dumps({"seed": seed, "env_steps": int(self.num_timesteps),
+                                "episode_return": sum(self.rets) / n if n else None,
+                                "episode_length": sum(self.lens) / n if n else None,
+                                "episodes": n}) + "\n")
+            f.flush()
+
+    t0 = time.perf_counter()
+    try:
+        model.learn(total_timesteps=total_steps, callback=Log())
+    finally:
+        f.close()
+        vec.close()
+    wall = time.perf_counter() - t0
+    from oc_jax.runner import final_returns, read_metrics
+
+    final = final_returns(read_metrics(out), [seed])[seed]
+    summary = {"status": "done", "algo": "sb3_ppo", "env": env, "seeds": [seed],
+               "env_steps_per_seed": int(model.num_timesteps), "train_seconds": round(wall, 2),
+               "steps_per_second": round(model.num_timesteps / wall, 1),
+               "final_return": {str(seed): None if final is None or not math.isfinite(final) else final},
+               "device": "cpu (torch, 1 thread)"}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", required=True, help="host env name, e.g. gym:InvertedPendulum-v5")
+    p.add_argument("--steps", type=int, required=True)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    s = run_sb3(a.env, a.steps, a.seed, a.out)
+    print(json.dumps(s))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
