@@ -1,7 +1,8 @@
 # Figure 2, our PPO (algo: ppo, configs/ppo_inverted_pendulum.yaml) on MJX InvertedPendulum, full
-# size: 500k steps x 16 seeds in one program, T = 100 envs x 50 as in figure1_inverted_pendulum.yaml.
+# size: 500k steps x 16 seeds in one program, horizon 2048 = 64 envs x 32 (the config: 8 x 256;
+# fewer sequential steps on a GPU, the same 2048 samples per update).
 config: configs/ppo_inverted_pendulum.yaml
 set:
   total_steps: 500000
-  num_envs: 100
+  num_envs: 64
 seeds: 16
