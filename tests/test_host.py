@@ -151,7 +151,7 @@ def test_host_and_device_give_identical_updates():
         d_state.params, d_state.opt_state, d_tr, k)
     p_host, _, _ = host._update_compiled(d_state.params, d_state.opt_state,
                                          jax.tree.map(np.asarray, d_tr),
-                                         jax.tree.map(np.asarray, d_log), hp, k)
+                                         jax.tree.map(np.asarray, d_log), hp, k, np.float32(1.0))
     for a, b in zip(jax.tree.leaves(p_dev), jax.tree.leaves(p_host)):
         np.testing.assert_array_equal(a, b)
     host.close()
