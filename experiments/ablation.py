@@ -19,7 +19,7 @@ compiled program, vmapped over (row x seed); the softmax row and PPO are one pro
 one-step rows run as `advantage: gae` with gae_lambda = 0, which is exactly the one-step Q_U
 (tests/test_algorithms.py).
 
-    python experiments/ablation.py --env walker2d --steps 1000000 --seeds 5 --num-envs 128 --out DIR
+    python experiments/ablation.py --env walker2d --steps 1000000 --seeds 5 --num-envs 256 --out DIR
     python experiments/ablation.py --small --out /tmp/abl          # CPU smoke size
 
 Writes DIR/ablation.json (per-run final returns, per-row mean and 95% bootstrap CI, curves),
@@ -81,8 +81,8 @@ def final_return(curve: np.ndarray, frac: float = 0.05) -> float:
     return float(tail.mean()) if tail.size else float("nan")
 
 
-def run_program(label_cfgs, seeds: int, seed0: int):
-    """One compiled program for rows that differ only in traced hyper-parameters."""
+def compile_program(label_cfgs, seeds: int, seed0: int):
+    """One compiled program for rows that differ only in traced hyper-parameters -> (run, secs)."""
     cfg0 = label_cfgs[0][1]
     tr = make_train(cfg0)
     hps = [c.hparams() for _, c in label_cfgs]
@@ -91,12 +91,16 @@ def run_program(label_cfgs, seeds: int, seed0: int):
     fn = jax.jit(jax.vmap(lambda k, h: tr.train(k, h)[1]["episode_return"]))
     t0 = time.perf_counter()
     compiled = fn.lower(keys, hp).compile()
-    compile_s = time.perf_counter() - t0
+    return (lambda: compiled(keys, hp)), time.perf_counter() - t0
+
+
+def run_program(label_cfgs, seeds: int, run):
+    cfg0 = label_cfgs[0][1]
     t0 = time.perf_counter()
-    curves = np.asarray(jax.block_until_ready(compiled(keys, hp)))  # [R*S, iters]
+    curves = np.asarray(jax.block_until_ready(run()))  # [R*S, iters]
     run_s = time.perf_counter() - t0
     steps = len(label_cfgs) * seeds * cfg0.num_iterations * cfg0.horizon
-    return curves.reshape(len(label_cfgs), seeds, -1), compile_s, run_s, steps / run_s
+    return curves.reshape(len(label_cfgs), seeds, -1), run_s, steps / run_s
 
 
 def _check_same_program(rows):
@@ -154,7 +158,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1_000_000)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--num-envs", type=int, default=128, help="envs per seed (horizon stays 2048)")
+    ap.add_argument("--num-envs", type=int, default=256, help="envs per seed (horizon stays 2048)")
     ap.add_argument("--small", action="store_true", help="CPU smoke size: pendulum, 2 seeds, 20k")
     ap.add_argument("--only", nargs="+", choices=("ppo", "ladder", "softmax"),
                     default=("ppo", "ladder", "softmax"), help="programs to run (results merge)")
@@ -182,8 +186,13 @@ def main() -> None:
             ran = {r[0] for p in programs for r in p}
             results["rows"] = [r for r in old["rows"] if r["label"] not in ran]
             results["programs"] = [p for p in old["programs"] if p["rows"][0] not in ran]
-    for rows in programs:
-        curves, compile_s, run_s, sps = run_program(rows, a.seeds, a.seed)
+    # compile every program first, in parallel threads (XLA compiles off the GIL), then run each
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(len(programs)) as pool:
+        builds = list(pool.map(lambda rows: compile_program(rows, a.seeds, a.seed), programs))
+    for rows, (run, compile_s) in zip(programs, builds):
+        curves, run_s, sps = run_program(rows, a.seeds, run)
         for (label, _), c in zip(rows, curves):
             finals = np.array([final_return(s) for s in c])
             results["rows"].append({"label": label, "final": finals.tolist(),
