@@ -49,6 +49,7 @@ sys.path.insert(0, str(ROOT))
 
 from oc_jax import stats  # noqa: E402
 from oc_jax import sweep as sw  # noqa: E402
+from oc_jax.config import FIELD_KINDS, ConfigError, parse_overrides  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -95,9 +96,10 @@ def _prepare(spec: sw.SweepSpec, out: Path) -> None:
     sw.write_spec(spec, out)
 
 
-def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, progress: bool) -> float:
+def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, progress: bool,
+                   overrides: dict[str, Any] | None = None) -> float:
     """Run (or resume) one task's sweep; returns the wall seconds of this call."""
-    spec = sw.make_spec(spec_file, seeds=seeds)
+    spec = sw.make_spec(spec_file, overrides=overrides, seeds=seeds)
     _prepare(spec, out)
     t0 = time.perf_counter()
     if gpus <= 1:
@@ -105,7 +107,7 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
         if s["interrupted"] is not None:
             raise SystemExit(f"figures: interrupted; rerun the same command to resume {out}")
     else:  # one subprocess per static group (e.g. option count), each pinned to a free GPU
-        keys = [k for k in spec.grid if sw.FIELD_KINDS[k] == "static"]
+        keys = [k for k in spec.grid if FIELD_KINDS[k] == "static"]
         jobs = sorted({tuple((k, sw._fmt(c.setting[k])) for k in keys) for c in sw.cells(spec)})
         free: queue.Queue[int] = queue.Queue()
         for i in range(gpus):
@@ -342,6 +344,9 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"tasks to run (default {' '.join(DEFAULT_TASKS)}); all are drawn")
     p.add_argument("--seeds", type=int, help="seeds per curve (default: 16, or the small spec's)")
     p.add_argument("--gpus", type=int, default=1, help="run sweep groups on this many GPUs at once")
+    p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
+                   help="override the base config of every task's sweep (e.g. total_steps=50000 for a "
+                        "smoke run; stamped on the figure)")
     p.add_argument("--draw-only", action="store_true", help="run nothing; draw from finished runs")
     p.add_argument("--no-sb3", action="store_true", help="figure2: skip Stable-Baselines3 runs")
     p.add_argument("--no-ours", action="store_true", help="figure2: skip our PPO runs")
@@ -354,20 +359,29 @@ def main(argv: list[str] | None = None) -> int:
     tasks = [TASKS[t] for t in (a.tasks or DEFAULT_TASKS)]
     timing_path = out / f"{a.figure}_timing.json"
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
+    overrides = parse_overrides(a.set)
+    note = None
+    if a.small or overrides:
+        note = ("SMALL CPU VERSION (--small): few seeds, fewer steps and envs than the paper -- a smoke "
+                "test of the pipeline, not the paper's statistics" if a.small else "REDUCED RUN")
+        if overrides:
+            note += f" (overrides: {' '.join(a.set)})"
+    draw_fig = figure1 if a.figure == "figure1" else figure2
     if not a.draw_only:
         for t in tasks:
             if a.figure == "figure1":
                 wall = run_task_sweep(spec_path("figure1", t.name, a.small), out / "figure1" / t.name,
-                                      a.seeds, a.gpus, not a.no_progress)
+                                      a.seeds, a.gpus, not a.no_progress, overrides)
                 timing.setdefault(t.name, []).append({"wall_seconds": round(wall, 1), "gpus": a.gpus})
+                draw_fig(out, a.small, note)  # a figure after every task, in case a later one is cut off
             else:
                 if not a.no_ours:
                     spec = spec_path("figure2", t.name, a.small, "_ppo")
                     try:
                         wall = run_task_sweep(spec, out / "figure2" / t.name, a.seeds, a.gpus,
-                                              not a.no_progress)
+                                              not a.no_progress, overrides)
                         timing.setdefault(t.name, []).append({"ours_wall_seconds": round(wall, 1)})
-                    except (sw.SweepError, sw.ConfigError) as e:  # e.g. algo: ppo not on main yet
+                    except (sw.SweepError, ConfigError) as e:  # e.g. algo: ppo not on main yet
                         print(f"figures: our PPO on {t.name} not run: {e}", file=sys.stderr)
                 if not a.no_sb3 and t.sb3_env:
                     try:
@@ -378,10 +392,12 @@ def main(argv: list[str] | None = None) -> int:
                         continue
                     steps, seeds = SMALL[t.name] if a.small else (t.steps, 16)
                     seeds = a.seeds or seeds
+                    steps = int(overrides.get("total_steps", steps))
                     wall = run_sb3_task(t, out / "figure2" / "sb3" / t.name, steps, seeds,
                                         min(a.sb3_workers, seeds))
                     timing.setdefault(t.name, []).append({"sb3_wall_seconds": round(wall, 1),
                                                           "sb3_workers": min(a.sb3_workers, seeds)})
+                draw_fig(out, a.small, note)
         for t in tasks:  # per-program compile/train seconds, from the cells
             for fig_dir in (out / a.figure / t.name,):
                 if (fig_dir / "cells.csv").is_file():
@@ -392,11 +408,7 @@ def main(argv: list[str] | None = None) -> int:
                         {"num_options": k, "compile_seconds": c, "train_seconds": tr} for k, c, tr in
                         sorted(progs)]
         timing_path.write_text(json.dumps(timing, indent=2))
-    note = None
-    if a.small:
-        note = ("SMALL CPU VERSION (--small): few seeds, fewer steps and envs than the paper -- a smoke "
-                "test of the pipeline, not the paper's statistics")
-    finals = (figure1 if a.figure == "figure1" else figure2)(out, a.small, note)
+    finals = draw_fig(out, a.small, note)
     print(f"{a.figure}: {out / (a.figure + '.png')} (+ .pdf, _curves.csv, _seeds.csv, _final.csv/.md)")
     for r in finals:
         print(f"  {r['task']:18s} {r['curve']:12s} n={r['n']:2d}  final mean {_ci(r, 'mean'):28s} "

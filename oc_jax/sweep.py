@@ -452,7 +452,9 @@ def plot_sweep(sweep_dir: str | Path, path: str | Path | None = None) -> Path:
     spec = read_spec(sweep_dir)
     path = Path(path) if path is not None else Path(sweep_dir) / "curves.png"
     env = spec.base["env"]
-    plot_curves(curves(sweep_dir), path, f"{env}: mean and 95% bootstrap CI over seeds",
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp{path.suffix}")  # parallel sweeps: atomic
+    plot_curves(curves(sweep_dir), tmp, f"{env}: mean and 95% bootstrap CI over seeds",
                 total_steps=spec.base["total_steps"])
+    os.replace(tmp, path)
     return path
 

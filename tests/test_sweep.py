@@ -198,3 +198,19 @@ def test_sb3_ppo_writes_a_run_folder(tmp_path):
     rows = _rows(tmp_path / "sb3")
     assert s["status"] == "done" and rows[0]["env_steps"] == 2048 and rows[0]["episodes"] > 10
     assert 1 <= rows[0]["episode_return"] < 100  # random-ish policy: the pole falls quickly
+
+
+def test_every_shipped_sweep_spec_is_valid():
+    from pathlib import Path
+
+    specs = sorted((Path(__file__).resolve().parents[1] / "configs" / "sweeps").glob("*.yaml"))
+    assert len(specs) >= 10
+    for p in specs:
+        spec = sweep.make_spec(p)  # validates every cell's config
+        full = not p.stem.endswith("_small")
+        assert not full or len(spec.seeds) >= 16, p.name  # the full figures: >= 16 seeds per curve
+        if p.stem.startswith("figure1"):
+            assert spec.grid["num_options"] in ([1, 2, 4], [1, 2]), p.name
+            assert (spec.base["lr"], spec.base["epsilon"], spec.base["horizon"]) == (1e-4, 0.15, 5000)
+        else:
+            assert spec.base["algo"] == "ppo", p.name
