@@ -70,8 +70,8 @@ def test_sweep_cell_gets_the_key_and_hparams_of_a_train_run_with_that_seed():
 
 
 def test_resume_skips_finished_cells_and_reruns_cut_off_ones(swept):
-    done = swept / "cells" / "num_options=1,lr=0.001,seed=0"
-    cut = swept / "cells" / "num_options=2,lr=0.001,seed=1"  # 2nd of 4 in its program, 1st of 1 now
+    done = swept / "cells" / "num_options=2,lr=0.001,seed=0"
+    cut = swept / "cells" / "num_options=1,lr=0.001,seed=1"  # 2nd of 4 in its program, 1st of 1 now
     before = _rows(cut)
     stamp = [(done / f).stat().st_mtime_ns for f in ("metrics.jsonl", "summary.json")]
     (cut / "summary.json").unlink()  # as if the sweep was stopped while this cell ran
