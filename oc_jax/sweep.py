@@ -193,8 +193,12 @@ def _matches(cell: Cell, only: dict[str, str]) -> bool:
         if k not in vals:
             raise SweepError(f"--only key '{k}': not a grid key of this sweep (grid: "
                              f"{', '.join(list(vals))})")
-        want = _fmt(parse_overrides([f"x={v}"])["x"])
-        if vals[k] != want and vals[k] != v:
+        raw = parse_overrides([f"x={v}"])["x"]
+        try:  # read the value as the config reads it (1e-3 -> 0.001)
+            want = _fmt(_plain(getattr(cell.config.replace(**{k: raw}), k))) if k != "seed" else str(raw)
+        except ConfigError:
+            want = v
+        if vals[k] != want:
             return False
     return True
 

@@ -76,7 +76,9 @@ def test_resume_skips_finished_cells_and_reruns_cut_off_ones(swept):
     stamp = [(done / f).stat().st_mtime_ns for f in ("metrics.jsonl", "summary.json")]
     (cut / "summary.json").unlink()  # as if the sweep was stopped while this cell ran
     (cut / "metrics.jsonl").write_text("")
-    rc = main(["sweep", "--resume", str(swept), "--no-progress"])
+    with pytest.raises(sweep.SweepError, match="matches no cell"):
+        sweep.run_sweep(None, swept, resume=True, only={"lr": "5e-3"})
+    rc = main(["sweep", "--resume", str(swept), "--no-progress", "--only", "lr=1e-3"])
     assert rc == 0
     assert [(done / f).stat().st_mtime_ns for f in ("metrics.jsonl", "summary.json")] == stamp
     after = _rows(cut)
