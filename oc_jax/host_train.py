@@ -34,6 +34,7 @@ import yaml
 
 from oc_jax.config import Config, ConfigError, to_dict
 from oc_jax.learner import init_opt_state, update
+from oc_jax.losses import option_probs
 from oc_jax.networks import networks_for
 from oc_jax.normalize import NormState
 from oc_jax.rollout import StepLog, Transition, act, arrive, choose_option, first_observation
@@ -113,9 +114,10 @@ class HostTrainer:
             return rng, jax.random.split(k_roll, self.T), k_upd
 
         def update_fn(params, opt_state, tr, log, hp, k_upd, lr_scale):
+            probs = option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)  # acting params
             params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs,
                                                 config.advantage, lr_scale)
-            return params, opt_state, {**rollout_metrics(tr, log, n_opt), **metrics}
+            return params, opt_state, {**rollout_metrics(tr, log, n_opt, probs), **metrics}
 
         self._split_init = jax.jit(init_fn)
         self._params_init = jax.jit(nets.init, static_argnums=1)

@@ -20,9 +20,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from oc_jax.analysis import option_stats
 from oc_jax.config import Config, HParams
 from oc_jax.envs import Env, make_env
 from oc_jax.learner import init_opt_state, update
+from oc_jax.losses import option_probs
 from oc_jax.networks import OptionCriticNets, networks_for
 from oc_jax.rollout import ActorState, StepLog, Transition, init_actor, rollout
 
@@ -43,17 +45,23 @@ def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.where(m.sum() > 0, (x * m).sum() / jnp.maximum(m.sum(), 1.0), jnp.nan)
 
 
-def rollout_metrics(tr: Transition, log: StepLog, num_options: int) -> dict[str, jax.Array]:
-    """Scalars (and [O] vectors) summarising one horizon of acting."""
-    usage = jax.nn.one_hot(tr.option, num_options).reshape(-1, num_options).mean(0)
+def rollout_metrics(tr: Transition, log: StepLog, num_options: int,
+                    probs: jax.Array) -> dict[str, jax.Array]:
+    """Scalars, [O] and [O, B] arrays summarising one horizon of acting: episode statistics, and
+    the option statistics of `oc_jax.analysis.option_stats` (usage, durations and their histogram,
+    termination probability by option, switch rate, option-policy entropy, collapse).
+
+    probs [T, N, O]: pi_Omega(.|s_{t+1}) of the acting policy over options
+    (`losses.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`).
+    """
+    done = tr.terminated | tr.truncated
+    stats = option_stats(tr.option, log.option_ended, log.option_duration, tr.option_terminated,
+                         done, tr.next_beta, probs, num_options)
     return {
         "episode_return": _masked_mean(log.episode_return, log.done),
         "episode_length": _masked_mean(log.episode_length.astype(jnp.float32), log.done),
         "episodes": log.done.sum(),
-        "option_duration": _masked_mean(log.option_duration.astype(jnp.float32), log.option_ended),
-        "termination_rate": _masked_mean(tr.option_terminated.astype(jnp.float32),
-                                         ~(tr.terminated | tr.truncated)),
-        "option_usage": usage,
+        **stats,
         "reward_mean": tr.reward.mean(),
     }
 
@@ -92,13 +100,14 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
     def iteration(state: TrainState, hp: HParams) -> tuple[TrainState, dict]:
         rng, k_roll, k_upd = jax.random.split(state.rng, 3)
         actor, tr, log = rollout(env, nets, state.params, hp, state.actor, k_roll, t_len)
+        probs = option_probs(nets, state.params, tr.next_obs, tr.next_q, hp.epsilon)  # acting params
         params, opt_state, upd_metrics = update(
             nets, state.params, state.opt_state, tr, hp, k_upd, config.update_epochs,
             config.num_minibatches, config.advantage, lr_schedule(config, hp, state.iteration))
         state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
                            env_steps=state.env_steps + config.horizon,
                            iteration=state.iteration + 1)
-        metrics = {**rollout_metrics(tr, log, config.num_options), **upd_metrics,
+        metrics = {**rollout_metrics(tr, log, config.num_options, probs), **upd_metrics,
                    "env_steps": state.env_steps}
         return state, metrics
 

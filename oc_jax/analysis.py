@@ -1,0 +1,130 @@
+"""Option statistics: what the options do, as pure, jittable functions over an option trace.
+
+Everything here takes a trace with time first, [T, N] (T steps of N envs; an evaluation episode is
+N = 1), and returns fixed-shape arrays, so the same code runs inside the jitted training chunk
+(`oc_jax.train.rollout_metrics`, hence the device and the host drivers log the same keys) and on an
+evaluation trace on the host (`oc_jax.evaluate`). The statistics, per horizon:
+
+* ``option_usage`` [O]               -- share of steps on which option w was active;
+* ``option_duration``                -- mean duration (steps) of the option instances that ended in
+                                        the trace (by termination or episode end); an option still
+                                        running at the end of the trace is not counted (censored);
+* ``option_duration_by_option`` [O]  -- the same per option (NaN for an option that never ended);
+* ``option_duration_hist`` [O, B]    -- counts of ended instances per duration bin
+                                        (`DURATION_BIN_EDGES`: fixed power-of-two bins, so shapes
+                                        never change);
+* ``option_beta`` [O]                -- termination probability by option: mean beta_w(s_{t+1}) on
+                                        arrival at a non-final s_{t+1} while w was active;
+* ``switch_rate``                    -- share of within-episode steps after which the active option
+                                        changed (a termination may re-pick the same option, so
+                                        switch_rate <= termination_rate);
+* ``option_entropy``                 -- mean entropy (nats) of the policy over options
+                                        pi_Omega(.|s_{t+1}) at non-final arrivals;
+* ``option_collapse``                -- 1.0 if one option took > 95 % of the steps or the mean
+                                        duration is <= 1.5 steps (options became primitive
+                                        actions); always 0.0 with one option.
+
+Empty means are NaN (e.g. no option ended in the trace).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+# Duration bins: [1], [2], [3, 4], [5, 8], ..., [513, 1024], [1025, inf). Bin b holds durations d with
+# DURATION_BIN_EDGES[b] <= d < DURATION_BIN_EDGES[b + 1] (the last bin is open).
+DURATION_BIN_EDGES = (1, 2, 3, 5, 9, 17, 33, 65, 129, 257, 513, 1025)
+NUM_DURATION_BINS = len(DURATION_BIN_EDGES)
+COLLAPSE_USAGE = 0.95  # one option on more than this share of steps
+COLLAPSE_DURATION = 1.5  # mean option duration at or below this many steps
+
+
+def duration_bin_labels() -> list[str]:
+    """Human-readable labels of the duration bins ("1", "2", "3-4", ..., ">=1025")."""
+    e = DURATION_BIN_EDGES
+    labels = [str(lo) if hi - lo == 1 else f"{lo}-{hi - 1}" for lo, hi in zip(e[:-1], e[1:])]
+    return labels + [f">={e[-1]}"]
+
+
+def masked_mean(x: jax.Array, mask: jax.Array, axis=None) -> jax.Array:
+    """Mean of x where mask, over `axis` (NaN where the mask is empty)."""
+    m = mask.astype(jnp.float32)
+    n = m.sum(axis)
+    return jnp.where(n > 0, (x * m).sum(axis) / jnp.maximum(n, 1.0), jnp.nan)
+
+
+def duration_bin(duration: jax.Array) -> jax.Array:
+    """Bin index of each duration (int [...]); durations < 1 go to bin 0 (never logged)."""
+    edges = jnp.asarray(DURATION_BIN_EDGES)
+    return jnp.clip(jnp.searchsorted(edges, duration, side="right") - 1, 0, NUM_DURATION_BINS - 1)
+
+
+def entropy(probs: jax.Array) -> jax.Array:
+    """Entropy in nats over the last axis (0 log 0 = 0): [..., O] -> [...]."""
+    return -jnp.sum(jnp.where(probs > 0, probs * jnp.log(jnp.where(probs > 0, probs, 1.0)), 0.0),
+                    axis=-1)
+
+
+def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: jax.Array,
+                 option_terminated: jax.Array, done: jax.Array, next_beta: jax.Array,
+                 option_probs: jax.Array, num_options: int,
+                 valid: jax.Array | None = None) -> dict[str, jax.Array]:
+    """The option statistics of one trace (see the module docstring for each key).
+
+    option [T, N] int: w_t, active at s_t.
+    option_ended [T, N] bool: w_t ended at s_{t+1} (sampled termination or episode end).
+    option_duration [T, N] int: steps w_t had run including step t (read where option_ended).
+    option_terminated [T, N] bool: sampled termination of w_t at a non-final s_{t+1}.
+    done [T, N] bool: the episode ended at s_{t+1} (terminated or truncated).
+    next_beta [T, N, O]: beta_.(s_{t+1});  option_probs [T, N, O]: pi_Omega(.|s_{t+1}).
+    valid [T, N] bool (default all): steps that belong to the trace (evaluation episodes padded
+    after their end). Returns a dict of scalars, [O] and [O, B] arrays.
+    """
+    valid = jnp.ones(option.shape, bool) if valid is None else jnp.asarray(valid, bool)
+    onehot = jax.nn.one_hot(option, num_options, dtype=jnp.float32)  # [T, N, O]
+    vf = valid.astype(jnp.float32)
+    n_valid = jnp.maximum(vf.sum(), 1.0)
+    usage = (onehot * vf[..., None]).sum((0, 1)) / n_valid
+    ended = option_ended & valid
+    dur = option_duration.astype(jnp.float32)
+    ended_by = onehot * ended[..., None]  # [T, N, O]
+    n_ended_by = ended_by.sum((0, 1))
+    dur_by = jnp.where(n_ended_by > 0, (ended_by * dur[..., None]).sum((0, 1))
+                       / jnp.maximum(n_ended_by, 1.0), jnp.nan)
+    bins = jax.nn.one_hot(duration_bin(option_duration), NUM_DURATION_BINS, dtype=jnp.int32)
+    hist = jnp.einsum("tno,tnb->ob", ended_by.astype(jnp.int32), bins)  # [O, B]
+    live = valid & ~done  # arrivals at non-final states: beta and pi_Omega act there
+    active_beta = jnp.sum(next_beta * onehot, axis=-1)  # beta_{w_t}(s_{t+1}) [T, N]
+    beta_by = masked_mean(active_beta[..., None] * onehot, (onehot * live[..., None]) > 0,
+                          axis=(0, 1))
+    # switch: w_{t+1} != w_t within an episode (both steps in the trace)
+    cont = live[:-1] & valid[1:]
+    switched = option[1:] != option[:-1]
+    mean_dur = masked_mean(dur, ended)
+    collapse = (num_options > 1) & ((jnp.max(usage) > COLLAPSE_USAGE)
+                                    | (mean_dur <= COLLAPSE_DURATION))
+    return {
+        "option_usage": usage,
+        "option_duration": mean_dur,
+        "option_duration_by_option": dur_by,
+        "option_duration_hist": hist,
+        "option_beta": beta_by,
+        "termination_rate": masked_mean(option_terminated.astype(jnp.float32), live),
+        "switch_rate": masked_mean(switched.astype(jnp.float32), cont),
+        "option_entropy": masked_mean(entropy(option_probs), live),
+        "option_collapse": collapse.astype(jnp.float32),
+    }
+
+
+def option_segments(option: np.ndarray) -> list[tuple[int, int, int]]:
+    """Runs of one option in a 1-D trace (host-side, for plots): -> [(start, stop, option)], stop
+    exclusive. A termination that re-picks the same option stays in one run."""
+    option = np.asarray(option)
+    if option.size == 0:
+        return []
+    cuts = np.flatnonzero(np.diff(option) != 0) + 1
+    starts = np.concatenate([[0], cuts])
+    stops = np.concatenate([cuts, [option.size]])
+    return [(int(a), int(b), int(option[a])) for a, b in zip(starts, stops)]
