@@ -6,9 +6,13 @@
                  [--grid lr=1e-4,3e-4 ...] [--out DIR] [--only K=V ...] [--overwrite]
     oc-jax sweep --resume SWEEP_DIR [--only K=V ...]
     oc-jax plot RUN_OR_SWEEP_DIR ... [--out PNG] [--bin 5000] [--title TEXT]
+    oc-jax eval RUN_DIR [--episodes N] [--deterministic] [--seed S] [--agent SEED] [--out DIR] [--overwrite]
+    oc-jax plot-options RUN_DIR [--eval DIR] [--episode K]
+    oc-jax render RUN_DIR [--eval DIR] [--episode K] [--out FILE.gif|.mp4] [--fps F] [--size W H]
 
 Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint), 3 numerical fault,
-128+signal after SIGINT/SIGTERM (a checkpoint was written first).
+4 no headless OpenGL for `render` (the message says how to get one), 128+signal after SIGINT/SIGTERM
+(a checkpoint was written first).
 """
 
 from __future__ import annotations
@@ -55,6 +59,28 @@ def _parser() -> argparse.ArgumentParser:
                     "curves.png)")
     pl.add_argument("--bin", type=int, default=5000, help="env steps per bin (default 5000, the paper's)")
     pl.add_argument("--title", help="figure title")
+    e = sub.add_parser("eval", help="evaluate a trained run: returns and per-step option traces")
+    e.add_argument("run_dir", metavar="RUN_DIR")
+    e.add_argument("--episodes", type=int, default=10, help="episodes, played in parallel (10)")
+    e.add_argument("--deterministic", action="store_true",
+                   help="mean action and greedy option choice (terminations still sampled)")
+    e.add_argument("--seed", type=int, default=0, help="evaluation RNG seed (0)")
+    e.add_argument("--agent", type=int, help="which training seed's agent (default: the first)")
+    e.add_argument("--out", help="output folder (default RUN_DIR/eval)")
+    e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
+    for name, help_ in (("plot-options", "plots of what the options do (PNG, into RUN_DIR/plots)"),
+                        ("render", "video (GIF/MP4) of an evaluation episode, the active option drawn")):
+        q = sub.add_parser(name, help=help_)
+        q.add_argument("run_dir", metavar="RUN_DIR")
+        q.add_argument("--eval", dest="eval_dir",
+                       help="evaluation folder (default RUN_DIR/eval; evaluated first if missing)")
+        q.add_argument("--episode", type=int, default=0, help="which evaluation episode (0)")
+        if name == "render":
+            q.add_argument("--out", help="video file (default <eval>/episode<K>.gif; .mp4 needs "
+                                         "imageio-ffmpeg)")
+            q.add_argument("--fps", type=float, help="frames per second (default: real time)")
+            q.add_argument("--size", type=int, nargs=2, default=(480, 360), metavar=("W", "H"))
+            q.add_argument("--max-frames", type=int, default=1000, help="render at most this many")
     return p
 
 
@@ -117,6 +143,43 @@ def _plot(args) -> int:
     return 0
 
 
+def _analysis_command(args) -> int:
+    """eval / plot-options / render."""
+    from pathlib import Path
+
+    from oc_jax.evaluate import EVAL_DIR, run_eval
+
+    if args.command == "eval":
+        s = run_eval(args.run_dir, args.episodes, args.deterministic, args.seed, args.agent,
+                     args.out, args.overwrite)
+        st = s["option_stats"]
+        print(f"eval: {s['episodes']} episode(s) of seed {s['agent_seed']}'s agent "
+              f"({'deterministic' if s['deterministic'] else 'stochastic'}, seed {s['seed']}): "
+              f"return {s['return_mean']:.1f} +- {s['return_std']:.1f}; option usage "
+              f"{[round(u, 3) for u in st['option_usage']]}, mean duration {st['option_duration']}")
+        print(f"written to {s['out_dir']}")
+        return 0
+    eval_dir = Path(args.eval_dir) if args.eval_dir else Path(args.run_dir) / EVAL_DIR
+    if not (eval_dir / "trace.csv").is_file():
+        if args.eval_dir:
+            from oc_jax.evaluate import EvalError
+
+            raise EvalError(f"'{eval_dir}' holds no evaluation (no trace.csv)")
+        print(f"no evaluation in {eval_dir}: evaluating 10 episodes first (oc-jax eval)", file=sys.stderr)
+        run_eval(args.run_dir, out=eval_dir)
+    if args.command == "plot-options":
+        from oc_jax.plots import plot_options
+
+        for path in plot_options(args.run_dir, eval_dir, args.episode):
+            print(path)
+        return 0
+    from oc_jax.render import render_episode
+
+    print(render_episode(args.run_dir, eval_dir, args.episode, args.out, args.fps,
+                         tuple(args.size), args.max_frames))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     from oc_jax.checkpoint import CheckpointError
@@ -124,6 +187,18 @@ def main(argv: list[str] | None = None) -> int:
     from oc_jax.runner import NumericalError, RunDirError
     from oc_jax.sweep import SweepError
 
+    if args.command in ("eval", "plot-options", "render"):
+        from oc_jax.evaluate import EvalError
+        from oc_jax.render import RenderError
+
+        try:
+            return _analysis_command(args)
+        except (cfg.ConfigError, UnknownEnvError, CheckpointError, EvalError) as e:
+            print(f"oc-jax: error: {e}", file=sys.stderr)
+            return 2
+        except RenderError as e:
+            print(f"oc-jax: error: {e}", file=sys.stderr)
+            return 4
     try:
         if args.command == "sweep":
             return _sweep(args)

@@ -1,0 +1,289 @@
+"""Evaluation of a saved agent: episode returns and per-step option traces, written to the run folder.
+
+`load_agent(run_dir)` restores the trained parameters of one seed from the run's last orbax
+checkpoint (oc_jax/checkpoint.py) and its `config.yaml`. `make_evaluate` builds a jittable program
+that plays `episodes` episodes in parallel (one per env, `episode_length` steps, so every env finishes
+exactly one episode; steps after an env's episode ended are masked out). Each step is
+`oc_jax.rollout.rollout(..., length=1)` -- the training rollout's own step, i.e. the shared `act` /
+`after_step` -- so evaluation cannot drift from training; between steps the program records the
+physics state s_t (MJX envs: qpos, qvel) for the trace, the plots and the video.
+
+`--deterministic` is the same step with the Gaussian's sigma set to 0 (the mean action) and epsilon
+set to 0 (the greedy option whenever one is chosen). Terminations are still sampled from beta: they are
+what is being inspected, and thresholding beta would change when options end. Either way the run is
+reproducible: same run folder, agent and `--seed` give the same returns and traces.
+
+`write_eval` writes, into `RUN_DIR/eval/` (refused if it exists and is not empty, unless overwrite):
+
+* ``returns.csv``  -- episode, return, length;
+* ``trace.csv``    -- episode, step, option, beta (beta_{w_t}(s_{t+1})), option_terminated, reward,
+                      done, and for MJX envs a few state quantities of s_t (`STATE_QUANTITIES`);
+* ``physics.npz``  -- MJX envs: qpos [T, E, nq], qvel [T, E, nv] of s_t and the valid mask [T, E];
+* ``eval.json``    -- what was evaluated (agent seed, checkpoint, seed, mode) and the return and
+                      option statistics (oc_jax/analysis.py) over the evaluation.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from oc_jax.analysis import option_stats
+from oc_jax.config import Config, ConfigError
+from oc_jax.config import load as load_config
+from oc_jax.envs.base import Env
+from oc_jax.losses import epsilon_greedy_probs, take
+from oc_jax.networks import OptionCriticNets
+from oc_jax.rollout import init_actor, rollout
+
+EVAL_DIR = "eval"
+# Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
+STATE_QUANTITIES: dict[str, dict[str, tuple[str, int]]] = {
+    "inverted_pendulum": {"cart_position": ("qpos", 0), "pole_angle": ("qpos", 1)},
+    "walker2d": {"torso_x": ("qpos", 0), "torso_height": ("qpos", 1), "torso_angle": ("qpos", 2),
+                 "forward_velocity": ("qvel", 0)},
+}
+
+
+class EvalError(ValueError):
+    """The run folder cannot be evaluated (no config, no checkpoint, unknown agent seed, ...)."""
+
+
+class Agent(NamedTuple):
+    config: Config
+    env: Env
+    nets: OptionCriticNets
+    params: dict  # one seed's parameters (no seed axis)
+    seed: int  # the training seed this agent belongs to
+    checkpoint: dict  # the checkpoint's meta (chunk, env_steps, ...)
+
+
+class EvalTrace(NamedTuple):
+    """numpy arrays [T, E] (T = episode_length steps of E episodes), time first."""
+
+    option: np.ndarray  # int w_t
+    beta: np.ndarray  # beta_{w_t}(s_{t+1})
+    next_beta: np.ndarray  # [T, E, O]
+    option_probs: np.ndarray  # [T, E, O] pi_Omega(.|s_{t+1}) of the acting policy
+    option_terminated: np.ndarray  # bool
+    option_ended: np.ndarray  # bool
+    option_duration: np.ndarray  # int
+    reward: np.ndarray
+    done: np.ndarray  # bool: the episode ended at s_{t+1}
+    valid: np.ndarray  # bool: step t belongs to the env's first episode
+    episode_return: np.ndarray  # [E]
+    episode_length: np.ndarray  # [E]
+    physics: dict[str, np.ndarray]  # MJX: qpos [T, E, nq], qvel [T, E, nv] of s_t; else empty
+
+
+def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
+    """Config and parameters of one trained seed (default: the run's first) from RUN_DIR."""
+    from oc_jax import checkpoint
+    from oc_jax.envs.registry import is_host_env
+    from oc_jax.train import make_train, seed_keys
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file():
+        raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
+    config = load_config(run_dir / "config.yaml")
+    if is_host_env(config.env):
+        raise EvalError(f"run '{run_dir}' trained host env '{config.env}': host runs write no "
+                        "checkpoint yet, so there is no saved agent to evaluate")
+    seeds = list(range(config.seed, config.seed + config.num_seeds))
+    if agent_seed is None:
+        agent_seed = seeds[0]
+    if agent_seed not in seeds:
+        raise EvalError(f"--agent {agent_seed}: the run trained seeds {seeds[0]}..{seeds[-1]}")
+    trainer = make_train(config)
+    init = jax.vmap(trainer.init, in_axes=(0, None))
+    abstract = jax.eval_shape(init, seed_keys(config.seed, config.num_seeds), config.hparams())
+    state, meta = checkpoint.restore(run_dir, abstract)
+    i = seeds.index(agent_seed)
+    params = jax.tree.map(lambda x: jnp.asarray(x[i]), state.params)
+    return Agent(config, trainer.env, trainer.nets, params, agent_seed, meta)
+
+
+def with_zero_std(params: dict) -> dict:
+    """The same parameters with every policy log-std at -inf: `act` then returns the mean action
+    exactly (sigma = 0; its log-prob is NaN and unused)."""
+    found = []
+
+    def f(path, x):
+        if any(getattr(k, "key", None) == "log_std" for k in path):
+            found.append(path)
+            return jnp.full_like(x, -jnp.inf)
+        return x
+
+    out = jax.tree_util.tree_map_with_path(f, params)
+    if not found:
+        raise EvalError("deterministic evaluation: the policy parameters have no 'log_std'")
+    return out
+
+
+def _physics(inner: Any) -> dict[str, jax.Array]:
+    ps = getattr(inner, "pipeline_state", None)  # brax State on MJX: mjx.Data
+    return {} if ps is None else {"qpos": ps.qpos, "qvel": ps.qvel}
+
+
+def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: int):
+    """-> eval(params, epsilon, rng): (Transition [T, E], StepLog [T, E], physics {k: [T, E, .]})."""
+    def run(params: dict, epsilon: jax.Array, rng: jax.Array):
+        k_reset, k_opt, k_run = jax.random.split(rng, 3)
+        env_state = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
+        actor = init_actor(nets, params, env_state, epsilon, k_opt)
+
+        def step(actor, key):
+            phys = _physics(actor.env_state.inner)  # s_t
+            actor, tr, log = rollout(env, nets, params, epsilon, actor, key, 1)
+            return actor, (jax.tree.map(lambda x: x[0], (tr, log)), phys)
+
+        _, ((tr, log), phys) = jax.lax.scan(step, actor, jax.random.split(k_run, max_steps))
+        return tr, log, phys
+
+    return run
+
+
+_EVAL_CACHE: dict = {}
+
+
+def _compiled_eval(agent: Agent, episodes: int):
+    """The jitted eval program, cached per (static config, episodes): repeated evaluations of runs
+    with the same shapes (e.g. several seeds or eval seeds) compile once per process."""
+    from oc_jax.config import FIELD_KINDS, to_dict
+
+    static = tuple((k, str(v)) for k, v in to_dict(agent.config).items() if FIELD_KINDS[k] == "static")
+    key = (static, episodes)
+    if key not in _EVAL_CACHE:
+        _EVAL_CACHE[key] = jax.jit(make_evaluate(agent.env, agent.nets, episodes,
+                                                 agent.config.episode_length))
+    return _EVAL_CACHE[key]
+
+
+def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
+             seed: int = 0) -> EvalTrace:
+    """Play `episodes` episodes with `agent` (in parallel, one per env) -> numpy EvalTrace."""
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
+    cfg = agent.config
+    params = with_zero_std(agent.params) if deterministic else agent.params
+    epsilon = jnp.float32(0.0 if deterministic else cfg.epsilon)
+    run = _compiled_eval(agent, episodes)
+    tr, log, phys = jax.device_get(run(params, epsilon, jax.random.PRNGKey(seed)))
+    done = np.asarray(log.done)
+    valid = (np.cumsum(done, axis=0) - done) == 0  # up to and including the first episode end
+    first_end = np.argmax(done, axis=0)  # every env ends by episode_length (TimeLimit)
+    cols = np.arange(episodes)
+    probs = np.asarray(epsilon_greedy_probs(jnp.asarray(tr.next_q), epsilon))
+    return EvalTrace(
+        option=np.asarray(tr.option), beta=np.asarray(take(jnp.asarray(tr.next_beta), tr.option)),
+        next_beta=np.asarray(tr.next_beta), option_probs=probs,
+        option_terminated=np.asarray(tr.option_terminated), option_ended=np.asarray(log.option_ended),
+        option_duration=np.asarray(log.option_duration), reward=np.asarray(tr.reward), done=done,
+        valid=valid, episode_return=np.asarray(log.episode_return)[first_end, cols],
+        episode_length=np.asarray(log.episode_length)[first_end, cols],
+        physics={k: np.asarray(v) for k, v in phys.items()})
+
+
+def trace_stats(trace: EvalTrace) -> dict[str, Any]:
+    """The option statistics of oc_jax/analysis.py over the evaluation's valid steps."""
+    s = option_stats(trace.option, trace.option_ended, trace.option_duration,
+                     trace.option_terminated, trace.done, trace.next_beta, trace.option_probs,
+                     trace.next_beta.shape[-1], valid=trace.valid)
+    return {k: _json(np.asarray(v)) for k, v in s.items()}
+
+
+def _json(x: np.ndarray) -> Any:
+    if x.ndim == 0:
+        v = x.item()
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+    return [_json(v) for v in x]
+
+
+def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
+    """The named state quantities of s_t for trace.csv ({} for non-MJX envs)."""
+    if not trace.physics:
+        return {}
+    return {name: trace.physics[field][..., i]
+            for name, (field, i) in STATE_QUANTITIES.get(env_name, {}).items()}
+
+
+def prepare_eval_dir(out: Path, overwrite: bool) -> Path:
+    import shutil
+
+    if out.exists() and (not out.is_dir() or any(out.iterdir())):
+        if not overwrite:
+            raise EvalError(f"evaluation folder '{out}' already exists and is not empty: pass "
+                            "--out for another one or --overwrite")
+        shutil.rmtree(out) if out.is_dir() else out.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
+    """Write returns.csv, trace.csv, physics.npz (MJX) and eval.json into `out` (already prepared)."""
+    with open(out / "returns.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["episode", "return", "length"])
+        for e, (r, n) in enumerate(zip(trace.episode_return, trace.episode_length)):
+            w.writerow([e, f"{float(r):.6g}", int(n)])
+    extra = state_columns(agent.config.env, trace)
+    with open(out / "trace.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["episode", "step", "option", "beta", "option_terminated", "reward", "done",
+                    *extra])
+        for e in range(trace.option.shape[1]):
+            for t in np.flatnonzero(trace.valid[:, e]):
+                w.writerow([e, int(t), int(trace.option[t, e]), f"{float(trace.beta[t, e]):.6g}",
+                            int(trace.option_terminated[t, e]), f"{float(trace.reward[t, e]):.6g}",
+                            int(trace.done[t, e]), *(f"{float(v[t, e]):.6g}" for v in extra.values())])
+    if trace.physics:
+        np.savez_compressed(out / "physics.npz", valid=trace.valid, **trace.physics)
+    returns = trace.episode_return.astype(float)
+    summary = {
+        **info, "env": agent.config.env, "num_options": agent.config.num_options,
+        "agent_seed": agent.seed, "checkpoint_env_steps": agent.checkpoint.get("env_steps"),
+        "episodes": int(returns.size), "return_mean": float(returns.mean()),
+        "return_std": float(returns.std()), "returns": [float(r) for r in returns],
+        "lengths": [int(n) for n in trace.episode_length], "option_stats": trace_stats(trace),
+    }
+    (out / "eval.json").write_text(json.dumps(summary, indent=2))
+    return summary
+
+
+def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = False, seed: int = 0,
+             agent_seed: int | None = None, out: str | Path | None = None,
+             overwrite: bool = False) -> dict[str, Any]:
+    """`oc-jax eval`: load, evaluate, write (into RUN_DIR/eval unless `out`); -> eval.json's dict."""
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
+    out_dir = Path(out) if out is not None else Path(run_dir) / EVAL_DIR
+    if out_dir.exists() and not overwrite and (not out_dir.is_dir() or any(out_dir.iterdir())):
+        prepare_eval_dir(out_dir, overwrite)  # raises before the (slow) load and compile
+    try:
+        agent = load_agent(run_dir, agent_seed)
+    except ConfigError as e:
+        raise EvalError(f"run '{run_dir}': {e}") from None
+    trace = evaluate(agent, episodes, deterministic, seed)
+    prepare_eval_dir(out_dir, overwrite)
+    summary = write_eval(agent, trace, out_dir, {"run_dir": str(run_dir), "seed": seed,
+                                                 "deterministic": deterministic})
+    summary["out_dir"] = str(out_dir)
+    return summary
+
+
+def read_trace(eval_dir: str | Path) -> dict[str, np.ndarray]:
+    """trace.csv -> {column: array [rows]} (for plots)."""
+    with open(Path(eval_dir) / "trace.csv") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], np.array(rows[1:], dtype=float).reshape(-1, len(rows[0]))
+    out = {k: body[:, i] for i, k in enumerate(header)}
+    for k in ("episode", "step", "option", "option_terminated", "done"):
+        out[k] = out[k].astype(int)
+    return out

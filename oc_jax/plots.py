@@ -1,0 +1,281 @@
+"""Plots of what the options do (matplotlib, Agg backend; files only, no windows).
+
+`plot_options(run_dir, eval_dir, episode)` writes into `RUN_DIR/plots/` (regenerated from the data
+each time; the data files are never touched):
+
+* ``option_timeline.png``   -- one evaluation episode: the active option at each step (coloured
+                               band), beta_{w_t}(s_{t+1}) and the reward; for MJX envs also state
+                               quantities of s_t coloured by the active option (Walker2d: torso
+                               height and forward velocity; InvertedPendulum: pole angle, cart);
+* ``option_usage.png``      -- over training (metrics.jsonl), for the evaluated agent's seed:
+                               usage share per option, termination probability by option and
+                               switch rate, option durations (updates flagged as collapsed are
+                               shaded); and each seed's share of its most used option;
+* ``option_durations.png``  -- histograms of option durations per option (fixed power-of-two
+                               bins): the last 20 % of training updates, and the evaluation.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from oc_jax.analysis import duration_bin_labels, option_segments
+
+PLOT_DIR = "plots"
+# State quantities plotted per env (columns of trace.csv, see oc_jax/evaluate.py STATE_QUANTITIES).
+STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
+                "inverted_pendulum": ("pole_angle", "cart_position")}
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def option_colors(n: int) -> list:
+    plt = _plt()
+    cmap = plt.get_cmap("tab10")
+    return [cmap(i % 10) for i in range(n)]
+
+
+def _episode(trace: dict[str, np.ndarray], episode: int) -> dict[str, np.ndarray]:
+    sel = trace["episode"] == episode
+    if not sel.any():
+        raise ValueError(f"--episode {episode}: the evaluation has episodes 0.."
+                         f"{int(trace['episode'].max())}")
+    ep = {k: v[sel] for k, v in trace.items()}
+    order = np.argsort(ep["step"])
+    return {k: v[order] for k, v in ep.items()}
+
+
+def _coloured_line(ax, x: np.ndarray, y: np.ndarray, option: np.ndarray, colors: list) -> None:
+    from matplotlib.collections import LineCollection
+
+    pts = np.stack([x, y], axis=1)
+    segs = np.stack([pts[:-1], pts[1:]], axis=1)
+    ax.add_collection(LineCollection(segs, colors=[colors[o] for o in option[:-1]], lw=1.5))
+    ax.set_xlim(x.min(), max(x.max(), x.min() + 1))
+    lo, hi = float(np.min(y)), float(np.max(y))
+    pad = 0.05 * (hi - lo) if hi > lo else 0.5
+    ax.set_ylim(lo - pad, hi + pad)
+
+
+def plot_timeline(trace: dict[str, np.ndarray], episode: int, num_options: int, env: str,
+                  path: Path, title: str = "") -> Path:
+    """Active option (band), beta and reward over one episode; state quantities coloured by option."""
+    plt = _plt()
+    from matplotlib.patches import Patch
+
+    ep = _episode(trace, episode)
+    t, opt = ep["step"], ep["option"]
+    colors = option_colors(num_options)
+    states = [k for k in STATE_PANELS.get(env, ()) if k in ep]
+    fig, axes = plt.subplots(2 + len(states), 1, figsize=(9, 2.2 * (2 + len(states))), sharex=True,
+                             gridspec_kw={"height_ratios": [0.6, 1.2] + [1.2] * len(states)})
+    ax = axes[0]
+    for a, b, o in option_segments(opt):
+        ax.axvspan(t[a] - 0.5, t[b - 1] + 0.5, color=colors[o], lw=0)
+    term = t[ep["option_terminated"] == 1]
+    ax.vlines(term, 0, 1, color="k", lw=0.6, alpha=0.6)
+    ax.set_yticks([])
+    ax.set_ylabel("option")
+    ax.legend(handles=[Patch(color=colors[o], label=f"option {o}") for o in range(num_options)]
+              + ([plt.Line2D([], [], color="k", lw=0.6, label="termination")] if term.size else []),
+              loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
+    ax.set_title(title or f"{env}: evaluation episode {episode}, {len(t)} steps, return "
+                 f"{ep['reward'].sum():.1f}")
+    ax = axes[1]
+    _coloured_line(ax, t.astype(float), ep["beta"], opt, colors)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_ylabel(r"$\beta_{\omega_t}(s_{t+1})$")
+    ax2 = ax.twinx()
+    ax2.plot(t, ep["reward"], color="0.5", lw=0.7, alpha=0.7)
+    ax2.set_ylabel("reward", color="0.5")
+    for ax, k in zip(axes[2:], states):
+        _coloured_line(ax, t.astype(float), ep[k], opt, colors)
+        ax.set_ylabel(k.replace("_", " "))
+    for ax in axes:
+        ax.grid(alpha=0.25)
+    axes[-1].set_xlabel("step")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _series(rows: list[dict[str, Any]], key: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """(env_steps [U], values [seeds, U, ...]) of a logged key, NaN for None; None if not logged."""
+    if not rows or key not in rows[0]:
+        return None
+    seeds = sorted({r["seed"] for r in rows})
+    per = [[r for r in rows if r["seed"] == s] for s in seeds]
+    u = min(len(p) for p in per)
+    x = np.array([r["env_steps"] for r in per[0][:u]], float)
+    vals = np.array([[np.array(r[key], dtype=float) for r in p[:u]] for p in per], dtype=float)
+    return x, vals
+
+
+def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanmean(a, axis=axis)
+
+
+def _log_axis(ax) -> None:
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+
+    ax.set_yscale("log")
+    ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
+
+
+def plot_usage(rows: list[dict[str, Any]], num_options: int, path: Path, title: str = "",
+               seed: int | None = None) -> Path:
+    """Over training, for one seed (option labels are arbitrary per seed, so they are not averaged):
+    usage share per option, beta by option and switch rate, option durations (collapsed updates
+    shaded); and for every seed the share of its most used option (collapse above 0.95)."""
+    from oc_jax.analysis import COLLAPSE_USAGE
+
+    plt = _plt()
+    colors = option_colors(num_options)
+    usage = _series(rows, "option_usage")
+    if usage is None:
+        raise ValueError("metrics.jsonl has no 'option_usage'")
+    seeds = sorted({r["seed"] for r in rows})
+    seed = seeds[0] if seed is None or seed not in seeds else seed
+    i = seeds.index(seed)
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9.5), sharex=True)
+    x, u = usage
+    axes[0].stackplot(x, np.nan_to_num(u[i]).T, colors=colors,
+                      labels=[f"option {o}" for o in range(num_options)])
+    axes[0].set_ylim(0, 1)
+    axes[0].set_ylabel(f"usage share\n(seed {seed})")
+    axes[0].set_title(title)
+    beta = _series(rows, "option_beta")
+    if beta is not None:
+        for o in range(num_options):
+            axes[1].plot(x, beta[1][i, :, o], color=colors[o], lw=1.2, label=rf"$\beta$ option {o}")
+    sw = _series(rows, "switch_rate")
+    if sw is not None:
+        axes[1].plot(x, sw[1][i], color="k", lw=1, ls="--", label="switch rate")
+    axes[1].set_ylabel(f"termination prob.\n/ switch rate (seed {seed})")
+    axes[1].set_ylim(-0.02, 1.02)
+    dur = _series(rows, "option_duration")
+    if dur is not None:
+        axes[2].plot(x, dur[1][i], color="k", lw=1.2, label="mean (all options)")
+    dbo = _series(rows, "option_duration_by_option")
+    if dbo is not None:
+        for o in range(num_options):
+            axes[2].plot(x, dbo[1][i, :, o], color=colors[o], lw=0.9, alpha=0.8, label=f"option {o}")
+    col = _series(rows, "option_collapse")
+    if col is not None:
+        step = x[1] - x[0] if len(x) > 1 else 1.0
+        for j in np.flatnonzero(col[1][i] > 0.5):
+            axes[2].axvspan(x[j] - step, x[j], color="red", alpha=0.12, lw=0)
+        axes[2].plot([], [], color="red", alpha=0.3, lw=6, label="collapsed")
+    _log_axis(axes[2])
+    axes[2].set_ylabel(f"option duration\n(steps, seed {seed})")
+    dom = np.nanmax(u, axis=-1)  # [seeds, U]
+    for j, s in enumerate(seeds):
+        axes[3].plot(x, dom[j], lw=1.0, alpha=0.8, label=f"seed {s}" if len(seeds) <= 8 else None)
+    axes[3].axhline(COLLAPSE_USAGE, color="red", lw=0.8, ls=":", label=f"collapse ({COLLAPSE_USAGE})")
+    axes[3].set_ylim(1.0 / num_options - 0.02, 1.02)
+    axes[3].set_ylabel("share of the most\nused option")
+    axes[3].set_xlabel("env steps (per seed)")
+    for ax in axes:
+        ax.grid(alpha=0.25)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_durations(rows: list[dict[str, Any]], eval_hist: np.ndarray | None, num_options: int,
+                   path: Path, title: str = "", last_frac: float = 0.2) -> Path:
+    """Duration histograms per option: last `last_frac` of training updates, and the evaluation."""
+    plt = _plt()
+    colors = option_colors(num_options)
+    labels = duration_bin_labels()
+    panels = []
+    hist = _series(rows, "option_duration_hist")
+    if hist is not None:
+        x, h = hist  # [seeds, U, O, B]
+        k = max(1, int(round(last_frac * h.shape[1])))
+        panels.append((f"training, last {k} of {h.shape[1]} updates (all seeds)",
+                       np.nansum(h[:, -k:], axis=(0, 1))))
+    if eval_hist is not None:
+        panels.append(("evaluation", np.asarray(eval_hist, float)))
+    if not panels:
+        raise ValueError("no duration histograms (metrics.jsonl has no 'option_duration_hist' and "
+                         "there is no evaluation)")
+    fig, axes = plt.subplots(len(panels), 1, figsize=(8, 3.2 * len(panels)), squeeze=False)
+    width = 0.8 / num_options
+    for ax, (name, hh) in zip(axes[:, 0], panels):
+        total = max(hh.sum(), 1.0)
+        last = int(np.max(np.flatnonzero(hh.sum(0) > 0), initial=0)) + 1
+        last = max(last, 4)
+        for o in range(num_options):
+            ax.bar(np.arange(last) + (o - (num_options - 1) / 2) * width, hh[o, :last] / total,
+                   width=width, color=colors[o], label=f"option {o} ({int(hh[o].sum())} ended)")
+        ax.set_xticks(np.arange(last), labels[:last], rotation=30, fontsize=8)
+        ax.set_ylabel("share of option instances")
+        ax.set_title(name, fontsize=10)
+        ax.legend(fontsize=8, frameon=False)
+        ax.grid(alpha=0.25, axis="y")
+    axes[-1, 0].set_xlabel("option duration (steps)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int = 0) -> list[Path]:
+    """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
+    import yaml
+
+    from oc_jax.evaluate import EvalError, read_trace
+    from oc_jax.runner import read_metrics
+
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").is_file():
+        raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    env, n_opt = cfg["env"], int(cfg["num_options"])
+    out = run_dir / PLOT_DIR
+    out.mkdir(exist_ok=True)
+    written = []
+    eval_hist, agent_seed = None, None
+    if eval_dir is not None and (Path(eval_dir) / "trace.csv").is_file():
+        trace = read_trace(eval_dir)
+        info = json.loads((Path(eval_dir) / "eval.json").read_text())
+        eval_hist = np.array(info["option_stats"]["option_duration_hist"], float)
+        mode = "deterministic" if info.get("deterministic") else "stochastic"
+        agent_seed = info.get("agent_seed")
+        try:
+            written.append(plot_timeline(
+                trace, episode, n_opt, env, out / "option_timeline.png",
+                f"{env}, {n_opt} options: eval episode {episode} ({mode}), return "
+                f"{info['returns'][episode]:.1f}" if episode < len(info["returns"]) else ""))
+        except ValueError as e:
+            raise EvalError(str(e)) from None
+    rows = read_metrics(run_dir) if (run_dir / "metrics.jsonl").is_file() else []
+    title = f"{env}, {n_opt} options, {len({r['seed'] for r in rows})} seed(s)"
+    if rows and "option_usage" in rows[0]:
+        written.append(plot_usage(rows, n_opt, out / "option_usage.png", title, agent_seed))
+    if (rows and "option_duration_hist" in rows[0]) or eval_hist is not None:
+        written.append(plot_durations(rows, eval_hist, n_opt, out / "option_durations.png", title))
+    return written

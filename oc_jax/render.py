@@ -1,0 +1,224 @@
+"""Video of an evaluation episode with MuJoCo's renderer, the active option drawn on every frame.
+
+`render_episode(run_dir, eval_dir, episode)` replays the recorded physics states (physics.npz of an
+`oc-jax eval`) through `mujoco.Renderer` on the MJX env's own `mj_model`, draws a bar in the active
+option's colour with "option w  beta=..  t=.." on each frame (pillow), and writes a GIF (pillow,
+already a matplotlib dependency) or an MP4 (needs the optional imageio-ffmpeg). Frames are
+subsampled to at most 25 per second of simulated time, played in real time.
+
+Headless OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when it is first imported, so frames
+are rendered in a short child process (`python -m oc_jax.render ...`, numpy + mujoco + pillow only)
+whose `MUJOCO_GL` is the first backend that works: `$MUJOCO_GL` if set, else EGL, then OSMesa.
+A machine with neither gets a one-line `RenderError` naming the fix; eval and plots do not need GL.
+
+Host envs (PyFlyt) have no MuJoCo model; their trajectory plot is `oc_jax.plots` territory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+GL_BACKENDS = ("egl", "osmesa")
+MAX_FPS = 25.0
+# tab10, as the plots (RGB 0-255)
+COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+          (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
+# Camera per env: tracking a body (walker) or a fixed look-at (pendulum).
+CAMERAS = {"walker2d": {"track_body": 1, "distance": 3.5, "elevation": -10.0, "azimuth": 90.0},
+           "inverted_pendulum": {"lookat": (0.0, 0.0, 0.2), "distance": 2.4, "elevation": -10.0,
+                                 "azimuth": 90.0}}
+GL_FIX = ("install EGL (apt-get install libegl1 libgl1-mesa-dri) or OSMesa (apt-get install "
+          "libosmesa6), or set MUJOCO_GL to a working backend; `oc-jax eval` and `oc-jax "
+          "plot-options` work without OpenGL")
+
+_PROBE = """
+import mujoco
+m = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom size="1"/></worldbody></mujoco>')
+r = mujoco.Renderer(m, 16, 16); d = mujoco.MjData(m); mujoco.mj_forward(m, d)
+r.update_scene(d); assert r.render().shape == (16, 16, 3)
+"""
+
+
+class RenderError(RuntimeError):
+    """No headless OpenGL backend, or nothing to render (one line, with the fix)."""
+
+
+def _gl_env(backend: str) -> dict[str, str]:
+    return {**os.environ, "MUJOCO_GL": backend, "PYOPENGL_PLATFORM": backend}
+
+
+_chosen: str | None = None
+
+
+def gl_backend() -> str:
+    """The first MuJoCo GL backend that renders here ($MUJOCO_GL if set, else egl, osmesa)."""
+    global _chosen
+    if _chosen is not None:
+        return _chosen
+    wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
+    candidates = (wanted,) if wanted else GL_BACKENDS
+    errors = []
+    for b in candidates:
+        try:
+            r = subprocess.run([sys.executable, "-c", _PROBE], env=_gl_env(b), capture_output=True,
+                               text=True, timeout=120)
+        except subprocess.TimeoutExpired:
+            errors.append(f"{b}: timed out")
+            continue
+        if r.returncode == 0:
+            _chosen = b
+            return b
+        last = (r.stderr.strip().splitlines() or ["failed"])[-1]
+        errors.append(f"{b}: {last[:120]}")
+    raise RenderError(f"no headless OpenGL for MuJoCo (tried MUJOCO_GL={', '.join(errors)}); fix: "
+                      f"{GL_FIX}")
+
+
+def mj_model_of(env_name: str):
+    """The MuJoCo model behind an MJX env (brax's `sys.mj_model`)."""
+    from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
+    from oc_jax.evaluate import EvalError
+
+    if env_name not in BRAX_ENVS:
+        raise EvalError(f"env '{env_name}' has no MuJoCo model to render (renderable: "
+                          f"{', '.join(BRAX_ENVS)})")
+    return BraxMJXEnv(env_name).brax_env.sys.mj_model
+
+
+def env_dt(env_name: str) -> float:
+    from oc_jax.envs.mjx import BraxMJXEnv
+
+    return float(BraxMJXEnv(env_name).brax_env.dt)
+
+
+def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, out: Path,
+                env_name: str = "", dt: float = 0.04, fps: float | None = None,
+                size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
+    """Render qpos [T, nq] with the option overlay into `out` (.gif / .mp4), in a child process."""
+    import mujoco
+
+    out = Path(out)
+    if out.suffix.lower() not in (".gif", ".mp4"):
+        raise RenderError(f"--out '{out}': must end in .gif or .mp4")
+    backend = gl_backend()
+    stride = max(1, int(np.ceil(1.0 / (dt * MAX_FPS) - 1e-6))) if fps is None else 1
+    fps = 1.0 / (dt * stride) if fps is None else fps
+    idx = np.arange(0, len(qpos), stride)[:max_frames]
+    with tempfile.TemporaryDirectory() as tmp:
+        mujoco.mj_saveModel(model, str(Path(tmp) / "model.mjb"), None)
+        np.savez(Path(tmp) / "frames.npz", qpos=qpos[idx], option=option[idx], beta=beta[idx],
+                 step=idx)
+        spec = {"model": str(Path(tmp) / "model.mjb"), "frames": str(Path(tmp) / "frames.npz"),
+                "out": str(out), "fps": fps, "size": list(size), "camera": CAMERAS.get(env_name, {})}
+        r = subprocess.run([sys.executable, "-m", "oc_jax.render", json.dumps(spec)],
+                           env=_gl_env(backend), capture_output=True, text=True, timeout=1800)
+    if r.returncode != 0:
+        last = (r.stderr.strip().splitlines() or ["failed"])[-1]
+        raise RenderError(f"rendering with MUJOCO_GL={backend} failed: {last[:300]}")
+    return out
+
+
+def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
+                   out: str | Path | None = None, fps: float | None = None,
+                   size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
+    """`oc-jax render`: a video of evaluation episode `episode` -> the file written."""
+    import yaml
+
+    from oc_jax.evaluate import EvalError, read_trace
+
+    run_dir, eval_dir = Path(run_dir), Path(eval_dir)
+    env_name = yaml.safe_load((run_dir / "config.yaml").read_text())["env"]
+    model = mj_model_of(env_name)
+    if not (eval_dir / "physics.npz").is_file():
+        raise EvalError(f"'{eval_dir}' has no physics.npz (re-run oc-jax eval)")
+    phys = np.load(eval_dir / "physics.npz")
+    if not 0 <= episode < phys["qpos"].shape[1]:
+        raise EvalError(f"--episode {episode}: the evaluation has episodes 0.."
+                        f"{phys['qpos'].shape[1] - 1}")
+    valid = phys["valid"][:, episode]
+    qpos = phys["qpos"][valid, episode]
+    tr = read_trace(eval_dir)
+    sel = tr["episode"] == episode
+    order = np.argsort(tr["step"][sel])
+    option, beta = tr["option"][sel][order], tr["beta"][sel][order]
+    out = Path(out) if out is not None else eval_dir / f"episode{episode}.gif"
+    if out.exists():
+        raise EvalError(f"'{out}' already exists: pass another --out")
+    return render_qpos(model, qpos, option, beta, out, env_name, env_dt(env_name), fps, size,
+                       max_frames)
+
+
+# -- the child process: numpy + mujoco + pillow only ----------------------------------------------
+def _draw_overlay(frame: np.ndarray, option: int, beta: float, step: int) -> np.ndarray:
+    from PIL import Image, ImageDraw, ImageFont
+
+    img = Image.fromarray(frame)
+    d = ImageDraw.Draw(img)
+    h = max(16, frame.shape[0] // 15)
+    try:
+        font = ImageFont.load_default(size=int(h * 0.7))
+    except TypeError:  # pillow < 10.1: fixed-size bitmap font
+        font = ImageFont.load_default()
+    color = COLORS[option % len(COLORS)]
+    d.rectangle([0, 0, frame.shape[1], h], fill=color)
+    text = f"option {option}   beta={beta:.2f}   t={step}"
+    if isinstance(font, ImageFont.FreeTypeFont):
+        d.text((6, h // 2), text, fill=(255, 255, 255), font=font, anchor="lm")
+    else:
+        d.text((6, max(1, (h - 11) // 2)), text, fill=(255, 255, 255), font=font)
+    d.rectangle([0, frame.shape[0] - 4, frame.shape[1], frame.shape[0]], fill=color)
+    return np.asarray(img)
+
+
+def _worker(spec: dict) -> None:
+    import mujoco
+
+    model = mujoco.MjModel.from_binary_path(spec["model"])
+    w, h = spec["size"]
+    model.vis.global_.offwidth = max(model.vis.global_.offwidth, w)
+    model.vis.global_.offheight = max(model.vis.global_.offheight, h)
+    data = mujoco.MjData(model)
+    f = np.load(spec["frames"])
+    cam = mujoco.MjvCamera()
+    c = spec["camera"]
+    if "track_body" in c:
+        cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+        cam.trackbodyid = c["track_body"]
+    else:
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = c.get("lookat", model.stat.center)
+    cam.distance = c.get("distance", 1.5 * model.stat.extent)
+    cam.elevation, cam.azimuth = c.get("elevation", -15.0), c.get("azimuth", 90.0)
+    frames = []
+    with mujoco.Renderer(model, h, w) as r:
+        for qpos, o, b, t in zip(f["qpos"], f["option"], f["beta"], f["step"]):
+            data.qpos[:] = qpos
+            mujoco.mj_forward(model, data)
+            r.update_scene(data, camera=cam)
+            frames.append(_draw_overlay(r.render(), int(o), float(b), int(t)))
+    out = Path(spec["out"])
+    if out.suffix.lower() == ".gif":
+        from PIL import Image
+
+        imgs = [Image.fromarray(x) for x in frames]
+        imgs[0].save(out, save_all=True, append_images=imgs[1:], loop=0,
+                     duration=int(round(1000.0 / spec["fps"])), optimize=False)
+    else:
+        try:
+            import imageio.v2 as imageio
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise SystemExit("MP4 needs imageio-ffmpeg: pip install imageio imageio-ffmpeg "
+                             "(or write a .gif)") from None
+        imageio.mimwrite(out, frames, fps=spec["fps"], macro_block_size=1)
+
+
+if __name__ == "__main__":
+    _worker(json.loads(sys.argv[1]))

@@ -1,0 +1,101 @@
+"""oc-jax eval / plot-options on a tiny probe run: reproducible returns and traces, files, errors."""
+
+import csv
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from oc_jax.cli import main
+from oc_jax.config import load
+from oc_jax.evaluate import EvalError, load_agent, read_trace, run_eval, with_zero_std
+from oc_jax.plots import plot_timeline
+from oc_jax.rollout import act
+from oc_jax.runner import run
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("evalrun") / "run"
+    cfg = load(None, {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
+                      "total_steps": 128, "iters_per_chunk": 2, "episode_length": 12,
+                      "hidden_sizes": [8], "num_seeds": 2})
+    run(cfg, out, progress=False)
+    return out
+
+
+def _read(path):
+    return path.read_text()
+
+
+def test_same_seed_same_returns_and_traces(run_dir, tmp_path):
+    a = run_eval(run_dir, episodes=3, seed=5, out=tmp_path / "a")
+    b = run_eval(run_dir, episodes=3, seed=5, out=tmp_path / "b")
+    assert a["returns"] == b["returns"] and len(a["returns"]) == 3
+    assert _read(tmp_path / "a" / "trace.csv") == _read(tmp_path / "b" / "trace.csv")
+    run_eval(run_dir, episodes=3, seed=6, out=tmp_path / "c")
+    assert _read(tmp_path / "a" / "trace.csv") != _read(tmp_path / "c" / "trace.csv")
+    # counter env: reward t at step t, 12-step episodes (time limit) -> return 1 + ... + 12
+    assert a["returns"] == [78.0] * 3 and a["lengths"] == [12] * 3
+    tr = read_trace(tmp_path / "a")
+    assert len(tr["step"]) == 3 * 12 and set(tr["option"]) <= {0, 1}
+    assert np.all((tr["beta"] >= 0) & (tr["beta"] <= 1))
+    with open(tmp_path / "a" / "returns.csv") as f:
+        assert next(csv.reader(f)) == ["episode", "return", "length"]
+    usage = a["option_stats"]["option_usage"]
+    counts = np.bincount(tr["option"], minlength=2) / len(tr["option"])
+    np.testing.assert_allclose(usage, counts, rtol=1e-5)  # stats over exactly the written steps
+
+
+def test_deterministic_is_reproducible_and_uses_the_mean_action(run_dir, tmp_path):
+    a = run_eval(run_dir, episodes=3, deterministic=True, seed=1, out=tmp_path / "a")
+    b = run_eval(run_dir, episodes=3, deterministic=True, seed=1, out=tmp_path / "b")
+    assert a["deterministic"] and a["returns"] == b["returns"]
+    assert _read(tmp_path / "a" / "trace.csv") == _read(tmp_path / "b" / "trace.csv")
+    agent = load_agent(run_dir)
+    obs = jnp.array([[0.0, 0.5], [3.0, 0.1]])
+    option = jnp.array([1, 0])
+    action, _ = act(agent.nets, with_zero_std(agent.params), obs, option, jax.random.PRNGKey(0))
+    mean, _ = agent.nets.pi(agent.params, obs)
+    np.testing.assert_array_equal(action, mean[jnp.arange(2), option])
+
+
+def test_agent_seed_and_errors(run_dir, tmp_path):
+    a0, a1 = load_agent(run_dir, 0), load_agent(run_dir, 1)
+    assert a0.seed == 0 and a1.seed == 1
+    assert not np.array_equal(a0.params["critic"]["params"]["q"]["Dense_0"]["kernel"],
+                              a1.params["critic"]["params"]["q"]["Dense_0"]["kernel"])
+    with pytest.raises(EvalError, match="--agent 7"):
+        load_agent(run_dir, 7)
+    with pytest.raises(EvalError, match="not a run folder"):
+        load_agent(tmp_path)
+    out = tmp_path / "e"
+    assert main(["eval", str(run_dir), "--episodes", "3", "--out", str(out)]) == 0
+    assert main(["eval", str(run_dir), "--episodes", "3", "--out", str(out)]) == 2  # never overwritten
+    assert main(["eval", str(run_dir), "--episodes", "3", "--out", str(out), "--overwrite"]) == 0
+    assert main(["eval", str(run_dir), "--episodes", "0", "--out", str(tmp_path / "f")]) == 2
+    assert main(["render", str(run_dir), "--eval", str(out)]) == 2  # probe env: no MuJoCo model
+
+
+def test_plot_options_writes_the_plots(run_dir, tmp_path, capsys):
+    ev = tmp_path / "ev"
+    run_eval(run_dir, episodes=3, out=ev)
+    assert main(["plot-options", str(run_dir), "--eval", str(ev), "--episode", "1"]) == 0
+    for name in ("option_timeline", "option_usage", "option_durations"):
+        assert (run_dir / "plots" / f"{name}.png").stat().st_size > 5000
+    assert main(["plot-options", str(run_dir), "--eval", str(ev), "--episode", "9"]) == 2
+    rows = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    assert np.array(rows[0]["option_duration_hist"]).shape[0] == 2
+
+
+def test_timeline_colours_walker_state_by_option(tmp_path):
+    """The MJX Walker2d panels (torso height, forward velocity) from a synthetic trace."""
+    t = np.arange(30)
+    trace = {"episode": np.zeros(30, int), "step": t, "option": (t // 7) % 2,
+             "beta": np.linspace(0, 1, 30), "option_terminated": (t % 7 == 6).astype(int),
+             "reward": np.ones(30), "done": (t == 29).astype(int),
+             "torso_height": 1.2 + 0.1 * np.sin(t), "forward_velocity": np.cos(t)}
+    path = plot_timeline(trace, 0, 2, "walker2d", tmp_path / "tl.png")
+    assert path.stat().st_size > 5000
