@@ -8,9 +8,11 @@ exactly one episode; steps after an env's episode ended are masked out). Each st
 `after_step` -- so evaluation cannot drift from training; between steps the program records the
 physics state s_t (MJX envs: qpos, qvel) for the trace, the plots and the video.
 
-`--deterministic` is the same step with the Gaussian's sigma set to 0 (the mean action) and epsilon
-set to 0 (the greedy option whenever one is chosen). Terminations are still sampled from beta: they are
-what is being inspected, and thresholding beta would change when options end. Either way the run is
+The agent acts on observations normalised with its saved statistics (when `normalize_obs` is on),
+as at the end of training. `--deterministic` is the same step with the Gaussian's sigma set to 0
+(the mean action) and the greedy option whenever one is chosen (epsilon = 0; the learned softmax
+policy over options at temperature ~0). Terminations are still sampled from beta: they are what is
+being inspected, and thresholding beta would change when options end. Either way the run is
 reproducible: same run folder, agent and `--seed` give the same returns and traces.
 
 `write_eval` writes, into `RUN_DIR/eval/` (refused if it exists and is not empty, unless overwrite):
@@ -36,12 +38,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from oc_jax.analysis import option_stats
-from oc_jax.config import Config, ConfigError
+from oc_jax.config import Config, ConfigError, HParams
 from oc_jax.config import load as load_config
 from oc_jax.envs.base import Env
-from oc_jax.losses import epsilon_greedy_probs, take
+from oc_jax.losses import option_probs, take
 from oc_jax.networks import OptionCriticNets
-from oc_jax.rollout import init_actor, rollout
+from oc_jax.normalize import NormState, normalize_obs
+from oc_jax.rollout import ActorState, choose_option, rollout
 
 EVAL_DIR = "eval"
 # Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
@@ -61,6 +64,7 @@ class Agent(NamedTuple):
     env: Env
     nets: OptionCriticNets
     params: dict  # one seed's parameters (no seed axis)
+    norm: NormState  # its observation / reward normaliser statistics at the checkpoint
     seed: int  # the training seed this agent belongs to
     checkpoint: dict  # the checkpoint's meta (chunk, env_steps, ...)
 
@@ -75,7 +79,7 @@ class EvalTrace(NamedTuple):
     option_terminated: np.ndarray  # bool
     option_ended: np.ndarray  # bool
     option_duration: np.ndarray  # int
-    reward: np.ndarray
+    reward: np.ndarray  # raw env reward r_t (not the normalised one the learner sees)
     done: np.ndarray  # bool: the episode ended at s_{t+1}
     valid: np.ndarray  # bool: step t belongs to the env's first episode
     episode_return: np.ndarray  # [E]
@@ -107,24 +111,55 @@ def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
     state, meta = checkpoint.restore(run_dir, abstract)
     i = seeds.index(agent_seed)
     params = jax.tree.map(lambda x: jnp.asarray(x[i]), state.params)
-    return Agent(config, trainer.env, trainer.nets, params, agent_seed, meta)
+    norm = jax.tree.map(lambda x: jnp.asarray(x[i]), state.actor.norm)
+    return Agent(config, trainer.env, trainer.nets, params, norm, agent_seed, meta)
+
+
+def _scale_leaves(params: dict, match, value) -> tuple[dict, int]:
+    n = [0]
+
+    def f(path, x):
+        if match(path):
+            n[0] += 1
+            return value(x)
+        return x
+
+    return jax.tree_util.tree_map_with_path(f, params), n[0]
+
+
+def _key(k) -> str:
+    return str(getattr(k, "key", getattr(k, "idx", k)))
 
 
 def with_zero_std(params: dict) -> dict:
     """The same parameters with every policy log-std at -inf: `act` then returns the mean action
     exactly (sigma = 0; its log-prob is NaN and unused)."""
-    found = []
-
-    def f(path, x):
-        if any(getattr(k, "key", None) == "log_std" for k in path):
-            found.append(path)
-            return jnp.full_like(x, -jnp.inf)
-        return x
-
-    out = jax.tree_util.tree_map_with_path(f, params)
-    if not found:
+    out, n = _scale_leaves(params, lambda path: any(_key(k) == "log_std" for k in path),
+                           lambda x: jnp.full_like(x, -jnp.inf))
+    if n == 0:
         raise EvalError("deterministic evaluation: the policy parameters have no 'log_std'")
     return out
+
+
+GREEDY_LOGIT_SCALE = 1e6
+
+
+def with_greedy_selector(params: dict) -> dict:
+    """The learned softmax policy over options at temperature ~0: the selector's output layer
+    (kernel and bias) times 1e6, so its logits are scaled by 1e6 and `choose_option`'s categorical
+    sample is the argmax (up to logit gaps below ~1e-5). No-op without a selector."""
+    if "selector" not in params:
+        return params
+    sel = params["selector"]
+    mlp = dict(sel["params"]["logits"])  # the selector MLP: Dense_0 .. Dense_<len(hidden_sizes)>
+    last = max(mlp, key=lambda n: int(n.split("_")[-1]))
+    mlp[last] = jax.tree.map(lambda x: x * GREEDY_LOGIT_SCALE, mlp[last])
+    return {**params, "selector": {**sel, "params": {**sel["params"], "logits": mlp}}}
+
+
+def deterministic_params(params: dict) -> dict:
+    """Mean action and greedy option choice (see `with_zero_std`, `with_greedy_selector`)."""
+    return with_greedy_selector(with_zero_std(params))
 
 
 def _physics(inner: Any) -> dict[str, jax.Array]:
@@ -133,15 +168,23 @@ def _physics(inner: Any) -> dict[str, jax.Array]:
 
 
 def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: int):
-    """-> eval(params, epsilon, rng): (Transition [T, E], StepLog [T, E], physics {k: [T, E, .]})."""
-    def run(params: dict, epsilon: jax.Array, rng: jax.Array):
+    """-> eval(params, norm, hp, rng): (Transition [T, E], StepLog [T, E], physics {k: [T, E, .]}).
+
+    The actor starts from the agent's saved normaliser statistics (`norm`: the checkpoint's; the
+    per-env discounted returns restart at 0), so observations are normalised as at the end of
+    training; the statistics keep updating during the evaluation as the training rollout does.
+    """
+    def run(params: dict, norm: NormState, hp: HParams, rng: jax.Array):
         k_reset, k_opt, k_run = jax.random.split(rng, 3)
         env_state = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
-        actor = init_actor(nets, params, env_state, epsilon, k_opt)
+        norm = norm.replace(discounted_return=jnp.zeros((episodes,), jnp.float32))
+        obs = normalize_obs(norm, env_state.obs, hp)
+        option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt)  # line 4
+        actor = ActorState(env_state, obs, option, jnp.zeros_like(option), norm)
 
         def step(actor, key):
             phys = _physics(actor.env_state.inner)  # s_t
-            actor, tr, log = rollout(env, nets, params, epsilon, actor, key, 1)
+            actor, tr, log = rollout(env, nets, params, hp, actor, key, 1)
             return actor, (jax.tree.map(lambda x: x[0], (tr, log)), phys)
 
         _, ((tr, log), phys) = jax.lax.scan(step, actor, jax.random.split(k_run, max_steps))
@@ -172,21 +215,26 @@ def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
     if not (isinstance(episodes, int) and episodes >= 1):
         raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
     cfg = agent.config
-    params = with_zero_std(agent.params) if deterministic else agent.params
-    epsilon = jnp.float32(0.0 if deterministic else cfg.epsilon)
+    params = deterministic_params(agent.params) if deterministic else agent.params
+    hp = cfg.hparams()
+    if deterministic:
+        hp = hp.replace(epsilon=jnp.float32(0.0))
     run = _compiled_eval(agent, episodes)
-    tr, log, phys = jax.device_get(run(params, epsilon, jax.random.PRNGKey(seed)))
+    tr, log, phys = run(params, agent.norm, hp, jax.random.PRNGKey(seed))
+    probs = option_probs(agent.nets, params, tr.next_obs, tr.next_q, hp.epsilon)
+    tr, log, phys, probs = jax.device_get((tr, log, phys, probs))
     done = np.asarray(log.done)
     valid = (np.cumsum(done, axis=0) - done) == 0  # up to and including the first episode end
     first_end = np.argmax(done, axis=0)  # every env ends by episode_length (TimeLimit)
     cols = np.arange(episodes)
-    probs = np.asarray(epsilon_greedy_probs(jnp.asarray(tr.next_q), epsilon))
+    ret = np.asarray(log.episode_return)  # raw return so far, including step t
+    reward = np.diff(np.concatenate([np.zeros((1, episodes), ret.dtype), ret]), axis=0)
     return EvalTrace(
         option=np.asarray(tr.option), beta=np.asarray(take(jnp.asarray(tr.next_beta), tr.option)),
-        next_beta=np.asarray(tr.next_beta), option_probs=probs,
+        next_beta=np.asarray(tr.next_beta), option_probs=np.asarray(probs),
         option_terminated=np.asarray(tr.option_terminated), option_ended=np.asarray(log.option_ended),
-        option_duration=np.asarray(log.option_duration), reward=np.asarray(tr.reward), done=done,
-        valid=valid, episode_return=np.asarray(log.episode_return)[first_end, cols],
+        option_duration=np.asarray(log.option_duration), reward=np.where(valid, reward, 0.0),
+        done=done, valid=valid, episode_return=ret[first_end, cols],
         episode_length=np.asarray(log.episode_length)[first_end, cols],
         physics={k: np.asarray(v) for k, v in phys.items()})
 

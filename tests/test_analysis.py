@@ -117,15 +117,15 @@ def test_rollout_metrics_logs_option_stats_and_rows_hold_vectors():
         obs=jnp.zeros((T, N, D)), option=jnp.asarray(tr["option"], jnp.int32),
         action=jnp.zeros((T, N, A)), log_prob=jnp.zeros((T, N)), reward=jnp.ones((T, N)),
         terminated=jnp.asarray(tr["done"]), truncated=jnp.zeros((T, N), bool),
-        next_obs=jnp.zeros((T, N, D)), next_q=jnp.tile(jnp.array([1.0, 0.0]), (T, N, 1)),
+        next_obs=jnp.zeros((T, N, D)), next_q=jnp.zeros((T, N, O)),
         next_beta=jnp.asarray(tr["next_beta"]), option_terminated=jnp.asarray(tr["option_terminated"]))
     log = StepLog(done=jnp.asarray(tr["done"]), episode_return=jnp.full((T, N), 5.0),
                   episode_length=jnp.full((T, N), 5, jnp.int32),
                   option_ended=jnp.asarray(tr["option_ended"]),
                   option_duration=jnp.asarray(tr["option_duration"], jnp.int32))
-    m = jax.jit(rollout_metrics, static_argnums=2)(transition, log, O, jnp.float32(0.2))
-    ref = option_stats(**{**tr, "option_probs": np.broadcast_to([0.9, 0.1], (T, N, O))},
-                       num_options=O)
+    probs = jnp.asarray(tr["option_probs"])
+    m = jax.jit(rollout_metrics, static_argnums=2)(transition, log, O, probs)
+    ref = option_stats(**tr, num_options=O)
     for k, v in ref.items():
         np.testing.assert_allclose(np.asarray(m[k]), np.asarray(v), rtol=1e-6, err_msg=k)
     assert float(m["episode_return"]) == 5.0

@@ -99,3 +99,23 @@ def test_timeline_colours_walker_state_by_option(tmp_path):
              "torso_height": 1.2 + 0.1 * np.sin(t), "forward_velocity": np.cos(t)}
     path = plot_timeline(trace, 0, 2, "walker2d", tmp_path / "tl.png")
     assert path.stat().st_size > 5000
+
+
+def test_greedy_selector_picks_the_argmax_option():
+    """--deterministic with the learned softmax policy over options: the argmax option."""
+    from oc_jax.evaluate import deterministic_params
+    from oc_jax.networks import networks_for
+    from oc_jax.rollout import choose_option
+
+    cfg = load(None, {"env": "probe_counter", "option_policy": "softmax", "num_options": 3,
+                      "hidden_sizes": [8]})
+    nets = networks_for(cfg, 1)
+    params = nets.init(jax.random.PRNGKey(0), 2)
+    obs = 3.0 * jax.random.normal(jax.random.PRNGKey(1), (256, 2))
+    greedy = jnp.argmax(nets.option_logits(params, obs), -1)
+    g = deterministic_params(params)
+    picked = choose_option(nets, g, obs, nets.q(g, obs), jnp.float32(0.0), jax.random.PRNGKey(2))
+    np.testing.assert_array_equal(picked, greedy)
+    sampled = choose_option(nets, params, obs, nets.q(params, obs), jnp.float32(0.0),
+                            jax.random.PRNGKey(2))
+    assert (sampled != greedy).any()  # the stochastic policy does not always pick it
