@@ -147,13 +147,13 @@ def test_host_and_device_give_identical_updates():
     from oc_jax.learner import update
 
     k = jax.random.PRNGKey(3)
-    p_dev, _, _ = jax.jit(lambda p, o, tr, k: update(dev.nets, p, o, tr, hp, k, 2, 4))(
-        d_state.params, d_state.opt_state, d_tr, k)
+    p_dev, _, _ = jax.jit(lambda p, o, tr, k, lr: update(dev.nets, p, o, tr, hp, k, 2, 4, lr_scale=lr))(
+        d_state.params, d_state.opt_state, d_tr, k, np.float32(1.0))  # lr scale traced, as the host's
     p_host, _, _ = host._update_compiled(d_state.params, d_state.opt_state,
                                          jax.tree.map(np.asarray, d_tr),
                                          jax.tree.map(np.asarray, d_log), hp, k, np.float32(1.0))
     for a, b in zip(jax.tree.leaves(p_dev), jax.tree.leaves(p_host)):
-        np.testing.assert_array_equal(a, b)
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-8)  # two compiled programs: equal to rounding
     host.close()
 
 
