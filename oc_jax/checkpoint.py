@@ -37,11 +37,19 @@ def _leaves(tree: Any) -> dict[str, Any]:
     return {str(i): x for i, x in enumerate(jax.tree.leaves(tree)) if x.size > 0}
 
 
+def _host_or_global(x: Any) -> Any:
+    """Host copy of an array this process holds whole; arrays spread over several processes stay
+    global jax.Arrays, which orbax writes collectively (each process its own shards)."""
+    return x if isinstance(x, jax.Array) and not x.is_fully_addressable else np.asarray(x)
+
+
 def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
-    """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards)."""
+    """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards).
+
+    With several processes every process must call it (orbax coordinates the write)."""
     import orbax.checkpoint as ocp
 
-    host = jax.device_get(state)
+    host = jax.tree.map(_host_or_global, state)
     meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
     with _manager(run_dir, create=True) as mngr:
         mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
@@ -57,7 +65,10 @@ def latest(run_dir: Path) -> int | None:
 
 
 def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
-    """Restore the latest checkpoint into the structure/dtypes of `abstract_state`."""
+    """Restore the latest checkpoint into the structure/dtypes of `abstract_state`.
+
+    Leaves given as `jax.ShapeDtypeStruct(..., sharding=s)` are restored as jax.Arrays placed on `s`
+    (a checkpoint does not depend on the device layout that wrote it); others come back as numpy."""
     import orbax.checkpoint as ocp
 
     step = latest(run_dir)
@@ -65,7 +76,8 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
         raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
                               f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
     leaves, treedef = jax.tree.flatten(abstract_state)
-    target = {k: jax.ShapeDtypeStruct(v.shape, v.dtype) for k, v in _leaves(abstract_state).items()}
+    target = {k: jax.ShapeDtypeStruct(v.shape, v.dtype, sharding=getattr(v, "sharding", None))
+              for k, v in _leaves(abstract_state).items()}
     try:
         with _manager(run_dir, create=False) as mngr:
             out = mngr.restore(step, args=ocp.args.Composite(

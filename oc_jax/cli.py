@@ -1,7 +1,8 @@
 """Command line: argument parsing only. Bad input exits 2 with one line on stderr, no traceback.
 
-    oc-jax train [--config PATH] [--seeds N] [--set KEY=VALUE ...] [--out DIR] [--overwrite]
-    oc-jax train --resume RUN_DIR
+    oc-jax train [--config PATH] [--seeds N] [--devices N|all] [--set KEY=VALUE ...] [--out DIR]
+                 [--overwrite] [--distributed]
+    oc-jax train --resume RUN_DIR [--distributed]
     oc-jax sweep [SPEC.yaml] [--config PATH] [--set K=V ...] [--options 1 2 4] [--seeds N]
                  [--grid lr=1e-4,3e-4 ...] [--out DIR] [--only K=V ...] [--overwrite]
     oc-jax sweep --resume SWEEP_DIR [--only K=V ...]
@@ -29,6 +30,11 @@ def _parser() -> argparse.ArgumentParser:
     t = sub.add_parser("train", help="train (seeds vmapped) and write a run folder")
     t.add_argument("--config", help="YAML config (default: built-in small pendulum config)")
     t.add_argument("--seeds", type=int, help="number of seeds, vmapped in one program")
+    t.add_argument("--devices", metavar="N|all",
+                   help="devices to shard seeds and envs over (config key 'devices'; default all)")
+    t.add_argument("--distributed", action="store_true",
+                   help="multi-process run: call jax.distributed.initialize() first (SLURM/Open MPI "
+                        "auto-detected, else JAX_COORDINATOR_ADDRESS, JAX_NUM_PROCESSES, JAX_PROCESS_ID)")
     t.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
                    help="override config keys, e.g. --set num_options=4 lr=1e-4")
     t.add_argument("--out", help="run folder (default runs/<env>-<k>opt-<time>)")
@@ -200,14 +206,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"oc-jax: error: {e}", file=sys.stderr)
             return 4
     try:
+        if getattr(args, "distributed", False):  # before anything touches a device
+            from oc_jax.sharding import initialize_distributed
+
+            initialize_distributed()
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "plot":
             return _plot(args)
         if args.resume:
-            if args.config or args.set or args.seeds is not None or args.out:
+            if args.config or args.set or args.seeds is not None or args.out or args.devices:
                 raise cfg.ConfigError("--resume takes the run folder's own config.yaml: drop "
-                                      "--config/--set/--seeds/--out")
+                                      "--config/--set/--seeds/--devices/--out")
             from pathlib import Path
 
             if not (Path(args.resume) / "config.yaml").is_file():
@@ -217,6 +227,8 @@ def main(argv: list[str] | None = None) -> int:
             overrides = cfg.parse_overrides(args.set)
             if args.seeds is not None:
                 overrides["num_seeds"] = args.seeds
+            if args.devices is not None:
+                overrides["devices"] = args.devices
             config = cfg.load(args.config, overrides)
         from oc_jax.runner import run
 
@@ -231,6 +243,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("oc-jax: interrupted", file=sys.stderr)
         return 130
+    if summary.get("process", 0) != 0:  # a worker of a multi-process run: process 0 reports
+        print(f"oc-jax: process {summary['process']} done; run folder {summary['out_dir']}")
+        return 128 + summary["interrupted"] if "interrupted" in summary else 0
     if "interrupted" in summary:
         print(f"oc-jax: stopped (signal {summary['interrupted']}) after "
               f"{summary['env_steps_per_seed']} env steps per seed; checkpoint saved. Resume with: "
@@ -238,7 +253,9 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + summary["interrupted"]
     print(f"run folder: {summary['out_dir']}")
     print(f"compile {summary['compile_seconds']} s, train {summary['train_seconds']} s, "
-          f"{summary['steps_per_second']:.0f} env steps/s ({summary['device']})")
+          f"{summary['steps_per_second']:.0f} env steps/s ({summary['device']}"
+          + (f" and {summary['devices'] - 1} more, mesh {summary['mesh']}" if summary.get("devices", 1) > 1
+             else "") + ")")
     print(f"final episode return per seed: {summary['final_return']}")
     print(f"curve: {summary['out_dir']}/reward_curve.png")
     return 0

@@ -73,6 +73,7 @@ class Config:
     num_seeds: int = 1
     tensorboard: bool = False
     checkpoint_every: int = 10  # chunks between checkpoints (0: only at the end)
+    devices: int | str = "all"  # devices to shard seeds/envs over: "all" or a count (oc_jax/sharding.py)
 
     # ----------------------------------------------------------------------------------------------
     def __post_init__(self) -> None:
@@ -132,7 +133,7 @@ class HParams:
 TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams))
 TRACED_SWITCHES = ("normalize_obs", "normalize_reward", "normalize_advantage", "clip_value_loss",
                    "global_grad_clip", "anneal_lr")
-HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every")
+HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every", "devices")
 FIELD_KINDS = {
     f.name: "traced" if f.name in TRACED_FIELDS else "host" if f.name in HOST_FIELDS else "static"
     for f in dataclasses.fields(Config)
@@ -201,6 +202,8 @@ def _validate(c: Config) -> None:
     _check(c.vf_coef >= 0 and math.isfinite(c.vf_coef), "vf_coef", "a finite number >= 0", c.vf_coef)
     _check(c.option_ent_coef >= 0 and math.isfinite(c.option_ent_coef), "option_ent_coef",
            "a finite number >= 0", c.option_ent_coef)
+    _check(c.devices == "all" or (isinstance(c.devices, int) and not isinstance(c.devices, bool)
+                                  and c.devices >= 1), "devices", "'all' or an integer >= 1", c.devices)
 
 
 _FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}
@@ -220,6 +223,8 @@ def _coerce(key: str, value: Any) -> Any:
         except (TypeError, ValueError):
             raise ConfigError(
                 f"config field 'hidden_sizes': must be a list of integers (got {value!r})") from None
+    if key == "devices":  # "all" or a count; "4" from a quoted YAML value counts too
+        return int(value) if isinstance(value, str) and value.strip().isdigit() else value
     if isinstance(default, bool) or t == "bool":
         if isinstance(value, str) and value.lower() in ("true", "false", "1", "0", "yes", "no"):
             return value.lower() in ("true", "1", "yes")

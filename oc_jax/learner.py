@@ -39,6 +39,7 @@ from oc_jax.losses import (
 )
 from oc_jax.networks import OptionCriticNets
 from oc_jax.rollout import Transition
+from oc_jax.sharding import shard_minibatches
 
 PER_OPTION = ("policy", "termination")  # param groups stacked over options (when present)
 
@@ -126,6 +127,7 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
     def epoch(carry, key):
         perm = jax.random.permutation(key, n)
         mbs = jax.tree.map(lambda x: x[perm].reshape((num_minibatches, -1) + x.shape[1:]), data)
+        mbs = shard_minibatches(mbs)  # split over the mesh's env axis, if any (sharding.py)
 
         def minibatch(carry, mb):
             p, s = carry

@@ -6,12 +6,19 @@ that chunk's metrics, appends them per seed to `metrics.jsonl` (and TensorBoard,
 and updates the progress bar. Nothing in the loop changes shapes, so nothing recompiles. At the
 end it writes `summary.json` and `reward_curve.png`. The run folder also holds the resolved
 `config.yaml`; an existing non-empty folder is refused unless `overwrite=True`.
+
+Devices: `compile_program` places the batch on the (seed, env) mesh of `config.devices`
+(oc_jax/sharding.py; one device gives a trivial mesh, the same code path). With several processes
+(`jax.distributed`), every process runs the loop (chunks, checkpoints and metric fetches are
+collective) but only process 0 writes `metrics.jsonl`, `summary.json`, the plot, TensorBoard files
+and the progress bar; each process appends its own lines to `logs/process_<i>.log`.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import time
 import warnings
@@ -24,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from oc_jax import sharding
 from oc_jax.config import Config, to_dict
 from oc_jax.envs.registry import is_host_env
 from oc_jax.train import make_train, seed_keys
@@ -172,6 +180,22 @@ def _finite_by_seed(metrics: dict[str, np.ndarray], params_ok: np.ndarray) -> di
     return checks
 
 
+class _ProcessLog:
+    """`RUN_DIR/logs/process_<i>.log`: this process's own timestamped lines (appended on resume)."""
+
+    def __init__(self, out: Path):
+        path = out / "logs" / f"process_{jax.process_index()}.log"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(path, "a")
+
+    def write(self, line: str) -> None:
+        self._f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}\n")
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
 class _StopSignal:
     """SIGINT/SIGTERM set a flag; the loop checkpoints at the next chunk boundary and exits."""
 
@@ -199,28 +223,33 @@ class Program(NamedTuple):
     (seeds, or seeds x hyper-parameter settings in a sweep); `chunk` donates its state."""
 
     trainer: Any
-    init: Any
-    chunk: Any
+    init: Any  # (keys, hp) -> state; host inputs are placed on the mesh
+    chunk: Any  # compiled (state, hp) -> (state, metrics); hp as from `sharded.place_hp`
     params_finite: Any  # params [B, ...] -> [B] bool
-    abstract_state: Any
+    abstract_state: Any  # ShapeDtypeStructs with their mesh shardings (a checkpoint restore target)
     compile_seconds: float
+    mesh: Any = None  # the jax.sharding.Mesh (seed, env) the batch lives on
+    sharded: Any = None  # the sharding.ShardedTrainer (place / place_hp / shardings)
 
 
 def compile_program(config: Config, keys: jax.Array, hp: Any, hp_batched: bool = False) -> Program:
     """Trace and compile `init` and `train_chunk` for keys [B] and hp (leaves [B] if hp_batched).
 
-    Thread-safe, so a sweep can compile several static shapes at once."""
+    The B elements and each element's envs are split over the devices of `config.devices`
+    (`sharding.make_mesh`; a `ShardingError` says which sizes work). Thread-safe, so a sweep can
+    compile several static shapes at once."""
     t0 = time.perf_counter()
     trainer = make_train(config)
-    axis = 0 if hp_batched else None
-    init = jax.jit(jax.vmap(trainer.init, in_axes=(0, axis)))
-    chunk = jax.jit(jax.vmap(trainer.train_chunk, in_axes=(0, axis)), donate_argnums=0)
-    abstract = jax.eval_shape(init, keys, hp)
-    init_c = init.lower(keys, hp).compile()
-    chunk_c = chunk.lower(abstract, hp).compile()
+    mesh = sharding.make_mesh(int(np.shape(keys)[0]), config.num_envs, config.devices)
+    sharded = sharding.shard_trainer(trainer, mesh, hp_batched)
+    abstract = sharded.abstract(keys, hp)
+    init_c = sharded.compile_init(keys, hp)
+    chunk_c = sharded.compile_chunk(abstract, hp)
     params_finite = jax.jit(jax.vmap(lambda p: jnp.all(jnp.stack(
-        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))))
-    return Program(trainer, init_c, chunk_c, params_finite, abstract, time.perf_counter() - t0)
+        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))),
+        out_shardings=jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec()))
+    return Program(trainer, init_c, chunk_c, params_finite, abstract, time.perf_counter() - t0,
+                   mesh, sharded)
 
 
 class LoopResult(NamedTuple):
@@ -245,8 +274,9 @@ def run_chunks(config: Config, program: Program, state: Any, hp: Any, *,
     n_chunks = config.num_iterations // config.chunk_iterations
     steps_per_chunk = config.chunk_iterations * config.horizon
     batch = int(np.prod(program.abstract_state.env_steps.shape))
+    hp = program.sharded.place_hp(hp)
     bar = None
-    if progress:
+    if progress and sharding.is_main_process():
         from tqdm import tqdm
 
         bar = tqdm(total=n_chunks * steps_per_chunk, initial=start_chunk * steps_per_chunk,
@@ -258,8 +288,8 @@ def run_chunks(config: Config, program: Program, state: Any, hp: Any, *,
     with _StopSignal() as stop:
         for done in range(start_chunk + 1, n_chunks + 1):
             state, metrics = program.chunk(state, hp)
-            metrics = jax.device_get(metrics)
-            finite = _finite_by_seed(metrics, np.asarray(program.params_finite(state.params)))
+            metrics = sharding.fetch(metrics)  # replicated: every process has them all
+            finite = _finite_by_seed(metrics, sharding.fetch(program.params_finite(state.params)))
             live = np.asarray(on_chunk(done, metrics, finite), dtype=bool)
             with warnings.catch_warnings():  # no episode ended in this chunk -> NaN
                 warnings.simplefilter("ignore", RuntimeWarning)
@@ -274,6 +304,8 @@ def run_chunks(config: Config, program: Program, state: Any, hp: Any, *,
                 break
             if stop_after is not None and done - start_chunk >= stop_after and done < n_chunks:
                 stop.signum = 0
+            if sharding.any_process(stop.signum is not None) and stop.signum is None:
+                stop.signum = 15  # another process was signalled: checkpoint and stop together
             if save is not None and (done == n_chunks or stop.signum is not None or (
                     config.checkpoint_every and done % config.checkpoint_every == 0)):
                 save(done, state)
@@ -307,29 +339,47 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
         return run_host(config, out_dir, overwrite, progress)
     from oc_jax import checkpoint
 
+    mesh = sharding.make_mesh(config.num_seeds, config.num_envs, config.devices)  # errors before I/O
+    main_process = sharding.is_main_process()
     if resume:
         out = Path(out_dir)
     else:
-        out = prepare_run_dir(out_dir or default_out_dir(config), overwrite)
-        (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+        if out_dir is None and jax.process_count() > 1:
+            raise RunDirError("a multi-process run needs --out (one folder on a filesystem every "
+                              "process sees)")
+        out = Path(out_dir or default_out_dir(config))
+        error = None
+        if main_process:
+            try:
+                prepare_run_dir(out, overwrite)
+                (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+            except RunDirError as e:
+                error = e
+        if sharding.any_process(error is not None):  # every process stops, not only process 0
+            raise error or RunDirError(f"process 0 could not prepare run folder '{out}'")
+    log = _ProcessLog(out)
+    log.write(f"process {jax.process_index()}/{jax.process_count()}: local devices "
+              f"{[str(d) for d in jax.local_devices()]}; mesh {sharding.mesh_shape(mesh)} over "
+              f"{mesh.devices.size} device(s); {'resume' if resume else 'start'}")
     seeds = list(range(config.seed, config.seed + config.num_seeds))
     hp = config.hparams()
     keys = seed_keys(config.seed, config.num_seeds)
     program = compile_program(config, keys, hp)
     start_chunk, rows_written = 0, 0
     if resume:
-        state, meta = checkpoint.restore(out, program.abstract_state)
+        state, meta = checkpoint.restore(out, program.abstract_state)  # onto the mesh shardings
         if meta.get("config") != to_dict(config):
             raise checkpoint.CheckpointError(
                 f"checkpoint in '{out}' was written with a different config than its config.yaml")
         start_chunk, rows_written = meta["chunk"], meta["metric_rows"]
-        state = jax.device_put(state)
+        state = program.sharded.place(state)
     else:
         state = jax.block_until_ready(program.init(keys, hp))
     compile_s = program.compile_seconds
+    log.write(f"compiled in {compile_s:.1f} s")
 
     writer = None
-    if config.tensorboard:
+    if config.tensorboard and main_process:
         from tensorboardX import SummaryWriter
 
         writer = SummaryWriter(str(out / "tb"))
@@ -342,11 +392,11 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
             "metric_rows": written[0], "config": to_dict(config)})
 
     metrics_path = out / "metrics.jsonl"
-    if resume:  # drop rows written after the checkpoint, so none is duplicated
+    if resume and main_process:  # drop rows written after the checkpoint, so none is duplicated
         kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
             if metrics_path.exists() else []
         metrics_path.write_text("".join(kept))
-    with open(metrics_path, "a") as f:
+    with open(metrics_path, "a") if main_process else open(os.devnull, "w") as f:
         def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
             bad = {k: [seeds[i] for i in np.nonzero(~v)[0]] for k, v in finite.items() if not v.all()}
             if bad:
@@ -361,6 +411,7 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
                 f.write(json.dumps(r) + "\n")
             f.flush()
             written[0] += len(rows)
+            log.write(f"chunk {done}: env step {done * steps_per_chunk} per seed")
             if writer is not None:
                 for r in rows:
                     for k, v in r.items():
@@ -374,6 +425,12 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     if writer is not None:
         writer.close()
     done, train_s = loop.done, loop.train_seconds
+    log.write(f"{'stopped' if loop.interrupted is not None else 'done'} after chunk {done}, "
+              f"{train_s:.1f} s of training")
+    log.close()
+    if not main_process:
+        return {"out_dir": str(out), "process": jax.process_index(),
+                **({"interrupted": int(loop.interrupted)} if loop.interrupted is not None else {})}
 
     rows = read_metrics(out)
     final = final_returns(rows, seeds)
@@ -384,6 +441,8 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
         "compile_seconds": round(compile_s, 2), "train_seconds": round(train_s, 2),
         "steps_per_second": round(total_steps / max(train_s, 1e-9), 1),
         "final_return": final, "device": str(jax.devices()[0]),
+        "devices": int(mesh.devices.size), "mesh": sharding.mesh_shape(mesh),
+        "processes": jax.process_count(),
         "resumed_from_chunk": start_chunk if resume else None,
     }
     summary["out_dir"] = str(out)
