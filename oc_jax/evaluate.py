@@ -52,6 +52,7 @@ STATE_QUANTITIES: dict[str, dict[str, tuple[str, int]]] = {
     "inverted_pendulum": {"cart_position": ("qpos", 0), "pole_angle": ("qpos", 1)},
     "walker2d": {"torso_x": ("qpos", 0), "torso_height": ("qpos", 1), "torso_angle": ("qpos", 2),
                  "forward_velocity": ("qvel", 0)},
+    "pyflyt:": {"x": ("position", 0), "y": ("position", 1), "z": ("position", 2)},  # any PyFlyt env
 }
 
 
@@ -61,7 +62,7 @@ class EvalError(ValueError):
 
 class Agent(NamedTuple):
     config: Config
-    env: Env
+    env: Env | None  # the on-device env; None for host envs (stepped by `evaluate_host`)
     nets: OptionCriticNets
     params: dict  # one seed's parameters (no seed axis)
     norm: NormState  # its observation / reward normaliser statistics at the checkpoint
@@ -98,8 +99,7 @@ def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
         raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
     config = load_config(run_dir / "config.yaml")
     if is_host_env(config.env):
-        raise EvalError(f"run '{run_dir}' trained host env '{config.env}': host runs write no "
-                        "checkpoint yet, so there is no saved agent to evaluate")
+        return _load_host_agent(run_dir, config)
     seeds = list(range(config.seed, config.seed + config.num_seeds))
     if agent_seed is None:
         agent_seed = seeds[0]
@@ -129,6 +129,21 @@ def _scale_leaves(params: dict, match, value) -> tuple[dict, int]:
 
 def _key(k) -> str:
     return str(getattr(k, "key", getattr(k, "idx", k)))
+
+
+def _load_host_agent(run_dir: Path, config: Config) -> Agent:
+    """A host run's agent from its checkpoint (`HostTrainer.restore`, where host checkpoints exist)."""
+    from oc_jax.host_train import HostTrainer
+
+    if not hasattr(HostTrainer, "restore"):
+        raise EvalError(f"run '{run_dir}' trained host env '{config.env}': host runs write no "
+                        "checkpoint yet, so there is no saved agent to evaluate")
+    trainer = HostTrainer(config)
+    try:
+        state, meta = trainer.restore(run_dir)
+    finally:
+        trainer.close()
+    return Agent(config, None, trainer.nets, state.params, state.norm, config.seed, meta)
 
 
 def with_zero_std(params: dict) -> dict:
@@ -239,6 +254,128 @@ def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
         physics={k: np.asarray(v) for k, v in phys.items()})
 
 
+def _pyflyt_probe(vec: Any) -> Any:
+    """The unwrapped PyFlyt env behind a 1-env HostVecEnv (None if not reachable or not PyFlyt)."""
+    try:
+        u = vec._vec.envs[0].unwrapped
+    except (AttributeError, IndexError):
+        return None
+    return u if hasattr(u, "waypoints") and hasattr(getattr(u, "env", None), "state") else None
+
+
+_HOST_FNS: dict = {}
+
+
+def _host_step_fns(nets: OptionCriticNets):
+    """The jitted shared step functions for host evaluation, cached per networks (flax modules are
+    hashable dataclasses), so repeated evaluations compile once."""
+    from oc_jax.rollout import act, arrive
+
+    if nets not in _HOST_FNS:
+        _HOST_FNS[nets] = (
+            jax.jit(lambda p, o, w, k: act(nets, p, o, w, k)),
+            jax.jit(lambda p, h, n, w, f, r, rew, d, k: arrive(nets, p, h, n, w, f, r, rew, d, k)),
+            jax.jit(lambda p, n, raw, h, k: (lambda o: (o, choose_option(
+                nets, p, o, nets.q(p, o), h.epsilon, k)))(normalize_obs(n, raw, h))),
+            jax.jit(lambda p, o, q, h: option_probs(nets, p, o, q, h.epsilon)))
+    return _HOST_FNS[nets]
+
+
+def evaluate_host(agent: Agent, episodes: int = 10, deterministic: bool = False, seed: int = 0,
+                  env: Any | None = None) -> EvalTrace:
+    """Host envs (PyFlyt, gym:): `episodes` episodes one after another on one env, through the same
+    jitted `act` / `arrive` as the host trainer. PyFlyt: physics holds the drone position of s_t
+    [T, E, 3] and each episode's waypoints `targets` [E, K, 3]."""
+    from oc_jax.envs.host import HostVecEnv
+
+    if not (isinstance(episodes, int) and episodes >= 1):
+        raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
+    cfg, nets = agent.config, agent.nets
+    params = deterministic_params(agent.params) if deterministic else agent.params
+    hp = cfg.hparams()
+    if deterministic:
+        hp = hp.replace(epsilon=jnp.float32(0.0))
+    own = env is None
+    vec = HostVecEnv(cfg.env, 1, cfg.episode_length) if own else env
+    act_j, arrive_j, first_j, probs_j = _host_step_fns(nets)
+    rng = jax.random.PRNGKey(seed)
+    norm = agent.norm.replace(discounted_return=jnp.zeros((1,), jnp.float32))
+    try:
+        raw = vec.reset(seed)
+        fly = _pyflyt_probe(vec)  # after reset: PyFlyt builds its simulator there
+        rng, k = jax.random.split(rng)
+        obs, option = first_j(params, norm, raw, hp, k)
+        episodes_rec, targets = [], []
+        steps = 0
+        for _ in range(episodes):
+            rec: dict[str, list] = {k: [] for k in ("option", "next_beta", "next_q", "next_obs",
+                                                    "option_terminated", "reward", "done",
+                                                    "duration", "position")}
+            if fly is not None:
+                targets.append(np.array(fly.waypoints.targets, np.float32).reshape(-1, 3))
+            ret, length = 0.0, 0
+            for _t in range(cfg.episode_length):
+                if fly is not None:
+                    rec["position"].append(np.array(fly.env.state(0)[-1], np.float32))
+                rng, k_act, k_after = jax.random.split(rng, 3)
+                action, _ = act_j(params, obs, option, k_act)
+                s = vec.step(np.asarray(action))
+                done = s.terminated | s.truncated
+                norm, arr = arrive_j(params, hp, norm, option, s.final_obs, s.obs, s.reward, done,
+                                     k_after)
+                term = bool(np.asarray(arr.option_terminated)[0])
+                steps = steps + 1
+                rec["option"].append(int(np.asarray(option)[0]))
+                rec["next_beta"].append(np.asarray(arr.next_beta)[0])
+                rec["next_q"].append(np.asarray(arr.next_q)[0])
+                rec["next_obs"].append(np.asarray(arr.next_obs)[0])
+                rec["option_terminated"].append(term)
+                rec["reward"].append(float(s.reward[0]))
+                rec["done"].append(bool(done[0]))
+                rec["duration"].append(steps)
+                ret, length = float(s.episode_return[0]), int(s.episode_length[0])
+                if term or done[0]:
+                    steps = 0
+                obs, option = arr.obs, arr.next_option
+                if done[0]:
+                    break
+            episodes_rec.append((rec, ret, length))
+    finally:
+        if own:
+            vec.close()
+    T, E = max(len(r["option"]) for r, _, _ in episodes_rec), episodes
+    O = cfg.num_options
+
+    def pad(key, shape=(), dtype=np.float32):
+        out = np.zeros((T, E) + shape, dtype)
+        for e, (r, _, _) in enumerate(episodes_rec):
+            if r[key]:
+                out[:len(r[key]), e] = np.asarray(r[key], dtype).reshape((-1,) + shape)
+        return out
+
+    valid = np.zeros((T, E), bool)
+    for e, (r, _, _) in enumerate(episodes_rec):
+        valid[:len(r["option"]), e] = True
+    option, next_beta, done = pad("option", (), np.int32), pad("next_beta", (O,)), pad("done", (), bool)
+    term = pad("option_terminated", (), bool)
+    probs = np.asarray(probs_j(params, jnp.asarray(pad("next_obs", (vec.observation_size,))),
+                               jnp.asarray(pad("next_q", (O,))), hp))
+    physics = {}
+    if fly is not None:
+        physics["position"] = pad("position", (3,))
+        k_max = max(len(t) for t in targets)
+        physics["targets"] = np.full((E, k_max, 3), np.nan, np.float32)
+        for e, t in enumerate(targets):
+            physics["targets"][e, :len(t)] = t
+    return EvalTrace(
+        option=option, beta=np.take_along_axis(next_beta, option[..., None], -1)[..., 0],
+        next_beta=next_beta, option_probs=probs, option_terminated=term,
+        option_ended=(term | done) & valid, option_duration=pad("duration", (), np.int32),
+        reward=pad("reward"), done=done, valid=valid,
+        episode_return=np.array([r for _, r, _ in episodes_rec], np.float32),
+        episode_length=np.array([n for _, _, n in episodes_rec], np.int32), physics=physics)
+
+
 def trace_stats(trace: EvalTrace) -> dict[str, Any]:
     """The option statistics of oc_jax/analysis.py over the evaluation's valid steps."""
     s = option_stats(trace.option, trace.option_ended, trace.option_duration,
@@ -258,8 +395,9 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
     """The named state quantities of s_t for trace.csv ({} for non-MJX envs)."""
     if not trace.physics:
         return {}
-    return {name: trace.physics[field][..., i]
-            for name, (field, i) in STATE_QUANTITIES.get(env_name, {}).items()}
+    table = STATE_QUANTITIES.get(env_name) or STATE_QUANTITIES.get(env_name.split(":")[0] + ":", {})
+    return {name: trace.physics[field][..., i] for name, (field, i) in table.items()
+            if field in trace.physics}
 
 
 def prepare_eval_dir(out: Path, overwrite: bool) -> Path:
@@ -318,7 +456,7 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
         agent = load_agent(run_dir, agent_seed)
     except ConfigError as e:
         raise EvalError(f"run '{run_dir}': {e}") from None
-    trace = evaluate(agent, episodes, deterministic, seed)
+    trace = (evaluate_host if agent.env is None else evaluate)(agent, episodes, deterministic, seed)
     prepare_eval_dir(out_dir, overwrite)
     summary = write_eval(agent, trace, out_dir, {"run_dir": str(run_dir), "seed": seed,
                                                  "deterministic": deterministic})

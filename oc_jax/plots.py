@@ -29,7 +29,8 @@ from oc_jax.analysis import duration_bin_labels, option_segments
 PLOT_DIR = "plots"
 # State quantities plotted per env (columns of trace.csv, see oc_jax/evaluate.py STATE_QUANTITIES).
 STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
-                "inverted_pendulum": ("pole_angle", "cart_position")}
+                "inverted_pendulum": ("pole_angle", "cart_position"),
+                "pyflyt:QuadX-Waypoints-v4": ("z",)}
 
 
 def _plt():
@@ -237,6 +238,46 @@ def plot_durations(rows: list[dict[str, Any]], eval_hist: np.ndarray | None, num
     axes[-1, 0].set_xlabel("option duration (steps)")
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_trajectory_3d(position: np.ndarray, option: np.ndarray, targets: np.ndarray | None,
+                       num_options: int, path: Path, title: str = "") -> Path:
+    """PyFlyt: the drone's 3-D path [T, 3] coloured by the active option, and the waypoints [K, 3]
+    (numbered in the order they must be reached)."""
+    plt = _plt()
+    from matplotlib.patches import Patch
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+
+    colors = option_colors(num_options)
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    segs = np.stack([position[:-1], position[1:]], axis=1)
+    ax.add_collection3d(Line3DCollection(segs, colors=[colors[o] for o in option[:-1]], lw=2))
+    ax.scatter(*position[0], color="k", marker="o", s=30, label="start")
+    pts = [position]
+    if targets is not None:
+        targets = targets[np.all(np.isfinite(targets), axis=1)]
+        if len(targets):
+            ax.scatter(*targets.T, color="red", marker="*", s=120, label="waypoints")
+            for i, tgt in enumerate(targets):
+                ax.text(*tgt, f" {i + 1}", color="red")
+            pts.append(targets)
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(0), allp.max(0)
+    mid, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 0.5)
+    ax.set_xlim(mid[0] - half, mid[0] + half)
+    ax.set_ylim(mid[1] - half, mid[1] + half)
+    ax.set_zlim(max(0.0, mid[2] - half), mid[2] + half)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_zlabel("z (m)")
+    handles = [Patch(color=colors[o], label=f"option {o}") for o in range(num_options)]
+    ax.legend(handles=handles + ax.get_legend_handles_labels()[0], fontsize=8, loc="upper left")
+    ax.set_title(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

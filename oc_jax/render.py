@@ -11,7 +11,8 @@ are rendered in a short child process (`python -m oc_jax.render ...`, numpy + mu
 whose `MUJOCO_GL` is the first backend that works: `$MUJOCO_GL` if set, else EGL, then OSMesa.
 A machine with neither gets a one-line `RenderError` naming the fix; eval and plots do not need GL.
 
-Host envs (PyFlyt) have no MuJoCo model; their trajectory plot is `oc_jax.plots` territory.
+PyFlyt envs have no MuJoCo model: `render_episode` draws the episode's 3-D trajectory coloured by the
+active option, with the waypoints, as a PNG instead (`trajectory_plot`).
 """
 
 from __future__ import annotations
@@ -134,7 +135,10 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
     from oc_jax.evaluate import EvalError, read_trace
 
     run_dir, eval_dir = Path(run_dir), Path(eval_dir)
-    env_name = yaml.safe_load((run_dir / "config.yaml").read_text())["env"]
+    cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
+    env_name = cfg["env"]
+    if env_name.startswith("pyflyt:"):
+        return trajectory_plot(eval_dir, episode, int(cfg["num_options"]), env_name, out)
     model = mj_model_of(env_name)
     if not (eval_dir / "physics.npz").is_file():
         raise EvalError(f"'{eval_dir}' has no physics.npz (re-run oc-jax eval)")
@@ -153,6 +157,34 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
         raise EvalError(f"'{out}' already exists: pass another --out")
     return render_qpos(model, qpos, option, beta, out, env_name, env_dt(env_name), fps, size,
                        max_frames)
+
+
+def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: str,
+                    out: str | Path | None = None) -> Path:
+    """PyFlyt (no MuJoCo model): the 3-D trajectory of an evaluation episode coloured by the active
+    option, with the waypoints, as a PNG (`oc_jax.plots.plot_trajectory_3d`)."""
+    from oc_jax.evaluate import EvalError, read_trace
+    from oc_jax.plots import plot_trajectory_3d
+
+    if not (eval_dir / "physics.npz").is_file():
+        raise EvalError(f"'{eval_dir}' has no physics.npz (re-run oc-jax eval)")
+    phys = np.load(eval_dir / "physics.npz")
+    if "position" not in phys:
+        raise EvalError(f"'{eval_dir}' recorded no drone positions")
+    if not 0 <= episode < phys["position"].shape[1]:
+        raise EvalError(f"--episode {episode}: the evaluation has episodes 0.."
+                        f"{phys['position'].shape[1] - 1}")
+    valid = phys["valid"][:, episode]
+    tr = read_trace(eval_dir)
+    sel = tr["episode"] == episode
+    option = tr["option"][sel][np.argsort(tr["step"][sel])]
+    out = Path(out) if out is not None else eval_dir / f"episode{episode}_trajectory.png"
+    if out.suffix.lower() not in (".png", ".pdf"):
+        raise EvalError(f"--out '{out}': a PyFlyt episode is drawn as a 3-D plot: use .png or .pdf")
+    ret = float(tr["reward"][sel].sum())
+    return plot_trajectory_3d(phys["position"][valid, episode], option, phys["targets"][episode],
+                              num_options, out, f"{env_name}: eval episode {episode}, "
+                              f"{int(valid.sum())} steps, return {ret:.1f}")
 
 
 # -- the child process: numpy + mujoco + pillow only ----------------------------------------------

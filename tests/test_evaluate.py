@@ -13,16 +13,44 @@ from oc_jax.config import load
 from oc_jax.evaluate import EvalError, load_agent, read_trace, run_eval, with_zero_std
 from oc_jax.plots import plot_timeline
 from oc_jax.rollout import act
-from oc_jax.runner import run
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
+    """A run folder as `oc-jax train` leaves it (config.yaml, checkpoint, metrics.jsonl), made
+    without compiling the training program: initial parameters of 2 seeds, synthetic metric rows."""
+    import yaml
+
+    from oc_jax import checkpoint
+    from oc_jax.analysis import option_stats
+    from oc_jax.config import to_dict
+    from oc_jax.runner import metric_rows
+    from oc_jax.train import make_train, seed_keys
+
     out = tmp_path_factory.mktemp("evalrun") / "run"
+    out.mkdir()
     cfg = load(None, {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
-                      "total_steps": 128, "iters_per_chunk": 2, "episode_length": 12,
-                      "hidden_sizes": [8], "num_seeds": 2})
-    run(cfg, out, progress=False)
+                      "total_steps": 128, "episode_length": 12, "hidden_sizes": [8], "num_seeds": 2})
+    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
+    trainer = make_train(cfg)
+    state = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))(seed_keys(0, 2), cfg.hparams())
+    checkpoint.save(out, 2, state, {"chunk": 2, "env_steps": 128, "metric_rows": 0,
+                                    "config": to_dict(cfg)})
+    rng = np.random.default_rng(0)
+    T, N, O, U = 16, 4, 2, 6
+    per_update = []
+    for _ in range(2 * U):
+        term = rng.uniform(size=(T, N)) < 0.3
+        per_update.append({**option_stats(rng.integers(0, O, (T, N)), term, rng.integers(1, 9, (T, N)),
+                                          term, np.zeros((T, N), bool), rng.uniform(size=(T, N, O)),
+                                          np.full((T, N, O), 0.5), O),
+                           "episode_return": 1.0, "env_steps": 0})
+    metrics = {k: np.array([[per_update[i * U + u][k] for u in range(U)] for i in range(2)])
+               for k in per_update[0]}
+    metrics["env_steps"] = np.tile(64 * np.arange(1, U + 1), (2, 1))
+    with open(out / "metrics.jsonl", "w") as f:
+        for r in metric_rows(metrics, [0, 1]):
+            f.write(json.dumps(r) + "\n")
     return out
 
 
@@ -119,3 +147,34 @@ def test_greedy_selector_picks_the_argmax_option():
     sampled = choose_option(nets, params, obs, nets.q(params, obs), jnp.float32(0.0),
                             jax.random.PRNGKey(2))
     assert (sampled != greedy).any()  # the stochastic policy does not always pick it
+
+
+def test_pyflyt_eval_is_reproducible_and_draws_the_trajectory(tmp_path):
+    """Host env (PyFlyt QuadX-Waypoints), an untrained agent: evaluate_host through the shared act /
+    arrive, same seed -> same trace; positions and waypoints recorded; the 3-D trajectory plot."""
+    pytest.importorskip("PyFlyt")
+    import yaml
+
+    from oc_jax.config import to_dict
+    from oc_jax.evaluate import Agent, evaluate_host, write_eval
+    from oc_jax.networks import networks_for
+    from oc_jax.normalize import init_norm
+    from oc_jax.render import render_episode
+
+    cfg = load("configs/quadx_waypoints.yaml", {"hidden_sizes": [8]})
+    nets = networks_for(cfg, 4)
+    agent = Agent(cfg, None, nets, nets.init(jax.random.PRNGKey(0), 27), init_norm(27, 1), 0, {})
+    a = evaluate_host(agent, episodes=2, seed=3)
+    b = evaluate_host(agent, episodes=2, seed=3)
+    np.testing.assert_array_equal(a.episode_return, b.episode_return)
+    np.testing.assert_array_equal(a.option, b.option)
+    assert a.physics["position"].shape[2] == 3 and a.physics["targets"].shape[2] == 3
+    assert a.valid[:, 0].sum() == a.episode_length[0]
+    np.testing.assert_allclose(a.reward[a.valid[:, 0], 0].sum(), a.episode_return[0], rtol=1e-4)
+    run_dir = tmp_path / "run"
+    (run_dir / "eval").mkdir(parents=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg)))
+    write_eval(agent, a, run_dir / "eval", {"seed": 3, "deterministic": False})
+    assert {"x", "y", "z"} <= set(read_trace(run_dir / "eval"))
+    png = render_episode(run_dir, run_dir / "eval", 1)
+    assert png.suffix == ".png" and png.stat().st_size > 5000
