@@ -64,6 +64,23 @@ def latest(run_dir: Path) -> int | None:
         return mngr.latest_step()
 
 
+def read_meta(run_dir: Path) -> dict[str, Any]:
+    """The `meta` of the latest checkpoint (to build the restore target of variable-size states)."""
+    import orbax.checkpoint as ocp
+
+    step = latest(run_dir)
+    if step is None:
+        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
+                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    try:
+        with _manager(run_dir, create=False) as mngr:
+            return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
+    except Exception as e:  # noqa: BLE001
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be read (partial or corrupt): "
+                              f"{msg[:200]}") from None
+
+
 def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
     """Restore the latest checkpoint into the structure/dtypes of `abstract_state`.
 

@@ -74,6 +74,8 @@ class Config:
     tensorboard: bool = False
     checkpoint_every: int = 10  # chunks between checkpoints (0: only at the end)
     devices: int | str = "all"  # devices to shard seeds/envs over: "all" or a count (oc_jax/sharding.py)
+    host_vector: str = "sync"  # host envs (gym:/pyflyt:): gymnasium "sync" or "async" (worker processes)
+    host_step_timeout: float = 60.0  # host envs, async: seconds before a step counts as hung (0: never)
 
     # ----------------------------------------------------------------------------------------------
     def __post_init__(self) -> None:
@@ -133,7 +135,8 @@ class HParams:
 TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams))
 TRACED_SWITCHES = ("normalize_obs", "normalize_reward", "normalize_advantage", "clip_value_loss",
                    "global_grad_clip", "anneal_lr")
-HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every", "devices")
+HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every", "devices", "host_vector",
+               "host_step_timeout")
 FIELD_KINDS = {
     f.name: "traced" if f.name in TRACED_FIELDS else "host" if f.name in HOST_FIELDS else "static"
     for f in dataclasses.fields(Config)
@@ -142,6 +145,11 @@ ACTIVATIONS = ("tanh", "relu", "elu", "gelu")
 ALGOS = ("oc", "ppo")
 OPTION_POLICIES = ("epsilon_greedy", "softmax")
 ADVANTAGES = ("one_step", "gae")
+HOST_VECTORS = ("sync", "async")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v)
 
 
 def _check(ok: bool, field: str, allowed: str, value: Any) -> None:
@@ -204,6 +212,10 @@ def _validate(c: Config) -> None:
            "a finite number >= 0", c.option_ent_coef)
     _check(c.devices == "all" or (isinstance(c.devices, int) and not isinstance(c.devices, bool)
                                   and c.devices >= 1), "devices", "'all' or an integer >= 1", c.devices)
+    _check(c.host_vector in HOST_VECTORS, "host_vector", f"one of {', '.join(HOST_VECTORS)}",
+           c.host_vector)
+    _check(_is_number(c.host_step_timeout) and 0 <= c.host_step_timeout < math.inf,
+           "host_step_timeout", "a finite number of seconds >= 0 (0: no timeout)", c.host_step_timeout)
 
 
 _FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
-from oc_jax.config import Config, ConfigError, to_dict
+from oc_jax.config import FIELD_KINDS, Config, ConfigError, to_dict
 from oc_jax.learner import init_opt_state, update
 from oc_jax.losses import option_probs
 from oc_jax.networks import networks_for
@@ -68,66 +68,84 @@ def check_host_config(config: Config) -> None:
                           f"{config.num_seeds}); run seeds as separate runs (--set seed=N)")
 
 
+# Jitted programs per static config and action size: runs in one process (tests, resumed runs,
+# several runs of one static config) trace and compile once. The programs read only static config
+# fields (traced ones enter as `hp`), so the static fields are the cache key.
+_PROGRAMS: dict[tuple, dict[str, Any]] = {}
+
+
+def _programs(config: Config, action_size: int) -> dict[str, Any]:
+    """The jitted policy step, key splits and update for a static config (shapes traced per obs)."""
+    nets = networks_for(config, action_size)
+    epochs, mbs, n_opt = config.update_epochs, config.num_minibatches, config.num_options
+
+    def init_fn(rng):
+        k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
+        return k_params, k_env, k_opt, rng
+
+    def act_fn(params, obs, option, keys, t):
+        k_act, k_after = jax.random.split(keys[t])
+        action, log_prob = act(nets, params, obs, option, k_act)
+        return action, log_prob, k_after
+
+    def after_fn(params, hp, norm, option, final_obs, reset_obs, reward, done, k_after):
+        return arrive(nets, params, hp, norm, option, final_obs, reset_obs, reward, done, k_after)
+
+    def after_act_fn(params, hp, norm, option, final_obs, reset_obs, reward, done, k_after, keys,
+                     t):
+        # arrive of step t-1 fused with act of step t: one dispatch per env step
+        norm, arr = arrive(nets, params, hp, norm, option, final_obs, reset_obs, reward, done,
+                           k_after)
+        return (norm, arr), act_fn(params, arr.obs, arr.next_option, keys, t)
+
+    def first_options(params, raw_obs, hp, k_opt):  # as rollout.init_actor
+        norm, obs = first_observation(hp, raw_obs)
+        return norm, obs, choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt)
+
+    def keys_fn(rng):
+        rng, k_roll, k_upd = jax.random.split(rng, 3)
+        return rng, jax.random.split(k_roll, config.rollout_length), k_upd
+
+    def update_fn(params, opt_state, tr, log, hp, k_upd, lr_scale):
+        probs = option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)  # acting params
+        params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs,
+                                            config.advantage, lr_scale)
+        return params, opt_state, {**rollout_metrics(tr, log, n_opt, probs), **metrics}
+
+    return {"nets": nets, "split_init": jax.jit(init_fn),
+            "params_init": jax.jit(nets.init, static_argnums=1), "opt_init": jax.jit(init_opt_state),
+            "first_options": jax.jit(first_options), "keys": jax.jit(keys_fn), "act": jax.jit(act_fn),
+            "after": jax.jit(after_fn), "after_act": jax.jit(after_act_fn),
+            "update": jax.jit(update_fn), "compiled": {}}
+
+
 class HostTrainer:
     """Builds the host env and the jitted policy step / update for `config` (one seed)."""
 
-    def __init__(self, config: Config, env: Any | None = None, vector: str = "sync"):
+    def __init__(self, config: Config, env: Any | None = None):
         check_host_config(config)
         from oc_jax.envs.host import HostVecEnv
 
         self.config = config
-        self.env = env if env is not None else HostVecEnv(config.env, config.num_envs,
-                                                           config.episode_length, vector)
+        self.env = env if env is not None else HostVecEnv(
+            config.env, config.num_envs, config.episode_length, config.host_vector,
+            step_timeout=config.host_step_timeout or None)
         if self.env.num_envs != config.num_envs:
             raise ConfigError(f"config field 'num_envs': host env has {self.env.num_envs} envs "
                               f"(got {config.num_envs})")
-        self.nets = nets = networks_for(config, self.env.action_size)
         self.hp = config.hparams()
         self.T, self.N = config.rollout_length, config.num_envs
-        epochs, mbs, n_opt = config.update_epochs, config.num_minibatches, config.num_options
-
-        def init_fn(rng):
-            k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
-            return k_params, k_env, k_opt, rng
-
-        def act_fn(params, obs, option, keys, t):
-            k_act, k_after = jax.random.split(keys[t])
-            action, log_prob = act(nets, params, obs, option, k_act)
-            return action, log_prob, k_after
-
-        def after_fn(params, hp, norm, option, final_obs, reset_obs, reward, done, k_after):
-            return arrive(nets, params, hp, norm, option, final_obs, reset_obs, reward, done, k_after)
-
-        def after_act_fn(params, hp, norm, option, final_obs, reset_obs, reward, done, k_after, keys,
-                         t):
-            # arrive of step t-1 fused with act of step t: one dispatch per env step
-            norm, arr = arrive(nets, params, hp, norm, option, final_obs, reset_obs, reward, done,
-                               k_after)
-            return (norm, arr), act_fn(params, arr.obs, arr.next_option, keys, t)
-
-        def first_options(params, raw_obs, hp, k_opt):  # as rollout.init_actor
-            norm, obs = first_observation(hp, raw_obs)
-            return norm, obs, choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt)
-
-        def keys_fn(rng):
-            rng, k_roll, k_upd = jax.random.split(rng, 3)
-            return rng, jax.random.split(k_roll, self.T), k_upd
-
-        def update_fn(params, opt_state, tr, log, hp, k_upd, lr_scale):
-            probs = option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)  # acting params
-            params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs,
-                                                config.advantage, lr_scale)
-            return params, opt_state, {**rollout_metrics(tr, log, n_opt, probs), **metrics}
-
-        self._split_init = jax.jit(init_fn)
-        self._params_init = jax.jit(nets.init, static_argnums=1)
-        self._opt_init = jax.jit(init_opt_state)
-        self._first_options = jax.jit(first_options)
-        self._keys = jax.jit(keys_fn)
-        self._act = jax.jit(act_fn)
-        self._after = jax.jit(after_fn)
-        self._after_act = jax.jit(after_act_fn)
-        self.update = jax.jit(update_fn)  # the learner update (+ rollout metrics), compiled once
+        key = (tuple((k, getattr(config, k)) for k, kind in FIELD_KINDS.items() if kind == "static"),
+               self.env.action_size)
+        if key not in _PROGRAMS:
+            _PROGRAMS[key] = _programs(config, self.env.action_size)
+        self._progs = p = _PROGRAMS[key]
+        self.nets = p["nets"]
+        self._split_init, self._params_init, self._opt_init = p["split_init"], p["params_init"], \
+            p["opt_init"]
+        self._first_options, self._keys, self._act = p["first_options"], p["keys"], p["act"]
+        self._after, self._after_act = p["after"], p["after_act"]
+        self.update = p["update"]  # the learner update (+ rollout metrics), compiled once
         self._update_compiled = None
         self.timings = {"acting": 0.0, "update": 0.0}  # seconds, accumulated by `iteration`
 
@@ -140,30 +158,85 @@ class HostTrainer:
         norm, obs, option = self._first_options(params, raw_obs, self.hp, k_opt)
         obs, option = np.asarray(obs), np.asarray(option)
         opt_state = self._opt_init(params, self.hp)
-        if self._update_compiled is None:  # compile the update ahead (counted as compile time)
-            T, N, D, A, O = self.T, self.N, obs.shape[1], self.env.action_size, self.config.num_options
-            sd = jax.ShapeDtypeStruct
-            f32, i32, b = jnp.float32, jnp.int32, jnp.bool_
-            tr = Transition(sd((T, N, D), f32), sd((T, N), i32), sd((T, N, A), f32),
-                            sd((T, N), f32), sd((T, N), f32), sd((T, N), b), sd((T, N), b),
-                            sd((T, N, D), f32), sd((T, N, O), f32), sd((T, N, O), f32),
-                            sd((T, N), b))
-            lg = StepLog(sd((T, N), b), sd((T, N), f32), sd((T, N), i32), sd((T, N), b),
-                         sd((T, N), i32))
-            self._update_compiled = self.update.lower(params, opt_state, tr, lg, self.hp,
-                                                      jax.random.PRNGKey(0),
-                                                      lr_schedule(self.config, self.hp, 0)).compile()
-            # and the per-step functions (pure: the warm-up results are discarded)
-            _, keys, _ = self._keys(rng)
-            a, _, k = self._act(params, obs, option, keys, np.int32(0))
-            done, rew = np.zeros(self.N, bool), np.zeros(self.N, np.float32)
-            jax.block_until_ready(self._after(params, self.hp, norm, option, raw_obs, raw_obs, rew,
-                                              done, k))
-            jax.block_until_ready(self._after_act(params, self.hp, norm, option, raw_obs, raw_obs,
-                                                  rew, done, k, keys, np.int32(0)))
+        self._compile(params, opt_state, norm, raw_obs, obs, option, rng)
         return HostState(params=params, opt_state=opt_state, rng=rng, obs=obs, norm=norm,
                          option=option, option_steps=np.zeros(self.N, np.int32),
                          env_steps=0, iteration=0)
+
+    def _compile(self, params, opt_state, norm, raw_obs, obs, option, rng) -> None:
+        """Compile the update and the per-step functions ahead (counted as compile time)."""
+        if self._update_compiled is not None:
+            return
+        if obs.shape[1] in self._progs["compiled"]:
+            self._update_compiled = self._progs["compiled"][obs.shape[1]]
+            return
+        T, N, D, A, O = self.T, self.N, obs.shape[1], self.env.action_size, self.config.num_options
+        sd = jax.ShapeDtypeStruct
+        f32, i32, b = jnp.float32, jnp.int32, jnp.bool_
+        tr = Transition(sd((T, N, D), f32), sd((T, N), i32), sd((T, N, A), f32),
+                        sd((T, N), f32), sd((T, N), f32), sd((T, N), b), sd((T, N), b),
+                        sd((T, N, D), f32), sd((T, N, O), f32), sd((T, N, O), f32),
+                        sd((T, N), b))
+        lg = StepLog(sd((T, N), b), sd((T, N), f32), sd((T, N), i32), sd((T, N), b),
+                     sd((T, N), i32))
+        self._update_compiled = self._progs["compiled"][D] = self.update.lower(
+            params, opt_state, tr, lg, self.hp, jax.random.PRNGKey(0),
+            lr_schedule(self.config, self.hp, 0)).compile()
+        # and the per-step functions (pure: the warm-up results are discarded)
+        _, keys, _ = self._keys(rng)
+        a, _, k = self._act(params, obs, option, keys, np.int32(0))
+        done, rew = np.zeros(self.N, bool), np.zeros(self.N, np.float32)
+        jax.block_until_ready(self._after(params, self.hp, norm, option, raw_obs, raw_obs, rew,
+                                          done, k))
+        jax.block_until_ready(self._after_act(params, self.hp, norm, option, raw_obs, raw_obs,
+                                              rew, done, k, keys, np.int32(0)))
+
+    # -- checkpoints -------------------------------------------------------------------------------
+    def _learner_abstract(self) -> dict[str, Any]:
+        N, D = self.N, self.env.observation_size
+        key = jax.eval_shape(lambda: jax.random.PRNGKey(0))
+        params = jax.eval_shape(self._params_init, key, D)
+        obs = jax.ShapeDtypeStruct((N, D), np.float32)
+        norm = jax.eval_shape(self._first_options, params, obs, self.hp, key)[0]
+        return {"params": params, "opt_state": jax.eval_shape(self._opt_init, params, self.hp),
+                "rng": key, "norm": norm, "obs": obs,
+                "option": jax.ShapeDtypeStruct((N,), np.int32),
+                "option_steps": jax.ShapeDtypeStruct((N,), np.int32)}
+
+    def save(self, run_dir: Path, state: HostState, meta: dict[str, Any]) -> None:
+        """Checkpoint `state.iteration`: learner state, normalisers, keys, counters, and the envs'
+        replay record (`HostVecEnv.snapshot`)."""
+        from oc_jax import checkpoint
+
+        env_arrays, env_meta = self.env.snapshot()
+        tree = {"learner": {"params": state.params, "opt_state": state.opt_state, "rng": state.rng,
+                            "norm": state.norm, "obs": state.obs, "option": state.option,
+                            "option_steps": state.option_steps},
+                "env": env_arrays}
+        checkpoint.save(run_dir, state.iteration, tree, {
+            **meta, "iteration": state.iteration, "env_steps": state.env_steps, "env": env_meta})
+
+    def restore(self, run_dir: Path) -> tuple[HostState, dict[str, Any]]:
+        """The latest checkpoint of `run_dir` -> (state, meta); the envs are rebuilt by re-seeding
+        and replaying their recorded actions (HostEnvError if that does not reproduce them)."""
+        from oc_jax import checkpoint
+
+        meta = checkpoint.read_meta(run_dir)
+        if "env" not in meta or "iteration" not in meta:
+            raise checkpoint.CheckpointError(f"checkpoint in '{run_dir}' is not a host-env checkpoint")
+        env_abs = {k: jax.ShapeDtypeStruct(shape, dtype)
+                   for k, (shape, dtype) in self.env.snapshot_shapes(meta["env"]).items()}
+        tree, meta = checkpoint.restore(run_dir, {"learner": self._learner_abstract(), "env": env_abs})
+        raw_obs = self.env.restore(tree["env"], meta["env"])
+        lr = tree["learner"]
+        dev = jax.device_put({k: lr[k] for k in ("params", "opt_state", "rng", "norm")})
+        obs, option = np.asarray(lr["obs"], np.float32), np.asarray(lr["option"], np.int32)
+        self._compile(dev["params"], dev["opt_state"], dev["norm"], raw_obs, obs, option, dev["rng"])
+        state = HostState(params=dev["params"], opt_state=dev["opt_state"], rng=dev["rng"], obs=obs,
+                          norm=dev["norm"], option=option,
+                          option_steps=np.asarray(lr["option_steps"], np.int32),
+                          env_steps=int(meta["env_steps"]), iteration=int(meta["iteration"]))
+        return state, meta
 
     # -- acting --------------------------------------------------------------------------------
     def rollout(self, state: HostState, step_keys: jax.Array) -> tuple[HostState, HostRollout]:
@@ -259,9 +332,20 @@ def host_metrics(ro: HostRollout, restarts: int) -> dict[str, np.ndarray]:
 
 
 def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
-             progress: bool = True, vector: str = "sync") -> dict[str, Any]:
-    """Train one seed on a host env and write the same run folder as `runner.run`."""
+             progress: bool = True, resume: bool = False,
+             stop_after: int | None = None) -> dict[str, Any]:
+    """Train one seed on a host env and write the same run folder as `runner.run`.
+
+    Checkpoints (learner state, keys, counters, the envs' replay record) are written every
+    `checkpoint_every` chunks of `chunk_iterations` updates, at the end, and at the next update after
+    SIGINT/SIGTERM; a checkpoint's step is the number of updates done. `resume=True` continues
+    `out_dir` from its latest checkpoint, bit-identically to an uninterrupted run. `stop_after=k`
+    stops (with a checkpoint) after k chunks, as if interrupted."""
+    from oc_jax import checkpoint
     from oc_jax.runner import (
+        _finite_by_seed,
+        _StopSignal,
+        check_finite,
         default_out_dir,
         final_returns,
         metric_rows,
@@ -271,37 +355,76 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
     )
 
     check_host_config(config)
-    out = prepare_run_dir(out_dir or default_out_dir(config).with_name(
-        default_out_dir(config).name.replace(":", "_").replace("/", "_")), overwrite)
-    (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+    if resume:
+        out = Path(out_dir)
+    else:
+        out = prepare_run_dir(out_dir or default_out_dir(config).with_name(
+            default_out_dir(config).name.replace(":", "_").replace("/", "_")), overwrite)
+        (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
     seed = config.seed
     t0 = time.perf_counter()
-    trainer = HostTrainer(config, vector=vector)
-    state = trainer.init(seed_keys(seed, 1)[0])
+    trainer = HostTrainer(config)
+    n_iter = config.num_iterations
+    every = config.checkpoint_every * config.chunk_iterations
+    rows_written = 0
+    try:
+        if resume:
+            meta = checkpoint.read_meta(out)
+            if meta.get("config") != to_dict(config):
+                raise checkpoint.CheckpointError(
+                    f"checkpoint in '{out}' was written with a different config than its config.yaml")
+            state, meta = trainer.restore(out)
+            rows_written = meta["metric_rows"]
+        else:
+            state = trainer.init(seed_keys(seed, 1)[0])
+    except BaseException:
+        trainer.close()
+        raise
+    start = state.iteration
     build_s = time.perf_counter() - t0
+    params_finite = jax.jit(lambda p: jnp.all(jnp.stack(
+        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))[None])
 
+    metrics_path = out / "metrics.jsonl"
+    if resume:  # drop rows written after the checkpoint, so none is duplicated
+        kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
+            if metrics_path.exists() else []
+        metrics_path.write_text("".join(kept))
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=config.num_iterations * config.horizon, unit="step", unit_scale=True,
-                   desc=f"{config.env} {config.num_options}opt (host)")
+        bar = tqdm(total=n_iter * config.horizon, initial=start * config.horizon, unit="step",
+                   unit_scale=True, desc=f"{config.env} {config.num_options}opt (host)")
     last_return = float("nan")
+    interrupted = None
     t_train = time.perf_counter()
     try:
-        with open(out / "metrics.jsonl", "w") as f:
-            for _ in range(config.num_iterations):
+        with open(metrics_path, "a") as f, _StopSignal() as stop:
+            while state.iteration < n_iter:
                 state, metrics, _ = trainer.iteration(state)
+                it = state.iteration
+                finite = _finite_by_seed({k: np.asarray(v)[None, None] for k, v in metrics.items()},
+                                         np.asarray(params_finite(state.params)))
+                check_finite(finite, [seed], state.env_steps, out, unit="update")
                 rows = metric_rows({k: v[None, None] for k, v in metrics.items()}, [seed])
                 for r in rows:
                     f.write(json.dumps(r) + "\n")
                 f.flush()
+                rows_written += len(rows)
                 ret = float(metrics["episode_return"])
                 last_return = ret if np.isfinite(ret) else last_return
                 if bar is not None:
                     bar.update(config.horizon)
-                    bar.set_postfix(ret=f"{last_return:.1f}",
-                                    sps=f"{bar.n / (time.perf_counter() - t_train):.0f}")
+                    bar.set_postfix(ret=f"{last_return:.1f}", sps=f"{(bar.n - start * config.horizon) / (time.perf_counter() - t_train):.0f}")  # noqa: E501
+                if stop_after is not None and it - start >= stop_after * config.chunk_iterations \
+                        and it < n_iter:
+                    stop.signum = 0
+                if it == n_iter or stop.signum is not None or (every and it % every == 0):
+                    trainer.save(out, state, {"metric_rows": rows_written, "config": to_dict(config)})
+                if stop.signum is not None:
+                    interrupted = stop.signum
+                    break
         train_s = time.perf_counter() - t_train
     finally:
         if bar is not None:
@@ -311,25 +434,30 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
     act_s, upd_s = trainer.timings["acting"], trainer.timings["update"]
 
     rows = read_metrics(out)
-    total = config.num_iterations * config.horizon
+    done_steps = (state.iteration - start) * config.horizon
     summary = {
         "env": config.env, "num_options": config.num_options, "seeds": [seed],
-        "env_steps_per_seed": total,
+        "env_steps_per_seed": state.iteration * config.horizon,
         "compile_seconds": round(build_s, 2), "train_seconds": round(train_s, 2),
-        "steps_per_second": round(total / train_s, 1),
+        "steps_per_second": round(done_steps / max(train_s, 1e-9), 1),
         "final_return": final_returns(rows, [seed]),
         "device": str(jax.devices()[0]),
-        "host": {"vector": vector, "num_envs": config.num_envs,
+        "resumed_from_update": start if resume else None,
+        "host": {"vector": config.host_vector, "num_envs": config.num_envs,
                  "acting_seconds": round(act_s, 2), "update_seconds": round(upd_s, 2),
-                 "acting_steps_per_second": round(total / max(act_s, 1e-9), 1),
+                 "acting_steps_per_second": round(done_steps / max(act_s, 1e-9), 1),
                  "worker_restarts": restarts, "env_versions": env_versions(config.env)},
     }
+    summary["out_dir"] = str(out)
+    if interrupted is not None:
+        summary["interrupted"] = int(interrupted)
+        return summary
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        (out / "summary.json").write_text(json.dumps(
+            {k: v for k, v in summary.items() if k != "out_dir"}, indent=2))
     plot_curve(rows, out / "reward_curve.png",
                f"{config.env}, {config.num_options} option(s), 1 seed (host)")
-    summary["out_dir"] = str(out)
     return summary
 
 

@@ -176,7 +176,7 @@ def _finite_by_seed(metrics: dict[str, np.ndarray], params_ok: np.ndarray) -> di
     """Per metric that must be finite, a [seeds] bool array (episode_return may be NaN: no episode)."""
     checks = {k: np.all(np.isfinite(np.asarray(v, dtype=float)), axis=1)
               for k, v in metrics.items() if k.startswith(("loss/", "adv/", "q_u/"))}
-    checks["params"] = params_ok
+    checks["params"] = np.asarray(params_ok, bool)
     return checks
 
 
@@ -194,6 +194,32 @@ class _ProcessLog:
 
     def close(self) -> None:
         self._f.close()
+
+
+def nonfinite_seeds(finite: dict[str, np.ndarray], seeds: list[int]) -> dict[str, list[int]]:
+    """Which seeds went non-finite, per metric: {metric: [seed, ...]} (empty: all finite).
+
+    `finite` is `_finite_by_seed(metrics, params_ok)` of one chunk ({metric: [B] bool}; losses,
+    advantages, Q_U targets and parameters must be finite; episode_return may be NaN when no
+    episode ended); `seeds` names the B elements. A sweep marks the union of these seeds failed."""
+    return {k: [seeds[i] for i in np.flatnonzero(~np.asarray(v, bool))]
+            for k, v in finite.items() if not np.all(v)}
+
+
+def check_finite(finite: dict[str, np.ndarray], seeds: list[int], env_step: int, run_dir: Path,
+                 unit: str = "chunk") -> None:
+    """Raise NumericalError (one line: metric, seed(s), env step, last good checkpoint) if any seed
+    went non-finite. `unit` names what the run's checkpoint steps count (chunks; updates on host)."""
+    from oc_jax import checkpoint
+
+    bad = nonfinite_seeds(finite, seeds)
+    if bad:
+        k, bad_seeds = next(iter(bad.items()))
+        last = checkpoint.latest(run_dir)
+        raise NumericalError(
+            f"non-finite {k} for seed(s) {bad_seeds} in the updates up to env step {env_step}; "
+            f"stopped. Last good checkpoint: "
+            f"{'none' if last is None else f'{unit} {last} in {Path(run_dir) / checkpoint.CKPT_DIR}'}")
 
 
 class _StopSignal:
@@ -330,13 +356,7 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     if is_host_env(config.env):  # gym:/pyflyt: envs are stepped on the host (same learner)
         from oc_jax.host_train import run_host
 
-        if resume:
-            from oc_jax.checkpoint import CheckpointError
-
-            raise CheckpointError(f"--resume is not supported yet for host env '{config.env}' "
-                                  "(host runs write no checkpoints)")
-
-        return run_host(config, out_dir, overwrite, progress)
+        return run_host(config, out_dir, overwrite, progress, resume=resume, stop_after=stop_after)
     from oc_jax import checkpoint
 
     mesh = sharding.make_mesh(config.num_seeds, config.num_envs, config.devices)  # errors before I/O
@@ -398,14 +418,7 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
         metrics_path.write_text("".join(kept))
     with open(metrics_path, "a") if main_process else open(os.devnull, "w") as f:
         def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
-            bad = {k: [seeds[i] for i in np.nonzero(~v)[0]] for k, v in finite.items() if not v.all()}
-            if bad:
-                k, bad_seeds = next(iter(bad.items()))
-                last = checkpoint.latest(out)
-                raise NumericalError(
-                    f"non-finite {k} for seed(s) {bad_seeds} in the updates up to env step "
-                    f"{done * steps_per_chunk}; stopped. Last good checkpoint: "
-                    f"{'none' if last is None else f'chunk {last} in {out / checkpoint.CKPT_DIR}'}")
+            check_finite(finite, seeds, done * steps_per_chunk, out)
             rows = metric_rows(metrics, seeds)
             for r in rows:
                 f.write(json.dumps(r) + "\n")

@@ -270,3 +270,130 @@ def test_missing_pyflyt_names_the_extra(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", fake)
     with pytest.raises(HostEnvError, match=r"pip install -e \.\[pyflyt\]"):
         HostVecEnv("pyflyt:QuadX-Waypoints-v4", 1)
+
+
+# --- checkpoints, resume, faults -----------------------------------------------------------------
+PENDULUM = dict(env="gym:Pendulum-v1", num_options=2, num_envs=2, horizon=32, total_steps=32 * 6,
+                update_epochs=2, num_minibatches=4, hidden_sizes=(16,), episode_length=13,
+                iters_per_chunk=1, checkpoint_every=2)
+
+
+def _final_host_state(run_dir, config):
+    from oc_jax import checkpoint
+
+    trainer = HostTrainer(config)
+    meta = checkpoint.read_meta(run_dir)
+    shapes = trainer.env.snapshot_shapes(meta["env"])
+    tree, meta = checkpoint.restore(run_dir, {
+        "learner": trainer._learner_abstract(),
+        "env": {k: jax.ShapeDtypeStruct(s, d) for k, (s, d) in shapes.items()}})
+    trainer.close()
+    return tree, meta
+
+
+def test_host_resume_is_bit_identical(tmp_path):
+    """Interrupted (mid-episode) then resumed through the CLI == uninterrupted: metrics and state."""
+    from oc_jax import checkpoint
+    from oc_jax.cli import main
+    from oc_jax.runner import run
+
+    config = Config(**PENDULUM)
+    run(config, tmp_path / "a", progress=False)
+    part = run(config, tmp_path / "b", progress=False, stop_after=3)
+    assert part["interrupted"] == 0 and part["env_steps_per_seed"] == 3 * 32
+    assert checkpoint.latest(tmp_path / "b") == 3
+    meta = checkpoint.read_meta(tmp_path / "b")
+    assert meta["env"]["max_actions"] > 0  # episodes of 13 steps: the envs are mid-episode
+    assert main(["train", "--resume", str(tmp_path / "b"), "--no-progress"]) == 0
+    rows_a = (tmp_path / "a/metrics.jsonl").read_text()
+    assert rows_a == (tmp_path / "b/metrics.jsonl").read_text() and len(rows_a.splitlines()) == 6
+    (ta, ma), (tb, mb) = _final_host_state(tmp_path / "a", config), _final_host_state(tmp_path / "b",
+                                                                                      config)
+    assert ma["iteration"] == mb["iteration"] == 6 and ma["env"] == mb["env"]
+    for x, y in zip(jax.tree.leaves(ta), jax.tree.leaves(tb)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_env_snapshot_replays_exactly_and_a_diverging_replay_fails_loudly():
+    from functools import partial
+
+    from host_toy_envs import UnseededWalk, Walk
+
+    env = HostVecEnv("toy", 2, make=partial(Walk, 5))
+    env.reset(3)
+    rng = np.random.default_rng(0)
+    for _ in range(7):  # env episodes of 5 steps: both mid-episode now
+        env.step(rng.uniform(-1, 1, (2, 1)))
+    arrays, meta = env.snapshot()
+    assert meta["max_actions"] == 2
+    twin = HostVecEnv("toy", 2, make=partial(Walk, 5))
+    np.testing.assert_array_equal(twin.restore(arrays, meta), env._obs)
+    for _ in range(6):
+        a = rng.uniform(-1, 1, (2, 1))
+        s, s2 = env.step(a), twin.step(a)
+        for x, y in zip(s[:7], s2[:7]):
+            np.testing.assert_array_equal(x, y)
+    env.close(), twin.close()
+
+    bad = HostVecEnv("toy", 1, make=UnseededWalk)
+    bad.reset(0)
+    bad.step(np.zeros((1, 1)))
+    arrays, meta = bad.snapshot()
+    with pytest.raises(HostEnvError, match="not deterministic given its reset seed and actions"):
+        HostVecEnv("toy", 1, make=UnseededWalk).restore(arrays, meta)
+
+
+def test_host_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
+    from oc_jax import checkpoint
+    from oc_jax.runner import NumericalError, run
+
+    real = HostTrainer.iteration
+
+    def poisoned(self, state):
+        state, metrics, ro = real(self, state)
+        if state.iteration >= 3:
+            metrics["loss/critic"] = np.asarray(np.nan, np.float32)
+        return state, metrics, ro
+
+    monkeypatch.setattr(HostTrainer, "iteration", poisoned)
+    config = Config(**{**PENDULUM, "checkpoint_every": 1})
+    with pytest.raises(NumericalError,
+                       match=r"non-finite loss/critic for seed\(s\) \[0\] .* env step 96.*update 2 in"):
+        run(config, tmp_path / "n", progress=False)
+    assert checkpoint.latest(tmp_path / "n") == 2
+    assert len((tmp_path / "n/metrics.jsonl").read_text().splitlines()) == 2
+
+
+def test_async_worker_that_dies_or_hangs_is_restarted(tmp_path):
+    """A worker process killed mid-step, then one that hangs past the timeout: the vector env is
+    rebuilt each time, those episodes end truncated, and training goes on with the same learner."""
+    from functools import partial
+
+    from host_toy_envs import FaultyWalk
+
+    (tmp_path / "die").touch()
+    (tmp_path / "hang").touch()
+    # a worker dies on step 5 of its first life; after the rebuild one hangs on step 12
+    faults = (("die", str(tmp_path / "die"), 5), ("hang", str(tmp_path / "hang"), 12))
+    config = Config(**{**SMALL, "horizon": 40, "total_steps": 80})
+    env = HostVecEnv("toy", 2, vector="async", step_timeout=5.0, make=partial(FaultyWalk, faults))
+    host = HostTrainer(config, env=env)
+    state = host.init(seed_keys(0, 1)[0])
+    events = []
+    for _ in range(config.num_iterations):
+        params_before = state.params
+        state, metrics, ro = host.iteration(state)
+        assert any(np.any(np.asarray(a) != np.asarray(b)) for a, b in
+                   zip(jax.tree.leaves(params_before), jax.tree.leaves(state.params)))
+        for t in np.flatnonzero(ro.crashed.all(axis=1)):
+            events.append(t)
+            tr = ro.transitions
+            assert tr.truncated[t].all() and not tr.terminated[t].any() and (tr.reward[t] == 0).all()
+            np.testing.assert_array_equal(tr.next_obs[t], tr.obs[t])
+            if t + 1 < len(ro.crashed):
+                assert (tr.obs[t + 1, :, 1] == 0).all()  # rebuilt envs start new episodes
+    assert len(events) == 2 and host.env.restarts == 2 and int(metrics["worker_restarts"]) == 2
+    assert not (tmp_path / "die").exists() and not (tmp_path / "hang").exists()
+    assert state.iteration == config.num_iterations
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.params))
+    host.close()

@@ -20,10 +20,18 @@ Semantics of `HostVecEnv.step`, per env (leading axis [N]):
 * actions: the networks act in roughly [-1, 1]; an action is clipped to [-1, 1] and rescaled affinely
   to the Box's [low, high] per dimension (InvertedPendulum: x3; PyFlyt thrust [0, 0.8]). Dimensions
   with an infinite bound are passed through unscaled.
-* a worker that raises (or, with ``vector="async"``, dies) is rebuilt: with the ``sync`` vector env
-  only the failing env is rebuilt (`CrashGuard`), otherwise the whole vector env. The interrupted
-  episode is reported as *truncated* with reward 0 and ``final_obs`` = the last observation s_t (the
-  step that crashed was never taken), `crashed[i]` is set and the restart is logged and counted.
+* seeding: episode k of env i is reset with ``episode_seed(base, i, k)`` (`SeededEpisodes`, inside the
+  worker), where ``base`` is the seed given to `reset`. With the actions taken since each episode's
+  start (recorded here), that makes the vector env's state a small record: `snapshot` /
+  `restore` rebuild it exactly by re-seeding and replaying the recorded actions in fresh envs, for
+  simulators that cannot be pickled (PyBullet, MuJoCo). `restore` checks that the replay reproduces
+  the recorded observation bit for bit and raises `HostEnvError` otherwise (a non-deterministic env).
+* a worker that raises is rebuilt in place (`CrashGuard`, any vector mode); an ``async`` worker process
+  that dies, or does not answer a step within ``step_timeout`` seconds (a hang), makes the whole vector
+  env be rebuilt. The interrupted episode(s) -- the failing env's, or every env's on a rebuild -- are
+  reported as *truncated* with reward 0 and ``final_obs`` = the last observation s_t (the step that
+  failed was never taken); `crashed[i]` is set and the restart is logged and counted. The next episode
+  starts from its own seed as usual, so runs with restarts stay reproducible and resumable.
 * episode statistics (return, length, and numeric values of the last step's info, e.g. PyFlyt's
   ``num_targets_reached`` / ``env_complete``) are tracked here, valid where `done`.
 """
@@ -31,6 +39,7 @@ Semantics of `HostVecEnv.step`, per env (leading axis [N]):
 from __future__ import annotations
 
 import logging
+import multiprocessing
 from collections.abc import Callable
 from functools import partial
 from typing import Any, NamedTuple
@@ -128,6 +137,52 @@ class CrashGuard(gymnasium.Wrapper):
         return obs, reward, terminated, truncated, dict(info)
 
 
+def episode_seed(base: int, index: int, episode: int) -> int:
+    """Reset seed of episode `episode` of env `index` in a vector env seeded with `base`."""
+    return int(np.random.SeedSequence([int(base), int(index), int(episode)]).generate_state(1)[0])
+
+
+class SeededEpisodes(gymnasium.Wrapper):
+    """Env `index` of a vector env: every episode starts from its own seed, and a recorded episode
+    can be replayed.
+
+    ``reset(seed=s)`` starts the stream ``base = s`` at episode 0; ``reset()`` (gymnasium's autoreset)
+    starts the next episode; episode k is reset with ``episode_seed(base, index, k)``. `replay` (called
+    through the vector env after ``set_attr("replay_args", (base, k, actions))``) resets episode k and
+    steps the given actions, leaving the env exactly where it was when they were recorded.
+    """
+
+    def __init__(self, make: Callable[[], Any], index: int):
+        if multiprocessing.parent_process() is not None:  # an async worker: Ctrl-C is the trainer's
+            import signal
+
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        super().__init__(make())
+        self.index, self.base, self.episode = index, 0, -1
+        self.replay_args: tuple[int, int, np.ndarray] | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.base, self.episode = int(seed), 0
+        else:
+            self.episode += 1
+        return self.env.reset(seed=episode_seed(self.base, self.index, self.episode), options=options)
+
+    def replay(self) -> tuple[Any, tuple[str, ...], int]:
+        """-> (observation after the replayed actions, reset-info keys, steps replayed before an
+        episode end: == len(actions) unless the replay diverged)."""
+        base, episode, actions = self.replay_args
+        self.replay_args = None
+        self.base, self.episode = int(base), int(episode)
+        obs, info = self.env.reset(seed=episode_seed(self.base, self.index, self.episode))
+        keys = tuple(info)
+        for t, a in enumerate(actions):
+            obs, _, terminated, truncated, _ = self.env.step(a)
+            if terminated or truncated:  # recorded actions never end an episode: diverged
+                return obs, keys, t
+        return obs, keys, len(actions)
+
+
 class HostStep(NamedTuple):
     """numpy arrays [N, ...] describing one vector step (see module docstring)."""
 
@@ -143,18 +198,25 @@ class HostStep(NamedTuple):
 
 
 class HostVecEnv:
-    """N gymnasium envs behind one numpy step; `vector` is "sync" (default) or "async"."""
+    """N gymnasium envs behind one numpy step; `vector` is "sync" (default) or "async".
+
+    `step_timeout` (seconds, async only; None: wait forever) bounds how long a step may take before
+    the worker is considered hung and the vector env rebuilt.
+    """
 
     def __init__(self, name: str, num_envs: int, episode_length: int = 1000,
                  vector: str = "sync", make: Callable[[], Any] | None = None,
-                 episode_info_keys: tuple[str, ...] = EPISODE_INFO_KEYS):
+                 episode_info_keys: tuple[str, ...] = EPISODE_INFO_KEYS,
+                 step_timeout: float | None = None):
         if vector not in ("sync", "async"):
             raise HostEnvError(f"vector must be 'sync' or 'async' (got {vector!r})")
         self.name, self.num_envs, self.vector = name, num_envs, vector
+        self.step_timeout = step_timeout if step_timeout else None
         self._make_one = make if make is not None else env_factory(name, episode_length)
         probe = self._make_one()
         try:
             self.observation_size, self.action_low, self.action_high = check_spaces(probe, name)
+            self.action_dtype = np.dtype(probe.action_space.dtype)
         finally:
             probe.close()
         self.action_size = self.action_low.shape[0]
@@ -166,19 +228,39 @@ class HostVecEnv:
         self._obs = np.zeros((num_envs, self.observation_size), np.float32)
         self._ret = np.zeros(num_envs, np.float64)
         self._len = np.zeros(num_envs, np.int32)
-        self._seed: int | None = None
+        # the replay record: seed stream, episode index per env, actions since each episode's start
+        self._base = 0
+        self._episode = np.zeros(num_envs, np.int64)
+        self._actions: list[list[np.ndarray]] = [[] for _ in range(num_envs)]
 
     # -- construction ------------------------------------------------------------------------
     def _build(self):
         import gymnasium.vector as gv
 
-        make_one = self._make_one
+        fns = [partial(SeededEpisodes, partial(CrashGuard, self._make_one), i)
+               for i in range(self.num_envs)]
         if self.vector == "sync":
-            fns = [lambda: CrashGuard(make_one) for _ in range(self.num_envs)]
             return gv.SyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP)
         # spawn: no fork of a process running XLA threads; CrashGuard runs inside each worker
-        return gv.AsyncVectorEnv([partial(CrashGuard, make_one) for _ in range(self.num_envs)],
-                                 autoreset_mode=gv.AutoresetMode.SAME_STEP, context="spawn")
+        return gv.AsyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP, context="spawn")
+
+    def _start(self) -> tuple[np.ndarray, tuple[str, ...]]:
+        """Put env i at episode self._episode[i] after self._actions[i] (reset + replay, in the
+        workers) -> (obs [N, D], reset-info keys of env 0)."""
+        self._vec.set_attr("replay_args", [
+            (self._base, int(k), np.asarray(a, self.action_dtype).reshape(len(a), self.action_size))
+            for k, a in zip(self._episode, self._actions)])
+        out = self._vec.call("replay")
+        for i, (_, _, n) in enumerate(out):
+            if n != len(self._actions[i]):
+                raise HostEnvError(
+                    f"env {i} of '{self.name}': replaying its episode {self._episode[i]} ended it after "
+                    f"{n + 1} of {len(self._actions[i])} recorded actions: the env is not deterministic "
+                    "given its reset seed and actions, so its state cannot be restored")
+        return np.stack([self._flat1(o) for o, _, _ in out]), tuple(out[0][1])
+
+    def _flat1(self, obs: Any) -> np.ndarray:
+        return np.asarray(obs, np.float32).reshape(self.observation_size)
 
     # -- interface ---------------------------------------------------------------------------
     def scale_action(self, action: np.ndarray) -> np.ndarray:
@@ -186,15 +268,17 @@ class HostVecEnv:
         a = np.asarray(action, np.float64)
         c = np.clip(a, -1.0, 1.0)
         scaled = self.action_low + (c + 1.0) * 0.5 * (self.action_high - self.action_low)
-        return np.where(self._finite, scaled, a).astype(self._vec.single_action_space.dtype)
+        return np.where(self._finite, scaled, a).astype(self.action_dtype)
 
     def reset(self, seed: int) -> np.ndarray:
-        """Reset all envs (env i gets seed + i); -> obs float32 [N, D]."""
-        self._seed = seed
-        obs, info = self._vec.reset(seed=seed)
+        """Start every env's seed stream at `seed` (episode k of env i: episode_seed(seed, i, k));
+        -> obs float32 [N, D]."""
+        self._base = int(seed)
+        self._episode[:] = 0
+        self._actions = [[] for _ in range(self.num_envs)]
+        self._obs, info_keys = self._start()
         # episode metrics: the wanted keys this env actually reports (fixed from here on)
-        self.episode_info_keys = tuple(k for k in self._wanted_info_keys if k in info)
-        self._obs = self._flat(obs)
+        self.episode_info_keys = tuple(k for k in self._wanted_info_keys if k in info_keys)
         self._ret[:] = 0.0
         self._len[:] = 0
         return self._obs
@@ -202,31 +286,40 @@ class HostVecEnv:
     def _flat(self, obs: Any) -> np.ndarray:
         return np.asarray(obs, np.float32).reshape(self.num_envs, self.observation_size)
 
+    def _vec_step(self, action: np.ndarray):
+        if self.vector == "async":
+            self._vec.step_async(action)
+            return self._vec.step_wait(timeout=self.step_timeout)
+        return self._vec.step(action)
+
+    def _rebuild(self, error: BaseException) -> HostStep:
+        """A dead or hung worker: rebuild every env, each episode counted as truncated."""
+        n = self.num_envs
+        self.restarts += 1
+        kind = "timed out" if isinstance(error, multiprocessing.TimeoutError) else "failed"
+        log.warning("host vector env %s (%s: %s); rebuilding all %d envs (episodes counted as "
+                    "truncated)", kind, type(error).__name__, error, n)
+        _shutdown(self._vec)
+        self._vec = self._build()
+        final = self._obs.copy()
+        self._episode += 1
+        self._actions = [[] for _ in range(n)]
+        self._obs, _ = self._start()
+        ret, length = self._ret.astype(np.float32), self._len + 1
+        self._ret[:] = 0.0
+        self._len[:] = 0
+        nan = {k: np.full(n, np.nan, np.float32) for k in self.episode_info_keys}
+        ones = np.ones(n, bool)
+        return HostStep(self._obs, np.zeros(n, np.float32), ~ones, ones, final, ret, length, ones, nan)
+
     def step(self, action: np.ndarray) -> HostStep:
         """Step all envs with a network action [N, A] (scaled here); see the module docstring."""
         n = self.num_envs
+        scaled = self.scale_action(action)
         try:
-            obs, reward, term, trunc, info = self._vec.step(self.scale_action(action))
-        except Exception as e:  # noqa: BLE001 - a dead async worker, or a failing sync env
-            self.restarts += 1
-            log.warning("host vector env failed (%s: %s); rebuilding all %d envs (episodes counted "
-                        "as truncated)", type(e).__name__, e, n)
-            try:
-                self._vec.close()
-            except Exception:  # noqa: BLE001
-                pass
-            self._vec = self._build()
-            final = self._obs.copy()
-            seed = None if self._seed is None else self._seed + 7919 * self.restarts
-            new_obs, _ = self._vec.reset(seed=seed)
-            self._obs = self._flat(new_obs)
-            ret, length = self._ret.astype(np.float32), self._len + 1
-            self._ret[:] = 0.0
-            self._len[:] = 0
-            nan = {k: np.full(n, np.nan, np.float32) for k in self.episode_info_keys}
-            ones = np.ones(n, bool)
-            return HostStep(self._obs, np.zeros(n, np.float32), ~ones, ones, final, ret, length,
-                            ones, nan)
+            obs, reward, term, trunc, info = self._vec_step(scaled)
+        except Exception as e:  # noqa: BLE001 - a dead / hung async worker, or a failing sync env
+            return self._rebuild(e)
         obs = self._flat(obs)
         reward = np.asarray(reward, np.float64)
         term, trunc = np.asarray(term, bool), np.asarray(trunc, bool)
@@ -235,12 +328,18 @@ class HostVecEnv:
         final = obs.copy()
         crashed = np.zeros(n, bool)
         ep_info = {k: np.full(n, np.nan, np.float32) for k in self.episode_info_keys}
+        for i in range(n):
+            if done[i]:
+                self._episode[i] += 1
+                self._actions[i] = []
+            else:
+                self._actions[i].append(scaled[i].copy())
         if done.any():
             f_obs, f_mask = info.get("final_obs"), info.get("_final_obs")
             f_info = info.get("final_info", {})
             for i in np.flatnonzero(done):
                 if f_mask is not None and f_mask[i]:
-                    final[i] = np.asarray(f_obs[i], np.float32).reshape(-1)
+                    final[i] = self._flat1(f_obs[i])
                 crashed[i] = _masked(f_info, "worker_crashed", i, False)
                 for k in self.episode_info_keys:
                     v = _masked(f_info, k, i, None)
@@ -256,8 +355,67 @@ class HostVecEnv:
         return HostStep(obs, reward.astype(np.float32), term, trunc, final, ret, length, crashed,
                         ep_info)
 
+    # -- checkpointing ---------------------------------------------------------------------------
+    def snapshot(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """The vector env's state as (arrays, JSON-able meta): enough for `restore` to rebuild it."""
+        lens = np.array([len(a) for a in self._actions], np.int32)
+        acts = np.zeros((self.num_envs, int(lens.max(initial=0)), self.action_size), self.action_dtype)
+        for i, a in enumerate(self._actions):
+            if a:
+                acts[i, :len(a)] = np.stack(a)
+        arrays = {"episode": self._episode.copy(), "action_len": lens, "actions": acts,
+                  "obs": self._obs.copy(), "ret": self._ret.copy(), "len": self._len.copy()}
+        meta = {"base_seed": self._base, "restarts": self.restarts,
+                "episode_info_keys": list(self.episode_info_keys), "max_actions": int(acts.shape[1])}
+        return arrays, meta
+
+    def snapshot_shapes(self, meta: dict[str, Any]) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        """(shape, dtype) of each `snapshot` array, for a snapshot with this meta."""
+        n, d = self.num_envs, self.observation_size
+        return {"episode": ((n,), np.dtype(np.int64)), "action_len": ((n,), np.dtype(np.int32)),
+                "actions": ((n, int(meta["max_actions"]), self.action_size), self.action_dtype),
+                "obs": ((n, d), np.dtype(np.float32)), "ret": ((n,), np.dtype(np.float64)),
+                "len": ((n,), np.dtype(np.int32))}
+
+    def restore(self, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> np.ndarray:
+        """Rebuild the state `snapshot` described (fresh envs: re-seed, replay) -> obs [N, D].
+        Raises HostEnvError unless the replay reproduces the recorded observations exactly."""
+        self._base, self.restarts = int(meta["base_seed"]), int(meta["restarts"])
+        self.episode_info_keys = tuple(meta["episode_info_keys"])
+        self._episode = np.asarray(arrays["episode"], np.int64).copy()
+        lens = np.asarray(arrays["action_len"])
+        acts = np.asarray(arrays["actions"])
+        self._actions = [[acts[i, t].copy() for t in range(lens[i])] for i in range(self.num_envs)]
+        obs, _ = self._start()
+        want = np.asarray(arrays["obs"], np.float32)
+        for i in range(self.num_envs):
+            if not np.array_equal(obs[i], want[i]):
+                raise HostEnvError(
+                    f"env {i} of '{self.name}': replaying {lens[i]} recorded actions from its episode "
+                    f"seed gave a different observation than the checkpoint (max |diff| "
+                    f"{float(np.max(np.abs(obs[i] - want[i]))):.3g}): the env is not deterministic "
+                    "given its reset seed and actions, so the run cannot be resumed exactly")
+        self._obs = obs
+        self._ret = np.asarray(arrays["ret"], np.float64).copy()
+        self._len = np.asarray(arrays["len"], np.int32).copy()
+        return self._obs
+
     def close(self) -> None:
-        self._vec.close()
+        _shutdown(self._vec)
+
+
+def _shutdown(vec: Any) -> None:
+    """Close a vector env that may be broken (dead or hung async workers): never raises."""
+    try:
+        vec.close(terminate=True) if hasattr(vec, "processes") else vec.close()
+        return
+    except Exception:  # noqa: BLE001
+        pass
+    for p in getattr(vec, "processes", []):
+        if p.is_alive():
+            p.kill()
+        p.join(timeout=5)
+    vec.closed = True
 
 
 def _masked(info: dict, key: str, i: int, default: Any) -> Any:
