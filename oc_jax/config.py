@@ -202,6 +202,7 @@ def _validate(c: Config) -> None:
     _check(c.deliberation_cost >= 0 and math.isfinite(c.deliberation_cost), "deliberation_cost",
            "a finite number >= 0", c.deliberation_cost)
     _check(math.isfinite(c.eta), "eta", "a finite number", c.eta)
+    _check(math.isfinite(c.init_log_std), "init_log_std", "a finite number", c.init_log_std)
     _check(c.ent_coef >= 0 and math.isfinite(c.ent_coef), "ent_coef", "a finite number >= 0",
            c.ent_coef)
     _check(c.max_grad_norm > 0, "max_grad_norm", "a number > 0 (inf disables clipping)",
@@ -221,6 +222,19 @@ def _validate(c: Config) -> None:
 _FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}
 
 
+def _as_int(v: Any) -> int | None:
+    """An integer from an int, an integer-valued float or a numeric string; None otherwise (bools
+    and fractional values are not integers)."""
+    if isinstance(v, str):
+        try:
+            v = float(v.strip())
+        except ValueError:
+            return None
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    return int(v) if isinstance(v, int) or (math.isfinite(v) and v.is_integer()) else None
+
+
 def _coerce(key: str, value: Any) -> Any:
     """Coerce YAML / CLI values to the field's type, with a one-line error on mismatch."""
     t = _FIELD_TYPES[key]
@@ -230,11 +244,10 @@ def _coerce(key: str, value: Any) -> Any:
             value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"config field 'hidden_sizes': must be a list of integers (got {value!r})")
-        try:
-            return tuple(int(v) for v in value)
-        except (TypeError, ValueError):
-            raise ConfigError(
-                f"config field 'hidden_sizes': must be a list of integers (got {value!r})") from None
+        out = tuple(_as_int(v) for v in value)
+        if any(v is None for v in out):
+            raise ConfigError(f"config field 'hidden_sizes': must be a list of integers (got {value!r})")
+        return out
     if key == "devices":  # "all" or a count; "4" from a quoted YAML value counts too
         return int(value) if isinstance(value, str) and value.strip().isdigit() else value
     if isinstance(default, bool) or t == "bool":
