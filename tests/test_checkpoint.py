@@ -132,3 +132,32 @@ def test_mjx_env_state_with_zero_size_arrays_round_trips(tmp_path):
     for x, y in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):
         assert x.shape == y.shape and x.dtype == y.dtype
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
+    """SIGKILL mid-run (no handler runs), then --resume: continues from the last complete
+    checkpoint (a half-written one is ignored), drops the rows logged after it, and finishes."""
+    out = tmp_path / "k"
+    n_chunks = 32
+    cmd = [sys.executable, "-m", "oc_jax", "train", "--no-progress", "--out", str(out), "--set", *SET,
+           f"total_steps={64 * n_chunks}", "checkpoint_every=2"]
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    while (checkpoint.latest(out) or 0) < 4:
+        assert p.poll() is None and time.time() < deadline, p.communicate()
+        time.sleep(0.05)
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=60)
+    assert p.returncode == -signal.SIGKILL
+    last = checkpoint.latest(out)
+    assert 4 <= last < n_chunks
+    before = (out / "metrics.jsonl").read_text().splitlines()
+    assert len(before) >= last  # rows of chunks after the checkpoint (maybe a partial line) too
+    r = subprocess.run([sys.executable, "-m", "oc_jax", "train", "--no-progress", "--resume", str(out)],
+                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [row["env_steps"] for row in rows] == [64 * (i + 1) for i in range(n_chunks)]
+    assert (out / "metrics.jsonl").read_text().splitlines()[:last] == before[:last]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["resumed_from_chunk"] == last and summary["env_steps_per_seed"] == 64 * n_chunks

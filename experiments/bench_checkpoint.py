@@ -1,0 +1,129 @@
+"""Checkpoint overhead: time per checkpoint (orbax save of the whole training state, as `runner.run`
+writes it) against the time of one compiled chunk, on the current device.
+
+For a config (device env; seeds vmapped as in `runner.run`) it compiles `init` and `train_chunk`,
+runs one warm-up chunk, then alternates `--chunks` timed chunks with checkpoint saves and one
+restore, and reports: state size, chunk seconds, save / restore seconds (median), and the share
+of wall time spent checkpointing at `checkpoint_every` (save / (checkpoint_every x chunk + save)).
+A host env (gym:/pyflyt:) is measured the same way with one host update per "chunk" and
+`HostTrainer.save` (learner state + the envs' replay record).
+
+    python experiments/bench_checkpoint.py                               # tiny CPU default
+    python experiments/bench_checkpoint.py --config configs/inverted_pendulum.yaml --seeds 16 \\
+        --out experiments/results/bench_checkpoint_gpu.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
+from oc_jax import checkpoint
+from oc_jax.config import load, parse_overrides, to_dict
+from oc_jax.envs.registry import is_host_env
+from oc_jax.train import make_train, seed_keys
+
+TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
+        "iters_per_chunk=5", "hidden_sizes=[64,64]"]
+
+
+def _nbytes(tree) -> int:
+    return int(sum(np.asarray(x).nbytes for x in jax.tree.leaves(jax.device_get(tree))))
+
+
+def bench_device(config, chunks: int, tmp: Path) -> dict:
+    tr = make_train(config)
+    hp = config.hparams()
+    init = jax.jit(jax.vmap(tr.init, in_axes=(0, None)))
+    chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None)), donate_argnums=0)
+    t0 = time.perf_counter()
+    state = jax.block_until_ready(init(seed_keys(config.seed, config.num_seeds), hp))
+    compiled = chunk.lower(state, hp).compile()
+    compile_s = time.perf_counter() - t0
+    state, _ = jax.block_until_ready(compiled(state, hp))  # warm-up
+    meta = {"chunk": 0, "metric_rows": 0, "config": to_dict(config)}
+    chunk_s, save_s = [], []
+    for i in range(1, chunks + 1):
+        t = time.perf_counter()
+        state, m = compiled(state, hp)
+        jax.device_get(m)  # as the runner does: the chunk's metrics come to the host
+        jax.block_until_ready(state)
+        chunk_s.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        checkpoint.save(tmp, i, state, {**meta, "chunk": i})
+        save_s.append(time.perf_counter() - t)
+    t = time.perf_counter()
+    checkpoint.restore(tmp, jax.eval_shape(init, seed_keys(config.seed, config.num_seeds), hp))
+    restore_s = time.perf_counter() - t
+    return {"compile_s": compile_s, "chunk_s": chunk_s, "save_s": save_s, "restore_s": restore_s,
+            "state_bytes": _nbytes(state), "updates_per_chunk": config.chunk_iterations}
+
+
+def bench_host(config, chunks: int, tmp: Path) -> dict:
+    from oc_jax.host_train import HostTrainer
+
+    trainer = HostTrainer(config)
+    t0 = time.perf_counter()
+    state = trainer.init(seed_keys(config.seed, 1)[0])
+    compile_s = time.perf_counter() - t0
+    state, _, _ = trainer.iteration(state)  # warm-up
+    chunk_s, save_s = [], []
+    for _ in range(chunks):
+        t = time.perf_counter()
+        state, _, _ = trainer.iteration(state)
+        chunk_s.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        trainer.save(tmp, state, {"metric_rows": 0, "config": to_dict(config)})
+        save_s.append(time.perf_counter() - t)
+    trainer.close()
+    t = time.perf_counter()
+    restorer = HostTrainer(config)  # restore = rebuild the envs and replay their record
+    restorer.restore(tmp)
+    restore_s = time.perf_counter() - t
+    restorer.close()
+    return {"compile_s": compile_s, "chunk_s": chunk_s, "save_s": save_s, "restore_s": restore_s,
+            "state_bytes": _nbytes({"p": state.params, "o": state.opt_state}),
+            "updates_per_chunk": 1}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", help="YAML config (default: a tiny probe_counter config)")
+    p.add_argument("--set", nargs="+", default=[], action="extend", metavar="KEY=VALUE")
+    p.add_argument("--seeds", type=int, help="num_seeds (vmapped)")
+    p.add_argument("--chunks", type=int, default=5, help="timed chunks (one checkpoint after each)")
+    p.add_argument("--out", help="write the result row as JSON here")
+    a = p.parse_args()
+    overrides = parse_overrides(([] if a.config else TINY) + a.set)
+    if a.seeds is not None:
+        overrides["num_seeds"] = a.seeds
+    config = load(a.config, overrides)
+    with tempfile.TemporaryDirectory() as tmp:
+        fn = bench_host if is_host_env(config.env) else bench_device
+        r = fn(config, a.chunks, Path(tmp))
+    chunk, save = statistics.median(r["chunk_s"]), statistics.median(r["save_s"])
+    every = config.checkpoint_every or 1
+    row = {"env": config.env, "num_seeds": config.num_seeds, "num_envs": config.num_envs,
+           "num_options": config.num_options, "horizon": config.horizon,
+           "updates_per_chunk": r["updates_per_chunk"], "state_mb": round(r["state_bytes"] / 2**20, 3),
+           "compile_s": round(r["compile_s"], 2), "chunk_s": round(chunk, 4),
+           "save_s": round(save, 4), "save_s_all": [round(x, 4) for x in r["save_s"]],
+           "restore_s": round(r["restore_s"], 4), "save_over_chunk": round(save / chunk, 4),
+           "checkpoint_every": every, "overhead_share": round(save / (every * chunk + save), 4),
+           "device": str(jax.devices()[0]), "platform": platform.platform()}
+    print(json.dumps(row, indent=2))
+    if a.out:
+        Path(a.out).write_text(json.dumps(row, indent=2) + "\n")
+
+
+if __name__ == "__main__":
+    main()
