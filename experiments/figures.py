@@ -315,7 +315,8 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
         d = out / "figure2" / t.name
         groups, st = sweep_curves(d, lambda c: "ours: PPO")
         rows, st_sb3 = sb3_curves(out / "figure2" / "sb3" / t.name)
-        total = max(st.get("total_steps", 0), st_sb3.get("total_steps", 0)) or t.steps
+        # bin over our budget (SB3 overshoots to a multiple of its 2048-step rollout; those rows drop)
+        total = st.get("total_steps") or st_sb3.get("total_steps") or t.steps
         if rows:
             groups["SB3 PPO"] = rows
         cs = _stats(groups, total)
