@@ -362,11 +362,12 @@ def main(argv: list[str] | None = None) -> int:
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
     overrides = parse_overrides(a.set)
     note = None
-    if a.small or overrides:
+    if a.small or overrides or (a.seeds is not None and a.seeds < 16):
         note = ("SMALL CPU VERSION (--small): few seeds, fewer steps and envs than the paper -- a smoke "
                 "test of the pipeline, not the paper's statistics" if a.small else "REDUCED RUN")
-        if overrides:
-            note += f" (overrides: {' '.join(a.set)})"
+        extra = ([f"--seeds {a.seeds}"] if a.seeds else []) + list(a.set)
+        if extra:
+            note += f" (overrides: {' '.join(extra)})"
     draw_fig = figure1 if a.figure == "figure1" else figure2
     if not a.draw_only:
         for t in tasks:
