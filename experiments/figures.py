@@ -87,8 +87,8 @@ def spec_path(fig: str, task: str, small: bool, kind: str = "") -> Path:
 def _prepare(spec: sw.SweepSpec, out: Path) -> None:
     """Create the sweep folder, or check an existing one holds this very sweep (then it resumes)."""
     if (out / sw.SWEEP_FILE).is_file():
-        old = sw.read_spec(out)
-        if (old.base, old.grid, old.seeds) != (spec.base, spec.grid, spec.seeds):
+        old = sw.read_spec(out)  # compare resolved cells, so config keys added since then default
+        if [(c.name, c.config) for c in sw.cells(old)] != [(c.name, c.config) for c in sw.cells(spec)]:
             raise SystemExit(f"figures: '{out}' holds a different sweep (other size or settings); "
                              "use another --out")
         return
