@@ -325,7 +325,8 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
             missing.append(f"ours (algo: ppo) not run: experiments/figures.py figure2 --tasks {t.name}"
                            f"{' --small' if small else ''}")
         if st_sb3["missing"]:
-            missing.append(f"SB3 PPO ({t.sb3_env}) not run (needs the sb3 extra)")
+            missing.append(f"SB3 PPO ({t.sb3_env}) not run: experiments/figures.py figure2 --no-ours "
+                           f"--tasks {t.name}{' --small' if small else ''} (sb3 extra)")
         note = ", ".join(x for x in [_status_note(st) and f"ours: {_status_note(st)}",
                                      st_sb3["done"] and f"SB3: {st_sb3['done']} seeds, "
                                                         f"{st_sb3['total_steps'] / 1e3:.0f}k steps"] if x)

@@ -37,11 +37,12 @@ def bin_curve(env_steps: np.ndarray, returns: np.ndarray, episodes: np.ndarray |
     """One seed's rows -> (bin right edges [B], binned episode return [B]).
 
     env_steps, returns, episodes: [rows] (episodes: episodes that ended in each row; None = 1 each).
-    B = ceil(total_steps / bin_steps). Each row goes to the bin containing its `env_steps`; a bin's
-    value is the episode-weighted mean of its rows' returns; empty bins carry the last value forward.
+    B = ceil(total_steps / bin_steps); the last edge is total_steps. Each row goes to the bin holding
+    its `env_steps`; a bin's value is the episode-weighted mean of its rows' returns; empty bins carry
+    the last value forward.
     """
     n_bins = -(-int(total_steps) // bin_steps)
-    edges = bin_steps * np.arange(1, n_bins + 1, dtype=np.int64)
+    edges = np.minimum(bin_steps * np.arange(1, n_bins + 1, dtype=np.int64), int(total_steps))
     x = np.asarray(env_steps, dtype=np.int64)
     y = np.asarray(returns, dtype=float)
     w = np.ones_like(y) if episodes is None else np.asarray(episodes, dtype=float)
@@ -69,7 +70,7 @@ def binned_seeds(rows: list[dict[str, Any]], total_steps: int,
         edges, out[seed] = bin_curve(np.array([r["env_steps"] for r in rs]),
                                      np.array([_ret(r) for r in rs]), eps, total_steps, bin_steps)
     if edges is None:
-        edges = bin_steps * np.arange(1, -(-int(total_steps) // bin_steps) + 1)
+        edges = np.minimum(bin_steps * np.arange(1, -(-int(total_steps) // bin_steps) + 1), total_steps)
     return edges, out
 
 

@@ -33,6 +33,12 @@ def test_bin_curve_matches_loop_reference(horizon):
     np.testing.assert_allclose(got, _ref_bin(x, y, n, total, 5000), equal_nan=True)
 
 
+def test_last_bin_ends_at_the_budget():
+    edges, y = stats.bin_curve(np.array([2048, 4096, 6144]), np.array([1.0, 2.0, 3.0]), None, 6144)
+    np.testing.assert_array_equal(edges, [5000, 6144])
+    np.testing.assert_allclose(y, [1.5, 3.0])
+
+
 def test_binned_seeds_splits_rows_by_seed_and_weights_by_episodes():
     rows = [{"seed": 0, "env_steps": 2500, "episode_return": 10.0, "episodes": 3},
             {"seed": 0, "env_steps": 5000, "episode_return": 20.0, "episodes": 1},
