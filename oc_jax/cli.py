@@ -153,6 +153,7 @@ def _analysis_command(args) -> int:
     """eval / plot-options / render."""
     from pathlib import Path
 
+    from oc_jax.checkpoint import CheckpointError
     from oc_jax.evaluate import EVAL_DIR, run_eval
 
     if args.command == "eval":
@@ -172,7 +173,14 @@ def _analysis_command(args) -> int:
 
             raise EvalError(f"'{eval_dir}' holds no evaluation (no trace.csv)")
         print(f"no evaluation in {eval_dir}: evaluating 10 episodes first (oc-jax eval)", file=sys.stderr)
-        run_eval(args.run_dir, out=eval_dir)
+        try:
+            run_eval(args.run_dir, out=eval_dir)
+        except CheckpointError as e:  # e.g. a sweep cell: no checkpoint, training plots only
+            if args.command != "plot-options":
+                raise
+            print(f"oc-jax: cannot evaluate ({e}); plotting the training statistics only",
+                  file=sys.stderr)
+            eval_dir = None
     if args.command == "plot-options":
         from oc_jax.plots import plot_options
 

@@ -178,3 +178,17 @@ def test_pyflyt_eval_is_reproducible_and_draws_the_trajectory(tmp_path):
     assert {"x", "y", "z"} <= set(read_trace(run_dir / "eval"))
     png = render_episode(run_dir, run_dir / "eval", 1)
     assert png.suffix == ".png" and png.stat().st_size > 5000
+
+
+def test_plot_options_without_a_checkpoint_plots_training_only(run_dir, tmp_path):
+    """A folder with metrics but no checkpoint (e.g. a sweep cell): the training plots, no timeline."""
+    import shutil
+
+    cell = tmp_path / "cell"
+    cell.mkdir()
+    for name in ("config.yaml", "metrics.jsonl"):
+        shutil.copy(run_dir / name, cell / name)
+    assert main(["plot-options", str(cell)]) == 0
+    assert (cell / "plots" / "option_usage.png").is_file()
+    assert not (cell / "plots" / "option_timeline.png").exists()
+    assert main(["render", str(cell)]) == 2  # render needs an evaluation: the error is reported
