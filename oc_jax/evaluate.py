@@ -20,7 +20,8 @@ reproducible: same run folder, agent and `--seed` give the same returns and trac
 * ``returns.csv``  -- episode, return, length;
 * ``trace.csv``    -- episode, step, option, beta (beta_{w_t}(s_{t+1})), option_terminated, reward,
                       done, and for MJX envs a few state quantities of s_t (`STATE_QUANTITIES`);
-* ``physics.npz``  -- MJX envs: qpos [T, E, nq], qvel [T, E, nv] of s_t and the valid mask [T, E];
+* ``physics.npz``  -- MJX envs: qpos [T, E, nq], qvel [T, E, nv], body world heights body_z
+                      [T, E, nbody] of s_t and the valid mask [T, E]; PyFlyt: position, targets;
 * ``eval.json``    -- what was evaluated (agent seed, checkpoint, seed, mode) and the return and
                       option statistics (oc_jax/analysis.py) over the evaluation.
 """
@@ -50,7 +51,9 @@ EVAL_DIR = "eval"
 # Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
 STATE_QUANTITIES: dict[str, dict[str, tuple[str, int]]] = {
     "inverted_pendulum": {"cart_position": ("qpos", 0), "pole_angle": ("qpos", 1)},
-    "walker2d": {"torso_x": ("qpos", 0), "torso_height": ("qpos", 1), "torso_angle": ("qpos", 2),
+    # walker2d: torso_height is the torso body's world z (brax's healthy range is 0.8-2.0 m);
+    # qpos[1] (rootz) is relative to its 1.25 m start
+    "walker2d": {"torso_x": ("qpos", 0), "torso_height": ("body_z", 1), "torso_angle": ("qpos", 2),
                  "forward_velocity": ("qvel", 0)},
     "pyflyt:": {"x": ("position", 0), "y": ("position", 1), "z": ("position", 2)},  # any PyFlyt env
 }
@@ -179,7 +182,9 @@ def deterministic_params(params: dict) -> dict:
 
 def _physics(inner: Any) -> dict[str, jax.Array]:
     ps = getattr(inner, "pipeline_state", None)  # brax State on MJX: mjx.Data
-    return {} if ps is None else {"qpos": ps.qpos, "qvel": ps.qvel}
+    if ps is None:
+        return {}
+    return {"qpos": ps.qpos, "qvel": ps.qvel, "body_z": ps.xpos[..., 2]}  # body_z: world heights
 
 
 def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: int):

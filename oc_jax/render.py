@@ -32,7 +32,7 @@ MAX_FPS = 25.0
 COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
           (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
 # Camera per env: tracking a body (walker) or a fixed look-at (pendulum).
-CAMERAS = {"walker2d": {"track_body": 1, "distance": 3.5, "elevation": -10.0, "azimuth": 90.0},
+CAMERAS = {"walker2d": {"track_body": 1, "distance": 4.0, "elevation": -18.0, "azimuth": 90.0},
            "inverted_pendulum": {"lookat": (0.0, 0.0, 0.2), "distance": 2.4, "elevation": -10.0,
                                  "azimuth": 90.0}}
 GL_FIX = ("install EGL (apt-get install libegl1 libgl1-mesa-dri) or OSMesa (apt-get install "
@@ -234,6 +234,7 @@ def _worker(spec: dict) -> None:
             data.qpos[:] = qpos
             mujoco.mj_forward(model, data)
             r.update_scene(data, camera=cam)
+            r.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False  # no mirrored legs in the floor
             frames.append(_draw_overlay(r.render(), int(o), float(b), int(t)))
     out = Path(spec["out"])
     if out.suffix.lower() == ".gif":
