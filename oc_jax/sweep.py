@@ -16,8 +16,9 @@ gets the key it gets in `oc-jax train --set seed=s`, so a cell can be rerun alon
 
 A cell whose losses or parameters go non-finite is marked failed and stops logging; the others
 in its program finish. `resume` skips cells that have a summary (done or failed) and reruns the
-rest from scratch (resumption is per whole cell: sweeps write no mid-run checkpoints). Host-stepped
-envs (gym:, pyflyt:) cannot be vmapped; their cells run one after another through `run_host`.
+rest from scratch (resumption is per whole cell: vmapped groups write no mid-run checkpoints).
+Host-stepped envs (gym:, pyflyt:) cannot be vmapped; their cells run one after another through
+`run_host`, and a cut-off host cell resumes from its own checkpoint.
 """
 
 from __future__ import annotations
@@ -313,7 +314,7 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
     """Train one group (one program, cells vmapped); returns the signal number if interrupted."""
     import jax
 
-    from oc_jax.runner import final_returns, metric_rows, read_metrics, run_chunks
+    from oc_jax.runner import final_returns, metric_rows, nonfinite_seeds, read_metrics, run_chunks
 
     program, keys, hp = compiled
     cfg = cs[0].config
@@ -329,14 +330,17 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
                 "seeds": [c.seed], **timing}
 
     def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
+        first_bad: dict[int, str] = {}  # element -> the first non-finite metric
+        for k, idx in nonfinite_seeds(finite, list(range(len(cs)))).items():
+            for i in idx:
+                first_bad.setdefault(i, k)
         for i in np.nonzero(live)[0]:
-            bad = [k for k, v in finite.items() if not v[i]]
-            if bad:
+            if i in first_bad:
                 live[i] = False
                 files[i].close()
                 _write_summary(dirs[i], {**base_summary(cs[i]), "status": "failed",
-                                         "error": f"non-finite {bad[0]} in the updates up to env step "
-                                                  f"{done * steps_per_chunk}",
+                                         "error": f"non-finite {first_bad[i]} in the updates up to env "
+                                                  f"step {done * steps_per_chunk}",
                                          "env_steps_per_seed": done * steps_per_chunk})
                 continue
             for r in metric_rows({k: np.asarray(v)[i:i + 1] for k, v in metrics.items()}, [cs[i].seed]):
@@ -364,19 +368,27 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
     return None
 
 
-def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> None:
+def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> int | None:
+    """One host-env cell through `run_host`; a cut-off cell with a checkpoint resumes from it
+    (host runs checkpoint like device runs). Returns the signal number if interrupted."""
+    from oc_jax import checkpoint
     from oc_jax.host_train import run_host
     from oc_jax.runner import NumericalError
 
-    d = _start_cell(sweep_dir, c)
-    (d / "config.yaml").unlink()  # run_host writes it
+    d = cell_dir(sweep_dir, c)
+    resume = (d / "config.yaml").is_file() and checkpoint.latest(d) is not None
+    if not resume:
+        d = _start_cell(sweep_dir, c)
+        (d / "config.yaml").unlink()  # run_host writes it
     try:
-        s = run_host(c.config, d, overwrite=True, progress=progress)
+        s = run_host(c.config, d, overwrite=not resume, progress=progress, resume=resume)
     except NumericalError as e:
         _write_summary(d, {"env": c.config.env, "num_options": c.config.num_options,
                            "setting": c.setting, "seeds": [c.seed], "status": "failed",
                            "error": str(e)})
-        return
+        return None
+    if "interrupted" in s:
+        return int(s["interrupted"])
     s = {k: v for k, v in s.items() if k != "out_dir"}
     _write_summary(d, {**s, "setting": c.setting, "status": "done", "group_size": 1,
                        "final_return": {str(k): v for k, v in s["final_return"].items()}})
@@ -434,8 +446,12 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
         if interrupted is None:
             for g in host:
                 for c in g:
-                    _run_host_cell(out, c, progress)
+                    interrupted = _run_host_cell(out, c, progress)
                     write_table(out, spec)
+                    if interrupted is not None:
+                        break
+                if interrupted is not None:
+                    break
     finally:
         if pool is not None:
             pool.shutdown(wait=interrupted is None, cancel_futures=True)
