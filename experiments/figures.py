@@ -370,12 +370,29 @@ def main(argv: list[str] | None = None) -> int:
         if extra:
             note += f" (overrides: {' '.join(extra)})"
     draw_fig = figure1 if a.figure == "figure1" else figure2
+
+    def save_timing() -> None:  # after every task: wall times, and per program from the cells
+        for t in tasks:
+            d = out / a.figure / t.name
+            if (d / "cells.csv").is_file():
+                rows = list(csv.DictReader(open(d / "cells.csv")))
+                progs = {(r.get("num_options", ""), r["compile_seconds"], r["train_seconds"],
+                          r["group_size"]) for r in rows if r["status"] == "done"}
+                timing[f"{t.name}_programs"] = [
+                    {"num_options": k, "compile_seconds": c, "train_seconds": tr, "runs": n}
+                    for k, c, tr, n in sorted(progs)]
+        timing_path.write_text(json.dumps(timing, indent=2))
+
+    import importlib.util
+
+    have_sb3 = importlib.util.find_spec("stable_baselines3") is not None
     if not a.draw_only:
         for t in tasks:
             if a.figure == "figure1":
                 wall = run_task_sweep(spec_path("figure1", t.name, a.small), out / "figure1" / t.name,
                                       a.seeds, a.gpus, not a.no_progress, overrides)
                 timing.setdefault(t.name, []).append({"wall_seconds": round(wall, 1), "gpus": a.gpus})
+                save_timing()
                 draw_fig(out, a.small, note)  # a figure after every task, in case a later one is cut off
             else:
                 if not a.no_ours:
@@ -386,13 +403,10 @@ def main(argv: list[str] | None = None) -> int:
                         timing.setdefault(t.name, []).append({"ours_wall_seconds": round(wall, 1)})
                     except (sw.SweepError, ConfigError) as e:  # e.g. algo: ppo not on main yet
                         print(f"figures: our PPO on {t.name} not run: {e}", file=sys.stderr)
-                if not a.no_sb3 and t.sb3_env:
-                    try:
-                        import stable_baselines3  # noqa: F401
-                    except ImportError:
-                        print("figures: SB3 not installed (pip install -e '.[sb3]'); SB3 curves skipped",
-                              file=sys.stderr)
-                        continue
+                if not a.no_sb3 and t.sb3_env and not have_sb3:
+                    print("figures: SB3 not installed (pip install -e '.[sb3]'); SB3 curves skipped",
+                          file=sys.stderr)
+                elif not a.no_sb3 and t.sb3_env:
                     steps, seeds = SMALL[t.name] if a.small else (t.steps, 16)
                     seeds = a.seeds or seeds
                     steps = int(overrides.get("total_steps", steps))
@@ -400,17 +414,8 @@ def main(argv: list[str] | None = None) -> int:
                                         min(a.sb3_workers, seeds))
                     timing.setdefault(t.name, []).append({"sb3_wall_seconds": round(wall, 1),
                                                           "sb3_workers": min(a.sb3_workers, seeds)})
+                save_timing()
                 draw_fig(out, a.small, note)
-        for t in tasks:  # per-program compile/train seconds, from the cells
-            for fig_dir in (out / a.figure / t.name,):
-                if (fig_dir / "cells.csv").is_file():
-                    rows = list(csv.DictReader(open(fig_dir / "cells.csv")))
-                    progs = {(r.get("num_options"), r["compile_seconds"], r["train_seconds"])
-                             for r in rows if r["status"] == "done"}
-                    timing[f"{t.name}_programs"] = [
-                        {"num_options": k, "compile_seconds": c, "train_seconds": tr} for k, c, tr in
-                        sorted(progs)]
-        timing_path.write_text(json.dumps(timing, indent=2))
     finals = draw_fig(out, a.small, note)
     print(f"{a.figure}: {out / (a.figure + '.png')} (+ .pdf, _curves.csv, _seeds.csv, _final.csv/.md)")
     for r in finals:
