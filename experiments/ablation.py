@@ -22,9 +22,9 @@ one-step rows run as `advantage: gae` with gae_lambda = 0, which is exactly the 
     python experiments/ablation.py --env walker2d --steps 1000000 --seeds 5 --num-envs 256 --out DIR
     python experiments/ablation.py --small --out /tmp/abl          # CPU smoke size
 
-Writes DIR/ablation.json (per-run final returns, per-row mean and 95% bootstrap CI, curves),
-DIR/ablation.md (table) and DIR/ablation.png (curves), after each program (partial results survive a
-time limit).
+Writes DIR/ablation.json (per-update and 5000-step-binned curves, per-seed final returns, mean and
+IQM with 95% bootstrap CIs from oc_jax.stats), DIR/ablation.md (table) and DIR/ablation.png (curves),
+after each program (partial results survive a time limit). `--redraw` redoes the table and plot.
 """
 
 from __future__ import annotations
@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import oc_jax  # noqa: F401  (sets the XLA CPU flag)
+from oc_jax import stats
 from oc_jax.config import HParams, load
 from oc_jax.train import make_train, seed_keys
 
@@ -66,19 +67,6 @@ def ladder_configs(ppo_cfg):
         kw = {**kw, **over}
         rows.append((label, ppo_cfg.replace(**kw)))
     return rows
-
-
-def bootstrap_ci(x: np.ndarray, n: int = 10000, seed: int = 0) -> tuple[float, float]:
-    r = np.random.default_rng(seed)
-    means = r.choice(x, (n, len(x)), replace=True).mean(1)
-    return float(np.percentile(means, 2.5)), float(np.percentile(means, 97.5))
-
-
-def final_return(curve: np.ndarray, frac: float = 0.05) -> float:
-    """Mean finished-episode return over the last `frac` of updates (NaN-free updates)."""
-    tail = curve[-max(1, int(round(len(curve) * frac))):]
-    tail = tail[np.isfinite(tail)]
-    return float(tail.mean()) if tail.size else float("nan")
 
 
 def compile_program(label_cfgs, seeds: int, seed0: int):
@@ -115,40 +103,60 @@ def _check_same_program(rows):
     assert all(isinstance(getattr(rows[0][1].hparams(), f), jax.Array) for f in HParams.__annotations__)
 
 
+def row_stats(curves: np.ndarray, horizon: int, total: int) -> dict:
+    """Per-update returns [S, iters] -> 5000-step binned curves and the final-return summary
+    (oc_jax.stats: each seed's mean binned return over the last 10 % of training; mean and IQM
+    with 95 % bootstrap CIs over seeds), as in experiments/figures.py."""
+    steps = np.arange(1, curves.shape[1] + 1) * horizon
+    binned = np.stack([stats.bin_curve(steps, c, None, total)[1] for c in curves])
+    finals = stats.final_returns(binned)
+    return {"final": finals.tolist(), **stats.summarize(finals), "binned": binned.tolist()}
+
+
 def write(out: Path, results: dict) -> None:
     (out / "ablation.json").write_text(json.dumps(results, indent=1))
-    lines = [f"| row | final return (mean ± 95% CI, {results['seeds']} seeds) | per-seed |",
-             "|---|---|---|"]
+    n = results["seeds"]
+    lines = [f"| row | final return: mean [95% CI] | IQM [95% CI] | per seed ({n} seeds) |",
+             "|---|---|---|---|"]
     for r in results["rows"]:
-        lo, hi = r["ci95"]
-        lines.append(f"| {r['label']} | {r['mean']:.0f} [{lo:.0f}, {hi:.0f}] | "
+        lines.append(f"| {r['label']} | {r['mean']:.0f} [{r['mean_lo']:.0f}, {r['mean_hi']:.0f}] | "
+                     f"{r['iqm']:.0f} [{r['iqm_lo']:.0f}, {r['iqm_hi']:.0f}] | "
                      + ", ".join(f"{x:.0f}" for x in r["final"]) + " |")
     meta = (f"\n{results['env']} (MJX), {results['steps_per_seed']:,} steps per seed, "
-            f"{results['num_envs']} envs x rollout {results['rollout']} per seed; final return = mean "
-            f"of the last 5% of updates; device {results['device']}; jax {results['jax']}.\n")
+            f"{results['num_envs']} envs x rollout {results['rollout']} per seed; final return = each "
+            f"seed's mean 5000-step-binned return over the last 10% of training; device "
+            f"{results['device']}; jax {results['jax']}.\n")
     (out / "ablation.md").write_text("\n".join(lines) + meta + "\n" + "\n".join(
-        f"- program `{p['rows'][0]}`..: {len(p['rows'])} rows x {results['seeds']} seeds, compile "
-        f"{p['compile_s']:.0f} s, run {p['run_s']:.0f} s ({p['sps']:,.0f} env steps/s)"
-        for p in results["programs"]) + "\n")
+        f"- program `{p['rows'][0]}`..: {len(p['rows'])} rows x {n} seeds, compile "
+        f"{p['compile_s']:.0f} s (programs compiled in parallel threads), run {p['run_s']:.0f} s "
+        f"({p['sps']:,.0f} env steps/s)" for p in results["programs"]) + "\n")
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 5))
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5), sharey=True)
+    total = results["steps_per_seed"]
     for r in results["rows"]:
-        c = np.asarray(r["curves"], dtype=float)  # [S, iters]
-        x = np.arange(1, c.shape[1] + 1) * results["horizon"]
-        with np.errstate(all="ignore"):
-            m = np.nanmean(c, 0)
-        ax.plot(x, m, label=r["label"], lw=2.0 if r["label"] in ("PPO", "paper OC") else 1.2)
-    ax.set_xlabel("env steps (per seed)")
-    ax.set_ylabel("episode return (mean over seeds)")
-    ax.set_title(f"{results['env']}: paper OC -> PPO, one technique at a time "
-                 f"({results['seeds']} seeds)")
-    ax.legend(fontsize=8)
+        b = np.asarray(r["binned"], dtype=float)
+        x = np.minimum(stats.BIN_STEPS * np.arange(1, b.shape[1] + 1), total)
+        m, lo, hi = stats.mean_ci(b)
+        bold = r["label"] in ("PPO", "paper OC")
+        for ax, keep in zip(axes, (True, bold or r["label"] in ("+ global clip, anneal",
+                                                                 "+ softmax PoO"))):
+            if keep:
+                (ln,) = ax.plot(x, m, label=r["label"], lw=2.2 if bold else 1.2)
+                ax.fill_between(x, lo, hi, color=ln.get_color(), alpha=0.15 if ax is axes[1] else 0.0)
+    axes[0].set_title("every row (mean over seeds)")
+    axes[1].set_title("paper OC, best option configs, PPO (mean, 95% bootstrap CI)")
+    for ax in axes:
+        ax.set_xlabel("env steps (per seed)")
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel(f"episode return, {stats.BIN_STEPS}-step bins")
+    fig.suptitle(f"{results['env']} (MJX): paper option-critic -> PPO, one technique at a time "
+                 f"({n} seeds, {results['device']})")
     fig.tight_layout()
-    fig.savefig(out / "ablation.png", dpi=120)
+    fig.savefig(out / "ablation.png", dpi=110)
     plt.close(fig)
 
 
@@ -163,7 +171,17 @@ def main() -> None:
     ap.add_argument("--only", nargs="+", choices=("ppo", "ladder", "softmax"),
                     default=("ppo", "ladder", "softmax"), help="programs to run (results merge)")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--redraw", action="store_true",
+                    help="recompute the table and plot from OUT/ablation.json (no training)")
     a = ap.parse_args()
+    if a.redraw:
+        res = json.loads((Path(a.out) / "ablation.json").read_text())
+        for r in res["rows"]:
+            r.update(row_stats(np.asarray(r["curves"], dtype=float), res["horizon"],
+                               res["steps_per_seed"]))
+        write(Path(a.out), res)
+        print((Path(a.out) / "ablation.md").read_text())
+        return
     if a.small:
         a.env, a.steps, a.seeds, a.num_envs = "inverted_pendulum", 20480, 2, 8
     out = Path(a.out)
@@ -194,10 +212,8 @@ def main() -> None:
     for rows, (run, compile_s) in zip(programs, builds):
         curves, run_s, sps = run_program(rows, a.seeds, run)
         for (label, _), c in zip(rows, curves):
-            finals = np.array([final_return(s) for s in c])
-            results["rows"].append({"label": label, "final": finals.tolist(),
-                                    "mean": float(np.nanmean(finals)),
-                                    "ci95": bootstrap_ci(finals[np.isfinite(finals)]),
+            results["rows"].append({"label": label, **row_stats(c, ppo_cfg.horizon,
+                                                                 results["steps_per_seed"]),
                                     "curves": np.where(np.isfinite(c), c, None).tolist()})
         results["programs"].append({"rows": [r[0] for r in rows], "compile_s": compile_s,
                                     "run_s": run_s, "sps": sps})
