@@ -217,3 +217,27 @@ def test_global_grad_clip_scales_all_gradients_by_one_norm_and_anneal_schedule()
     np.testing.assert_allclose([float(lr_schedule(on, on.hparams(), i)) for i in range(4)],
                                [1.0, 0.75, 0.5, 0.25])
     assert float(lr_schedule(on, Config().hparams(), 3)) == 1.0
+
+
+def test_intra_option_entropy_bonus_matches_reference():
+    """total(ent_coef=c) = total(0) - c * sum_w mean_{samples of w} H(pi_w), H = sum(log_std) + const."""
+    nets = make_networks(2, 2, (4,))
+    params = nets.init(jax.random.PRNGKey(0), 3)
+    params["policy"]["params"]["log_std"] = jnp.asarray([[0.1, -0.3], [0.5, 0.2]])
+    r = np.random.default_rng(1)
+    B = 16
+    mb = losses.LossInputs(
+        obs=jnp.asarray(r.normal(size=(B, 3)), jnp.float32),
+        next_obs=jnp.asarray(r.normal(size=(B, 3)), jnp.float32),
+        option=jnp.asarray(r.integers(0, 2, B), jnp.int32),
+        action=jnp.asarray(r.normal(size=(B, 2)), jnp.float32),
+        log_prob=jnp.zeros(B), terminated=jnp.zeros(B, bool), advantage=jnp.ones(B),
+        target=jnp.zeros(B), q_old=jnp.zeros(B), termination_advantage=jnp.zeros(B),
+        next_q=jnp.zeros((B, 2)), next_beta=jnp.zeros(B))
+    c = 0.3
+    t0, _ = losses.option_critic_loss(params, nets, mb, Config(ent_coef=0.0).hparams())
+    t1, _ = losses.option_critic_loss(params, nets, mb, Config(ent_coef=c).hparams())
+    h = np.asarray(params["policy"]["params"]["log_std"]).sum(-1) + np.log(2 * np.pi * np.e)
+    ref = -c * h.sum()  # per-option mean of a per-option constant; both options present
+    assert set(np.asarray(mb.option)) == {0, 1}
+    np.testing.assert_allclose(float(t1 - t0), ref, rtol=1e-5)
