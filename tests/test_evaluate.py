@@ -14,9 +14,11 @@ from oc_jax.evaluate import EvalError, load_agent, read_trace, run_eval, with_ze
 from oc_jax.plots import plot_timeline
 from oc_jax.rollout import act
 
+TINY = {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
+        "total_steps": 128, "episode_length": 12, "hidden_sizes": [8], "num_seeds": 2}
 
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
+
+def make_run(out, overrides):
     """A run folder as `oc-jax train` leaves it (config.yaml, checkpoint, metrics.jsonl), made
     without compiling the training program: initial parameters of 2 seeds, synthetic metric rows."""
     import yaml
@@ -27,10 +29,8 @@ def run_dir(tmp_path_factory):
     from oc_jax.runner import metric_rows
     from oc_jax.train import make_train, seed_keys
 
-    out = tmp_path_factory.mktemp("evalrun") / "run"
-    out.mkdir()
-    cfg = load(None, {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
-                      "total_steps": 128, "episode_length": 12, "hidden_sizes": [8], "num_seeds": 2})
+    out.mkdir(parents=True)
+    cfg = load(None, {**TINY, **overrides})
     (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
     trainer = make_train(cfg)
     state = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))(seed_keys(0, 2), cfg.hparams())
@@ -52,6 +52,11 @@ def run_dir(tmp_path_factory):
         for r in metric_rows(metrics, [0, 1]):
             f.write(json.dumps(r) + "\n")
     return out
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    return make_run(tmp_path_factory.mktemp("evalrun") / "run", {})
 
 
 def _read(path):
@@ -192,3 +197,16 @@ def test_plot_options_without_a_checkpoint_plots_training_only(run_dir, tmp_path
     assert (cell / "plots" / "option_usage.png").is_file()
     assert not (cell / "plots" / "option_timeline.png").exists()
     assert main(["render", str(cell)]) == 2  # render needs an evaluation: the error is reported
+
+
+def test_eval_with_obs_normalisation_and_softmax_options(tmp_path):
+    """Issue-4 agents: observations normalised with the checkpoint's statistics, the learned softmax
+    policy over options (greedy with --deterministic); reproducible either way."""
+    run = make_run(tmp_path / "run", {"normalize_obs": True, "normalize_reward": True,
+                                      "option_policy": "softmax"})
+    for det in (False, True):
+        a = run_eval(run, episodes=3, deterministic=det, seed=2, out=tmp_path / f"a{det}")
+        b = run_eval(run, episodes=3, deterministic=det, seed=2, out=tmp_path / f"b{det}")
+        assert a["returns"] == b["returns"] == [78.0] * 3  # raw rewards, not the scaled ones
+        assert _read(tmp_path / f"a{det}" / "trace.csv") == _read(tmp_path / f"b{det}" / "trace.csv")
+    assert a["option_stats"]["option_entropy"] < 1e-3  # greedy selector: a one-hot pi_Omega
