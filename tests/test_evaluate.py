@@ -56,7 +56,9 @@ def make_run(out, overrides):
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
-    return make_run(tmp_path_factory.mktemp("evalrun") / "run", {})
+    """An issue-4 agent: normalised observations and rewards, the learned softmax policy over options."""
+    return make_run(tmp_path_factory.mktemp("evalrun") / "run",
+                    {"normalize_obs": True, "normalize_reward": True, "option_policy": "softmax"})
 
 
 def _read(path):
@@ -70,7 +72,8 @@ def test_same_seed_same_returns_and_traces(run_dir, tmp_path):
     assert _read(tmp_path / "a" / "trace.csv") == _read(tmp_path / "b" / "trace.csv")
     run_eval(run_dir, episodes=3, seed=6, out=tmp_path / "c")
     assert _read(tmp_path / "a" / "trace.csv") != _read(tmp_path / "c" / "trace.csv")
-    # counter env: reward t at step t, 12-step episodes (time limit) -> return 1 + ... + 12
+    # counter env: reward t at step t, 12-step episodes (time limit) -> return 1 + ... + 12 (the raw
+    # return, though the agent learns from normalised rewards)
     assert a["returns"] == [78.0] * 3 and a["lengths"] == [12] * 3
     tr = read_trace(tmp_path / "a")
     assert len(tr["step"]) == 3 * 12 and set(tr["option"]) <= {0, 1}
@@ -85,7 +88,8 @@ def test_same_seed_same_returns_and_traces(run_dir, tmp_path):
 def test_deterministic_is_reproducible_and_uses_the_mean_action(run_dir, tmp_path):
     a = run_eval(run_dir, episodes=3, deterministic=True, seed=1, out=tmp_path / "a")
     b = run_eval(run_dir, episodes=3, deterministic=True, seed=1, out=tmp_path / "b")
-    assert a["deterministic"] and a["returns"] == b["returns"]
+    assert a["deterministic"] and a["returns"] == b["returns"] == [78.0] * 3  # raw, unscaled rewards
+    assert a["option_stats"]["option_entropy"] < 1e-3  # greedy softmax selector: one-hot pi_Omega
     assert _read(tmp_path / "a" / "trace.csv") == _read(tmp_path / "b" / "trace.csv")
     agent = load_agent(run_dir)
     obs = jnp.array([[0.0, 0.5], [3.0, 0.1]])
@@ -198,15 +202,3 @@ def test_plot_options_without_a_checkpoint_plots_training_only(run_dir, tmp_path
     assert not (cell / "plots" / "option_timeline.png").exists()
     assert main(["render", str(cell)]) == 2  # render needs an evaluation: the error is reported
 
-
-def test_eval_with_obs_normalisation_and_softmax_options(tmp_path):
-    """Issue-4 agents: observations normalised with the checkpoint's statistics, the learned softmax
-    policy over options (greedy with --deterministic); reproducible either way."""
-    run = make_run(tmp_path / "run", {"normalize_obs": True, "normalize_reward": True,
-                                      "option_policy": "softmax"})
-    for det in (False, True):
-        a = run_eval(run, episodes=3, deterministic=det, seed=2, out=tmp_path / f"a{det}")
-        b = run_eval(run, episodes=3, deterministic=det, seed=2, out=tmp_path / f"b{det}")
-        assert a["returns"] == b["returns"] == [78.0] * 3  # raw rewards, not the scaled ones
-        assert _read(tmp_path / f"a{det}" / "trace.csv") == _read(tmp_path / f"b{det}" / "trace.csv")
-    assert a["option_stats"]["option_entropy"] < 1e-3  # greedy selector: a one-hot pi_Omega
