@@ -92,6 +92,10 @@ def test_plot_redraws_sweeps_and_runs(swept, tmp_path):
     png = tmp_path / "c.png"
     assert main(["plot", str(swept), "--out", str(png), "--bin", "64"]) == 0
     assert png.stat().st_size > 1000
+    run_dir = swept / "cells" / "num_options=2,lr=0.001,seed=0"  # a cell is a plain run folder too
+    pdf = tmp_path / "c.pdf"
+    assert main(["plot", str(swept), str(run_dir), "--out", str(pdf), "--title", "t"]) == 0
+    assert pdf.read_bytes()[:4] == b"%PDF"
     labels = sweep.curves(swept)
     assert set(labels) == {"num_options=1, lr=0.001", "num_options=2, lr=0.001"}  # failed: left out
     assert {r["seed"] for r in labels["num_options=1, lr=0.001"]} == {0, 1}
