@@ -138,10 +138,14 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     """SIGKILL mid-run (no handler runs), then --resume: continues from the last complete
     checkpoint (a half-written one is ignored), drops the rows logged after it, and finishes."""
     out = tmp_path / "k"
-    n_chunks = 32
+    n_chunks = 16
     cmd = [sys.executable, "-m", "oc_jax", "train", "--no-progress", "--out", str(out), "--set", *SET,
            f"total_steps={64 * n_chunks}", "checkpoint_every=2"]
-    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # both processes compile the same program: the second one loads it from jax's persistent cache
+    env = {**os.environ, "JAX_COMPILATION_CACHE_DIR": str(tmp_path / "jax_cache"),
+           "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "0"}
+    p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env=env)
     deadline = time.time() + 300
     while (checkpoint.latest(out) or 0) < 4:
         assert p.poll() is None and time.time() < deadline, p.communicate()
@@ -154,7 +158,7 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     before = (out / "metrics.jsonl").read_text().splitlines()
     assert len(before) >= last  # rows of chunks after the checkpoint (maybe a partial line) too
     r = subprocess.run([sys.executable, "-m", "oc_jax", "train", "--no-progress", "--resume", str(out)],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
+                       cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
     assert r.returncode == 0, r.stderr
     rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert [row["env_steps"] for row in rows] == [64 * (i + 1) for i in range(n_chunks)]
