@@ -111,3 +111,23 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be restored "
                               f"(partial, corrupt or from a different config): {msg[:200]}") from None
     return jax.tree.unflatten(treedef, restored), out["meta"]
+
+
+def check_config(meta: dict[str, Any], config: Any, run_dir: Path) -> None:
+    """A checkpoint belongs to `config` (the run folder's config.yaml): else CheckpointError naming
+    the first differing field. Fields added to `Config` after the checkpoint was written count as
+    their defaults, so runs stay resumable across versions that only add settings."""
+    from oc_jax.config import ConfigError, from_dict, to_dict
+
+    saved = meta.get("config")
+    try:
+        same = saved is not None and from_dict(saved) == config
+    except ConfigError as e:
+        raise CheckpointError(f"checkpoint in '{run_dir}' has a config this version cannot read ({e})") \
+            from None
+    if not same:
+        now, old = to_dict(config), to_dict(from_dict(saved or {}))
+        k = next((k for k in now if now[k] != old.get(k)), "?")
+        raise CheckpointError(
+            f"checkpoint in '{run_dir}' was written with a different config than its config.yaml "
+            f"(field '{k}': {old.get(k)!r} in the checkpoint, {now.get(k)!r} in config.yaml)")

@@ -370,9 +370,7 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
     try:
         if resume:
             meta = checkpoint.read_meta(out)
-            if meta.get("config") != to_dict(config):
-                raise checkpoint.CheckpointError(
-                    f"checkpoint in '{out}' was written with a different config than its config.yaml")
+            checkpoint.check_config(meta, config, out)
             state, meta = trainer.restore(out)
             rows_written = meta["metric_rows"]
         else:

@@ -388,9 +388,7 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     start_chunk, rows_written = 0, 0
     if resume:
         state, meta = checkpoint.restore(out, program.abstract_state)  # onto the mesh shardings
-        if meta.get("config") != to_dict(config):
-            raise checkpoint.CheckpointError(
-                f"checkpoint in '{out}' was written with a different config than its config.yaml")
+        checkpoint.check_config(meta, config, out)
         start_chunk, rows_written = meta["chunk"], meta["metric_rows"]
         state = program.sharded.place(state)
     else:

@@ -74,6 +74,19 @@ def test_resume_refuses_a_checkpoint_from_another_config(tmp_path):
     assert main(["train", "--resume", str(tmp_path / "d")]) == 2
 
 
+def test_checkpoint_config_check_names_the_field_and_tolerates_added_fields(tmp_path):
+    from oc_jax.config import to_dict
+
+    cfg = Config(**SMALL)
+    saved = to_dict(cfg)
+    del saved["host_step_timeout"]  # a field added after the checkpoint was written: its default
+    checkpoint.check_config({"config": saved}, cfg, tmp_path)
+    with pytest.raises(checkpoint.CheckpointError, match=r"field 'lr': 0.001 in the checkpoint"):
+        checkpoint.check_config({"config": {**saved, "lr": 1e-3}}, cfg, tmp_path)
+    with pytest.raises(checkpoint.CheckpointError, match="cannot read.*unknown config key 'gone'"):
+        checkpoint.check_config({"config": {**saved, "gone": 1}}, cfg, tmp_path)
+
+
 def test_non_finite_loss_stops_with_metric_seed_and_step(tmp_path, monkeypatch):
     real = runner.make_train
 
