@@ -6,13 +6,14 @@ chunks, every chunk `block_until_ready`), rows written as JSON (and markdown wit
 * overhead -- on one device: the unsharded program (`jax.jit(jax.vmap(train_chunk))`, the runner
               before sharding) against the sharded path (`oc_jax.sharding.shard_trainer` on a 1 x 1
               mesh); timed chunks alternate A, B, A, B so drift hits both. Also says whether the two
-              optimised programs are the same HLO. Goal: sharded >= 0.98 x unsharded.
+              optimised programs have the same HLO opcode counts. Goal: sharded >= 0.98 x unsharded.
 * seeds    -- seed-sharded sweep at fixed seeds per device: for n in --devices, n x
               --seeds-per-device seeds on n devices (mesh n x 1). Efficiency = sps(n) / (n sps(1)).
               With --check, the n-device sweep's metrics are compared with the same seeds on 1 device.
 * envs     -- one run, env-sharded (data parallel) at fixed envs per device: n x --envs-per-device
               envs (horizon = envs x rollout length, same minibatch count) on n devices (mesh 1 x n).
-              Also reports per-device flops relative to n = 1 (1/n when the whole update is split).
+              Also reports per-device flops relative to n = 1: 1.00 when nothing is computed
+              redundantly (per-device work is fixed); above 1 if part of the update were replicated.
 
 CPU: `--cpu-devices N` forces N host devices (XLA_FLAGS=--xla_force_host_platform_device_count=N,
 set before jax starts). Examples:
@@ -68,10 +69,10 @@ if A.cpu_devices:  # before jax initialises its backend
                                f" --xla_force_host_platform_device_count={A.cpu_devices}").strip()
     os.environ["JAX_PLATFORMS"] = "cpu"
 
+import oc_jax  # noqa: E402,F401,I001  (first: its XLA:CPU flag must be in XLA_FLAGS before jax loads)
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-import oc_jax  # noqa: E402,F401  (XLA:CPU flag before jax initialises)
 from oc_jax import sharding  # noqa: E402
 from oc_jax.config import Config  # noqa: E402
 from oc_jax.train import make_train, seed_keys  # noqa: E402
@@ -107,6 +108,8 @@ class Program:
             self.chunk = st.compile_chunk(self.state, self.hp)
             self.mesh = sharding.mesh_shape(st.mesh)
         self.compile_s = time.perf_counter() - t0
+        print(f"  compiled {'unsharded' if devices is None else f'mesh {self.mesh}'}: {cfg.num_seeds} "
+              f"seed(s) x {cfg.num_envs} envs in {self.compile_s:.1f} s", flush=True)
         self.steps_per_chunk = cfg.num_seeds * cfg.chunk_iterations * cfg.horizon
         self.times: list[float] = []
         self.metrics: list = []
@@ -126,9 +129,11 @@ class Program:
         ca = ca[0] if isinstance(ca, list) else ca
         return float(ca["flops"]) if ca and "flops" in ca else None
 
-    def hlo(self) -> str:  # the optimised program without names and source locations
-        txt = re.sub(r", metadata=\{[^}]*\}", "", self.chunk.as_text())
-        return re.sub(r"^HloModule \S+", "HloModule", txt)
+    def ops(self) -> dict[str, int]:  # opcode histogram of the optimised program (names differ)
+        counts: dict[str, int] = {}
+        for op in re.findall(r"= \S+ ([a-z][a-z0-9-]*)\(", self.chunk.as_text()):
+            counts[op] = counts.get(op, 0) + 1
+        return counts
 
 
 def timed(*progs: Program) -> None:
@@ -169,7 +174,7 @@ def main() -> None:
         emit(dict(mode="overhead", num_envs=A.num_envs, seeds=A.seeds, devices=1,
                   unsharded_sps=plain.sps(), sharded_sps=shard.sps(),
                   sharded_over_unsharded=shard.sps() / plain.sps(),
-                  same_hlo=plain.hlo() == shard.hlo(), compile_s=[plain.compile_s, shard.compile_s],
+                  same_ops=plain.ops() == shard.ops(), compile_s=[plain.compile_s, shard.compile_s],
                   chunk_s_unsharded=plain.times, chunk_s_sharded=shard.times))
         del plain, shard
 
@@ -214,15 +219,15 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
              f"Command: `{meta['command']}`", ""]
     over = [r for r in rows if r["mode"] == "overhead"]
     if over:
-        lines += ["| envs | seeds | unsharded steps/s | sharded (1 device) steps/s | ratio | same HLO |",
+        lines += ["| envs | seeds | unsharded steps/s | sharded (1 device) steps/s | ratio | same HLO ops |",
                   "|---:|---:|---:|---:|---:|---|"]
         lines += [f"| {r['num_envs']} | {r['seeds']} | {r['unsharded_sps']:,.0f} | {r['sharded_sps']:,.0f} | "
-                  f"{r['sharded_over_unsharded']:.3f} | {r['same_hlo']} |" for r in over]
+                  f"{r['sharded_over_unsharded']:.3f} | {r['same_ops']} |" for r in over]
         lines.append("")
     scale = [r for r in rows if r["mode"] != "overhead"]
     if scale:
         lines += ["| mode | devices | mesh (seed x env) | seeds | envs/seed | steps/s | speedup | efficiency "
-                  "| flops/device vs first | metric diff vs 1 device |",
+                  "| flops/device vs 1 device (1.00: no redundant work) | metric diff vs 1 device |",
                   "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
         for r in scale:
             fl = r.get("flops_per_device_vs_first")

@@ -247,6 +247,13 @@ def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> Sharded
         return to_global(state, shardings(state))
 
     def compile_init(keys, hp):
+        if mesh.devices.size > 1 and mesh.devices.flat[0].platform == "cpu":
+            # XLA:CPU (jax 0.10) work-around: the sharded init (QR of orthogonal initialisers as
+            # LAPACK calls, several host devices at once) parks every XLA thread on its first run
+            # for 64-wide layers. Init on one device and place the result; the training chunk is
+            # unaffected. Every process computes the same full state and keeps its shards.
+            plain = jax.jit(jax.vmap(trainer.init, in_axes=(0, hp_axis)))
+            return lambda k, h: place(jax.device_get(plain(fetch(k), fetch(h))))
         keys, hp = place_keys(keys), place_hp(hp)
         jitted = jax.jit(v_init, in_shardings=(seed_sh, hp_sh), out_shardings=shardings(abstract(keys, hp)))
         with jax.set_mesh(mesh):

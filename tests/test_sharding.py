@@ -201,6 +201,36 @@ def test_more_devices_than_exist_is_an_error():
         make_mesh(1, 8, n + 1)
 
 
+@pytest.mark.slow
+def test_two_processes_env_axis_across_processes(tmp_path):
+    """Multi-host path on one machine: 2 processes (jax.distributed, gloo CPU collectives), one
+    device each, one seed whose envs are split across the processes. Process 0 alone writes the
+    metrics; every process writes its log; the metrics equal a 1-device run's to float rounding."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    args = ["--no-progress", "--seeds", "1", "--set", "env=probe_counter", "num_envs=8", "horizon=64",
+            "num_minibatches=4", "total_steps=256", "iters_per_chunk=2", "episode_length=10",
+            "hidden_sizes=[8]", "update_epochs=2"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu"}
+    procs = [subprocess.Popen([sys.executable, "-m", "oc_jax", "train", "--distributed", "--out",
+                               str(tmp_path / "mp"), *args], cwd=ROOT, stdout=subprocess.PIPE,
+                              stderr=subprocess.STDOUT, text=True,
+                              env={**env, "JAX_COORDINATOR_ADDRESS": f"localhost:{port}",
+                                   "JAX_NUM_PROCESSES": "2", "JAX_PROCESS_ID": str(i)})
+             for i in range(2)]
+    ref = subprocess.run([sys.executable, "-m", "oc_jax", "train", "--out", str(tmp_path / "ref"), *args],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+    outs = [p.communicate(timeout=900)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0] and ref.returncode == 0, outs[0][-2000:] + outs[1][-2000:]
+    assert "mesh {'seed': 1, 'env': 2}" in outs[0] and "process 1 done" in outs[1]
+    assert sorted(p.name for p in (tmp_path / "mp" / "logs").iterdir()) == ["process_0.log", "process_1.log"]
+    assert json.loads((tmp_path / "mp" / "summary.json").read_text())["processes"] == 2
+    _assert_rows_close(_rows(tmp_path / "mp"), _rows(tmp_path / "ref"))
+
+
 if __name__ == "__main__":
     import oc_jax  # noqa: F401  (appends its XLA:CPU flag to XLA_FLAGS, keeping the device count)
 
