@@ -3,6 +3,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from oc_jax.config import Config
 from oc_jax.rollout import rollout
@@ -76,6 +77,7 @@ def test_train_state_types_are_stable_so_chunks_do_not_recompile():
     assert jax.tree.leaves(s0) == jax.tree.leaves(s1)
 
 
+@pytest.mark.slow  # a learning check (~1.5 min on 2 cores): kept out of the timed default suite
 def test_inverted_pendulum_one_option_learns():
     """Measured (seed 0, 2-core CPU): return ~5 at the first update and ~177 after 40,960 steps."""
     cfg = Config(env="inverted_pendulum", num_options=1, total_steps=2048 * 20, num_envs=8,
