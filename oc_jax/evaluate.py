@@ -406,15 +406,10 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
 
 
 def prepare_eval_dir(out: Path, overwrite: bool) -> Path:
-    import shutil
+    from oc_jax.runner import prepare_run_dir
 
-    if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        if not overwrite:
-            raise EvalError(f"evaluation folder '{out}' already exists and is not empty: pass "
-                            "--out for another one or --overwrite")
-        shutil.rmtree(out) if out.is_dir() else out.unlink()
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+    return prepare_run_dir(out, overwrite, what="evaluation folder",
+                           hint="pass --out for another one or --overwrite", error=EvalError)
 
 
 def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:

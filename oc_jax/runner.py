@@ -41,12 +41,14 @@ class RunDirError(ValueError):
     pass
 
 
-def prepare_run_dir(out_dir: str | Path, overwrite: bool = False) -> Path:
+def prepare_run_dir(out_dir: str | Path, overwrite: bool = False, what: str = "run folder",
+                    hint: str = "choose another --out or pass --overwrite",
+                    error: type[Exception] = RunDirError) -> Path:
+    """Create an empty folder; an existing non-empty one is replaced only with `overwrite`."""
     out = Path(out_dir)
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         if not overwrite:
-            raise RunDirError(f"run folder '{out}' already exists and is not empty: choose another "
-                              "--out or pass --overwrite")
+            raise error(f"{what} '{out}' already exists and is not empty: {hint}")
         shutil.rmtree(out) if out.is_dir() else out.unlink()
     out.mkdir(parents=True, exist_ok=True)
     return out
