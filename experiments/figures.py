@@ -97,12 +97,16 @@ def _prepare(spec: sw.SweepSpec, out: Path) -> None:
 
 
 def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, progress: bool,
-                   overrides: dict[str, Any] | None = None) -> float:
-    """Run (or resume) one task's sweep; returns the wall seconds of this call."""
+                   overrides: dict[str, Any] | None = None, jobs_per_gpu: int = 1) -> float:
+    """Run (or resume) one task's sweep; returns the wall seconds of this call.
+
+    With gpus x jobs_per_gpu > 1, each static group (e.g. option count) is its own subprocess,
+    jobs_per_gpu of them sharing a GPU (each gets 1/jobs_per_gpu of its memory): one group's
+    compilation (CPU) then overlaps another's training (GPU)."""
     spec = sw.make_spec(spec_file, overrides=overrides, seeds=seeds)
     _prepare(spec, out)
     t0 = time.perf_counter()
-    if gpus <= 1:
+    if gpus * jobs_per_gpu <= 1:
         s = sw.run_sweep(None, out, resume=True, progress=progress)
         if s["interrupted"] is not None:
             raise SystemExit(f"figures: interrupted; rerun the same command to resume {out}")
@@ -110,20 +114,22 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
         keys = [k for k in spec.grid if FIELD_KINDS[k] == "static"]
         jobs = sorted({tuple((k, sw._fmt(c.setting[k])) for k in keys) for c in sw.cells(spec)})
         free: queue.Queue[int] = queue.Queue()
-        for i in range(gpus):
-            free.put(i)
+        for i in range(gpus * jobs_per_gpu):
+            free.put(i % gpus)
+        mem = {"XLA_PYTHON_CLIENT_MEM_FRACTION": f"{0.9 / jobs_per_gpu:.2f}"} if jobs_per_gpu > 1 else {}
 
         def one(job):
             gpu = free.get()
             try:
                 cmd = [sys.executable, "-m", "oc_jax", "sweep", "--resume", str(out), "--no-progress",
                        *(["--only", *[f"{k}={v}" for k, v in job]] if job else [])]
-                env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu), "PYTHONPATH": str(ROOT)}
+                env = {**os.environ, **mem, "CUDA_VISIBLE_DEVICES": str(gpu),
+                       "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
                 return subprocess.run(cmd, env=env, cwd=ROOT).returncode
             finally:
                 free.put(gpu)
 
-        with futures.ThreadPoolExecutor(gpus) as pool:
+        with futures.ThreadPoolExecutor(gpus * jobs_per_gpu) as pool:
             rcs = list(pool.map(one, jobs))
         sw.write_table(out, spec)
         if any(rcs):
@@ -277,6 +283,12 @@ def _ci(r: dict[str, Any], k: str) -> str:
 def _status_note(st: dict[str, Any], envs: bool = True) -> str:
     if st.get("missing"):
         return ""
+    if "runs" in st:  # plain run folders (--runs)
+        bits = [f"{st['total_steps'] / 1e3:.0f}k steps", f"{st['runs']} run folder(s)"]
+        if st["pending"]:
+            bits.append(f"{st['pending']} unfinished (budget {st['budget'] / 1e3:.0f}k; drawn to the "
+                        "step all runs reached)")
+        return ", ".join(bits)
     bits = [f"{st['total_steps'] / 1e3:.0f}k steps"]
     if envs and "num_envs" in st:
         bits.append(f"{st['num_envs']} envs/seed")
@@ -289,11 +301,39 @@ def _stats(groups: dict[str, list[dict]], total: int) -> dict[str, stats.CurveSt
     return {k: stats.curve_stats(v, total) for k, v in groups.items() if v}
 
 
+EXTRA_RUNS: dict[str, list[Path]] = {}  # task -> finished `oc-jax train` run folders (--runs)
+
+
+def run_curves(dirs: list[Path]) -> tuple[dict[str, list[dict]], dict[str, Any]]:
+    """Rows of plain `oc-jax train` run folders grouped by option count (e.g. the host-stepped
+    QuadX runs, trained one seed at a time), with a status summary like `sweep_curves`'."""
+    from oc_jax.config import load
+    from oc_jax.runner import read_metrics
+
+    groups: dict[str, list[dict]] = {}
+    reached, budget, done = [], 0, 0
+    for d in dirs:
+        cfg = load(d / "config.yaml")
+        rows = read_metrics(d)
+        reached.append(max((int(r["env_steps"]) for r in rows), default=0))
+        budget = max(budget, cfg.total_steps)
+        done += reached[-1] >= cfg.total_steps
+        groups.setdefault(_option_label(cfg.num_options), []).extend(
+            {**r, "seed": f"{d.name}/{r.get('seed', 0)}"} for r in rows)
+    # unfinished runs: bin only up to the step every run has reached (no forward-filled tail)
+    total = min(min(reached, default=budget), budget)
+    return groups, {"done": done, "pending": len(dirs) - done, "total_steps": total, "runs": len(dirs),
+                    "budget": budget}
+
+
 def figure1(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any]]:
     panels = []
     for t in TASKS.values():
         d = out / "figure1" / t.name
-        groups, st = sweep_curves(d, lambda c: _option_label(c.config.num_options))
+        if t.name in EXTRA_RUNS:
+            groups, st = run_curves(EXTRA_RUNS[t.name])
+        else:
+            groups, st = sweep_curves(d, lambda c: _option_label(c.config.num_options))
         order = {_option_label(k): k for k in (1, 2, 4)}
         groups = dict(sorted(groups.items(), key=lambda kv: order.get(kv[0], 99)))
         missing = ""
@@ -346,16 +386,29 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"tasks to run (default {' '.join(DEFAULT_TASKS)}); all are drawn")
     p.add_argument("--seeds", type=int, help="seeds per curve (default: 16, or the small spec's)")
     p.add_argument("--gpus", type=int, default=1, help="run sweep groups on this many GPUs at once")
+    p.add_argument("--jobs-per-gpu", type=int, default=1,
+                   help="sweep groups sharing one GPU at once (compilation overlaps training)")
     p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
                    help="override the base config of every task's sweep (e.g. total_steps=50000 for a "
                         "smoke run; stamped on the figure)")
     p.add_argument("--draw-only", action="store_true", help="run nothing; draw from finished runs")
+    p.add_argument("--runs", nargs="+", default=[], metavar="TASK=RUN_DIR",
+                   help="figure1: draw TASK's panel from these `oc-jax train` run folders (grouped by "
+                        "num_options) instead of its sweep, e.g. quadx_waypoints=runs/quadx-1opt")
     p.add_argument("--no-sb3", action="store_true", help="figure2: skip Stable-Baselines3 runs")
     p.add_argument("--no-ours", action="store_true", help="figure2: skip our PPO runs")
     p.add_argument("--sb3-workers", type=int, default=max(1, min(16, (os.cpu_count() or 2) - 1)),
                    help="SB3 runs in parallel processes (default: cores - 1)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    EXTRA_RUNS.clear()
+    for item in a.runs:
+        task, sep, run = item.partition("=")
+        if not sep or task not in TASKS:
+            p.error(f"--runs: expected TASK=RUN_DIR with TASK one of {', '.join(TASKS)}, got '{item}'")
+        if not (Path(run) / "metrics.jsonl").is_file() or not (Path(run) / "config.yaml").is_file():
+            p.error(f"--runs: '{run}' is not an oc-jax run folder (no config.yaml / metrics.jsonl)")
+        EXTRA_RUNS.setdefault(task, []).append(Path(run))
     out = Path(a.out) if a.out else ROOT / "experiments" / "results" / f"figures{'_small' if a.small else ''}"
     out.mkdir(parents=True, exist_ok=True)
     tasks = [TASKS[t] for t in (a.tasks or DEFAULT_TASKS)]
@@ -390,8 +443,9 @@ def main(argv: list[str] | None = None) -> int:
         for t in tasks:
             if a.figure == "figure1":
                 wall = run_task_sweep(spec_path("figure1", t.name, a.small), out / "figure1" / t.name,
-                                      a.seeds, a.gpus, not a.no_progress, overrides)
-                timing.setdefault(t.name, []).append({"wall_seconds": round(wall, 1), "gpus": a.gpus})
+                                      a.seeds, a.gpus, not a.no_progress, overrides, a.jobs_per_gpu)
+                timing.setdefault(t.name, []).append({"wall_seconds": round(wall, 1), "gpus": a.gpus,
+                                                      "jobs_per_gpu": a.jobs_per_gpu})
                 save_timing()
                 draw_fig(out, a.small, note)  # a figure after every task, in case a later one is cut off
             else:
@@ -399,7 +453,7 @@ def main(argv: list[str] | None = None) -> int:
                     spec = spec_path("figure2", t.name, a.small, "_ppo")
                     try:
                         wall = run_task_sweep(spec, out / "figure2" / t.name, a.seeds, a.gpus,
-                                              not a.no_progress, overrides)
+                                              not a.no_progress, overrides, a.jobs_per_gpu)
                         timing.setdefault(t.name, []).append({"ours_wall_seconds": round(wall, 1)})
                     except (sw.SweepError, ConfigError) as e:  # e.g. algo: ppo not on main yet
                         print(f"figures: our PPO on {t.name} not run: {e}", file=sys.stderr)

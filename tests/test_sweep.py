@@ -181,6 +181,30 @@ def test_figure1_draws_finished_runs_marks_missing_panels_and_writes_csv(tmp_pat
     np.testing.assert_allclose(float(final["2 options"]["iqm"]), 500.5, rtol=1e-3)
 
 
+def test_figure1_panel_from_train_run_folders_stops_where_the_least_advanced_run_is(tmp_path):
+    """--runs TASK=DIR: host-stepped runs trained one at a time (QuadX) feed a panel, grouped by
+    num_options; unfinished runs are binned only up to the step all of them reached."""
+    figs = _figures()
+    for k, reached in ((1, 30_000), (2, 50_000)):
+        d = tmp_path / f"quadx-{k}opt"
+        d.mkdir()
+        (d / "config.yaml").write_text(yaml.safe_dump(
+            {"env": "pyflyt:QuadX-Waypoints-v4", "num_options": k, "total_steps": 50_000, "num_envs": 1,
+             "horizon": 5000, "num_minibatches": 50}))
+        (d / "metrics.jsonl").write_text("".join(
+            json.dumps({"seed": 0, "env_steps": t, "episodes": 1, "episode_return": float(10 * k)}) + "\n"
+            for t in range(5000, reached + 1, 5000)))
+    runs = [f"quadx_waypoints={tmp_path / f'quadx-{k}opt'}" for k in (1, 2)]
+    assert figs.main(["figure1", "--draw-only", "--out", str(tmp_path / "out"), "--runs", *runs]) == 0
+    rows = [r for r in csv.DictReader(open(tmp_path / "out" / "figure1_curves.csv"))
+            if r["task"] == "quadx_waypoints"]
+    assert {r["curve"] for r in rows} == {"1 option", "2 options"}
+    assert max(int(r["env_steps"]) for r in rows) == 30_000  # the 1-option run's last step
+    assert {float(r["mean"]) for r in rows if r["curve"] == "2 options"} == {20.0}
+    with pytest.raises(SystemExit):
+        figs.main(["figure1", "--draw-only", "--out", str(tmp_path / "out"), "--runs", "nope=x"])
+
+
 def test_figure2_draws_ours_beside_sb3_from_run_folders(tmp_path):
     figs = _figures()
     _fake_sweep(tmp_path / "figure2" / "walker2d", None, [0, 1, 2], 20_000, 5000, lambda k: 100)
