@@ -192,7 +192,7 @@ def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: in
 
     The actor starts from the agent's saved normaliser statistics (`norm`: the checkpoint's; the
     per-env discounted returns restart at 0), so observations are normalised as at the end of
-    training; the statistics keep updating during the evaluation as the training rollout does.
+    training; the statistics stay frozen during the evaluation (`learn_stats=False`).
     """
     def run(params: dict, norm: NormState, hp: HParams, rng: jax.Array):
         k_reset, k_opt, k_run = jax.random.split(rng, 3)
@@ -204,7 +204,7 @@ def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: in
 
         def step(actor, key):
             phys = _physics(actor.env_state.inner)  # s_t
-            actor, tr, log = rollout(env, nets, params, hp, actor, key, 1)
+            actor, tr, log = rollout(env, nets, params, hp, actor, key, 1, learn_stats=False)
             return actor, (jax.tree.map(lambda x: x[0], (tr, log)), phys)
 
         _, ((tr, log), phys) = jax.lax.scan(step, actor, jax.random.split(k_run, max_steps))
@@ -279,7 +279,8 @@ def _host_step_fns(nets: OptionCriticNets):
     if nets not in _HOST_FNS:
         _HOST_FNS[nets] = (
             jax.jit(lambda p, o, w, k: act(nets, p, o, w, k)),
-            jax.jit(lambda p, h, n, w, f, r, rew, d, k: arrive(nets, p, h, n, w, f, r, rew, d, k)),
+            jax.jit(lambda p, h, n, w, f, r, rew, d, k: arrive(nets, p, h, n, w, f, r, rew, d, k,
+                                                               learn_stats=False)),
             jax.jit(lambda p, n, raw, h, k: (lambda o: (o, choose_option(
                 nets, p, o, nets.q(p, o), h.epsilon, k)))(normalize_obs(n, raw, h))),
             jax.jit(lambda p, o, q, h: option_probs(nets, p, o, q, h.epsilon)))

@@ -121,13 +121,16 @@ class Arrival(NamedTuple):
 
 def arrive(nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState, option: jax.Array,
            final_obs: jax.Array, reset_obs: jax.Array, reward: jax.Array, done: jax.Array,
-           rng: jax.Array) -> tuple[NormState, Arrival]:
+           rng: jax.Array, learn_stats: bool = True) -> tuple[NormState, Arrival]:
     """From the env's raw outputs of one step (final_obs: true s_{t+1} [N, D]; reset_obs: the
     observation the env continues from; reward, done [N]) to the agent's arrival: normalisers
-    updated (normalize.py), then `after_step`. Used by every env driver."""
-    norm = update_obs(norm, reset_obs)
+    updated (normalize.py), then `after_step`. Used by every env driver. learn_stats=False
+    (evaluation) keeps the normaliser statistics frozen, like SB3's VecNormalize(training=False)."""
+    if learn_stats:
+        norm = update_obs(norm, reset_obs)
     next_in, obs_in = normalize_obs(norm, final_obs, hp), normalize_obs(norm, reset_obs, hp)
-    norm, reward_in = scale_reward(norm, reward, done, hp)
+    new_norm, reward_in = scale_reward(norm, reward, done, hp)
+    norm = new_norm if learn_stats else norm
     opt_term, next_option, next_q, next_beta = after_step(nets, params, hp, option, next_in, obs_in,
                                                           done, rng)
     return norm, Arrival(next_in, obs_in, reward_in, opt_term & ~done, next_option, next_q,
@@ -153,8 +156,10 @@ def clip_action(env: Env, action: jax.Array) -> jax.Array:
 
 
 def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: ActorState,
-            rng: jax.Array, length: int) -> tuple[ActorState, Transition, StepLog]:
-    """Run `length` steps of all envs with fixed params: -> (actor, Transition [T, N], StepLog)."""
+            rng: jax.Array, length: int, learn_stats: bool = True
+            ) -> tuple[ActorState, Transition, StepLog]:
+    """Run `length` steps of all envs with fixed params: -> (actor, Transition [T, N], StepLog).
+    learn_stats=False freezes the normaliser statistics (evaluation)."""
     step_env = jax.vmap(env.step)
 
     def one_step(actor: ActorState, key: jax.Array):
@@ -163,7 +168,7 @@ def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: 
         s2 = step_env(actor.env_state, clip_action(env, action))
         done = s2.terminated | s2.truncated
         norm, arr = arrive(nets, params, hp, actor.norm, actor.option, s2.final_obs, s2.obs,
-                           s2.reward, done, k_after)
+                           s2.reward, done, k_after, learn_stats)
         tr = Transition(obs=actor.obs, option=actor.option, action=action, log_prob=log_prob,
                         reward=arr.reward, terminated=s2.terminated, truncated=s2.truncated,
                         next_obs=arr.next_obs, next_q=arr.next_q, next_beta=arr.next_beta,

@@ -241,3 +241,25 @@ def test_intra_option_entropy_bonus_matches_reference():
     ref = -c * h.sum()  # per-option mean of a per-option constant; both options present
     assert set(np.asarray(mb.option)) == {0, 1}
     np.testing.assert_allclose(float(t1 - t0), ref, rtol=1e-5)
+
+
+def test_frozen_normaliser_rollout_keeps_the_statistics_and_the_rest_of_the_step():
+    """rollout(learn_stats=False) (evaluation) leaves the normaliser statistics exactly as given and
+    otherwise takes the same step as the training rollout: same actions at the first step (the
+    observation there is normalised before any update)."""
+    from oc_jax.rollout import rollout
+
+    cfg = Config(**{**PROBE, "normalize_reward": True})
+    tr = make_train(cfg)
+    hp = cfg.hparams()
+    state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
+    key = jax.random.PRNGKey(1)
+    run = jax.jit(lambda a, k, learn: rollout(tr.env, tr.nets, state.params, hp, a, k, 4, learn),
+                  static_argnums=2)
+    learned, t_learn, _ = run(state.actor, key, True)
+    frozen, t_frozen, _ = run(state.actor, key, False)
+    for a, b in zip(jax.tree.leaves(frozen.norm), jax.tree.leaves(state.actor.norm)):
+        np.testing.assert_array_equal(a, b)
+    assert any(not np.array_equal(a, b) for a, b in
+               zip(jax.tree.leaves(learned.norm.obs), jax.tree.leaves(state.actor.norm.obs)))
+    np.testing.assert_array_equal(t_frozen.action[0], t_learn.action[0])
