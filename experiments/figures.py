@@ -15,7 +15,10 @@ a 2-core CPU, so it is only run when asked for with --tasks quadx_waypoints).
 
 --small: the whole figure on a 2-core CPU in <= 30 min: fewer seeds, fewer steps (stamped on the
 figure). Default: the full figure for a GPU, 16 seeds per curve, the paper's step budgets.
---gpus N runs one sweep group (task x option count) per GPU, N at a time, in subprocesses.
+--gpus N runs one sweep group (task x option count) per GPU, N at a time, in subprocesses;
+--jobs-per-gpu K lets K groups share each GPU (1/K of its memory each), so one group's compilation
+overlaps another's training. --runs TASK=RUN_DIR ... draws TASK's Figure 1 panel from plain
+`oc-jax train` folders (e.g. the 1.5M-step QuadX runs, trained one seed at a time).
 
 Outputs in OUT (default experiments/results/figures[_small]):
     figureK.png / .pdf           the figure
@@ -401,6 +404,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="SB3 runs in parallel processes (default: cores - 1)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
+    if a.gpus < 1 or a.jobs_per_gpu < 1:
+        p.error(f"--gpus and --jobs-per-gpu: must be integers >= 1 (got {a.gpus}, {a.jobs_per_gpu})")
     EXTRA_RUNS.clear()
     for item in a.runs:
         task, sep, run = item.partition("=")

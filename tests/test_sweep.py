@@ -203,6 +203,8 @@ def test_figure1_panel_from_train_run_folders_stops_where_the_least_advanced_run
     assert {float(r["mean"]) for r in rows if r["curve"] == "2 options"} == {20.0}
     with pytest.raises(SystemExit):
         figs.main(["figure1", "--draw-only", "--out", str(tmp_path / "out"), "--runs", "nope=x"])
+    with pytest.raises(SystemExit):
+        figs.main(["figure1", "--draw-only", "--out", str(tmp_path / "out"), "--jobs-per-gpu", "0"])
 
 
 def test_figure2_draws_ours_beside_sb3_from_run_folders(tmp_path):
