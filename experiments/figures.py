@@ -324,7 +324,7 @@ def run_curves(dirs: list[Path]) -> tuple[dict[str, list[dict]], dict[str, Any]]
         groups.setdefault(_option_label(cfg.num_options), []).extend(
             {**r, "seed": f"{d.name}/{r.get('seed', 0)}"} for r in rows)
     # unfinished runs: bin only up to the step every run has reached (no forward-filled tail)
-    total = min(min(reached, default=budget), budget)
+    total = min(reached + [budget])
     return groups, {"done": done, "pending": len(dirs) - done, "total_steps": total, "runs": len(dirs),
                     "budget": budget}
 

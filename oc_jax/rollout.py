@@ -129,12 +129,11 @@ def arrive(nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState, o
     if learn_stats:
         norm = update_obs(norm, reset_obs)
     next_in, obs_in = normalize_obs(norm, final_obs, hp), normalize_obs(norm, reset_obs, hp)
-    new_norm, reward_in = scale_reward(norm, reward, done, hp)
-    norm = new_norm if learn_stats else norm
+    learned, reward_in = scale_reward(norm, reward, done, hp)
     opt_term, next_option, next_q, next_beta = after_step(nets, params, hp, option, next_in, obs_in,
                                                           done, rng)
-    return norm, Arrival(next_in, obs_in, reward_in, opt_term & ~done, next_option, next_q,
-                         next_beta)
+    arrival = Arrival(next_in, obs_in, reward_in, opt_term & ~done, next_option, next_q, next_beta)
+    return (learned if learn_stats else norm), arrival
 
 
 def first_observation(hp: HParams, raw_obs: jax.Array) -> tuple[NormState, jax.Array]:
