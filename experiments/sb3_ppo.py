@@ -10,8 +10,15 @@ read like ours:
     OUT/metrics.jsonl  one row per SB3 rollout: seed, env_steps, episode_return (mean of the episodes
                        that ended in it, NaN if none), episode_length, episodes
     OUT/summary.json   status, final return, wall time, steps/s
+    OUT/checkpoint.zip SB3's own model file (policy, value net, Adam state, step count), saved every
+                       `save_every` rollouts; a rerun with the same OUT resumes from it
 
     python experiments/sb3_ppo.py --env gym:InvertedPendulum-v5 --steps 500000 --seed 0 --out DIR
+
+Resume (a rerun on an unfinished OUT) is at rollout granularity and not bit-exact: SB3 has no RNG or
+env-state checkpoint, so the env is reset and the torch RNG reseeded (seed + resumed step) at the
+resume point; metrics rows after the checkpoint are dropped and re-collected. A finished OUT is
+left as it is.
 
 Needs the `sb3` extra (`pip install -e '.[sb3]'`; CPU torch is enough).
 """
@@ -41,8 +48,9 @@ def _versions() -> dict[str, str]:
 
 
 def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
-            episode_length: int = 1000) -> dict[str, Any]:
-    """Train SB3 PPO on host env `env` (e.g. 'gym:Walker2d-v5') and write the run folder."""
+            episode_length: int = 1000, save_every: int = 10) -> dict[str, Any]:
+    """Train SB3 PPO on host env `env` (e.g. 'gym:Walker2d-v5') and write the run folder; resume an
+    unfinished one from its checkpoint.zip (saved every `save_every` rollouts)."""
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback
@@ -53,8 +61,19 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
     torch.set_num_threads(1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    vec = make_vec_env(env_factory(env, episode_length), n_envs=1, seed=seed)
-    model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0)
+    summary_file, ckpt = out / "summary.json", out / "checkpoint.zip"
+    if summary_file.exists() and json.loads(summary_file.read_text()).get("status") == "done":
+        return json.loads(summary_file.read_text())
+    done = 0
+    if ckpt.exists():  # resume: SB3's model file, env reset, RNG reseeded at the resume point
+        model = PPO.load(ckpt, device="cpu")
+        done = int(model.num_timesteps)
+        vec = make_vec_env(env_factory(env, episode_length), n_envs=1, seed=seed + done)
+        model.set_env(vec)
+        model.set_random_seed(seed + done)
+    else:
+        vec = make_vec_env(env_factory(env, episode_length), n_envs=1, seed=seed)
+        model = PPO("MlpPolicy", vec, seed=seed, device="cpu", verbose=0)
     hp = {k: getattr(model, k) for k in ("n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda",
                                          "ent_coef", "vf_coef", "max_grad_norm")}
     hp["learning_rate"] = model.learning_rate
@@ -62,7 +81,12 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
     (out / "config.yaml").write_text(yaml.safe_dump(
         {"algo": "sb3_ppo", "env": env, "total_steps": total_steps, "seed": seed,
          "sb3_hparams": hp, "versions": _versions()}, sort_keys=False))
+    rows = []
+    if done and (out / "metrics.jsonl").exists():  # keep the rows up to the checkpoint
+        rows = [r for r in (out / "metrics.jsonl").read_text().splitlines()
+                if r.strip() and json.loads(r)["env_steps"] <= done]
     f = open(out / "metrics.jsonl", "w")
+    f.writelines(r + "\n" for r in rows)
 
     class Log(BaseCallback):
         def _on_rollout_start(self) -> None:
@@ -82,20 +106,27 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
                                 "episode_length": sum(self.lens) / n if n else None,
                                 "episodes": n}) + "\n")
             f.flush()
+            self.rollouts = getattr(self, "rollouts", 0) + 1
+            if self.rollouts % save_every == 0:  # atomic: a kill mid-save keeps the last file
+                self.model.save(out / "checkpoint.tmp.zip")
+                (out / "checkpoint.tmp.zip").replace(ckpt)
 
     t0 = time.perf_counter()
     try:
-        model.learn(total_timesteps=total_steps, callback=Log())
+        model.learn(total_timesteps=total_steps - done, callback=Log(),
+                    reset_num_timesteps=not done)
     finally:
         f.close()
         vec.close()
     wall = time.perf_counter() - t0
+    model.save(ckpt)
     from oc_jax.runner import final_returns, read_metrics
 
     final = final_returns(read_metrics(out), [seed])[seed]
     summary = {"status": "done", "algo": "sb3_ppo", "env": env, "seeds": [seed],
                "env_steps_per_seed": int(model.num_timesteps), "train_seconds": round(wall, 2),
-               "steps_per_second": round(model.num_timesteps / wall, 1),
+               "steps_per_second": round((model.num_timesteps - done) / wall, 1),
+               "resumed_from_step": done or None,
                "final_return": {str(seed): None if final is None or not math.isfinite(final) else final},
                "device": "cpu (torch, 1 thread)"}
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

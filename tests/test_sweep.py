@@ -232,6 +232,20 @@ def test_sb3_ppo_writes_a_run_folder(tmp_path):
     assert 1 <= rows[0]["episode_return"] < 100  # random-ish policy: the pole falls quickly
 
 
+def test_sb3_ppo_resumes_an_unfinished_run_from_its_checkpoint(tmp_path):
+    pytest.importorskip("stable_baselines3", reason="the sb3 extra is not installed")
+    sb3 = _load("sb3_ppo")
+    d = tmp_path / "sb3"
+    sb3.run_sb3("gym:InvertedPendulum-v5", 2048, 0, d, save_every=1)
+    assert sb3.run_sb3("gym:InvertedPendulum-v5", 4096, 0, d)["env_steps_per_seed"] == 2048  # done: kept
+    (d / "summary.json").unlink()  # as if killed after the first rollout's checkpoint
+    with open(d / "metrics.jsonl", "a") as f:  # a row written after the checkpoint: re-collected
+        f.write('{"seed": 0, "env_steps": 3000, "episode_return": 1.0, "episodes": 1}\n')
+    s = sb3.run_sb3("gym:InvertedPendulum-v5", 4096, 0, d)
+    assert s["status"] == "done" and s["resumed_from_step"] == 2048 and s["env_steps_per_seed"] == 4096
+    assert [r["env_steps"] for r in _rows(d)] == [2048, 4096]
+
+
 def test_every_shipped_sweep_spec_is_valid():
     from pathlib import Path
 
