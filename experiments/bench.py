@@ -9,6 +9,9 @@ For each (env, num_envs, seeds, num_options) it measures, on the same device:
   * peer    -- (with --brax-ppo) `brax.training.agents.ppo.train` on the same brax env, backend
                "mjx", same num_envs: its steady-state `training/sps` (mean over the epochs after the
                second; the first two compile) and its wall time (compilation included);
+  * SB3     -- (with --sb3-steps N) Stable-Baselines3 PPO (experiments/sb3_ppo.py: SB3 defaults, one
+               gymnasium env, CPU torch, one thread) on the gymnasium version of the env, N steps:
+               its training steps/s, so the CPU comparison (ours vs brax vs SB3) is one run;
   * peak device memory of the process so far (`memory_stats()["peak_bytes_in_use"]`; None on CPU).
 and prints a table with the ratios ours/ceiling and ours/brax, writing the rows as JSON (and a
 markdown table with --md) after every row, so a cut-off run keeps what it measured.
@@ -197,6 +200,23 @@ def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: in
                 brax_num_minibatches=num_minibatches)
 
 
+SB3_ENVS = {"inverted_pendulum": "gym:InvertedPendulum-v5", "walker2d": "gym:Walker2d-v5"}
+
+
+def sb3_ppo(env_name: str, steps: int) -> dict:
+    """SB3 PPO steps/s on the gymnasium version of `env_name` (experiments/sb3_ppo.py, its defaults)."""
+    import sys
+    import tempfile
+
+    sys.path.insert(0, str(ROOT / "experiments"))
+    from sb3_ppo import run_sb3
+
+    with tempfile.TemporaryDirectory() as d:
+        s = run_sb3(SB3_ENVS[env_name], steps, 0, d)
+    return dict(sb3_sps=s["steps_per_second"], sb3_steps=s["env_steps_per_seed"],
+                sb3_env=SB3_ENVS[env_name])
+
+
 def _fmt(v, spec):
     return "-" if v is None else format(v, spec)
 
@@ -207,21 +227,23 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
              f"jax {meta['jax']}, brax {meta['brax']}, mujoco-mjx {meta['mjx']}; "
              f"rollout length {meta['rollout_length']}, iters/chunk {meta['iters_per_chunk']}.", "",
              "| env | envs | seeds | opts | ceiling steps/s | ours steps/s | ours/ceiling | "
-             "brax PPO steps/s | ours/brax | compile s | brax wall s | peak MiB |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "brax PPO steps/s | ours/brax | SB3 PPO steps/s | ours/SB3 | compile s | brax wall s | "
+             "peak MiB |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         pk = None if r.get("peak_bytes") is None else r["peak_bytes"] / 2**20
         opts = "PPO" if r.get("algo") == "ppo" else r["num_options"]
         lines.append(f"| {r['env']} | {r['num_envs']} | {r['seeds']} | {opts} | "
                      f"{_fmt(r['ceiling_sps'], ',.0f')} | {_fmt(r['train_sps'], ',.0f')} | "
                      f"{_fmt(r['ratio'], '.2f')} | {_fmt(r.get('brax_sps'), ',.0f')} | "
-                     f"{_fmt(r.get('ours_over_brax'), '.2f')} | {_fmt(r['compile_s'], '.1f')} | "
+                     f"{_fmt(r.get('ours_over_brax'), '.2f')} | {_fmt(r.get('sb3_sps'), ',.0f')} | "
+                     f"{_fmt(r.get('ours_over_sb3'), '.1f')} | {_fmt(r['compile_s'], '.1f')} | "
                      f"{_fmt(r.get('brax_wall_s'), '.1f')} | {_fmt(pk, ',.0f')} |")
     with open(path, "w") as f:
         f.write("\n".join(lines) + "\n")
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     global _LOCK_PATH
     p = argparse.ArgumentParser()
     p.add_argument("--env", nargs="+", default=["inverted_pendulum"])
@@ -236,10 +258,14 @@ def main() -> None:
     p.add_argument("--brax-timesteps", type=int, default=300_000)
     p.add_argument("--brax-evals", type=int, default=4, help="brax num_evals (epochs = this - 1)")
     p.add_argument("--brax-unroll", type=int, default=None, help="default: --rollout-length")
+    p.add_argument("--sb3-steps", type=int, default=0,
+                   help="also run SB3 PPO (sb3 extra) for this many steps per env (0: skip)")
     p.add_argument("--gpu-lock", default=None, help="file lock shared by concurrent bench runs")
     p.add_argument("--out", default=None)
     p.add_argument("--md", default=None, help="also write a markdown table here")
-    a = p.parse_args()
+    a = p.parse_args(argv)
+    if a.sb3_steps and (bad := [e for e in a.env if e not in SB3_ENVS]):
+        p.error(f"--sb3-steps: no gymnasium version of {bad}; allowed envs: {', '.join(SB3_ENVS)}")
     _LOCK_PATH = a.gpu_lock
     import brax
     import mujoco.mjx as mjx
@@ -312,6 +338,19 @@ def main() -> None:
                         print(f"  {env} envs={n} opts={row['num_options']}: ours/brax = "
                               f"{_fmt(row.get('ours_over_brax'), '.2f')}", flush=True)
                 rewrite()
+        if a.sb3_steps:  # once per env: SB3 steps one env on the host whatever num_envs is
+            try:
+                peer = sb3_ppo(env, a.sb3_steps)
+            except Exception as e:  # noqa: BLE001
+                peer = dict(sb3_sps=None, sb3_error=f"{type(e).__name__}: {e}")
+            print(f"SB3 PPO {env}: sps={peer.get('sb3_sps')} {peer.get('sb3_error', '')}", flush=True)
+            for row in rows:
+                if row["env"] == env:
+                    row.update(peer)
+                    if peer.get("sb3_sps"):
+                        row["ours_over_sb3"] = row["train_sps"] / peer["sb3_sps"]
+            rewrite()
+
 
 if __name__ == "__main__":
     jnp.zeros(())  # initialise the backend after the flag is set
