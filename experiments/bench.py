@@ -217,6 +217,15 @@ def sb3_ppo(env_name: str, steps: int) -> dict:
                 sb3_env=SB3_ENVS[env_name])
 
 
+def _version(dist: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(dist)
+    except PackageNotFoundError:
+        return "?"
+
+
 def _fmt(v, spec):
     return "-" if v is None else format(v, spec)
 
@@ -268,12 +277,11 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"--sb3-steps: no gymnasium version of {bad}; allowed envs: {', '.join(SB3_ENVS)}")
     _LOCK_PATH = a.gpu_lock
     import brax
-    import mujoco.mjx as mjx
 
     dev = jax.devices()[0]
     meta = dict(date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                 device=str(dev), device_kind=getattr(dev, "device_kind", "?"), jax=jax.__version__,
-                brax=getattr(brax, "__version__", "?"), mjx=getattr(mjx, "__version__", "?"),
+                brax=getattr(brax, "__version__", "?"), mjx=_version("mujoco-mjx"),
                 host_cpus=__import__("os").cpu_count(), python=platform.python_version(),
                 rollout_length=a.rollout_length, iters_per_chunk=a.iters_per_chunk)
     rows = []
