@@ -17,8 +17,9 @@ a 2-core CPU, so it is only run when asked for with --tasks quadx_waypoints).
 figure). Default: the full figure for a GPU, 16 seeds per curve, the paper's step budgets.
 --gpus N runs one sweep group (task x option count) per GPU, N at a time, in subprocesses;
 --jobs-per-gpu K lets K groups share each GPU (1/K of its memory each), so one group's compilation
-overlaps another's training. --runs TASK=RUN_DIR ... draws TASK's Figure 1 panel from plain
-`oc-jax train` folders (e.g. the 1.5M-step QuadX runs, trained one seed at a time).
+overlaps another's training. --runs TASK=RUN_DIR ... draws TASK's panel (Figure 1: by option
+count; Figure 2: our PPO) from plain `oc-jax train` folders (e.g. the 1.5M-step QuadX runs, trained
+one seed at a time).
 
 Outputs in OUT (default experiments/results/figures[_small]):
     figureK.png / .pdf           the figure
@@ -307,9 +308,11 @@ def _stats(groups: dict[str, list[dict]], total: int) -> dict[str, stats.CurveSt
 EXTRA_RUNS: dict[str, list[Path]] = {}  # task -> finished `oc-jax train` run folders (--runs)
 
 
-def run_curves(dirs: list[Path]) -> tuple[dict[str, list[dict]], dict[str, Any]]:
-    """Rows of plain `oc-jax train` run folders grouped by option count (e.g. the host-stepped
-    QuadX runs, trained one seed at a time), with a status summary like `sweep_curves`'."""
+def run_curves(dirs: list[Path], label_fn=lambda cfg: _option_label(cfg.num_options)
+               ) -> tuple[dict[str, list[dict]], dict[str, Any]]:
+    """Rows of plain `oc-jax train` run folders grouped by `label_fn(config)` (default: option
+    count; e.g. the host-stepped QuadX runs, trained one seed at a time), with a status summary
+    like `sweep_curves`'."""
     from oc_jax.config import load
     from oc_jax.runner import read_metrics
 
@@ -321,7 +324,7 @@ def run_curves(dirs: list[Path]) -> tuple[dict[str, list[dict]], dict[str, Any]]
         reached.append(max((int(r["env_steps"]) for r in rows), default=0))
         budget = max(budget, cfg.total_steps)
         done += reached[-1] >= cfg.total_steps
-        groups.setdefault(_option_label(cfg.num_options), []).extend(
+        groups.setdefault(label_fn(cfg), []).extend(
             {**r, "seed": f"{d.name}/{r.get('seed', 0)}"} for r in rows)
     # unfinished runs: bin only up to the step every run has reached (no forward-filled tail)
     total = min(reached + [budget])
@@ -356,7 +359,10 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
     panels = []
     for t in TASKS.values():
         d = out / "figure2" / t.name
-        groups, st = sweep_curves(d, lambda c: "ours: PPO")
+        if t.name in EXTRA_RUNS:
+            groups, st = run_curves(EXTRA_RUNS[t.name], lambda cfg: "ours: PPO")
+        else:
+            groups, st = sweep_curves(d, lambda c: "ours: PPO")
         rows, st_sb3 = sb3_curves(out / "figure2" / "sb3" / t.name)
         # bin over our budget (SB3 overshoots to a multiple of its 2048-step rollout; those rows drop)
         total = st.get("total_steps") or st_sb3.get("total_steps") or t.steps
@@ -396,8 +402,9 @@ def main(argv: list[str] | None = None) -> int:
                         "smoke run; stamped on the figure)")
     p.add_argument("--draw-only", action="store_true", help="run nothing; draw from finished runs")
     p.add_argument("--runs", nargs="+", default=[], metavar="TASK=RUN_DIR",
-                   help="figure1: draw TASK's panel from these `oc-jax train` run folders (grouped by "
-                        "num_options) instead of its sweep, e.g. quadx_waypoints=runs/quadx-1opt")
+                   help="draw TASK's panel from these `oc-jax train` run folders instead of its sweep "
+                        "(figure1: grouped by num_options; figure2: our PPO runs), e.g. "
+                        "quadx_waypoints=runs/quadx-1opt")
     p.add_argument("--no-sb3", action="store_true", help="figure2: skip Stable-Baselines3 runs")
     p.add_argument("--no-ours", action="store_true", help="figure2: skip our PPO runs")
     p.add_argument("--sb3-workers", type=int, default=max(1, min(16, (os.cpu_count() or 2) - 1)),

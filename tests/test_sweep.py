@@ -222,6 +222,18 @@ def test_figure2_draws_ours_beside_sb3_from_run_folders(tmp_path):
     final = {r["curve"]: r for r in csv.DictReader(open(tmp_path / "figure2_final.csv"))}
     assert set(final) == {"ours: PPO", "SB3 PPO"} and final["SB3 PPO"]["n"] == "2"
     np.testing.assert_allclose(float(final["SB3 PPO"]["mean"]), 300.0)
+    run = tmp_path / "quadx-ppo"  # --runs: a plain `oc-jax train` folder as our PPO curve
+    run.mkdir()
+    (run / "config.yaml").write_text(yaml.safe_dump(
+        {"env": "pyflyt:QuadX-Waypoints-v4", "algo": "ppo", "num_options": 1, "total_steps": 20_000,
+         "num_envs": 1, "horizon": 2048, "num_minibatches": 32}))
+    (run / "metrics.jsonl").write_text("".join(
+        json.dumps({"seed": 0, "env_steps": t, "episodes": 1, "episode_return": 50.0}) + "\n"
+        for t in range(2048, 20_481, 2048)))
+    assert figs.main(["figure2", "--draw-only", "--out", str(tmp_path), "--tasks", "quadx_waypoints",
+                      "--runs", f"quadx_waypoints={run}"]) == 0
+    final = {(r["task"], r["curve"]): r for r in csv.DictReader(open(tmp_path / "figure2_final.csv"))}
+    np.testing.assert_allclose(float(final["quadx_waypoints", "ours: PPO"]["mean"]), 50.0)
 
 
 def test_sb3_ppo_writes_a_run_folder(tmp_path):
