@@ -40,6 +40,7 @@ import os
 import queue
 import subprocess
 import sys
+import textwrap
 import time
 from concurrent import futures
 from dataclasses import dataclass
@@ -223,10 +224,12 @@ def draw(panels: list[Panel], fig_name: str, suptitle: str, small_note: str | No
             ax.set_xticks([])
             ax.set_yticks([])
         ax.set_title(f"{p.task.title}\n{p.note}", fontsize=9)
-        if p.missing:
-            ax.text(0.5, 0.5, p.missing, transform=ax.transAxes, ha="center", va="center", fontsize=8,
-                    wrap=True, color="firebrick",
-                    bbox=dict(boxstyle="round", fc="mistyrose", ec="firebrick", alpha=0.9))
+        if p.missing:  # wrapped to the panel; kept out of tight_layout so the axes keep their size
+            text = "\n".join(textwrap.fill(line, 50) for line in p.missing.splitlines())
+            ax.text(0.5, 0.5 if not p.curves else 0.97, text, transform=ax.transAxes, ha="center",
+                    va="center" if not p.curves else "top", fontsize=7, color="firebrick",
+                    in_layout=False,
+                    bbox=dict(boxstyle="round", fc="mistyrose", ec="firebrick", alpha=0.85))
     fig.suptitle(suptitle, fontsize=10)
     if small_note:
         fig.text(0.5, 0.005, small_note, ha="center", va="bottom", fontsize=9, color="darkred",
@@ -370,7 +373,10 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
             groups["SB3 PPO"] = rows
         cs = _stats(groups, total)
         missing = []
-        if st.get("missing"):
+        if st.get("missing") and t.host:  # host-stepped: one `oc-jax train` per seed, then --runs
+            missing.append(f"ours (algo: ppo) not run: oc-jax train --config configs/ppo_{t.name}.yaml "
+                           f"--out DIR, then figure2 --runs {t.name}=DIR")
+        elif st.get("missing"):
             missing.append(f"ours (algo: ppo) not run: experiments/figures.py figure2 --tasks {t.name}"
                            f"{' --small' if small else ''}")
         if st_sb3["missing"]:
