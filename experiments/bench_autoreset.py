@@ -1,0 +1,82 @@
+"""What the fresh-key auto-reset costs: raw vmapped stepping of an MJX env through the full wrapper
+chain (TimeLimit -> AutoReset -> EpisodeStats, as training steps it) against the same chain without
+AutoReset, in one process: steps/s and compile time of each.
+
+`AutoReset` (oc_jax/envs/base.py) resets with a fresh random key every time an episode ends; under
+`vmap` that means a backend reset (an `mjx.forward`) is computed on every step for every env and
+selected with `jnp.where`. brax's own wrapper instead restores a cached first state (no per-step
+reset, but every episode of an env starts from the same state). This measures the price of ours.
+
+    python experiments/bench_autoreset.py --env walker2d inverted_pendulum --num-envs 64 --out r.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import jax
+
+import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
+from oc_jax.envs import make_env
+from oc_jax.envs.base import AutoReset
+
+
+def stepping(env, num_envs: int, steps: int = 200, reps: int = 3) -> tuple[float, float]:
+    """(best steps/s over `reps` runs of a jitted scan of `steps` random-action steps, compile s)."""
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
+
+    def run(s, key):
+        def f(s, k):
+            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
+            return jax.vmap(env.step)(s, a), None
+
+        return jax.lax.scan(f, s, jax.random.split(key, steps))[0]
+
+    t0 = time.perf_counter()
+    run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
+    best = float("inf")
+    for i in range(reps):
+        t = time.perf_counter()
+        jax.block_until_ready(run(state, jax.random.PRNGKey(2 + i)))
+        best = min(best, time.perf_counter() - t)
+    return steps * num_envs / best, compile_s
+
+
+def without_autoreset(env):
+    """The wrapper chain with its AutoReset layer removed (the layer above it steps the inner env)."""
+    parent, e = None, env
+    while not isinstance(e, AutoReset):
+        parent, e = e, e.env
+    if parent is None:
+        return e.env
+    parent.env = e.env
+    return env
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--env", nargs="+", default=["walker2d"])
+    p.add_argument("--num-envs", type=int, default=64)
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    rows = []
+    for name in a.env:
+        full, c_full = stepping(make_env(name), a.num_envs)
+        bare, c_bare = stepping(without_autoreset(make_env(name)), a.num_envs)
+        rows.append(dict(env=name, num_envs=a.num_envs, device=str(jax.devices()[0]), jax=jax.__version__,
+                         with_autoreset_sps=full, without_sps=bare, ratio=full / bare,
+                         compile_with_s=c_full, compile_without_s=c_bare))
+        print(f"{name} x{a.num_envs}: with AutoReset {full:,.0f} steps/s (compile {c_full:.1f} s), "
+              f"without {bare:,.0f} (compile {c_bare:.1f} s): ratio {full / bare:.2f}", flush=True)
+        if a.out:
+            with open(a.out, "w") as f:
+                json.dump(rows, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
