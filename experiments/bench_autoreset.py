@@ -1,5 +1,6 @@
 """What the fresh-key auto-reset costs: raw vmapped stepping of an MJX env through the full wrapper
-chain (TimeLimit -> AutoReset -> EpisodeStats, as training steps it) against the same chain without
+chain (TimeLimit -> AutoReset -> EpisodeStats, as training steps it), the same chain with
+`reset_pool: true` (fresh states drawn once per rollout of --rollout steps), and the chain without
 AutoReset, in one process: steps/s and compile time of each.
 
 `AutoReset` (oc_jax/envs/base.py) resets with a fresh random key every time an episode ends; under
@@ -7,7 +8,7 @@ AutoReset, in one process: steps/s and compile time of each.
 selected with `jnp.where`. brax's own wrapper instead restores a cached first state (no per-step
 reset, but every episode of an env starts from the same state). This measures the price of ours.
 
-    python experiments/bench_autoreset.py --env walker2d inverted_pendulum --num-envs 64 --out r.json
+    python experiments/bench_autoreset.py --env walker2d inverted_pendulum --num-envs 64 --rollout 20
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ from oc_jax.envs import make_env
 from oc_jax.envs.base import AutoReset
 
 
-def stepping(env, num_envs: int, steps: int = 200, reps: int = 3) -> tuple[float, float]:
-    """(best steps/s over `reps` runs of a jitted scan of `steps` random-action steps, compile s)."""
+def stepping(env, num_envs: int, rollout: int, steps: int = 200, reps: int = 3) -> tuple[float, float]:
+    """(best steps/s over `reps` runs of a jitted scan of `steps` random-action steps, in rollouts
+    of `rollout` steps each opened by `begin_rollout` as training does; compile s)."""
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
 
     def run(s, key):
@@ -32,7 +34,11 @@ def stepping(env, num_envs: int, steps: int = 200, reps: int = 3) -> tuple[float
             a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
             return jax.vmap(env.step)(s, a), None
 
-        return jax.lax.scan(f, s, jax.random.split(key, steps))[0]
+        def one_rollout(s, k):
+            s = jax.vmap(env.begin_rollout)(s)
+            return jax.lax.scan(f, s, jax.random.split(k, rollout))[0], None
+
+        return jax.lax.scan(one_rollout, s, jax.random.split(key, steps // rollout))[0]
 
     t0 = time.perf_counter()
     run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
@@ -61,17 +67,21 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", nargs="+", default=["walker2d"])
     p.add_argument("--num-envs", type=int, default=64)
+    p.add_argument("--rollout", type=int, default=20, help="steps per rollout (200 steps in all)")
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     rows = []
     for name in a.env:
-        full, c_full = stepping(make_env(name), a.num_envs)
-        bare, c_bare = stepping(without_autoreset(make_env(name)), a.num_envs)
-        rows.append(dict(env=name, num_envs=a.num_envs, device=str(jax.devices()[0]), jax=jax.__version__,
-                         with_autoreset_sps=full, without_sps=bare, ratio=full / bare,
-                         compile_with_s=c_full, compile_without_s=c_bare))
-        print(f"{name} x{a.num_envs}: with AutoReset {full:,.0f} steps/s (compile {c_full:.1f} s), "
-              f"without {bare:,.0f} (compile {c_bare:.1f} s): ratio {full / bare:.2f}", flush=True)
+        full, c_full = stepping(make_env(name), a.num_envs, a.rollout)
+        pool, c_pool = stepping(make_env(name, reset_pool=True), a.num_envs, a.rollout)
+        bare, c_bare = stepping(without_autoreset(make_env(name)), a.num_envs, a.rollout)
+        rows.append(dict(env=name, num_envs=a.num_envs, rollout=a.rollout, device=str(jax.devices()[0]),
+                         jax=jax.__version__, with_autoreset_sps=full, reset_pool_sps=pool,
+                         without_sps=bare, ratio=full / bare, pool_ratio=pool / bare,
+                         compile_with_s=c_full, compile_pool_s=c_pool, compile_without_s=c_bare))
+        print(f"{name} x{a.num_envs}, rollout {a.rollout}: per-step reset {full:,.0f} steps/s (compile "
+              f"{c_full:.1f} s), reset_pool {pool:,.0f} ({c_pool:.1f} s), no AutoReset {bare:,.0f} "
+              f"({c_bare:.1f} s): {full / bare:.2f} / {pool / bare:.2f} of the last", flush=True)
         if a.out:
             with open(a.out, "w") as f:
                 json.dump(rows, f, indent=2)

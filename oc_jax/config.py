@@ -50,6 +50,7 @@ class Config:
     algo: str = "oc"  # oc: option-critic; ppo: PPO = one option that never terminates (no beta net)
     option_policy: str = "epsilon_greedy"  # policy over options: epsilon_greedy (paper) | softmax (PPOC)
     advantage: str = "one_step"  # one_step: Q_U - Q (paper) | gae: lambda-returns (PPOC / PPO)
+    reset_pool: bool = False  # device envs: auto-reset states drawn once per rollout, not every step
     # --- traced: hyper-parameters (HParams) ---------------------------------------------------
     lr: float = 3e-4
     epsilon: float = 0.15  # epsilon-greedy policy over options
@@ -189,7 +190,7 @@ def _validate(c: Config) -> None:
                c.num_options)
         _check(c.option_policy == "epsilon_greedy", "option_policy",
                "epsilon_greedy with algo: ppo (one option: nothing to choose)", c.option_policy)
-    for name in ("tensorboard",) + TRACED_SWITCHES:
+    for name in ("tensorboard", "reset_pool") + TRACED_SWITCHES:
         _check(isinstance(getattr(c, name), bool), name, "true or false", getattr(c, name))
     for name in tuple(n for n in TRACED_FIELDS if n not in TRACED_SWITCHES) + ("init_log_std",):
         v = getattr(c, name)

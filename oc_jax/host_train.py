@@ -66,6 +66,9 @@ def check_host_config(config: Config) -> None:
     if config.num_seeds != 1:
         raise ConfigError(f"config field 'num_seeds': must be 1 for host env '{config.env}' (got "
                           f"{config.num_seeds}); run seeds as separate runs (--set seed=N)")
+    if config.reset_pool:
+        raise ConfigError(f"config field 'reset_pool': must be false for host env '{config.env}' "
+                          "(gymnasium envs reset themselves; it applies to device envs only)")
 
 
 # Jitted programs per static config and action size: runs in one process (tests, resumed runs,

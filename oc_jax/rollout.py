@@ -180,5 +180,6 @@ def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: 
         new_actor = ActorState(s2, arr.obs, arr.next_option, jnp.where(ended, 0, steps), norm)
         return new_actor, (tr, log)
 
+    actor = actor.replace(env_state=jax.vmap(env.begin_rollout)(actor.env_state))  # reset_pool
     actor, (transitions, logs) = jax.lax.scan(one_step, actor, jax.random.split(rng, length))
     return actor, transitions, logs

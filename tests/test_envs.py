@@ -49,6 +49,32 @@ def test_fresh_resets_differ_between_episodes():
     assert len(firsts) == 6 and len(set(firsts)) == 6  # brax's AutoResetWrapper would repeat one
 
 
+def test_reset_pool_draws_fresh_states_once_per_rollout():
+    """reset_pool: episodes restart from the state drawn at begin_rollout, a new one per rollout; the
+    episode bookkeeping is the per-step reset's (same flags, returns, final_obs)."""
+    pooled, plain = (wrap(CounterEnv(terminate_at=3), episode_length=100, reset_pool=p) for p in (1, 0))
+    begin, step = jax.jit(pooled.begin_rollout), jax.jit(pooled.step)
+    state, starts, rows = pooled.reset(jax.random.PRNGKey(0)), [], []
+    for _ in range(4):  # 4 rollouts of 3 steps: one episode ends in each
+        state = begin(state)
+        pool_obs = float(state.info["reset_pool"]["obs"][1])
+        for _ in range(3):
+            state = step(state, jnp.zeros(1))
+            rows.append(jax.device_get(state))
+        assert bool(rows[-1].terminated) and float(rows[-1].obs[1]) == pool_obs  # restarted from it
+        starts.append(pool_obs)
+    assert len(set(starts)) == 4  # fresh per rollout
+    ref = run_steps(plain, 12)
+    for a, b in zip(rows, ref):
+        assert (bool(a.terminated), bool(a.truncated)) == (bool(b.terminated), bool(b.truncated))
+        assert float(a.final_obs[0]) == float(b.final_obs[0]) and float(a.obs[0]) == float(b.obs[0])
+        assert float(a.info["episode_return"]) == float(b.info["episode_return"])
+    # without a begin_rollout call the pool drawn at reset is used (still not the episode's own start)
+    s0 = pooled.reset(jax.random.PRNGKey(1))
+    s3 = jax.device_get([s0 := step(s0, jnp.zeros(1)) for _ in range(3)][-1])
+    assert float(s3.obs[1]) != float(pooled.reset(jax.random.PRNGKey(1)).obs[1])
+
+
 def test_unknown_env_lists_known_names():
     with pytest.raises(UnknownEnvError, match="unknown env 'cartpole': known envs are .*inverted_pendulum"):
         make_env("cartpole")

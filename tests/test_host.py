@@ -397,3 +397,11 @@ def test_async_worker_that_dies_or_hangs_is_restarted(tmp_path):
     assert state.iteration == config.num_iterations
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.params))
     host.close()
+
+
+def test_reset_pool_is_rejected_for_host_envs_with_a_one_line_error():
+    from oc_jax.host_train import check_host_config
+
+    with pytest.raises(ConfigError, match=r"^config field 'reset_pool': must be false for host env") as e:
+        check_host_config(Config(env="gym:InvertedPendulum-v5", reset_pool=True))
+    assert "\n" not in str(e.value)

@@ -36,6 +36,20 @@ def test_probe_counter_transitions_never_cross_episode_boundaries():
     assert not np.asarray(t.terminated).any()
 
 
+def test_reset_pool_keeps_episode_bookkeeping_and_trains():
+    """reset_pool=True only changes where new episodes start: on the counter probe (rewards ignore
+    the start state) the episode metrics equal the per-step reset's; the run trains to finite losses."""
+    base = dict(PROBE, env="probe_counter", total_steps=64, episode_length=7)
+    out = {}
+    for pool in (False, True):
+        cfg = Config(**base, reset_pool=pool)
+        _, m = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0), cfg.hparams())
+        out[pool] = jax.device_get(m)
+    for k in ("episode_return", "episode_length", "episodes"):
+        np.testing.assert_array_equal(out[True][k], out[False][k])
+    assert all(np.isfinite(v).all() for k, v in out[True].items() if k.startswith("loss/"))
+
+
 def _run(cfg, keys):
     tr = make_train(cfg)
     return jax.jit(jax.vmap(tr.train, in_axes=(0, None)))(keys, cfg.hparams())

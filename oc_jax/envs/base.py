@@ -8,6 +8,8 @@ ended and the state was auto-reset. The wrappers here own the episode bookkeepin
 * `TimeLimit`      -- truncates (never terminates) after `episode_length` steps;
 * `AutoReset`      -- on termination or truncation, resets with a *fresh* random key (unlike brax's
                       `AutoResetWrapper`, which replays a cached first state), keeping `final_obs`;
+                      `pooled=True` (config `reset_pool`) draws the fresh states once per rollout
+                      (`begin_rollout`) instead of computing a reset on every step;
 * `EpisodeStats`   -- running return/length, and the finished episode's values on its last step.
 
 Batching over envs and seeds is done by the caller with `jax.vmap`.
@@ -78,6 +80,11 @@ class Env(abc.ABC):
     def unwrapped(self) -> Env:
         return self
 
+    def begin_rollout(self, state: EnvState) -> EnvState:
+        """Called once per env before each rollout (by `rollout.rollout`); identity unless a
+        wrapper prepares something per rollout (`AutoReset(pooled=True)` draws its reset states)."""
+        return state
+
 
 class Wrapper(Env):
     def __init__(self, env: Env):
@@ -108,6 +115,9 @@ class Wrapper(Env):
     @property
     def unwrapped(self) -> Env:
         return self.env.unwrapped
+
+    def begin_rollout(self, state: EnvState) -> EnvState:
+        return self.env.begin_rollout(state)
 
 
 def initial_state(inner: Any, obs: jax.Array) -> EnvState:
@@ -141,27 +151,60 @@ class AutoReset(Wrapper):
     The reset is computed every step and selected with `jnp.where` (under `vmap` a `lax.cond` would
     run both branches anyway). `reward`, `terminated`, `truncated` and `final_obs` describe the step
     that was taken; `obs`, `inner` and the inner wrappers' info belong to the new episode.
+
+    pooled=True: the per-step reset is replaced by one fresh reset state per env drawn in
+    `begin_rollout` (so once per rollout instead of once per step; on MJX Walker2d the per-step reset
+    costs ~23 % of raw stepping throughput, `experiments/bench_autoreset.py`). Every episode still
+    starts from a fresh random state, except that two episodes of one env that both *start* inside
+    the same rollout share their initial state (rollouts shorter than the episodes: never).
     """
+
+    def __init__(self, env: Env, pooled: bool = False):
+        super().__init__(env)
+        self.pooled = pooled
+
+    def _fresh(self, key: jax.Array) -> dict:
+        s = self.env.reset(key)
+        return {"inner": s.inner, "obs": s.obs, "info": s.info}
 
     def reset(self, rng: jax.Array) -> EnvState:
         rng, key = jax.random.split(rng)
         s = self.env.reset(key)
-        return s.replace(info={**s.info, "reset_rng": rng})
+        info = {**s.info, "reset_rng": rng}
+        if self.pooled:  # a fresh state ready even if stepped without begin_rollout
+            rng, key = jax.random.split(rng)
+            info.update(reset_rng=rng, reset_pool=self._fresh(key))
+        return s.replace(info=info)
+
+    def begin_rollout(self, state: EnvState) -> EnvState:
+        state = self.env.begin_rollout(state)
+        if not self.pooled:
+            return state
+        rng, key = jax.random.split(state.info["reset_rng"])
+        return state.replace(info={**state.info, "reset_rng": rng, "reset_pool": self._fresh(key)})
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         info = dict(state.info)
-        rng, key = jax.random.split(info.pop("reset_rng"))
+        pool = info.pop("reset_pool", None)
+        rng = info.pop("reset_rng")
         s = self.env.step(state.replace(info=info), action)
-        fresh = self.env.reset(key)
+        if self.pooled:
+            fresh = pool
+        else:
+            rng, key = jax.random.split(rng)
+            fresh = self._fresh(key)
         done = s.done
 
         def pick(a, b):
             return jnp.where(jnp.reshape(done, done.shape + (1,) * (a.ndim - done.ndim)), a, b)
 
-        inner = jax.tree.map(pick, fresh.inner, s.inner)
-        new_info = {k: pick(fresh.info[k], v) if k in fresh.info else v for k, v in s.info.items()}
-        return s.replace(inner=inner, obs=pick(fresh.obs, s.obs), final_obs=s.obs,
-                         info={**new_info, "reset_rng": rng})
+        inner = jax.tree.map(pick, fresh["inner"], s.inner)
+        new_info = {k: pick(fresh["info"][k], v) if k in fresh["info"] else v
+                    for k, v in s.info.items()}
+        new_info["reset_rng"] = rng
+        if self.pooled:
+            new_info["reset_pool"] = pool
+        return s.replace(inner=inner, obs=pick(fresh["obs"], s.obs), final_obs=s.obs, info=new_info)
 
 
 class EpisodeStats(Wrapper):
@@ -187,6 +230,6 @@ class EpisodeStats(Wrapper):
                                "episode_length": length + 1})
 
 
-def wrap(env: Env, episode_length: int) -> Env:
+def wrap(env: Env, episode_length: int, reset_pool: bool = False) -> Env:
     """The standard stack: time limit inside, fresh auto-reset, episode statistics outside."""
-    return EpisodeStats(AutoReset(TimeLimit(env, episode_length)))
+    return EpisodeStats(AutoReset(TimeLimit(env, episode_length), pooled=reset_pool))

@@ -59,11 +59,12 @@ def known_envs() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def make_env(name: str, episode_length: int = 1000) -> Env:
-    """Build env `name` wrapped with TimeLimit(episode_length) -> fresh AutoReset -> EpisodeStats."""
+def make_env(name: str, episode_length: int = 1000, reset_pool: bool = False) -> Env:
+    """Build env `name` wrapped with TimeLimit(episode_length) -> fresh AutoReset -> EpisodeStats
+    (`reset_pool`: the auto-reset draws its fresh states once per rollout, `base.AutoReset`)."""
     if is_host_env(name):
         raise UnknownEnvError(f"env '{name}' is a host env: it runs through oc_jax.host_train "
                               "(oc-jax train dispatches to it), not make_env")
     if name not in _REGISTRY:
         raise UnknownEnvError(f"unknown env '{name}': known envs are {', '.join(known_envs())}")
-    return wrap(_REGISTRY[name](), episode_length)
+    return wrap(_REGISTRY[name](), episode_length, reset_pool)
