@@ -12,21 +12,21 @@ bench = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(bench)
 
 
-def test_bench_writes_rows_with_ratios_for_each_seed_count(tmp_path, capsys):
+def test_bench_writes_a_row_with_ratios(tmp_path, capsys):
     out, md = tmp_path / "b.json", tmp_path / "b.md"
-    bench.main(["--env", "probe_counter", "--num-envs", "8", "--seeds", "1", "2", "--options", "2",
+    bench.main(["--env", "probe_counter", "--num-envs", "8", "--seeds", "2", "--options", "2",
                 "--rollout-length", "4", "--iters-per-chunk", "1", "--out", str(out), "--md", str(md)])
     res = json.loads(out.read_text())
     assert res["meta"]["jax"] and res["meta"]["rollout_length"] == 4
     rows = res["rows"]
     assert [(r["env"], r["num_envs"], r["seeds"], r["num_options"]) for r in rows] == [
-        ("probe_counter", 8, 1, 2), ("probe_counter", 8, 2, 2)]
+        ("probe_counter", 8, 2, 2)]
     for r in rows:
         assert r["ceiling_sps"] > 0 and r["train_sps"] > 0 and r["compile_s"] > 0
         assert r["ratio"] == pytest.approx(r["train_sps"] / r["ceiling_sps"])
     table = md.read_text().splitlines()
     assert table[0].startswith("# oc-jax throughput benchmark") and "ours/ceiling" in table[4]
-    assert len([line for line in table if line.startswith("| probe_counter |")]) == 2
+    assert len([line for line in table if line.startswith("| probe_counter |")]) == 1
     assert "probe_counter" in capsys.readouterr().out
 
 

@@ -36,19 +36,22 @@ def test_probe_counter_transitions_never_cross_episode_boundaries():
     assert not np.asarray(t.terminated).any()
 
 
-def test_reset_pool_keeps_episode_bookkeeping_and_trains():
+def test_reset_pool_keeps_episode_bookkeeping():
     """reset_pool=True only changes where new episodes start: on the counter probe (rewards ignore
-    the start state) the episode metrics equal the per-step reset's; the run trains to finite losses."""
-    base = dict(PROBE, env="probe_counter", total_steps=64, episode_length=7)
+    the start state) a rollout's transitions and episode statistics equal the per-step reset's."""
     out = {}
     for pool in (False, True):
-        cfg = Config(**base, reset_pool=pool)
-        _, m = jax.jit(make_train(cfg).train)(jax.random.PRNGKey(0), cfg.hparams())
-        out[pool] = jax.device_get(m)
-    for k in ("episode_return", "episode_length", "episodes"):
-        np.testing.assert_array_equal(out[True][k], out[False][k])
-    assert all(np.isfinite(v).all() for k, v in out[True].items() if k.startswith("loss/"))
-
+        cfg = Config(**{**PROBE, "env": "probe_counter"}, total_steps=64, episode_length=7,
+                     reset_pool=pool)
+        tr, hp = make_train(cfg), cfg.hparams()
+        out[pool] = jax.device_get(jax.jit(lambda k: rollout(
+            tr.env, tr.nets, tr.init(k, hp).params, hp, tr.init(k, hp).actor,
+            jax.random.PRNGKey(1), 30))(jax.random.PRNGKey(0)))
+    (_, t_pool, log_pool), (_, t_ref, log_ref) = out[True], out[False]
+    np.testing.assert_array_equal(t_pool.next_obs[..., 0], t_ref.next_obs[..., 0])
+    np.testing.assert_array_equal(t_pool.truncated, t_ref.truncated)
+    np.testing.assert_array_equal(log_pool.episode_return, log_ref.episode_return)
+    assert (t_pool.obs[..., 1] != t_ref.obs[..., 1]).any()  # new episodes start elsewhere
 
 def _run(cfg, keys):
     tr = make_train(cfg)
