@@ -325,8 +325,9 @@ def run_curves(dirs: list[Path], label_fn=lambda cfg: _option_label(cfg.num_opti
         cfg = load(d / "config.yaml")
         rows = read_metrics(d)
         reached.append(max((int(r["env_steps"]) for r in rows), default=0))
-        budget = max(budget, cfg.total_steps)
-        done += reached[-1] >= cfg.total_steps
+        steps = cfg.num_iterations * cfg.horizon  # what a finished run reaches (whole updates)
+        budget = max(budget, steps)
+        done += reached[-1] >= steps
         groups.setdefault(label_fn(cfg), []).extend(
             {**r, "seed": f"{d.name}/{r.get('seed', 0)}"} for r in rows)
     # unfinished runs: bin only up to the step every run has reached (no forward-filled tail)
