@@ -93,6 +93,16 @@ def device_lock():
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
+def experiment_module(name: str):
+    """Another script of experiments/ as a module (they are scripts, not a package)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"experiments_{name}", ROOT / "experiments" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def peak_bytes() -> int | None:
     try:
         stats = jax.devices()[0].memory_stats()
@@ -101,24 +111,40 @@ def peak_bytes() -> int | None:
     return None if not stats else stats.get("peak_bytes_in_use")
 
 
-def raw_steps_per_second(env_name: str, num_envs: int, seeds: int, steps: int = 200) -> float:
-    env = make_env(env_name)
-    batch = seeds * num_envs
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+def raw_steps_per_second(env, batch: int, rollout: int, steps: int = 200,
+                         reps: int = 1) -> tuple[float, float]:
+    """The ceiling: random-action stepping of `env` (an `Env`, wrapped as training wraps it) vmapped
+    over `batch` envs inside one jitted `lax.scan`, in rollouts of `rollout` steps each opened by
+    `Env.begin_rollout` as training opens them (so `reset_pool` envs draw their pool per rollout).
 
-    def run(state, key):
+    Returns (best env steps/s over `reps` timed runs after a warm-up, compile s). Shared with
+    experiments/bench_autoreset.py.
+    """
+    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+    n_rollouts = max(1, steps // rollout)
+
+    def run(s, key):
         def f(s, k):
             a = jax.random.uniform(k, (batch, env.action_size), minval=-1.0, maxval=1.0)
             return jax.vmap(env.step)(s, a), None
 
-        return jax.lax.scan(f, state, jax.random.split(key, steps))[0]
+        def one_rollout(s, k):
+            s = jax.vmap(env.begin_rollout)(s)
+            return jax.lax.scan(f, s, jax.random.split(k, rollout))[0], None
 
+        return jax.lax.scan(one_rollout, s, jax.random.split(key, n_rollouts))[0]
+
+    t0 = time.perf_counter()
     run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
     with device_lock():
-        jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
-        t = time.perf_counter()
-        jax.block_until_ready(run(state, jax.random.PRNGKey(2)))
-        return steps * batch / (time.perf_counter() - t)
+        jax.block_until_ready(run(state, jax.random.PRNGKey(1)))  # warm-up
+        for i in range(reps):
+            t = time.perf_counter()
+            jax.block_until_ready(run(state, jax.random.PRNGKey(2 + i)))
+            best = min(best, time.perf_counter() - t)
+    return n_rollouts * rollout * batch / best, compile_s
 
 
 def train_steps_per_second(cfg: Config, repeats: int = 2) -> tuple[float, float]:
@@ -205,14 +231,10 @@ SB3_ENVS = {"inverted_pendulum": "gym:InvertedPendulum-v5", "walker2d": "gym:Wal
 
 def sb3_ppo(env_name: str, steps: int) -> dict:
     """SB3 PPO steps/s on the gymnasium version of `env_name` (experiments/sb3_ppo.py, its defaults)."""
-    import sys
     import tempfile
 
-    sys.path.insert(0, str(ROOT / "experiments"))
-    from sb3_ppo import run_sb3
-
     with tempfile.TemporaryDirectory() as d:
-        s = run_sb3(SB3_ENVS[env_name], steps, 0, d)
+        s = experiment_module("sb3_ppo").run_sb3(SB3_ENVS[env_name], steps, 0, d)
     return dict(sb3_sps=s["steps_per_second"], sb3_steps=s["env_steps_per_seed"],
                 sb3_env=SB3_ENVS[env_name])
 
@@ -311,7 +333,7 @@ def main(argv: list[str] | None = None) -> None:
         for n in a.num_envs:
             mine = []
             for s in a.seeds:
-                ceiling = raw_steps_per_second(env, n, s)
+                ceiling, _ = raw_steps_per_second(make_env(env), s * n, a.rollout_length)
                 for o in a.options:
                     horizon = n * a.rollout_length
                     shape = dict(env=env, num_envs=n, horizon=horizon, num_minibatches=32,

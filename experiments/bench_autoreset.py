@@ -15,41 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import jax
+from bench import raw_steps_per_second  # experiments/ is on sys.path when run as a script
 
 import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.envs import make_env
 from oc_jax.envs.base import AutoReset
-
-
-def stepping(env, num_envs: int, rollout: int, steps: int = 200, reps: int = 3) -> tuple[float, float]:
-    """(best steps/s over `reps` runs of a jitted scan of `steps` random-action steps, in rollouts
-    of `rollout` steps each opened by `begin_rollout` as training does; compile s)."""
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
-
-    def run(s, key):
-        def f(s, k):
-            a = jax.random.uniform(k, (num_envs, env.action_size), minval=-1.0, maxval=1.0)
-            return jax.vmap(env.step)(s, a), None
-
-        def one_rollout(s, k):
-            s = jax.vmap(env.begin_rollout)(s)
-            return jax.lax.scan(f, s, jax.random.split(k, rollout))[0], None
-
-        return jax.lax.scan(one_rollout, s, jax.random.split(key, steps // rollout))[0]
-
-    t0 = time.perf_counter()
-    run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
-    compile_s = time.perf_counter() - t0
-    jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
-    best = float("inf")
-    for i in range(reps):
-        t = time.perf_counter()
-        jax.block_until_ready(run(state, jax.random.PRNGKey(2 + i)))
-        best = min(best, time.perf_counter() - t)
-    return steps * num_envs / best, compile_s
 
 
 def without_autoreset(env):
@@ -72,9 +44,12 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     rows = []
     for name in a.env:
-        full, c_full = stepping(make_env(name), a.num_envs, a.rollout)
-        pool, c_pool = stepping(make_env(name, reset_pool=True), a.num_envs, a.rollout)
-        bare, c_bare = stepping(without_autoreset(make_env(name)), a.num_envs, a.rollout)
+        def stepping(env):
+            return raw_steps_per_second(env, a.num_envs, a.rollout, steps=200, reps=3)
+
+        full, c_full = stepping(make_env(name))
+        pool, c_pool = stepping(make_env(name, reset_pool=True))
+        bare, c_bare = stepping(without_autoreset(make_env(name)))
         rows.append(dict(env=name, num_envs=a.num_envs, rollout=a.rollout, device=str(jax.devices()[0]),
                          jax=jax.__version__, with_autoreset_sps=full, reset_pool_sps=pool,
                          without_sps=bare, ratio=full / bare, pool_ratio=pool / bare,
