@@ -15,6 +15,6 @@ sb3_hparams:
   clip_range: 0.2
 versions:
   stable-baselines3: 2.9.2
-  torch: 2.11.0
+  torch: 2.13.0+cpu
   gymnasium: 1.4.0
   mujoco: 4.0.1
