@@ -193,13 +193,19 @@ def sweep_curves(d: Path, label_fn) -> tuple[dict[str, list[dict]], dict[str, An
 def sb3_curves(d: Path) -> tuple[list[dict], dict[str, Any]]:
     from oc_jax.runner import read_metrics
 
-    rows, n, steps = [], 0, 0
+    """Finished seeds' rows of an SB3 task folder (seed=*/ run folders of experiments/sb3_ppo.py);
+    plus a status summary. Seeds without a finished summary (cut off, resumable) are counted as
+    pending and not drawn."""
+    rows, n, pending, steps = [], 0, 0, 0
     for s in sorted(d.glob("seed=*")):
-        if (s / "summary.json").is_file():
+        summary = s / "summary.json"
+        if summary.is_file() and json.loads(summary.read_text()).get("status") == "done":
             rows.extend(read_metrics(s))
             n += 1
-            steps = max(steps, json.loads((s / "summary.json").read_text())["env_steps_per_seed"])
-    return rows, {"done": n, "missing": n == 0, "total_steps": steps}
+            steps = max(steps, json.loads(summary.read_text())["env_steps_per_seed"])
+        else:
+            pending += 1
+    return rows, {"done": n, "pending": pending, "missing": n == 0, "total_steps": steps}
 
 
 class Panel:
@@ -380,12 +386,17 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
         elif st.get("missing"):
             missing.append(f"ours (algo: ppo) not run: experiments/figures.py figure2 --tasks {t.name}"
                            f"{' --small' if small else ''}")
-        if st_sb3["missing"]:
-            missing.append(f"SB3 PPO ({t.sb3_env}) not run: experiments/figures.py figure2 --no-ours "
-                           f"--tasks {t.name}{' --small' if small else ''} (sb3 extra)")
-        note = ", ".join(x for x in [_status_note(st) and f"ours: {_status_note(st)}",
-                                     st_sb3["done"] and f"SB3: {st_sb3['done']} seeds, "
-                                                        f"{st_sb3['total_steps'] / 1e3:.0f}k steps"] if x)
+        sb3_cmd = (f"experiments/figures.py figure2 --no-ours --tasks {t.name}"
+                   f"{' --small' if small else ''} (sb3 extra)")
+        if st_sb3["missing"] and st_sb3["pending"]:
+            missing.append(f"SB3 PPO ({t.sb3_env}): {st_sb3['pending']} seeds unfinished; {sb3_cmd} "
+                           "resumes them")
+        elif st_sb3["missing"]:
+            missing.append(f"SB3 PPO ({t.sb3_env}) not run: {sb3_cmd}")
+        sb3_note = st_sb3["done"] and (f"SB3: {st_sb3['done']} seeds, {st_sb3['total_steps'] / 1e3:.0f}k "
+                                       "steps" + (f" ({st_sb3['pending']} unfinished, not drawn)"
+                                                  if st_sb3["pending"] else ""))
+        note = ", ".join(x for x in [_status_note(st) and f"ours: {_status_note(st)}", sb3_note] if x)
         panels.append(Panel(t, cs, note, "\n".join(missing)))
     title = ("Figure 2 (reproduction): PPO, ours (same JAX program, algo: ppo) beside Stable-Baselines3 "
              "PPO (defaults, gymnasium v5 envs)\nmean over seeds and 95% bootstrap CI; 5000-step bins")

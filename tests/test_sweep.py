@@ -217,6 +217,12 @@ def test_figure2_draws_ours_beside_sb3_from_run_folders(tmp_path):
             json.dumps({"seed": s, "env_steps": t, "episode_return": 300.0, "episodes": 1}) + "\n"
             for t in range(2048, 20_481, 2048)))
         (d / "summary.json").write_text(json.dumps({"status": "done", "env_steps_per_seed": 20480}))
+    cut = tmp_path / "figure2" / "sb3" / "walker2d" / "seed=2"  # cut off: resumable, not drawn
+    cut.mkdir()
+    (cut / "metrics.jsonl").write_text(json.dumps({"seed": 2, "env_steps": 2048, "episode_return": 1e4,
+                                                   "episodes": 1}) + "\n")
+    assert figs.sb3_curves(cut.parent)[1] == {"done": 2, "pending": 1, "missing": False,
+                                              "total_steps": 20480}
     assert figs.main(["figure2", "--draw-only", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "figure2.png").stat().st_size > 1000
     final = {r["curve"]: r for r in csv.DictReader(open(tmp_path / "figure2_final.csv"))}
