@@ -16,6 +16,7 @@ base:
   algo: oc
   option_policy: epsilon_greedy
   advantage: one_step
+  reset_pool: false
   lr: 0.0001
   epsilon: 0.15
   eta: 0.01
