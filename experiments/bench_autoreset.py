@@ -43,10 +43,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None)
     a = p.parse_args(argv)
     rows = []
-    for name in a.env:
-        def stepping(env):
-            return raw_steps_per_second(env, a.num_envs, a.rollout, steps=200, reps=3)
 
+    def stepping(env):
+        return raw_steps_per_second(env, a.num_envs, a.rollout, steps=200, reps=3)
+
+    for name in a.env:
         full, c_full = stepping(make_env(name))
         pool, c_pool = stepping(make_env(name, reset_pool=True))
         bare, c_bare = stepping(without_autoreset(make_env(name)))

@@ -191,18 +191,19 @@ def sweep_curves(d: Path, label_fn) -> tuple[dict[str, list[dict]], dict[str, An
 
 
 def sb3_curves(d: Path) -> tuple[list[dict], dict[str, Any]]:
-    from oc_jax.runner import read_metrics
-
     """Finished seeds' rows of an SB3 task folder (seed=*/ run folders of experiments/sb3_ppo.py);
     plus a status summary. Seeds without a finished summary (cut off, resumable) are counted as
     pending and not drawn."""
+    from oc_jax.runner import read_metrics
+
     rows, n, pending, steps = [], 0, 0, 0
     for s in sorted(d.glob("seed=*")):
-        summary = s / "summary.json"
-        if summary.is_file() and json.loads(summary.read_text()).get("status") == "done":
+        path = s / "summary.json"
+        summary = json.loads(path.read_text()) if path.is_file() else {}
+        if summary.get("status") == "done":
             rows.extend(read_metrics(s))
             n += 1
-            steps = max(steps, json.loads(summary.read_text())["env_steps_per_seed"])
+            steps = max(steps, summary["env_steps_per_seed"])
         else:
             pending += 1
     return rows, {"done": n, "pending": pending, "missing": n == 0, "total_steps": steps}
