@@ -23,7 +23,7 @@ one-step rows run as `advantage: gae` with gae_lambda = 0, which is exactly the 
     python experiments/ablation.py --small --out /tmp/abl          # CPU smoke size
 
 Writes DIR/ablation.json (per-update and 5000-step-binned curves, per-seed final returns, mean and
-IQM with 95% bootstrap CIs from oc_jax.stats), DIR/ablation.md (table) and DIR/ablation.png (curves),
+IQM with 95% bootstrap CIs from oc_jax.report.stats), DIR/ablation.md (table) and DIR/ablation.png (curves),
 after each program (partial results survive a time limit). `--redraw` redoes the table and plot.
 """
 
@@ -39,9 +39,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import oc_jax  # noqa: F401  (sets the XLA CPU flag)
-from oc_jax import stats
-from oc_jax.config import HParams, load
-from oc_jax.train import make_train, seed_keys
+from oc_jax.core.config import HParams, load
+from oc_jax.core.train import make_train, seed_keys
+from oc_jax.report import stats
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -93,7 +93,7 @@ def run_program(label_cfgs, seeds: int, run):
 
 def _check_same_program(rows):
     """Rows of one program may differ only in traced fields."""
-    from oc_jax.config import FIELD_KINDS, to_dict
+    from oc_jax.core.config import FIELD_KINDS, to_dict
 
     d0 = to_dict(rows[0][1])
     for _, c in rows[1:]:
@@ -105,7 +105,7 @@ def _check_same_program(rows):
 
 def row_stats(curves: np.ndarray, horizon: int, total: int) -> dict:
     """Per-update returns [S, iters] -> 5000-step binned curves and the final-return summary
-    (oc_jax.stats: each seed's mean binned return over the last 10 % of training; mean and IQM
+    (oc_jax.report.stats: each seed's mean binned return over the last 10 % of training; mean and IQM
     with 95 % bootstrap CIs over seeds), as in experiments/figures.py."""
     steps = np.arange(1, curves.shape[1] + 1) * horizon
     binned = np.stack([stats.bin_curve(steps, c, None, total)[1] for c in curves])

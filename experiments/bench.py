@@ -38,9 +38,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
-from oc_jax.config import Config, load
+from oc_jax.core.config import Config, load
+from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
-from oc_jax.train import make_train, seed_keys
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

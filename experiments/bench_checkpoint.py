@@ -27,10 +27,10 @@ import jax
 import numpy as np
 
 import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
-from oc_jax import checkpoint
-from oc_jax.config import load, parse_overrides, to_dict
+from oc_jax.core.config import load, parse_overrides, to_dict
+from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import is_host_env
-from oc_jax.train import make_train, seed_keys
+from oc_jax.run import checkpoint
 
 TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
         "iters_per_chunk=5", "hidden_sizes=[64,64]"]
@@ -69,7 +69,7 @@ def bench_device(config, chunks: int, tmp: Path) -> dict:
 
 
 def bench_host(config, chunks: int, tmp: Path) -> dict:
-    from oc_jax.host_train import HostTrainer
+    from oc_jax.run.host_train import HostTrainer
 
     trainer = HostTrainer(config)
     t0 = time.perf_counter()

@@ -21,13 +21,13 @@ from pathlib import Path
 import numpy as np
 
 import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
-from oc_jax.config import load, parse_overrides
+from oc_jax.core.config import load, parse_overrides
 
 
 def bench(config, raw_steps: int, iterations: int) -> dict:
+    from oc_jax.core.train import seed_keys
     from oc_jax.envs.host import HostVecEnv
-    from oc_jax.host_train import HostTrainer
-    from oc_jax.train import seed_keys
+    from oc_jax.run.host_train import HostTrainer
 
     env = HostVecEnv(config.env, config.num_envs, config.episode_length, config.host_vector,
                      step_timeout=config.host_step_timeout or None)

@@ -4,7 +4,7 @@ Three measurements (`--modes`), each training steps/s after compilation (median 
 chunks, every chunk `block_until_ready`), rows written as JSON (and markdown with --md) as they come:
 
 * overhead -- on one device: the unsharded program (`jax.jit(jax.vmap(train_chunk))`, the runner
-              before sharding) against the sharded path (`oc_jax.sharding.shard_trainer` on a 1 x 1
+              before sharding) against the sharded path (`oc_jax.run.sharding.shard_trainer` on a 1 x 1
               mesh); timed chunks alternate A, B, A, B so drift hits both. Also says whether the two
               optimised programs have the same HLO opcode counts. Goal: sharded >= 0.98 x unsharded.
 * seeds    -- seed-sharded sweep at fixed seeds per device: for n in --devices, n x
@@ -73,9 +73,9 @@ import oc_jax  # noqa: E402,F401,I001  (first: its XLA:CPU flag must be in XLA_F
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
-from oc_jax import sharding  # noqa: E402
-from oc_jax.config import Config  # noqa: E402
-from oc_jax.train import make_train, seed_keys  # noqa: E402
+from oc_jax.run import sharding  # noqa: E402
+from oc_jax.core.config import Config  # noqa: E402
+from oc_jax.core.train import make_train, seed_keys  # noqa: E402
 
 
 def make_config(num_envs: int, num_seeds: int) -> Config:

@@ -21,7 +21,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from oc_jax import config as cfg
+from oc_jax.core import config as cfg
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -91,7 +91,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _sweep(args) -> int:
-    from oc_jax import sweep
+    from oc_jax.run import sweep
 
     if args.resume:
         if args.spec or args.config or args.set or args.options or args.seeds or args.grid or args.out:
@@ -123,8 +123,8 @@ def _sweep(args) -> int:
 def _plot(args) -> int:
     from pathlib import Path
 
-    from oc_jax import sweep
-    from oc_jax.runner import RunDirError, plot_curves, read_metrics
+    from oc_jax.run import sweep
+    from oc_jax.run.runner import RunDirError, plot_curves, read_metrics
 
     groups: dict = {}
     for d in args.dirs:
@@ -153,8 +153,8 @@ def _analysis_command(args) -> int:
     """eval / plot-options / render."""
     from pathlib import Path
 
-    from oc_jax.checkpoint import CheckpointError
-    from oc_jax.evaluate import EVAL_DIR, run_eval
+    from oc_jax.report.evaluate import EVAL_DIR, run_eval
+    from oc_jax.run.checkpoint import CheckpointError
 
     if args.command == "eval":
         s = run_eval(args.run_dir, args.episodes, args.deterministic, args.seed, args.agent,
@@ -169,7 +169,7 @@ def _analysis_command(args) -> int:
     eval_dir = Path(args.eval_dir) if args.eval_dir else Path(args.run_dir) / EVAL_DIR
     if not (eval_dir / "trace.csv").is_file():
         if args.eval_dir:
-            from oc_jax.evaluate import EvalError
+            from oc_jax.report.evaluate import EvalError
 
             raise EvalError(f"'{eval_dir}' holds no evaluation (no trace.csv)")
         print(f"no evaluation in {eval_dir}: evaluating 10 episodes first (oc-jax eval)", file=sys.stderr)
@@ -182,12 +182,12 @@ def _analysis_command(args) -> int:
                   file=sys.stderr)
             eval_dir = None
     if args.command == "plot-options":
-        from oc_jax.plots import plot_options
+        from oc_jax.report.plots import plot_options
 
         for path in plot_options(args.run_dir, eval_dir, args.episode):
             print(path)
         return 0
-    from oc_jax.render import render_episode
+    from oc_jax.report.render import render_episode
 
     print(render_episode(args.run_dir, eval_dir, args.episode, args.out, args.fps,
                          tuple(args.size), args.max_frames))
@@ -196,14 +196,14 @@ def _analysis_command(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from oc_jax.checkpoint import CheckpointError
     from oc_jax.envs.registry import UnknownEnvError
-    from oc_jax.runner import NumericalError, RunDirError
-    from oc_jax.sweep import SweepError
+    from oc_jax.run.checkpoint import CheckpointError
+    from oc_jax.run.runner import NumericalError, RunDirError
+    from oc_jax.run.sweep import SweepError
 
     if args.command in ("eval", "plot-options", "render"):
-        from oc_jax.evaluate import EvalError
-        from oc_jax.render import RenderError
+        from oc_jax.report.evaluate import EvalError
+        from oc_jax.report.render import RenderError
 
         try:
             return _analysis_command(args)
@@ -215,7 +215,7 @@ def main(argv: list[str] | None = None) -> int:
             return 4
     try:
         if getattr(args, "distributed", False):  # before anything touches a device
-            from oc_jax.sharding import initialize_distributed
+            from oc_jax.run.sharding import initialize_distributed
 
             initialize_distributed()
         if args.command == "sweep":
@@ -238,7 +238,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.devices is not None:
                 overrides["devices"] = args.devices
             config = cfg.load(args.config, overrides)
-        from oc_jax.runner import run
+        from oc_jax.run.runner import run
 
         summary = run(config, args.resume or args.out, overwrite=args.overwrite,
                       progress=not args.no_progress, resume=bool(args.resume))

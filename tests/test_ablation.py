@@ -1,12 +1,12 @@
 """experiments/ablation.py: the ladder is one compiled program (traced differences only), cumulative,
-and its statistics come from oc_jax.stats."""
+and its statistics come from oc_jax.report.stats."""
 
 import importlib.util
 from pathlib import Path
 
 import numpy as np
 
-from oc_jax.config import FIELD_KINDS, load, to_dict
+from oc_jax.core.config import FIELD_KINDS, load, to_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("ablation", ROOT / "experiments" / "ablation.py")

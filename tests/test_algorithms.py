@@ -6,12 +6,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from oc_jax import losses
-from oc_jax.config import Config, ConfigError
-from oc_jax.learner import apply_gradients, init_opt_state
-from oc_jax.networks import make_networks
-from oc_jax.normalize import init_norm, normalize_obs, scale_reward, update_obs
-from oc_jax.train import lr_schedule, make_train
+from oc_jax.core import losses
+from oc_jax.core.config import Config, ConfigError
+from oc_jax.core.learner import apply_gradients, init_opt_state
+from oc_jax.core.networks import make_networks
+from oc_jax.core.normalize import init_norm, normalize_obs, scale_reward, update_obs
+from oc_jax.core.train import lr_schedule, make_train
 
 rng = np.random.default_rng(0)
 T, N, O = 12, 3, 2
@@ -247,7 +247,7 @@ def test_frozen_normaliser_rollout_keeps_the_statistics_and_the_rest_of_the_step
     """rollout(learn_stats=False) (evaluation) leaves the normaliser statistics exactly as given and
     otherwise takes the same step as the training rollout: same actions at the first step (the
     observation there is normalised before any update)."""
-    from oc_jax.rollout import rollout
+    from oc_jax.core.rollout import rollout
 
     cfg = Config(**{**PROBE, "normalize_reward": True})
     tr = make_train(cfg)

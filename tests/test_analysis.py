@@ -1,4 +1,4 @@
-"""Option statistics (oc_jax/analysis.py) against values computed by hand on a synthetic trace."""
+"""Option statistics (oc_jax/core/analysis.py) against values computed by hand on a synthetic trace."""
 
 import json
 import math
@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from oc_jax.analysis import (
+from oc_jax.core.analysis import (
     DURATION_BIN_EDGES,
     NUM_DURATION_BINS,
     duration_bin,
@@ -16,9 +16,9 @@ from oc_jax.analysis import (
     option_segments,
     option_stats,
 )
-from oc_jax.rollout import StepLog, Transition
-from oc_jax.runner import metric_rows
-from oc_jax.train import rollout_metrics
+from oc_jax.core.rollout import StepLog, Transition
+from oc_jax.core.train import rollout_metrics
+from oc_jax.run.runner import metric_rows
 
 T, N, O = 8, 2, 2
 

@@ -13,10 +13,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from oc_jax import checkpoint, runner
 from oc_jax.cli import main
-from oc_jax.config import Config
-from oc_jax.train import make_train, seed_keys
+from oc_jax.core.config import Config
+from oc_jax.core.train import make_train, seed_keys
+from oc_jax.run import checkpoint, runner
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(env="probe_counter", num_envs=4, horizon=64, num_minibatches=4, total_steps=64 * 8,
@@ -75,7 +75,7 @@ def test_resume_refuses_a_checkpoint_from_another_config(tmp_path):
 
 
 def test_checkpoint_config_check_names_the_field_and_tolerates_added_fields(tmp_path):
-    from oc_jax.config import to_dict
+    from oc_jax.core.config import to_dict
 
     cfg = Config(**SMALL)
     saved = to_dict(cfg)

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from oc_jax import config as cfg
 from oc_jax.cli import main
+from oc_jax.core import config as cfg
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -16,7 +16,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from oc_jax import config as cfg
+from oc_jax.core import config as cfg
 from oc_jax.envs.registry import known_envs
 
 FIELDS = {f.name: f.type for f in dataclasses.fields(cfg.Config)}

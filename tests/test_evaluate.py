@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from oc_jax.cli import main
-from oc_jax.config import load
-from oc_jax.evaluate import EvalError, load_agent, read_trace, run_eval, with_zero_std
-from oc_jax.plots import plot_timeline
-from oc_jax.rollout import act
+from oc_jax.core.config import load
+from oc_jax.core.rollout import act
+from oc_jax.report.evaluate import EvalError, load_agent, read_trace, run_eval, with_zero_std
+from oc_jax.report.plots import plot_timeline
 
 TINY = {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
         "total_steps": 128, "episode_length": 12, "hidden_sizes": [8], "num_seeds": 2}
@@ -23,11 +23,11 @@ def make_run(out, overrides):
     without compiling the training program: initial parameters of 2 seeds, synthetic metric rows."""
     import yaml
 
-    from oc_jax import checkpoint
-    from oc_jax.analysis import option_stats
-    from oc_jax.config import to_dict
-    from oc_jax.runner import metric_rows
-    from oc_jax.train import make_train, seed_keys
+    from oc_jax.core.analysis import option_stats
+    from oc_jax.core.config import to_dict
+    from oc_jax.core.train import make_train, seed_keys
+    from oc_jax.run import checkpoint
+    from oc_jax.run.runner import metric_rows
 
     out.mkdir(parents=True)
     cfg = load(None, {**TINY, **overrides})
@@ -140,9 +140,9 @@ def test_timeline_colours_walker_state_by_option(tmp_path):
 
 def test_greedy_selector_picks_the_argmax_option():
     """--deterministic with the learned softmax policy over options: the argmax option."""
-    from oc_jax.evaluate import deterministic_params
-    from oc_jax.networks import networks_for
-    from oc_jax.rollout import choose_option
+    from oc_jax.core.networks import networks_for
+    from oc_jax.core.rollout import choose_option
+    from oc_jax.report.evaluate import deterministic_params
 
     cfg = load(None, {"env": "probe_counter", "option_policy": "softmax", "num_options": 3,
                       "hidden_sizes": [8]})
@@ -164,11 +164,11 @@ def test_pyflyt_eval_is_reproducible_and_draws_the_trajectory(tmp_path):
     pytest.importorskip("PyFlyt")
     import yaml
 
-    from oc_jax.config import to_dict
-    from oc_jax.evaluate import Agent, evaluate_host, write_eval
-    from oc_jax.networks import networks_for
-    from oc_jax.normalize import init_norm
-    from oc_jax.render import render_episode
+    from oc_jax.core.config import to_dict
+    from oc_jax.core.networks import networks_for
+    from oc_jax.core.normalize import init_norm
+    from oc_jax.report.evaluate import Agent, evaluate_host, write_eval
+    from oc_jax.report.render import render_episode
 
     cfg = load("configs/quadx_waypoints.yaml", {"hidden_sizes": [8]})
     nets = networks_for(cfg, 4)

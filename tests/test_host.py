@@ -1,4 +1,4 @@
-"""Host adapter (oc_jax/envs/host.py, oc_jax/host_train.py): same learner, host-stepped envs."""
+"""Host adapter (oc_jax/envs/host.py, oc_jax/run/host_train.py): same learner, host-stepped envs."""
 
 import importlib.util
 import json
@@ -11,14 +11,14 @@ import pytest
 from gymnasium import spaces
 
 import oc_jax  # noqa: F401  (XLA flag before jax)
-from oc_jax.config import Config, ConfigError
+from oc_jax.core.config import Config, ConfigError
+from oc_jax.core.rollout import rollout
+from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.base import initial_state, wrap
 from oc_jax.envs.host import HostEnvError, HostVecEnv
 from oc_jax.envs.probe import ConstantRewardEnv
 from oc_jax.envs.registry import is_host_env, known_envs
-from oc_jax.host_train import HostTrainer
-from oc_jax.rollout import rollout
-from oc_jax.train import make_train, seed_keys
+from oc_jax.run.host_train import HostTrainer
 
 SMALL = dict(num_options=2, num_envs=2, horizon=32, total_steps=64, update_epochs=2,
              num_minibatches=4, hidden_sizes=(16,), episode_length=7)
@@ -144,7 +144,7 @@ def test_host_and_device_give_identical_updates():
         np.testing.assert_allclose(leaf_d, leaf_h, rtol=1e-4, atol=1e-6)
 
     # the very same batch through the host's compiled update and the device's `update` -> same
-    from oc_jax.learner import update
+    from oc_jax.core.learner import update
 
     k = jax.random.PRNGKey(3)
     p_dev, _, _ = jax.jit(lambda p, o, tr, k, lr: update(dev.nets, p, o, tr, hp, k, 2, 4, lr_scale=lr))(
@@ -221,7 +221,7 @@ def test_crashing_worker_is_restarted():
 
 
 def _run(config, tmp_path):
-    from oc_jax.runner import read_metrics, run
+    from oc_jax.run.runner import read_metrics, run
 
     summary = run(config, tmp_path / "run", progress=False)
     for f in ("config.yaml", "metrics.jsonl", "summary.json", "reward_curve.png"):
@@ -279,7 +279,7 @@ PENDULUM = dict(env="gym:Pendulum-v1", num_options=2, num_envs=2, horizon=32, to
 
 
 def _final_host_state(run_dir, config):
-    from oc_jax import checkpoint
+    from oc_jax.run import checkpoint
 
     trainer = HostTrainer(config)
     meta = checkpoint.read_meta(run_dir)
@@ -293,9 +293,9 @@ def _final_host_state(run_dir, config):
 
 def test_host_resume_is_bit_identical(tmp_path):
     """Interrupted (mid-episode) then resumed through the CLI == uninterrupted: metrics and state."""
-    from oc_jax import checkpoint
     from oc_jax.cli import main
-    from oc_jax.runner import run
+    from oc_jax.run import checkpoint
+    from oc_jax.run.runner import run
 
     config = Config(**PENDULUM)
     run(config, tmp_path / "a", progress=False)
@@ -344,8 +344,8 @@ def test_env_snapshot_replays_exactly_and_a_diverging_replay_fails_loudly():
 
 
 def test_host_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
-    from oc_jax import checkpoint
-    from oc_jax.runner import NumericalError, run
+    from oc_jax.run import checkpoint
+    from oc_jax.run.runner import NumericalError, run
 
     real = HostTrainer.iteration
 
@@ -400,7 +400,7 @@ def test_async_worker_that_dies_or_hangs_is_restarted(tmp_path):
 
 
 def test_reset_pool_is_rejected_for_host_envs_with_a_one_line_error():
-    from oc_jax.host_train import check_host_config
+    from oc_jax.run.host_train import check_host_config
 
     with pytest.raises(ConfigError, match=r"^config field 'reset_pool': must be false for host env") as e:
         check_host_config(Config(env="gym:InvertedPendulum-v5", reset_pool=True))

@@ -5,11 +5,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from oc_jax import losses
-from oc_jax.config import Config
-from oc_jax.learner import init_opt_state, make_optimizer, sgd_step, update
-from oc_jax.networks import gaussian_log_prob, make_networks
-from oc_jax.rollout import Transition
+from oc_jax.core import losses
+from oc_jax.core.config import Config
+from oc_jax.core.learner import init_opt_state, make_optimizer, sgd_step, update
+from oc_jax.core.networks import gaussian_log_prob, make_networks
+from oc_jax.core.rollout import Transition
 
 D, A, O, B = 3, 2, 3, 48
 

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from oc_jax import losses
+from oc_jax.core import losses
 
 rng = np.random.default_rng(0)
 B, O = 64, 3

@@ -1,12 +1,12 @@
-"""oc_jax/render.py: a short GIF of a MuJoCo model with the option overlay (skipped without GL),
+"""oc_jax/report/render.py: a short GIF of a MuJoCo model with the option overlay (skipped without GL),
 and the one-line error with the fix when no GL backend works."""
 
 import numpy as np
 import pytest
 from PIL import Image
 
-from oc_jax import render
-from oc_jax.render import COLORS, RenderError, gl_backend, mj_model_of, render_qpos
+from oc_jax.report import render
+from oc_jax.report.render import COLORS, RenderError, gl_backend, mj_model_of, render_qpos
 
 
 def _gl_or_skip():

@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from oc_jax.config import ConfigError, load
-from oc_jax.sharding import ShardingError, layout
+from oc_jax.core.config import ConfigError, load
+from oc_jax.run.sharding import ShardingError, layout
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(env="probe_counter", num_envs=8, horizon=64, num_minibatches=4, total_steps=64 * 4,
@@ -29,10 +29,10 @@ def _worker(work: Path) -> None:
     import jax
 
     jax.config.update("jax_default_matmul_precision", "highest")  # as tests/conftest.py
-    from oc_jax import checkpoint, runner, sharding
     from oc_jax.cli import main
-    from oc_jax.config import Config
-    from oc_jax.train import make_train, seed_keys
+    from oc_jax.core.config import Config
+    from oc_jax.core.train import make_train, seed_keys
+    from oc_jax.run import checkpoint, runner, sharding
 
     assert jax.device_count() == 4, jax.devices()
     cfg = Config(**SMALL, num_seeds=4)
@@ -157,8 +157,8 @@ def test_learner_constrains_minibatches_to_the_env_axis():
     import jax
     from jax.sharding import AbstractMesh, AxisType
 
-    from oc_jax.config import Config
-    from oc_jax.train import make_train, seed_keys
+    from oc_jax.core.config import Config
+    from oc_jax.core.train import make_train, seed_keys
 
     cfg = Config(**SMALL)
     tr = make_train(cfg)
@@ -175,9 +175,9 @@ def test_state_shardings_split_per_env_leaves_only():
     import jax
     from jax.sharding import Mesh
 
-    from oc_jax.config import Config
-    from oc_jax.sharding import state_shardings
-    from oc_jax.train import make_train, seed_keys
+    from oc_jax.core.config import Config
+    from oc_jax.core.train import make_train, seed_keys
+    from oc_jax.run.sharding import state_shardings
 
     cfg = Config(**{**SMALL, "num_envs": 4, "horizon": 64})
     tr = make_train(cfg)
@@ -194,7 +194,7 @@ def test_state_shardings_split_per_env_leaves_only():
 def test_more_devices_than_exist_is_an_error():
     import jax
 
-    from oc_jax.sharding import make_mesh
+    from oc_jax.run.sharding import make_mesh
 
     n = jax.device_count()
     with pytest.raises(ShardingError, match=f"{n + 1} requested but only {n} "):

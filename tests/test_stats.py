@@ -1,9 +1,9 @@
-"""Binning, bootstrap bands and IQM (oc_jax/stats.py) against plain numpy references."""
+"""Binning, bootstrap bands and IQM (oc_jax/report/stats.py) against plain numpy references."""
 
 import numpy as np
 import pytest
 
-from oc_jax import stats
+from oc_jax.report import stats
 
 
 def _ref_bin(x, y, n, total, w):

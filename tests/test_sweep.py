@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import yaml
 
-from oc_jax import sweep
 from oc_jax.cli import main
-from oc_jax.config import load, parse_overrides
-from oc_jax.train import seed_keys
+from oc_jax.core.config import load, parse_overrides
+from oc_jax.core.train import seed_keys
+from oc_jax.run import sweep
 
 TINY = ["env=probe_counter", "num_envs=4", "horizon=64", "num_minibatches=4", "update_epochs=2",
         "total_steps=256", "iters_per_chunk=2", "episode_length=10", "hidden_sizes=[8]"]

@@ -5,9 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from oc_jax.config import Config
-from oc_jax.rollout import rollout
-from oc_jax.train import make_train, seed_keys
+from oc_jax.core.config import Config
+from oc_jax.core.rollout import rollout
+from oc_jax.core.train import make_train, seed_keys
 
 PROBE = dict(env="probe_constant", num_options=2, num_envs=4, horizon=64, num_minibatches=4,
              update_epochs=4, hidden_sizes=(16, 16), iters_per_chunk=4)

@@ -1,7 +1,7 @@
 """Host-side environments: any gymnasium Box/Box env (and PyFlyt) as a numpy vector env.
 
 Envs that cannot live inside a jitted program (PyBullet, gymnasium's MuJoCo envs) are stepped on the
-host by `HostVecEnv`; `oc_jax.host_train` drives it with the *same* jitted policy step and update
+host by `HostVecEnv`; `oc_jax.run.host_train` drives it with the *same* jitted policy step and update
 as the on-device path. This module is numpy-only (no JAX).
 
 Names (accepted by config validation, see `registry.is_host_env`):

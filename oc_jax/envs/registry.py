@@ -46,7 +46,7 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
 }
 
 
-HOST_PREFIXES = ("gym:", "pyflyt:")  # host-stepped envs (oc_jax/envs/host.py, oc_jax/host_train.py)
+HOST_PREFIXES = ("gym:", "pyflyt:")  # host-stepped envs (oc_jax/envs/host.py, oc_jax/run/host_train.py)
 
 
 def is_host_env(name: str) -> bool:
@@ -63,7 +63,7 @@ def make_env(name: str, episode_length: int = 1000, reset_pool: bool = False) ->
     """Build env `name` wrapped with TimeLimit(episode_length) -> fresh AutoReset -> EpisodeStats
     (`reset_pool`: the auto-reset draws its fresh states once per rollout, `base.AutoReset`)."""
     if is_host_env(name):
-        raise UnknownEnvError(f"env '{name}' is a host env: it runs through oc_jax.host_train "
+        raise UnknownEnvError(f"env '{name}' is a host env: it runs through oc_jax.run.host_train "
                               "(oc-jax train dispatches to it), not make_env")
     if name not in _REGISTRY:
         raise UnknownEnvError(f"unknown env '{name}': known envs are {', '.join(known_envs())}")

@@ -1,10 +1,10 @@
 """Evaluation of a saved agent: episode returns and per-step option traces, written to the run folder.
 
 `load_agent(run_dir)` restores the trained parameters of one seed from the run's last orbax
-checkpoint (oc_jax/checkpoint.py) and its `config.yaml`. `make_evaluate` builds a jittable program
+checkpoint (oc_jax/run/checkpoint.py) and its `config.yaml`. `make_evaluate` builds a jittable program
 that plays `episodes` episodes in parallel (one per env, `episode_length` steps, so every env finishes
 exactly one episode; steps after an env's episode ended are masked out). Each step is
-`oc_jax.rollout.rollout(..., length=1)` -- the training rollout's own step, i.e. the shared `act` /
+`oc_jax.core.rollout.rollout(..., length=1)` -- the training rollout's own step, i.e. the shared `act` /
 `after_step` -- so evaluation cannot drift from training; between steps the program records the
 physics state s_t (MJX envs: qpos, qvel) for the trace, the plots and the video.
 
@@ -23,7 +23,7 @@ reproducible: same run folder, agent and `--seed` give the same returns and trac
 * ``physics.npz``  -- MJX envs: qpos [T, E, nq], qvel [T, E, nv], body world heights body_z
                       [T, E, nbody] of s_t and the valid mask [T, E]; PyFlyt: position, targets;
 * ``eval.json``    -- what was evaluated (agent seed, checkpoint, seed, mode) and the return and
-                      option statistics (oc_jax/analysis.py) over the evaluation.
+                      option statistics (oc_jax/core/analysis.py) over the evaluation.
 """
 
 from __future__ import annotations
@@ -38,14 +38,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from oc_jax.analysis import option_stats
-from oc_jax.config import Config, ConfigError, HParams
-from oc_jax.config import load as load_config
+from oc_jax.core.analysis import option_stats
+from oc_jax.core.config import Config, ConfigError, HParams
+from oc_jax.core.config import load as load_config
+from oc_jax.core.losses import option_probs, take
+from oc_jax.core.networks import OptionCriticNets
+from oc_jax.core.normalize import NormState, normalize_obs
+from oc_jax.core.rollout import ActorState, choose_option, rollout
 from oc_jax.envs.base import Env
-from oc_jax.losses import option_probs, take
-from oc_jax.networks import OptionCriticNets
-from oc_jax.normalize import NormState, normalize_obs
-from oc_jax.rollout import ActorState, choose_option, rollout
 
 EVAL_DIR = "eval"
 # Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
@@ -93,9 +93,9 @@ class EvalTrace(NamedTuple):
 
 def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
     """Config and parameters of one trained seed (default: the run's first) from RUN_DIR."""
-    from oc_jax import checkpoint
+    from oc_jax.core.train import make_train, seed_keys
     from oc_jax.envs.registry import is_host_env
-    from oc_jax.train import make_train, seed_keys
+    from oc_jax.run import checkpoint
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
@@ -136,7 +136,7 @@ def _key(k) -> str:
 
 def _load_host_agent(run_dir: Path, config: Config) -> Agent:
     """A host run's agent from its checkpoint (`HostTrainer.restore`, where host checkpoints exist)."""
-    from oc_jax.host_train import HostTrainer
+    from oc_jax.run.host_train import HostTrainer
 
     if not hasattr(HostTrainer, "restore"):
         raise EvalError(f"run '{run_dir}' trained host env '{config.env}': host runs write no "
@@ -219,7 +219,7 @@ _EVAL_CACHE: dict = {}
 def _compiled_eval(agent: Agent, episodes: int):
     """The jitted eval program, cached per (static config, episodes): repeated evaluations of runs
     with the same shapes (e.g. several seeds or eval seeds) compile once per process."""
-    from oc_jax.config import FIELD_KINDS, to_dict
+    from oc_jax.core.config import FIELD_KINDS, to_dict
 
     static = tuple((k, str(v)) for k, v in to_dict(agent.config).items() if FIELD_KINDS[k] == "static")
     key = (static, episodes)
@@ -274,7 +274,7 @@ _HOST_FNS: dict = {}
 def _host_step_fns(nets: OptionCriticNets):
     """The jitted shared step functions for host evaluation, cached per networks (flax modules are
     hashable dataclasses), so repeated evaluations compile once."""
-    from oc_jax.rollout import act, arrive
+    from oc_jax.core.rollout import act, arrive
 
     if nets not in _HOST_FNS:
         _HOST_FNS[nets] = (
@@ -383,7 +383,7 @@ def evaluate_host(agent: Agent, episodes: int = 10, deterministic: bool = False,
 
 
 def trace_stats(trace: EvalTrace) -> dict[str, Any]:
-    """The option statistics of oc_jax/analysis.py over the evaluation's valid steps."""
+    """The option statistics of oc_jax/core/analysis.py over the evaluation's valid steps."""
     s = option_stats(trace.option, trace.option_ended, trace.option_duration,
                      trace.option_terminated, trace.done, trace.next_beta, trace.option_probs,
                      trace.next_beta.shape[-1], valid=trace.valid)
@@ -407,7 +407,7 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
 
 
 def prepare_eval_dir(out: Path, overwrite: bool) -> Path:
-    from oc_jax.runner import prepare_run_dir
+    from oc_jax.run.runner import prepare_run_dir
 
     return prepare_run_dir(out, overwrite, what="evaluation folder",
                            hint="pass --out for another one or --overwrite", error=EvalError)

@@ -23,7 +23,7 @@ import jax.numpy as jnp
 from brax.training.acme import running_statistics
 from flax import struct
 
-from oc_jax.config import HParams
+from oc_jax.core.config import HParams
 
 OBS_CLIP = 10.0  # SB3 VecNormalize clip_obs
 REWARD_CLIP = 10.0  # SB3 VecNormalize clip_reward

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from oc_jax.config import (
+from oc_jax.core.config import (
     FIELD_KINDS,
     HOST_FIELDS,
     Config,
@@ -276,7 +276,7 @@ def write_table(sweep_dir: Path, spec: SweepSpec) -> Path:
 
 def curves(sweep_dir: str | Path, by: list[str] | None = None) -> dict[str, list[dict[str, Any]]]:
     """Finished cells' metric rows grouped by setting (all grid keys, or those in `by`), seeds merged."""
-    from oc_jax.runner import read_metrics
+    from oc_jax.run.runner import read_metrics
 
     spec = read_spec(sweep_dir)
     out: dict[str, list[dict[str, Any]]] = {}
@@ -296,7 +296,7 @@ def _batch(cs: list[Cell]):
     import jax
     import jax.numpy as jnp
 
-    from oc_jax.train import seed_keys
+    from oc_jax.core.train import seed_keys
 
     keys = jnp.concatenate([seed_keys(c.seed, 1) for c in cs])
     hp = jax.tree.map(lambda *xs: jnp.stack(xs), *[c.config.hparams() for c in cs])
@@ -304,7 +304,7 @@ def _batch(cs: list[Cell]):
 
 
 def _compile(cs: list[Cell]):
-    from oc_jax.runner import compile_program
+    from oc_jax.run.runner import compile_program
 
     keys, hp = _batch(cs)
     return compile_program(cs[0].config, keys, hp, hp_batched=True), keys, hp
@@ -314,7 +314,7 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
     """Train one group (one program, cells vmapped); returns the signal number if interrupted."""
     import jax
 
-    from oc_jax.runner import final_returns, metric_rows, nonfinite_seeds, read_metrics, run_chunks
+    from oc_jax.run.runner import final_returns, metric_rows, nonfinite_seeds, read_metrics, run_chunks
 
     program, keys, hp = compiled
     cfg = cs[0].config
@@ -371,9 +371,9 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
 def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> int | None:
     """One host-env cell through `run_host`; a cut-off cell with a checkpoint resumes from it
     (host runs checkpoint like device runs). Returns the signal number if interrupted."""
-    from oc_jax import checkpoint
-    from oc_jax.host_train import run_host
-    from oc_jax.runner import NumericalError
+    from oc_jax.run import checkpoint
+    from oc_jax.run.host_train import run_host
+    from oc_jax.run.runner import NumericalError
 
     d = cell_dir(sweep_dir, c)
     resume = (d / "config.yaml").is_file() and checkpoint.latest(d) is not None
@@ -411,7 +411,7 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
     Fresh (`resume=False`): creates `out_dir` (refusing a non-empty one unless `overwrite`) and writes
     sweep.yaml. `resume=True`: reads `out_dir`/sweep.yaml and skips finished cells.
     """
-    from oc_jax.runner import prepare_run_dir
+    from oc_jax.run.runner import prepare_run_dir
 
     out = Path(out_dir)
     if resume:
@@ -467,7 +467,7 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
 
 
 def plot_sweep(sweep_dir: str | Path, path: str | Path | None = None) -> Path:
-    from oc_jax.runner import plot_curves
+    from oc_jax.run.runner import plot_curves
 
     spec = read_spec(sweep_dir)
     path = Path(path) if path is not None else Path(sweep_dir) / "curves.png"

@@ -2,13 +2,13 @@
 
 Only env stepping differs from the on-device path (train.py + rollout.py). Per env step the host calls
 
-* ``act``         -- oc_jax.rollout.act, jitted once with the nets bound (a_t, log pi(a_t|s_t));
+* ``act``         -- oc_jax.core.rollout.act, jitted once with the nets bound (a_t, log pi(a_t|s_t));
 * the env         -- `HostVecEnv.step` on numpy actions (clipped to [-1, 1], rescaled to the Box);
-* ``arrive``      -- oc_jax.rollout.arrive, jitted once (normalisers, termination, next option, Q,
+* ``arrive``      -- oc_jax.core.rollout.arrive, jitted once (normalisers, termination, next option, Q,
   beta); arrive of step t and act of step t+1 run as one jitted call (one dispatch per env step);
 
 fills numpy buffers with the same `Transition` / `StepLog` fields [T, N, ...] as `rollout`, and after
-each horizon calls the same `oc_jax.learner.update` and `oc_jax.train.rollout_metrics`, jitted once.
+each horizon calls the same `oc_jax.core.learner.update` and `oc_jax.core.train.rollout_metrics`, jitted once.
 
 Key discipline is the device path's, so a host run is reproducible from its seed:
 ``init``: k_params, k_env, k_opt, rng = split(rng, 4) (k_env seeds the gymnasium envs' reset);
@@ -32,13 +32,13 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
-from oc_jax.config import FIELD_KINDS, Config, ConfigError, to_dict
-from oc_jax.learner import init_opt_state, update
-from oc_jax.losses import option_probs
-from oc_jax.networks import networks_for
-from oc_jax.normalize import NormState
-from oc_jax.rollout import StepLog, Transition, act, arrive, choose_option, first_observation
-from oc_jax.train import lr_schedule, rollout_metrics, seed_keys
+from oc_jax.core.config import FIELD_KINDS, Config, ConfigError, to_dict
+from oc_jax.core.learner import init_opt_state, update
+from oc_jax.core.losses import option_probs
+from oc_jax.core.networks import networks_for
+from oc_jax.core.normalize import NormState
+from oc_jax.core.rollout import StepLog, Transition, act, arrive, choose_option, first_observation
+from oc_jax.core.train import lr_schedule, rollout_metrics, seed_keys
 
 
 class HostState(NamedTuple):
@@ -209,7 +209,7 @@ class HostTrainer:
     def save(self, run_dir: Path, state: HostState, meta: dict[str, Any]) -> None:
         """Checkpoint `state.iteration`: learner state, normalisers, keys, counters, and the envs'
         replay record (`HostVecEnv.snapshot`)."""
-        from oc_jax import checkpoint
+        from oc_jax.run import checkpoint
 
         env_arrays, env_meta = self.env.snapshot()
         tree = {"learner": {"params": state.params, "opt_state": state.opt_state, "rng": state.rng,
@@ -222,7 +222,7 @@ class HostTrainer:
     def restore(self, run_dir: Path) -> tuple[HostState, dict[str, Any]]:
         """The latest checkpoint of `run_dir` -> (state, meta); the envs are rebuilt by re-seeding
         and replaying their recorded actions (HostEnvError if that does not reproduce them)."""
-        from oc_jax import checkpoint
+        from oc_jax.run import checkpoint
 
         meta = checkpoint.read_meta(run_dir)
         if "env" not in meta or "iteration" not in meta:
@@ -344,8 +344,8 @@ def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool 
     SIGINT/SIGTERM; a checkpoint's step is the number of updates done. `resume=True` continues
     `out_dir` from its latest checkpoint, bit-identically to an uninterrupted run. `stop_after=k`
     stops (with a checkpoint) after k chunks, as if interrupted."""
-    from oc_jax import checkpoint
-    from oc_jax.runner import (
+    from oc_jax.run import checkpoint
+    from oc_jax.run.runner import (
         _finite_by_seed,
         _StopSignal,
         check_finite,

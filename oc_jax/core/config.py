@@ -74,7 +74,7 @@ class Config:
     num_seeds: int = 1
     tensorboard: bool = False
     checkpoint_every: int = 10  # chunks between checkpoints (0: only at the end)
-    devices: int | str = "all"  # devices to shard seeds/envs over: "all" or a count (oc_jax/sharding.py)
+    devices: int | str = "all"  # devices to shard seeds/envs over: "all" or a count (oc_jax/run/sharding.py)
     host_vector: str = "sync"  # host envs (gym:/pyflyt:): gymnasium "sync" or "async" (worker processes)
     host_step_timeout: float = 60.0  # host envs, async: seconds before a step counts as hung (0: never)
 

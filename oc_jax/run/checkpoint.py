@@ -117,7 +117,7 @@ def check_config(meta: dict[str, Any], config: Any, run_dir: Path) -> None:
     """A checkpoint belongs to `config` (the run folder's config.yaml): else CheckpointError naming
     the first differing field. Fields added to `Config` after the checkpoint was written count as
     their defaults, so runs stay resumable across versions that only add settings."""
-    from oc_jax.config import ConfigError, from_dict, to_dict
+    from oc_jax.core.config import ConfigError, from_dict, to_dict
 
     saved = meta.get("config")
     try:

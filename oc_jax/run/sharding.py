@@ -11,7 +11,7 @@ The devices form a `jax.sharding.Mesh` with two axes:
 
 `layout` picks the mesh shape from the device count: as many devices as possible on the seed axis
 (`gcd(num_seeds, devices)`), the rest on the env axis; `num_envs` must then be a multiple of the env
-shards (else `ShardingError`, naming the counts that work). The trainer of `oc_jax/train.py` is
+shards (else `ShardingError`, naming the counts that work). The trainer of `oc_jax/core/train.py` is
 unchanged: `shard_trainer` vmaps it over seeds (`spmd_axis_name="seed"`) and `jax.jit`s it with
 `NamedSharding` in/out shardings, so XLA's SPMD partitioner (GSPMD) runs the *same global program*
 -- the same global minibatch permutation, the same per-option means over the global batch -- and
@@ -45,9 +45,8 @@ import numpy as np
 from jax.sharding import AxisType, Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from oc_jax.config import ConfigError
-
-SEED_AXIS, ENV_AXIS = "seed", "env"
+from oc_jax.core.config import ConfigError
+from oc_jax.core.learner import ENV_AXIS, SEED_AXIS
 
 
 class ShardingError(ConfigError):
@@ -163,18 +162,6 @@ def state_shardings(mesh: Mesh, state: Any, num_envs: int) -> Any:
     return jax.tree_util.tree_map_with_path(spec, state)
 
 
-def shard_minibatches(tree: Any) -> Any:
-    """Learner hook: minibatch leaves [M, B/M, ...] split over the active mesh's env axis.
-
-    Identity unless traced under `jax.set_mesh(mesh)` with an env axis of size > 1 (as
-    `ShardedTrainer` does), so the unsharded program is unchanged.
-    """
-    mesh = jax.sharding.get_abstract_mesh()
-    if mesh.empty or ENV_AXIS not in mesh.axis_names or mesh.shape[ENV_AXIS] == 1:
-        return tree
-    return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, P(None, ENV_AXIS)), tree)
-
-
 def to_global(x: Any, sharding: Any) -> Any:
     """Host values (numpy / single-device arrays, identical on every process) -> global arrays."""
 
@@ -216,7 +203,7 @@ class ShardedTrainer(NamedTuple):
 
 
 def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> ShardedTrainer:
-    """Shard `trainer` (oc_jax.train.make_train) over `mesh` (see `make_mesh`).
+    """Shard `trainer` (oc_jax.core.train.make_train) over `mesh` (see `make_mesh`).
 
     `hp_batched=True` when every HParams leaf has the leading [B] axis too (one hyper-parameter
     setting per vmapped run, e.g. a sweep): it is then split over the seed axis like the keys.

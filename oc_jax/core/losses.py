@@ -26,7 +26,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from oc_jax.networks import OptionCriticNets, gaussian_entropy, gaussian_log_prob
+from oc_jax.core.networks import OptionCriticNets, gaussian_entropy, gaussian_log_prob
 
 
 # --- policy over options ---------------------------------------------------------------------------

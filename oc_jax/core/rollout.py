@@ -24,11 +24,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from oc_jax.config import HParams
+from oc_jax.core.config import HParams
+from oc_jax.core.losses import sample_option, select_option, take
+from oc_jax.core.networks import OptionCriticNets, gaussian_log_prob
+from oc_jax.core.normalize import NormState, init_norm, normalize_obs, scale_reward, update_obs
 from oc_jax.envs.base import Env, EnvState
-from oc_jax.losses import sample_option, select_option, take
-from oc_jax.networks import OptionCriticNets, gaussian_log_prob
-from oc_jax.normalize import NormState, init_norm, normalize_obs, scale_reward, update_obs
 
 
 class Transition(NamedTuple):

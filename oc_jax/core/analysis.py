@@ -2,8 +2,8 @@
 
 Everything here takes a trace with time first, [T, N] (T steps of N envs; an evaluation episode is
 N = 1), and returns fixed-shape arrays, so the same code runs inside the jitted training chunk
-(`oc_jax.train.rollout_metrics`, hence the device and the host drivers log the same keys) and on an
-evaluation trace on the host (`oc_jax.evaluate`). The statistics, per horizon:
+(`oc_jax.core.train.rollout_metrics`, hence the device and the host drivers log the same keys) and on an
+evaluation trace on the host (`oc_jax.report.evaluate`). The statistics, per horizon:
 
 * ``option_usage`` [O]               -- share of steps on which option w was active;
 * ``option_duration``                -- mean duration (steps) of the option instances that ended in

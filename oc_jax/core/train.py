@@ -20,13 +20,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from oc_jax.analysis import option_stats
-from oc_jax.config import Config, HParams
+from oc_jax.core.analysis import option_stats
+from oc_jax.core.config import Config, HParams
+from oc_jax.core.learner import init_opt_state, update
+from oc_jax.core.losses import option_probs
+from oc_jax.core.networks import OptionCriticNets, networks_for
+from oc_jax.core.rollout import ActorState, StepLog, Transition, init_actor, rollout
 from oc_jax.envs import Env, make_env
-from oc_jax.learner import init_opt_state, update
-from oc_jax.losses import option_probs
-from oc_jax.networks import OptionCriticNets, networks_for
-from oc_jax.rollout import ActorState, StepLog, Transition, init_actor, rollout
 
 
 @struct.dataclass
@@ -48,7 +48,7 @@ def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
 def rollout_metrics(tr: Transition, log: StepLog, num_options: int,
                     probs: jax.Array) -> dict[str, jax.Array]:
     """Scalars, [O] and [O, B] arrays summarising one horizon of acting: episode statistics, and
-    the option statistics of `oc_jax.analysis.option_stats` (usage, durations and their histogram,
+    the option statistics of `oc_jax.core.analysis.option_stats` (usage, durations and their histogram,
     termination probability by option, switch rate, option-policy entropy, collapse).
 
     probs [T, N, O]: pi_Omega(.|s_{t+1}) of the acting policy over options

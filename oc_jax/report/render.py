@@ -7,7 +7,7 @@ already a matplotlib dependency) or an MP4 (needs the optional imageio-ffmpeg). 
 subsampled to at most 25 per second of simulated time, played in real time.
 
 Headless OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when it is first imported, so frames
-are rendered in a short child process (`python -m oc_jax.render ...`, numpy + mujoco + pillow only)
+are rendered in a short child process (`python -m oc_jax.report.render ...`, numpy + mujoco + pillow only)
 whose `MUJOCO_GL` is the first backend that works: `$MUJOCO_GL` if set, else EGL, then OSMesa.
 A machine with neither gets a one-line `RenderError` naming the fix; eval and plots do not need GL.
 
@@ -85,7 +85,7 @@ def gl_backend() -> str:
 def mj_model_of(env_name: str):
     """The MuJoCo model behind an MJX env (brax's `sys.mj_model`)."""
     from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
-    from oc_jax.evaluate import EvalError
+    from oc_jax.report.evaluate import EvalError
 
     if env_name not in BRAX_ENVS:
         raise EvalError(f"env '{env_name}' has no MuJoCo model to render (renderable: "
@@ -118,7 +118,7 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
                  step=idx)
         spec = {"model": str(Path(tmp) / "model.mjb"), "frames": str(Path(tmp) / "frames.npz"),
                 "out": str(out), "fps": fps, "size": list(size), "camera": CAMERAS.get(env_name, {})}
-        r = subprocess.run([sys.executable, "-m", "oc_jax.render", json.dumps(spec)],
+        r = subprocess.run([sys.executable, "-m", "oc_jax.report.render", json.dumps(spec)],
                            env=_gl_env(backend), capture_output=True, text=True, timeout=1800)
     if r.returncode != 0:
         last = (r.stderr.strip().splitlines() or ["failed"])[-1]
@@ -132,7 +132,7 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
     """`oc-jax render`: a video of evaluation episode `episode` -> the file written."""
     import yaml
 
-    from oc_jax.evaluate import EvalError, read_trace
+    from oc_jax.report.evaluate import EvalError, read_trace
 
     run_dir, eval_dir = Path(run_dir), Path(eval_dir)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -162,9 +162,9 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
 def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: str,
                     out: str | Path | None = None) -> Path:
     """PyFlyt (no MuJoCo model): the 3-D trajectory of an evaluation episode coloured by the active
-    option, with the waypoints, as a PNG (`oc_jax.plots.plot_trajectory_3d`)."""
-    from oc_jax.evaluate import EvalError, read_trace
-    from oc_jax.plots import plot_trajectory_3d
+    option, with the waypoints, as a PNG (`oc_jax.report.plots.plot_trajectory_3d`)."""
+    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.report.plots import plot_trajectory_3d
 
     if not (eval_dir / "physics.npz").is_file():
         raise EvalError(f"'{eval_dir}' has no physics.npz (re-run oc-jax eval)")

@@ -24,8 +24,8 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from oc_jax.config import HParams
-from oc_jax.losses import (
+from oc_jax.core.config import HParams
+from oc_jax.core.losses import (
     LossInputs,
     bootstrap_value,
     continuation,
@@ -37,9 +37,8 @@ from oc_jax.losses import (
     take,
     termination_advantage,
 )
-from oc_jax.networks import OptionCriticNets
-from oc_jax.rollout import Transition
-from oc_jax.sharding import shard_minibatches
+from oc_jax.core.networks import OptionCriticNets
+from oc_jax.core.rollout import Transition
 
 PER_OPTION = ("policy", "termination")  # param groups stacked over options (when present)
 
@@ -143,3 +142,19 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
     metrics["adv/mean"], metrics["adv/std"] = data.advantage.mean(), data.advantage.std()
     metrics["q_u/mean"] = data.target.mean()
     return params, opt_state, metrics
+
+
+SEED_AXIS, ENV_AXIS = "seed", "env"  # the device mesh's axes (oc_jax/run/sharding.py)
+
+
+def shard_minibatches(tree: Any) -> Any:
+    """Minibatch leaves [M, B/M, ...] split over the active mesh's env axis (oc_jax/run/sharding.py).
+
+    Identity unless traced under `jax.set_mesh(mesh)` with an env axis of size > 1 (as
+    `ShardedTrainer` does), so the unsharded program is unchanged.
+    """
+    mesh = jax.sharding.get_abstract_mesh()
+    if mesh.empty or ENV_AXIS not in mesh.axis_names or mesh.shape[ENV_AXIS] == 1:
+        return tree
+    spec = jax.sharding.PartitionSpec(None, ENV_AXIS)
+    return jax.tree.map(lambda x: jax.lax.with_sharding_constraint(x, spec), tree)

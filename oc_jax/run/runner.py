@@ -8,7 +8,7 @@ end it writes `summary.json` and `reward_curve.png`. The run folder also holds t
 `config.yaml`; an existing non-empty folder is refused unless `overwrite=True`.
 
 Devices: `compile_program` places the batch on the (seed, env) mesh of `config.devices`
-(oc_jax/sharding.py; one device gives a trivial mesh, the same code path). With several processes
+(oc_jax/run/sharding.py; one device gives a trivial mesh, the same code path). With several processes
 (`jax.distributed`), every process runs the loop (chunks, checkpoints and metric fetches are
 collective) but only process 0 writes `metrics.jsonl`, `summary.json`, the plot, TensorBoard files
 and the progress bar; each process appends its own lines to `logs/process_<i>.log`.
@@ -31,10 +31,10 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
-from oc_jax import sharding
-from oc_jax.config import Config, to_dict
+from oc_jax.core.config import Config, to_dict
+from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import is_host_env
-from oc_jax.train import make_train, seed_keys
+from oc_jax.run import sharding
 
 
 class RunDirError(ValueError):
@@ -153,7 +153,7 @@ def plot_curves(curves: dict[str, list[dict[str, Any]]], path: str | Path, title
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oc_jax import stats
+    from oc_jax.report import stats
 
     bin_steps = bin_steps or stats.BIN_STEPS
     cs = {k: stats.curve_stats(v, total_steps, bin_steps) for k, v in curves.items() if v}
@@ -212,7 +212,7 @@ def check_finite(finite: dict[str, np.ndarray], seeds: list[int], env_step: int,
                  unit: str = "chunk") -> None:
     """Raise NumericalError (one line: metric, seed(s), env step, last good checkpoint) if any seed
     went non-finite. `unit` names what the run's checkpoint steps count (chunks; updates on host)."""
-    from oc_jax import checkpoint
+    from oc_jax.run import checkpoint
 
     bad = nonfinite_seeds(finite, seeds)
     if bad:
@@ -356,10 +356,10 @@ def run(config: Config, out_dir: str | Path | None = None, overwrite: bool = Fal
     at most k chunks in this call, then checkpoints and returns as if interrupted (time-sliced jobs).
     """
     if is_host_env(config.env):  # gym:/pyflyt: envs are stepped on the host (same learner)
-        from oc_jax.host_train import run_host
+        from oc_jax.run.host_train import run_host
 
         return run_host(config, out_dir, overwrite, progress, resume=resume, stop_after=stop_after)
-    from oc_jax import checkpoint
+    from oc_jax.run import checkpoint
 
     mesh = sharding.make_mesh(config.num_seeds, config.num_envs, config.devices)  # errors before I/O
     main_process = sharding.is_main_process()

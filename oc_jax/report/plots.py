@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
-from oc_jax.analysis import duration_bin_labels, option_segments
+from oc_jax.core.analysis import duration_bin_labels, option_segments
 
 PLOT_DIR = "plots"
-# State quantities plotted per env (columns of trace.csv, see oc_jax/evaluate.py STATE_QUANTITIES).
+# State quantities plotted per env (columns of trace.csv, see oc_jax/report/evaluate.py STATE_QUANTITIES).
 STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
                 "inverted_pendulum": ("pole_angle", "cart_position"),
                 "pyflyt:QuadX-Waypoints-v4": ("z",)}
@@ -145,7 +145,7 @@ def plot_usage(rows: list[dict[str, Any]], num_options: int, path: Path, title: 
     """Over training, for one seed (option labels are arbitrary per seed, so they are not averaged):
     usage share per option, beta by option and switch rate, option durations (collapsed updates
     shaded); and for every seed the share of its most used option (collapse above 0.95)."""
-    from oc_jax.analysis import COLLAPSE_USAGE
+    from oc_jax.core.analysis import COLLAPSE_USAGE
 
     plt = _plt()
     colors = option_colors(num_options)
@@ -288,8 +288,8 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
     """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
     import yaml
 
-    from oc_jax.evaluate import EvalError, read_trace
-    from oc_jax.runner import read_metrics
+    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.run.runner import read_metrics
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():

@@ -1,0 +1,1 @@
+"""Reading results: statistics over seeds, reward-curve and option plots, evaluation, rendering."""
