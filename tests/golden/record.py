@@ -1,0 +1,80 @@
+"""Record (or check) the sha256 of metrics.jsonl for a few small runs: refactors must keep them.
+
+    python tests/golden/record.py --write   # record tests/golden/metrics_sha256.json
+    python tests/golden/record.py           # rerun and compare (exit 1 on a mismatch)
+
+The same runs are checked by tests/test_golden.py. Hashes hold for one device kind (x86_64 CPU,
+jax as pinned); on another device the numbers may legitimately differ in the last bits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+HERE = Path(__file__).parent
+GOLDEN = HERE / "metrics_sha256.json"
+
+# name -> oc-jax train arguments (small: a few updates each; every setting spelled out, so that
+# changing a shipped config or a default does not change what is checked)
+RUNS: dict[str, list[str]] = {
+    "pendulum_2opt": ["--set", "total_steps=8192"],
+    "pendulum_4opt_2seeds": ["--seeds", "2", "--set", "num_options=4", "total_steps=4096",
+                             "horizon=1024", "num_minibatches=8"],
+    "pendulum_ppo": ["--set", "algo=ppo", "num_options=1", "total_steps=4096", "num_envs=8",
+                     "horizon=2048", "update_epochs=10", "num_minibatches=32", "advantage=gae",
+                     "gae_lambda=0.95", "gamma=0.99", "lr=0.0003", "anneal_lr=true", "clip_eps=0.2",
+                     "clip_value_loss=true", "vf_coef=0.5", "ent_coef=0.0", "max_grad_norm=0.5",
+                     "global_grad_clip=true", "normalize_obs=true", "normalize_reward=true",
+                     "normalize_advantage=true", "iters_per_chunk=4"],
+    "host_pendulum_v1": ["--set", "env=gym:Pendulum-v1", "total_steps=1024", "horizon=512",
+                         "num_envs=2", "num_minibatches=4"],
+}
+
+
+MACHINE = f"{platform.machine()} cpu"
+
+
+def version() -> str:
+    from importlib.metadata import version as v
+
+    return v("jax")
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def run(name: str, out: Path) -> str:
+    cmd = [sys.executable, "-m", "oc_jax", "train", *RUNS[name], "--out", str(out / name),
+           "--no-progress"]
+    subprocess.run(cmd, check=True, cwd=HERE.parent.parent, capture_output=True)
+    return sha(out / name / "metrics.jsonl")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--write", action="store_true")
+    ap.add_argument("names", nargs="*", default=list(RUNS))
+    a = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        got = {n: run(n, Path(d)) for n in a.names}
+    if a.write:
+        GOLDEN.write_text(json.dumps({"jax": version(), "machine": MACHINE, "runs": got}, indent=2)
+                          + "\n")
+        print(json.dumps(got, indent=2))
+        return 0
+    want = json.loads(GOLDEN.read_text())["runs"]
+    bad = [n for n in got if got[n] != want.get(n)]
+    print("mismatch: " + ", ".join(bad) if bad else "all match")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
