@@ -1,6 +1,7 @@
 """`make_env(name)`: the one place that maps env names to constructors, with the standard wrappers.
 
-Known names: brax MJX ports (`inverted_pendulum`, `walker2d`) and the probe envs used by tests
+Known names: brax MJX ports (`inverted_pendulum`, `walker2d`), `quadx_waypoints` (the JAX twin of
+PyFlyt's QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and the probe envs used by tests
 (`probe_constant`, `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
 stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a
 `UnknownEnvError` listing the known ones.
@@ -26,6 +27,12 @@ def _brax(name: str) -> Callable[[], Env]:
     return make
 
 
+def _quadx_waypoints() -> Env:
+    from oc_jax.envs.quadx import QuadXWaypoints
+
+    return QuadXWaypoints()
+
+
 def _probe_constant() -> Env:
     from oc_jax.envs.probe import ConstantRewardEnv
 
@@ -41,6 +48,7 @@ def _probe_counter() -> Env:
 _REGISTRY: dict[str, Callable[[], Env]] = {
     "inverted_pendulum": _brax("inverted_pendulum"),
     "walker2d": _brax("walker2d"),
+    "quadx_waypoints": _quadx_waypoints,  # JAX twin of pyflyt:QuadX-Waypoints-v4 (envs/quadx.py)
     "probe_constant": _probe_constant,
     "probe_counter": _probe_counter,
 }
