@@ -3,6 +3,10 @@
 # GAE(0.95), clip 0.2 (policy and value), vf_coef 0.5, one global grad-norm clip of 0.5,
 # observation and reward normalisation, advantage standardisation, 64x64 tanh, orthogonal init,
 # state-independent log-std. CleanRL steps 1 env x 2048; MJX steps 8 envs x 256 (same batch).
+# init_log_std = log(1/3): brax's pendulum takes actions in [-1, 1] and rescales them to the motor's
+# [-3, 3], so SB3's initial std of 1 on gymnasium's [-3, 3] action space is 1/3 here (std 1 here
+# is std 3 there: about a third of the samples clipped, episodes of ~5 steps at the start).
+# docs/options.md ("The PPO baseline") has the measurements.
 #   oc-jax train --config configs/ppo_inverted_pendulum.yaml --seeds 4
 env: inverted_pendulum
 algo: ppo
@@ -15,6 +19,7 @@ num_minibatches: 32
 hidden_sizes: [64, 64]
 activation: tanh
 episode_length: 1000
+init_log_std: -1.0986  # log(1/3)
 advantage: gae
 gae_lambda: 0.95
 gamma: 0.99
