@@ -4,6 +4,8 @@ Importing the package sets one XLA:CPU flag (unless the user set it): with jax 0
 "concurrency-optimized" scheduler, programs that run an MJX reset beside other independent work
 intermittently deadlock on their first execution (all XLA threads parked; seen on 2-core machines).
 `--xla_cpu_enable_concurrency_optimized_scheduler=false` avoids it; it touches only the CPU backend.
+It also installs `oc_jax.quiet.install_import_filter`, which drops the "Failed to import warp" lines
+mujoco's MJX prints on import when NVIDIA warp is absent (the other lines such imports print pass).
 """
 
 import os
@@ -11,5 +13,9 @@ import os
 _FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
 if _FLAG not in os.environ.get("XLA_FLAGS", ""):
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {_FLAG}=false").strip()
+
+from oc_jax.quiet import install_import_filter  # noqa: E402
+
+install_import_filter()
 
 __version__ = "0.1.0"

@@ -11,6 +11,9 @@
     oc-jax plot-options RUN_DIR [--eval DIR] [--episode K]
     oc-jax render RUN_DIR [--eval DIR] [--episode K] [--out FILE.gif|.mp4] [--fps F] [--size W H]
 
+Every argument is checked before anything is written or compiled (oc_jax/run/preflight.py): a bad
+one is one line on stderr and exit status 2, with no file created or changed.
+
 Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint), 3 numerical fault,
 4 no headless OpenGL for `render` (the message says how to get one), 128+signal after SIGINT/SIGTERM
 (a checkpoint was written first).
@@ -19,13 +22,22 @@ Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint), 3 numeri
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+from pathlib import Path
 
 from oc_jax.core import config as cfg
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit 2), as every other bad input."""
+
+    def error(self, message: str):
+        self.exit(2, f"oc-jax: error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="oc-jax", description="Option-Critic with intra-option PPO in JAX")
+    p = _Parser(prog="oc-jax", description="Option-Critic with intra-option PPO in JAX")
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train (seeds vmapped) and write a run folder")
     t.add_argument("--config", help="YAML config (default: built-in small pendulum config)")
@@ -91,20 +103,41 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _sweep(args) -> int:
-    from oc_jax.run import sweep
+    from oc_jax.run import preflight, sweep
 
+    if args.compile_workers is not None:
+        preflight.check_count(args.compile_workers, "--compile-workers", 0, 64)
+    if args.seeds is not None:
+        preflight.check_count(args.seeds, "--seeds")
     if args.resume:
         if args.spec or args.config or args.set or args.options or args.seeds or args.grid or args.out:
             raise cfg.ConfigError("--resume takes the sweep folder's own sweep.yaml: drop the spec, "
                                   "--config/--set/--options/--seeds/--grid/--out")
         spec, out = None, args.resume
+        checked = sweep.read_spec(out)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise preflight.InputError(f"--resume '{out}': folder is not writable")
     else:
-        spec = sweep.make_spec(args.spec, args.config, cfg.parse_overrides(args.set), args.options,
-                               args.seeds, sweep.parse_grid(args.grid))
+        spec = checked = sweep.make_spec(args.spec, args.config, cfg.parse_overrides(args.set),
+                                         args.options, args.seeds, sweep.parse_grid(args.grid))
         import time
 
         out = args.out or f"runs/sweep-{spec.base['env'].replace(':', '_').replace('/', '_')}-" \
                           f"{time.strftime('%Y%m%d-%H%M%S')}"
+        preflight.check_new_dir(out, args.overwrite, what="sweep folder")
+    chosen = sweep.select(sweep.cells(checked), sweep.parse_only(args.only))
+    for env in sorted({c.config.env for c in chosen}):  # each env builds (host envs: one made)
+        preflight.check_env(next(c.config for c in chosen if c.config.env == env))
+    if not args.resume:  # the base config's total_steps as requested (spec file, --config, --set)
+        import yaml
+
+        d = yaml.safe_load(Path(args.spec).read_text()) or {} if args.spec else {}
+        req = cfg.load_dict(args.config or d.get("config"),
+                            {**(d.get("set") or {}), **cfg.parse_overrides(args.set)})
+        note = cfg.total_steps_note(req.get("total_steps", cfg.Config.total_steps),
+                                    cfg.from_dict(spec.base))
+        if note:
+            print(f"oc-jax: note: {note}", file=sys.stderr)
     s = sweep.run_sweep(spec, out, resume=bool(args.resume), overwrite=args.overwrite,
                         only=sweep.parse_only(args.only), progress=not args.no_progress,
                         compile_workers=args.compile_workers)
@@ -121,38 +154,101 @@ def _sweep(args) -> int:
 
 
 def _plot(args) -> int:
-    from pathlib import Path
-
-    from oc_jax.run import sweep
+    from oc_jax.run import preflight, sweep
     from oc_jax.run.runner import RunDirError, plot_curves, read_metrics
 
+    preflight.check_count(args.bin, "--bin")
+    for d in args.dirs:
+        if not ((Path(d) / sweep.SWEEP_FILE).is_file() or (Path(d) / "metrics.jsonl").is_file()):
+            raise RunDirError(f"'{d}' is neither a run folder (metrics.jsonl) nor a sweep folder "
+                              f"({sweep.SWEEP_FILE})")
+    out = Path(args.out) if args.out else (Path(args.dirs[0]) / "curves.png" if len(args.dirs) == 1
+                                           else Path("curves.png"))
+    preflight.check_new_file(out, (".png", ".pdf", ".svg"))
     groups: dict = {}
     for d in args.dirs:
         p = Path(d)
-        if (p / sweep.SWEEP_FILE).is_file():
-            for label, rows in sweep.curves(p).items():
-                groups[f"{p.name}: {label}" if len(args.dirs) > 1 else label] = rows
-        elif (p / "metrics.jsonl").is_file():
-            groups[p.name] = read_metrics(p)
-        else:
-            raise RunDirError(f"'{d}' is neither a run folder (metrics.jsonl) nor a sweep folder "
-                              f"({sweep.SWEEP_FILE})")
+        try:
+            if (p / sweep.SWEEP_FILE).is_file():
+                for label, rows in sweep.curves(p).items():
+                    groups[f"{p.name}: {label}" if len(args.dirs) > 1 else label] = rows
+            else:
+                groups[p.name] = read_metrics(p)
+        except (OSError, ValueError, KeyError, TypeError) as e:  # ValueError: a corrupt JSON line
+            raise RunDirError(f"'{d}': its metrics cannot be read ({type(e).__name__}: "
+                              f"{(str(e).splitlines() or [''])[0][:120]})") from None
     if not any(groups.values()):
         raise RunDirError("no finished runs to plot in " + ", ".join(args.dirs))
-    if args.bin < 1:
-        raise cfg.ConfigError(f"--bin: must be an integer >= 1 (got {args.bin})")
-    out = Path(args.out) if args.out else (Path(args.dirs[0]) / "curves.png" if len(args.dirs) == 1
-                                           else Path("curves.png"))
     plot_curves(groups, out, args.title or ", ".join(Path(d).name for d in args.dirs),
                 bin_steps=args.bin)
     print(f"curves: {out}")
     return 0
 
 
+MAX_EVAL_EPISODES = 10_000  # eval plays its episodes in parallel, one batch
+
+
+def _check_analysis(args) -> None:
+    """Pre-flight of eval / plot-options / render: every argument, before anything is written."""
+    import json
+
+    from oc_jax.core.config import INT32_MAX
+    from oc_jax.envs.mjx import BRAX_ENVS
+    from oc_jax.report.evaluate import EVAL_DIR, EvalError
+    from oc_jax.run import checkpoint, preflight
+
+    run_dir = Path(args.run_dir)
+    config = preflight.check_run_dir(run_dir)
+    if args.command == "eval":
+        preflight.check_count(args.episodes, "--episodes", 1, MAX_EVAL_EPISODES)
+        preflight.check_count(args.seed, "--seed", 0, INT32_MAX)
+        seeds = list(range(config.seed, config.seed + config.num_seeds))
+        if args.agent is not None and args.agent not in seeds:
+            raise preflight.InputError(f"--agent {args.agent}: must be one of the run's seeds "
+                                       f"{seeds[0]}..{seeds[-1]}")
+        checkpoint.verify(run_dir)
+        preflight.check_new_dir(args.out or run_dir / EVAL_DIR, args.overwrite,
+                                what="evaluation folder", hint="pass --out for another one or --overwrite")
+        return
+    preflight.check_count(args.episode, "--episode", 0, INT32_MAX)
+    eval_dir = Path(args.eval_dir) if args.eval_dir else run_dir / EVAL_DIR
+    if (eval_dir / "trace.csv").is_file():
+        try:
+            n = int(json.loads((eval_dir / "eval.json").read_text())["episodes"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise EvalError(f"--eval '{eval_dir}': its eval.json cannot be read ({type(e).__name__})") \
+                from None
+    elif args.eval_dir:
+        raise EvalError(f"--eval '{eval_dir}': holds no evaluation (no trace.csv)")
+    else:  # evaluated first (10 episodes) into RUN_DIR/eval
+        n = 10
+        if args.command == "render":
+            checkpoint.verify(run_dir)
+        preflight.check_new_dir(eval_dir, False, what="evaluation folder",
+                                hint="pass --eval for the evaluation to use")
+    if args.episode >= n:
+        raise preflight.InputError(f"--episode {args.episode}: must be in 0..{n - 1} (the evaluation's "
+                                   "episodes)")
+    if args.command == "plot-options":
+        from oc_jax.report.plots import PLOT_DIR
+
+        preflight.check_new_dir(run_dir / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots")
+        return
+    pyflyt = config.env.startswith("pyflyt:")
+    if not pyflyt and config.env not in BRAX_ENVS:
+        raise EvalError(f"env '{config.env}' has no MuJoCo model to render (renderable: "
+                        f"{', '.join(BRAX_ENVS)} and pyflyt:<id>)")
+    preflight.check_positive(args.fps, "--fps")
+    preflight.check_count(args.size[0], "--size W", 1, 8192)
+    preflight.check_count(args.size[1], "--size H", 1, 8192)
+    preflight.check_count(args.max_frames, "--max-frames")
+    default = f"episode{args.episode}_trajectory.png" if pyflyt else f"episode{args.episode}.gif"
+    preflight.check_new_file(args.out or eval_dir / default, (".png", ".pdf") if pyflyt
+                             else (".gif", ".mp4"), exist_ok=False)
+
+
 def _analysis_command(args) -> int:
     """eval / plot-options / render."""
-    from pathlib import Path
-
     from oc_jax.report.evaluate import EVAL_DIR, run_eval
     from oc_jax.run.checkpoint import CheckpointError
 
@@ -194,26 +290,66 @@ def _analysis_command(args) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+def _bad_input() -> tuple[type[Exception], ...]:
+    """The exceptions that mean bad input (exit 2): each carries one line naming what is wrong."""
+    from oc_jax.envs.host import HostEnvError
     from oc_jax.envs.registry import UnknownEnvError
+    from oc_jax.report.evaluate import EvalError
     from oc_jax.run.checkpoint import CheckpointError
-    from oc_jax.run.runner import NumericalError, RunDirError
+    from oc_jax.run.preflight import InputError
+    from oc_jax.run.runner import RunDirError
     from oc_jax.run.sweep import SweepError
 
-    if args.command in ("eval", "plot-options", "render"):
-        from oc_jax.report.evaluate import EvalError
-        from oc_jax.report.render import RenderError
+    return (cfg.ConfigError, UnknownEnvError, HostEnvError, RunDirError, CheckpointError, SweepError,
+            EvalError, InputError)
 
-        try:
-            return _analysis_command(args)
-        except (cfg.ConfigError, UnknownEnvError, CheckpointError, EvalError) as e:
-            print(f"oc-jax: error: {e}", file=sys.stderr)
-            return 2
-        except RenderError as e:
-            print(f"oc-jax: error: {e}", file=sys.stderr)
-            return 4
+
+def _train(args) -> dict:
+    from oc_jax.run.preflight import preflight
+
+    note = None
+    if args.resume:
+        if args.config or args.set or args.seeds is not None or args.out or args.devices:
+            raise cfg.ConfigError("--resume takes the run folder's own config.yaml: drop "
+                                  "--config/--set/--seeds/--devices/--out")
+        from oc_jax.run.checkpoint import CheckpointError
+
+        if not (Path(args.resume) / "config.yaml").is_file():
+            raise CheckpointError(f"'{args.resume}' is not a run folder (no config.yaml)")
+        config = cfg.load(Path(args.resume) / "config.yaml")
+    else:
+        overrides = cfg.parse_overrides(args.set)
+        if args.seeds is not None:
+            overrides["num_seeds"] = args.seeds
+        if args.devices is not None:
+            overrides["devices"] = args.devices
+        requested = cfg.load_dict(args.config, overrides)
+        config = cfg.from_dict(requested)
+        note = cfg.total_steps_note(requested.get("total_steps", cfg.Config.total_steps), config)
+    preflight(config, args.resume or args.out, resume=bool(args.resume), overwrite=args.overwrite)
+    if note:
+        print(f"oc-jax: note: {note}", file=sys.stderr)
+    from oc_jax.run.runner import run
+
+    return run(config, args.resume or args.out, overwrite=args.overwrite,
+               progress=not args.no_progress, resume=bool(args.resume))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    from oc_jax.run.runner import NumericalError
+
+    bad_input = _bad_input()
     try:
+        if args.command in ("eval", "plot-options", "render"):
+            from oc_jax.report.render import RenderError
+
+            try:
+                _check_analysis(args)
+                return _analysis_command(args)
+            except RenderError as e:
+                print(f"oc-jax: error: {e}", file=sys.stderr)
+                return 4
         if getattr(args, "distributed", False):  # before anything touches a device
             from oc_jax.run.sharding import initialize_distributed
 
@@ -222,28 +358,9 @@ def main(argv: list[str] | None = None) -> int:
             return _sweep(args)
         if args.command == "plot":
             return _plot(args)
-        if args.resume:
-            if args.config or args.set or args.seeds is not None or args.out or args.devices:
-                raise cfg.ConfigError("--resume takes the run folder's own config.yaml: drop "
-                                      "--config/--set/--seeds/--devices/--out")
-            from pathlib import Path
-
-            if not (Path(args.resume) / "config.yaml").is_file():
-                raise CheckpointError(f"'{args.resume}' is not a run folder (no config.yaml)")
-            config = cfg.load(Path(args.resume) / "config.yaml")
-        else:
-            overrides = cfg.parse_overrides(args.set)
-            if args.seeds is not None:
-                overrides["num_seeds"] = args.seeds
-            if args.devices is not None:
-                overrides["devices"] = args.devices
-            config = cfg.load(args.config, overrides)
-        from oc_jax.run.runner import run
-
-        summary = run(config, args.resume or args.out, overwrite=args.overwrite,
-                      progress=not args.no_progress, resume=bool(args.resume))
-    except (cfg.ConfigError, UnknownEnvError, RunDirError, CheckpointError, SweepError) as e:
-        print(f"oc-jax: error: {e}", file=sys.stderr)
+        summary = _train(args)
+    except bad_input as e:
+        print(f"oc-jax: error: {' '.join(str(e).split())}", file=sys.stderr)
         return 2
     except NumericalError as e:
         print(f"oc-jax: error: {e}", file=sys.stderr)

@@ -14,6 +14,12 @@ is one of three kinds (see `FIELD_KINDS`):
 * ``host``    -- read only by the host shell (seed, number of seeds, logging).
 
 Every invalid value raises `ConfigError` with one line naming the field and the allowed values.
+Sizes are bounded so that no on-device counter overflows: the step counters and seed indices are int32,
+so `total_steps`, every other count, and `seed + num_seeds - 1` are at most 2**31 - 1 (`INT32_MAX`).
+
+`total_steps` is a whole number of updates: a value that is not a multiple of `horizon` is rounded
+down to one (`Config.total_steps` holds the rounded value, so config.yaml records the steps actually
+run); `total_steps_note` gives the one-line notice the command line prints when that happens.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ class Config:
     # --- static: shapes and program structure -------------------------------------------------
     env: str = "inverted_pendulum"
     num_options: int = 2
-    total_steps: int = 150_000  # env steps per seed
+    total_steps: int = 150_000  # env steps per seed; rounded down to a multiple of horizon
     num_envs: int = 8  # parallel envs per seed
     horizon: int = 2048  # env steps per update per seed, across its envs (paper: T)
     update_epochs: int = 10  # K
@@ -81,6 +87,8 @@ class Config:
     # ----------------------------------------------------------------------------------------------
     def __post_init__(self) -> None:
         _validate(self)
+        if self.total_steps % self.horizon:  # whole updates only: record the steps actually run
+            object.__setattr__(self, "total_steps", self.total_steps // self.horizon * self.horizon)
 
     @property
     def rollout_length(self) -> int:
@@ -147,6 +155,7 @@ ALGOS = ("oc", "ppo")
 OPTION_POLICIES = ("epsilon_greedy", "softmax")
 ADVANTAGES = ("one_step", "gae")
 HOST_VECTORS = ("sync", "async")
+INT32_MAX = 2**31 - 1  # on-device step counters and seed indices are int32
 
 
 def _is_number(v: Any) -> bool:
@@ -167,18 +176,24 @@ def _validate(c: Config) -> None:
     for name in ("num_options", "total_steps", "num_envs", "horizon", "update_epochs",
                  "num_minibatches", "episode_length", "iters_per_chunk", "num_seeds"):
         v = getattr(c, name)
-        _check(isinstance(v, int) and not isinstance(v, bool) and v >= 1, name,
-               "an integer >= 1", v)
+        _check(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= INT32_MAX, name,
+               f"an integer in [1, {INT32_MAX}]", v)
     for name in ("seed", "checkpoint_every"):
         v = getattr(c, name)
-        _check(isinstance(v, int) and not isinstance(v, bool) and v >= 0, name, "an integer >= 0", v)
+        _check(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= INT32_MAX, name,
+               f"an integer in [0, {INT32_MAX}]", v)
+    _check(c.seed + c.num_seeds - 1 <= INT32_MAX, "seed",
+           f"<= {INT32_MAX} - (num_seeds - 1) (seed indices are int32)", c.seed)
+    _check(c.num_seeds * c.num_envs <= INT32_MAX, "num_envs",
+           f"<= {INT32_MAX} // num_seeds={c.num_seeds} (env indices are int32)", c.num_envs)
     _check(c.horizon % c.num_envs == 0, "horizon",
            f"a multiple of num_envs={c.num_envs} (horizon = num_envs x rollout length)", c.horizon)
     _check(c.horizon % c.num_minibatches == 0, "num_minibatches",
            f"a divisor of horizon={c.horizon}", c.num_minibatches)
     _check(c.total_steps >= c.horizon, "total_steps", f">= horizon={c.horizon}", c.total_steps)
-    _check(len(c.hidden_sizes) >= 1 and all(isinstance(h, int) and h >= 1 for h in c.hidden_sizes),
-           "hidden_sizes", "a non-empty list of integers >= 1", list(c.hidden_sizes))
+    _check(len(c.hidden_sizes) >= 1 and all(isinstance(h, int) and not isinstance(h, bool)
+                                            and 1 <= h <= INT32_MAX for h in c.hidden_sizes),
+           "hidden_sizes", f"a non-empty list of integers in [1, {INT32_MAX}]", list(c.hidden_sizes))
     _check(c.activation in ACTIVATIONS, "activation", f"one of {', '.join(ACTIVATIONS)}",
            c.activation)
     for name, allowed in (("algo", ALGOS), ("option_policy", OPTION_POLICIES),
@@ -305,8 +320,23 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def total_steps_note(requested: Any, config: Config) -> str | None:
+    """The one-line notice for a `total_steps` that `Config` rounded down to whole updates (None if
+    `requested` was already a multiple of horizon)."""
+    req = _as_int(requested)
+    if req is None or req == config.total_steps:
+        return None
+    return (f"total_steps={req} is not a multiple of horizon={config.horizon}: rounded down to "
+            f"{config.total_steps} ({config.num_iterations} updates), the value written to config.yaml")
+
+
 def load(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
     """Load a YAML config (or the built-in defaults when `path` is None) and apply overrides."""
+    return from_dict(load_dict(path, overrides))
+
+
+def load_dict(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The requested settings, before validation: the YAML file's mapping updated by `overrides`."""
     d: dict[str, Any] = {}
     if path is not None:
         p = Path(path)
@@ -314,10 +344,12 @@ def load(path: str | Path | None = None, overrides: dict[str, Any] | None = None
             raise ConfigError(f"config file '{path}': not found")
         try:
             loaded = yaml.safe_load(p.read_text()) or {}
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError(f"config file '{path}': cannot be read ({type(e).__name__})") from None
         except yaml.YAMLError as e:
             raise ConfigError(f"config file '{path}': not valid YAML ({str(e).splitlines()[0]})") from None
         if not isinstance(loaded, dict):
             raise ConfigError(f"config file '{path}': must be a mapping of key: value")
         d.update(loaded)
     d.update(overrides or {})
-    return from_dict(d)
+    return d

@@ -11,6 +11,11 @@ Names (accepted by config validation, see `registry.is_host_env`):
 * ``pyflyt:<name>``              -- ``gymnasium.make("PyFlyt/<name>")`` (headless: PyBullet DIRECT),
                                     waypoint envs flattened with ``FlattenWaypointEnv(context_length=2)``;
                                     e.g. ``pyflyt:QuadX-Waypoints-v4``. The env keeps its own limits.
+                                    Its reset / step / close run inside `oc_jax.quiet.silenced`
+                                    (`QuietEnv`): pybullet's per-episode prints stay off the terminal.
+
+`check_env` builds one env and checks its spaces (the pre-flight check before a run folder exists);
+unknown ids, missing dependencies and non-Box spaces are one-line `HostEnvError`s.
 
 Semantics of `HostVecEnv.step`, per env (leading axis [N]):
 
@@ -47,6 +52,8 @@ from typing import Any, NamedTuple
 import gymnasium
 import numpy as np
 
+from oc_jax.quiet import silenced
+
 log = logging.getLogger("oc_jax.host")
 
 EXTRA_HINT = {"pyflyt": "pip install -e .[pyflyt] && pip install --no-deps pyflyt==0.29.0",
@@ -59,8 +66,45 @@ class HostEnvError(ValueError):
     """A host env cannot be built (unsupported spaces, missing optional dependency, bad name)."""
 
 
+def _gym_error_line(e: Exception) -> str:
+    return (str(e).strip().splitlines() or [type(e).__name__])[0][:200]
+
+
+def pyflyt_ids() -> tuple[str, ...]:
+    """Registered PyFlyt env names (without the `PyFlyt/` prefix); imports PyFlyt quietly."""
+    _import_pyflyt("pyflyt:")
+    return tuple(sorted(k.split("/", 1)[1] for k in gymnasium.registry if k.startswith("PyFlyt/")))
+
+
+def _import_pyflyt(name: str) -> None:
+    try:
+        with silenced():  # pybullet prints its build time on import
+            import PyFlyt.gym_envs  # noqa: F401  (registers the PyFlyt/ ids)
+    except ImportError as e:
+        raise HostEnvError(f"env '{name}' needs the optional dependency PyFlyt ({e}): "
+                           f"{EXTRA_HINT['pyflyt']}") from None
+
+
+class QuietEnv(gymnasium.Wrapper):
+    """Runs reset / step / close of a chatty env (PyFlyt, pybullet) inside `oc_jax.quiet.silenced`:
+    its known noise is dropped, any other output passed on to stderr."""
+
+    def reset(self, **kw):
+        with silenced():
+            return self.env.reset(**kw)
+
+    def step(self, action):
+        with silenced():
+            return self.env.step(action)
+
+    def close(self):
+        with silenced():
+            return self.env.close()
+
+
 def env_factory(name: str, episode_length: int = 1000) -> Callable[[], Any]:
-    """A thunk building one gymnasium env for a host env name."""
+    """A thunk building one gymnasium env for a host env name (HostEnvError, one line, for an id
+    gymnasium / PyFlyt does not know or a missing dependency)."""
     gym = gymnasium
     if name.startswith("gym:"):
         env_id = name[len("gym:"):]
@@ -69,27 +113,50 @@ def env_factory(name: str, episode_length: int = 1000) -> Callable[[], Any]:
             try:
                 return gym.make(env_id, max_episode_steps=episode_length)
             except gym.error.DependencyNotInstalled as e:
-                raise HostEnvError(f"env '{name}': missing dependency ({e}); "
+                raise HostEnvError(f"env '{name}': missing dependency ({_gym_error_line(e)}); "
                                    f"{EXTRA_HINT['mujoco']}") from None
+            except (gym.error.Error, ValueError, TypeError) as e:  # NameNotFound, VersionNotFound, ...
+                raise HostEnvError(f"env '{name}': gymnasium cannot make '{env_id}' "
+                                   f"({_gym_error_line(e)}); use gym:<a registered gymnasium id with "
+                                   "Box spaces>, e.g. gym:Pendulum-v1") from None
 
         return make
     if name.startswith("pyflyt:"):
         env_id = name[len("pyflyt:"):]
 
         def make_pyflyt() -> Any:
+            _import_pyflyt(name)
+            from PyFlyt.gym_envs import FlattenWaypointEnv
+
+            if f"PyFlyt/{env_id}" not in gym.registry:
+                raise HostEnvError(f"env '{name}': unknown PyFlyt id; known: "
+                                   f"{', '.join('pyflyt:' + k for k in pyflyt_ids())}")
             try:
-                import PyFlyt.gym_envs  # noqa: F401  (registers the PyFlyt/ ids)
-                from PyFlyt.gym_envs import FlattenWaypointEnv
-            except ImportError as e:
-                raise HostEnvError(f"env '{name}' needs the optional dependency PyFlyt ({e}): "
-                                   f"{EXTRA_HINT['pyflyt']}") from None
-            env = gym.make(f"PyFlyt/{env_id}", render_mode=None)  # None: pybullet DIRECT, headless
+                with silenced():
+                    env = gym.make(f"PyFlyt/{env_id}", render_mode=None)  # None: DIRECT, headless
+            except (gym.error.Error, ValueError, TypeError) as e:
+                raise HostEnvError(f"env '{name}': PyFlyt cannot make it ({_gym_error_line(e)})") \
+                    from None
             if "Waypoints" in env_id:
                 env = FlattenWaypointEnv(env, context_length=2)
-            return env
+            return QuietEnv(env)
 
         return make_pyflyt
     raise HostEnvError(f"unknown host env '{name}': use gym:<gymnasium id> or pyflyt:<PyFlyt id>")
+
+
+def check_env(name: str, episode_length: int = 1000) -> int:
+    """Build one env of host env `name`, check its spaces, close it -> its action size.
+
+    The pre-flight check of `oc-jax train` / `sweep`: an unknown id, a missing dependency or a
+    non-Box space is a one-line `HostEnvError` before any run folder exists."""
+    env = env_factory(name, episode_length)()
+    try:
+        _, low, _ = check_spaces(env, name)
+    finally:
+        with silenced():
+            env.close()
+    return int(low.shape[0])
 
 
 def check_spaces(env: Any, name: str) -> tuple[int, np.ndarray, np.ndarray]:

@@ -5,6 +5,9 @@ A checkpoint `RUN_DIR/checkpoints/<chunk>/` holds `state` (params, optimizer sta
 options, RNG keys, step counters -- the whole vmapped `TrainState`) and `meta` (the chunk index, env
 steps, how many metric rows were written, and the static config it belongs to). Missing, partial or
 incompatible checkpoints raise `CheckpointError` with one line; nothing falls back to a fresh start.
+Reads run inside `oc_jax.quiet.silenced`, so the checkpoint library's own logging of a failed read
+stays off the terminal. `verify` reads the latest checkpoint whole without a restore target (no
+compile needed): the pre-flight check of `--resume`.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ from typing import Any
 
 import jax
 import numpy as np
+
+from oc_jax.quiet import silenced
 
 CKPT_DIR = "checkpoints"
 
@@ -60,8 +65,42 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
 def latest(run_dir: Path) -> int | None:
     if not (Path(run_dir) / CKPT_DIR).is_dir():
         return None
-    with _manager(run_dir, create=False) as mngr:
-        return mngr.latest_step()
+    try:
+        with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
+            return mngr.latest_step()
+    except Exception as e:  # noqa: BLE001 - e.g. an unreadable checkpoints folder
+        raise CheckpointError(f"checkpoints of '{run_dir}' cannot be listed: {_first_line(e)}") from None
+
+
+def _first_line(e: BaseException) -> str:
+    msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+    return msg[:200]
+
+
+def verify(run_dir: Path) -> dict[str, Any]:
+    """Read the latest checkpoint of `run_dir` whole (arrays as numpy, no restore target) -> its meta.
+
+    CheckpointError (one line) if there is none or it cannot be read: partial, corrupt, or its
+    number of arrays disagrees with its meta. Costs one read of the checkpoint, no compile."""
+    import orbax.checkpoint as ocp
+
+    step = latest(run_dir)
+    if step is None:
+        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
+                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    try:
+        with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
+            out = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(),
+                                                             meta=ocp.args.JsonRestore()))
+        meta, state = out["meta"], out["state"]
+        if not isinstance(meta, dict) or not isinstance(state, dict):
+            raise ValueError("no state/meta items")
+        if len(state) > int(meta.get("num_leaves", len(state))):
+            raise ValueError(f"{len(state)} arrays but meta names {meta.get('num_leaves')}")
+    except Exception as e:  # noqa: BLE001 - orbax raises many types for partial/corrupt trees
+        raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be read (partial or corrupt): "
+                              f"{_first_line(e)}") from None
+    return meta
 
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
@@ -73,12 +112,11 @@ def read_meta(run_dir: Path) -> dict[str, Any]:
         raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
                               f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
     try:
-        with _manager(run_dir, create=False) as mngr:
+        with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
             return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
     except Exception as e:  # noqa: BLE001
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be read (partial or corrupt): "
-                              f"{msg[:200]}") from None
+                              f"{_first_line(e)}") from None
 
 
 def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
@@ -96,7 +134,7 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
     target = {k: jax.ShapeDtypeStruct(v.shape, v.dtype, sharding=getattr(v, "sharding", None))
               for k, v in _leaves(abstract_state).items()}
     try:
-        with _manager(run_dir, create=False) as mngr:
+        with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
             out = mngr.restore(step, args=ocp.args.Composite(
                 state=ocp.args.StandardRestore(target), meta=ocp.args.JsonRestore()))
         if out["meta"].get("num_leaves") != len(leaves):
@@ -107,9 +145,8 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
             if r.shape != x.shape or r.dtype != x.dtype:
                 raise ValueError(f"leaf {i} is {r.dtype}{list(r.shape)}, expected {x.dtype}{list(x.shape)}")
     except Exception as e:  # orbax raises many types for partial/corrupt/mismatched trees
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be restored "
-                              f"(partial, corrupt or from a different config): {msg[:200]}") from None
+                              f"(partial, corrupt or from a different config): {_first_line(e)}") from None
     return jax.tree.unflatten(treedef, restored), out["meta"]
 
 

@@ -188,6 +188,14 @@ def parse_only(items: list[str] | None) -> dict[str, str]:
     return out
 
 
+def select(cs: list[Cell], only: dict[str, str] | None) -> list[Cell]:
+    """The cells matching every KEY=VALUE of `only` (all if empty); SweepError if none does."""
+    chosen = [c for c in cs if _matches(c, only or {})]
+    if not chosen:
+        raise SweepError(f"--only {' '.join(f'{k}={v}' for k, v in (only or {}).items())}: matches no cell")
+    return chosen
+
+
 def _matches(cell: Cell, only: dict[str, str]) -> bool:
     vals = {**{k: _fmt(v) for k, v in cell.setting.items()}, "seed": str(cell.seed)}
     for k, v in only.items():
@@ -217,8 +225,12 @@ def read_spec(sweep_dir: str | Path) -> SweepSpec:
     p = Path(sweep_dir) / SWEEP_FILE
     if not p.is_file():
         raise SweepError(f"'{sweep_dir}' is not a sweep folder (no {SWEEP_FILE})")
-    d = yaml.safe_load(p.read_text())
-    spec = SweepSpec(d["base"], d["grid"], d["seeds"])
+    try:
+        d = yaml.safe_load(p.read_text())
+        spec = SweepSpec(d["base"], d["grid"], d["seeds"])
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as e:
+        raise SweepError(f"'{p}': not a readable sweep spec ({type(e).__name__}: "
+                         f"{(str(e).splitlines() or [''])[0][:120]}); keys base, grid, seeds") from None
     cells(spec)
     return spec
 
@@ -423,9 +435,7 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
         write_spec(spec, out)
     only = only or {}
     every = cells(spec)
-    chosen = [c for c in every if _matches(c, only)]
-    if not chosen:
-        raise SweepError(f"--only {' '.join(f'{k}={v}' for k, v in only.items())}: matches no cell")
+    chosen = select(every, only)
     pending = [c for c in chosen if cell_status(out, c) == "pending"]
     todo = groups(pending)
     device = [g for g in todo if not is_host_env(g[0].config.env)]

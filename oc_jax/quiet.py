@@ -1,0 +1,121 @@
+"""Keeps known third-party noise off the terminal and lets everything else through.
+
+Two tools, both line filters over `NOISE` (regular expressions for lines that carry no information
+for an oc-jax user): `install_import_filter` wraps the import of modules that print on import
+(mujoco's MJX prints "Failed to import warp / mujoco_warp" when NVIDIA warp is absent, which is the
+normal case); `silenced()` is a context manager that captures file descriptors 1 and 2 (C/C++
+output: pybullet's "argv[0]=" and build-time lines, logs of the checkpoint library) and Python's
+`sys.stdout` / `sys.stderr` (PyFlyt's prints) for the duration of a call. On exit the captured lines
+that do not match `NOISE` are written to stderr, so real errors stay visible (`drop_all=True` drops
+them all: checkpoint reads, whose failure is one exception message). This module imports
+only the standard library: host-env worker processes and the package `__init__` use it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.abc
+import importlib.machinery
+import io
+import os
+import re
+import sys
+import tempfile
+import threading
+from collections.abc import Iterator
+
+NOISE = tuple(re.compile(p) for p in (
+    r"^Failed to import (mujoco_)?warp: ",  # mujoco.mjx without NVIDIA warp (always, on CPU)
+    r"^argv\[0\]=",  # pybullet, on every connect (PyFlyt: every episode reset)
+    r"^pybullet build time: ",  # pybullet, on import
+    r"UserWarning: .*The infos returned by `(reset|step)` and the following `step` share an object",
+    r"^\s+logger\.warn\($",  # the source line Python prints under a gymnasium warning
+    r"^\s*$",  # blank lines and lines of cursor-movement escapes only (PyFlyt)
+    r"^(\s|\x1b\[[0-9;]*[A-Za-z])*$",
+))
+NOISY_MODULES = ("mujoco.mjx.warp",)
+_lock = threading.RLock()
+_active = [False]  # inside `silenced` (guarded by _lock)
+
+
+def is_noise(line: str) -> bool:
+    return any(p.search(line) for p in NOISE)
+
+
+def _replay(text: str) -> None:
+    keep = [ln for ln in text.splitlines() if not is_noise(ln)]
+    if keep:
+        sys.stderr.write("\n".join(keep) + "\n")
+        sys.stderr.flush()
+
+
+class _QuietLoader(importlib.abc.Loader):
+    def __init__(self, loader: importlib.abc.Loader):
+        self._loader = loader
+
+    def create_module(self, spec):
+        return self._loader.create_module(spec)
+
+    def exec_module(self, module) -> None:
+        buf = io.StringIO()
+        try:
+            with contextlib.redirect_stdout(buf):
+                self._loader.exec_module(module)
+        finally:
+            _replay(buf.getvalue())
+
+
+class _QuietFinder(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name not in NOISY_MODULES:
+            return None
+        spec = importlib.machinery.PathFinder.find_spec(name, path, target)
+        if spec is not None and spec.loader is not None:
+            spec.loader = _QuietLoader(spec.loader)
+        return spec
+
+
+def install_import_filter() -> None:
+    """Import `NOISY_MODULES` with their printed noise dropped (idempotent)."""
+    if not any(isinstance(f, _QuietFinder) for f in sys.meta_path):
+        sys.meta_path.insert(0, _QuietFinder())
+
+
+@contextlib.contextmanager
+def silenced(drop_all: bool = False) -> Iterator[None]:
+    """Capture fds 1 and 2 and sys.stdout/sys.stderr; on exit, pass on the lines that are not noise
+    (none with `drop_all`: for library calls whose failures are reported by their exception).
+
+    Re-entrant (an inner call inside an outer one does nothing); exceptions propagate unchanged.
+    Threads writing to the terminal meanwhile are captured too and their lines passed on at exit."""
+    with _lock:
+        if _active[0]:
+            yield
+            return
+        fds = []
+        for fd in (1, 2):  # the process's stdout / stderr, whatever sys.stdout is bound to
+            with contextlib.suppress(OSError):
+                os.fstat(fd)
+                fds.append(fd)
+        buf = io.StringIO()
+        with tempfile.TemporaryFile(mode="w+b") as tmp:
+            for s in (sys.stdout, sys.stderr):
+                s.flush()
+            saved = [os.dup(fd) for fd in fds]
+            _active[0] = True
+            try:
+                for fd in fds:
+                    os.dup2(tmp.fileno(), fd)
+                with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):
+                    yield
+            finally:
+                for s in (sys.stdout, sys.stderr):
+                    with contextlib.suppress(Exception):
+                        s.flush()
+                for fd, old in zip(fds, saved):
+                    os.dup2(old, fd)
+                    os.close(old)
+                _active[0] = False
+                tmp.seek(0)
+                if not drop_all:
+                    _replay(tmp.read().decode("utf-8", "replace") + buf.getvalue())
