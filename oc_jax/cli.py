@@ -107,8 +107,6 @@ def _sweep(args) -> int:
 
     if args.compile_workers is not None:
         preflight.check_count(args.compile_workers, "--compile-workers", 0, 64)
-    if args.seeds is not None:
-        preflight.check_count(args.seeds, "--seeds")
     if args.resume:
         if args.spec or args.config or args.set or args.options or args.seeds or args.grid or args.out:
             raise cfg.ConfigError("--resume takes the sweep folder's own sweep.yaml: drop the spec, "

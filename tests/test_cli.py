@@ -123,7 +123,7 @@ BAD = [
     (["sweep", "--options", "1", "2", "--only", "num_options=3"], "matches no cell"),
     (["sweep", "--only", "num_options"], "--only 'num_options': must be KEY=VALUE"),
     (["sweep", "--options", "1", "--only", "lr=1"], "--only key 'lr': not a grid key"),
-    (["sweep", "--seeds", "0"], "--seeds: must be an integer in [1,"),
+    (["sweep", "--seeds", "0"], "sweep field 'seeds': must be a count >= 1"),
     (["sweep", "--compile-workers", "-1"], "--compile-workers: must be an integer in [0, 64]"),
     (["sweep", "--set", "env=gym:CartPole-v1"], "only Box observation"),
     (["sweep", "--out", "afile"], "is a file, not a folder"),
@@ -194,9 +194,11 @@ def test_the_table_covers_every_subcommand():
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["train", "--set", "env=gym:NoSuchEnv-v0"], "gymnasium cannot make"),
     (["train", "--set", "env=gym:CartPole-v1", "--out", "r"], "only Box observation"),
-    (["train", "--set", "total_steps=1e15", "--out", "r"], "'total_steps'"),
+    pytest.param(["train", "--set", "env=gym:NoSuchEnv-v0"], "gymnasium cannot make",
+                 marks=pytest.mark.slow),
+    pytest.param(["train", "--set", "total_steps=1e15", "--out", "r"], "'total_steps'",
+                 marks=pytest.mark.slow),
 ])
 def test_bad_input_in_a_subprocess(argv, match, tmp_path):
     """The real command: exit 2, exactly one stderr line, empty stdout (no import noise), no folder."""
@@ -208,6 +210,7 @@ def test_bad_input_in_a_subprocess(argv, match, tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_mjx_import_prints_no_warp_lines():
     r = subprocess.run([sys.executable, "-c", "import oc_jax, mujoco.mjx"], capture_output=True,
                        text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -219,9 +222,9 @@ def test_pyflyt_host_env_prints_nothing(capfd):
     pytest.importorskip("PyFlyt")
     from oc_jax.envs.host import HostVecEnv
 
-    env = HostVecEnv("pyflyt:QuadX-Hover-v4", 1, episode_length=20)
-    env.reset(0)
-    for _ in range(25):  # past an episode end: the autoreset reconnects pybullet
+    env = HostVecEnv("pyflyt:QuadX-Hover-v4", 1)
+    for seed in (0, 1):  # every reset reconnects pybullet (its "argv[0]=" line)
+        env.reset(seed)
         env.step(np.zeros((1, env.action_size), np.float32))
     env.close()
     out, err = capfd.readouterr()

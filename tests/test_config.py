@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("key, value, match", [
-    ("num_options", 0, "num_options.*integer >= 1"),
+    ("num_options", 0, r"num_options.*integer in \[1, 2147483647\]"),
     ("lr", 0.0, "'lr'.*> 0"),
     ("lr", -1e-3, "'lr'.*> 0"),
     ("epsilon", 1.5, r"'epsilon'.*\[0, 1\]"),
@@ -85,3 +85,22 @@ def test_replace_revalidates_and_field_kinds_cover_every_field():
     kinds = cfg.FIELD_KINDS
     assert kinds["num_options"] == "static" and kinds["lr"] == "traced" and kinds["seed"] == "host"
     assert set(k for k, v in kinds.items() if v == "traced") == set(cfg.TRACED_FIELDS)
+
+
+def test_total_steps_is_rounded_to_whole_updates_and_the_notice_says_so():
+    c = cfg.from_dict({"total_steps": 150_000, "horizon": 2048})
+    assert c.total_steps == 149_504 == c.num_iterations * c.horizon  # what runs is what is recorded
+    assert cfg.to_dict(c)["total_steps"] == 149_504 and cfg.from_dict(cfg.to_dict(c)) == c
+    note = cfg.total_steps_note(150_000, c)
+    assert "rounded down to 149504 (73 updates)" in note and "\n" not in note
+    assert cfg.total_steps_note(149_504, c) is None
+
+
+@pytest.mark.parametrize("d, field", [
+    ({"total_steps": 10**15}, "total_steps"), ({"episode_length": 2**31}, "episode_length"),
+    ({"seed": 2**31 - 1, "num_seeds": 2}, "seed"), ({"hidden_sizes": [2**31]}, "hidden_sizes"),
+    ({"num_envs": 2**16, "horizon": 2**16, "num_minibatches": 1, "num_seeds": 2**16}, "num_envs"),
+])
+def test_sizes_that_would_overflow_int32_counters_are_rejected(d, field):
+    with pytest.raises(cfg.ConfigError, match=f"'{field}'"):
+        cfg.from_dict(d)

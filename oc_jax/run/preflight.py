@@ -141,6 +141,10 @@ def preflight(config: Config, out: str | Path | None, resume: bool = False,
     `resume` the run folder's latest checkpoint is readable and belongs to `config`."""
     check_env(config)
     check_devices(config)
+    import jax
+
+    if jax.process_index() != 0:  # multi-process: process 0 owns the folder (and may have made it)
+        return
     if resume:
         check_resume(out, config)
         if not os.access(out, os.W_OK | os.X_OK):
