@@ -10,6 +10,8 @@
     oc-jax eval RUN_DIR [--episodes N] [--deterministic] [--seed S] [--agent SEED] [--out DIR] [--overwrite]
     oc-jax plot-options RUN_DIR [--eval DIR] [--episode K]
     oc-jax render RUN_DIR [--eval DIR] [--episode K] [--out FILE.gif|.mp4] [--fps F] [--size W H]
+    oc-jax envs                     the device envs (sizes), how to name host envs, built-in configs
+    oc-jax config [--config C] [--set K=V ...]   every key: value, kind, allowed values
 
 Every argument is checked before anything is written or compiled (oc_jax/run/preflight.py): a bad
 one is one line on stderr and exit status 2, with no file created or changed.
@@ -40,7 +42,8 @@ def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="oc-jax", description="Option-Critic with intra-option PPO in JAX")
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train (seeds vmapped) and write a run folder")
-    t.add_argument("--config", help="YAML config (default: built-in small pendulum config)")
+    t.add_argument("--config", help="YAML config, or a built-in config's name (e.g. hopper; see "
+                                    "oc-jax envs); default: a small pendulum run")
     t.add_argument("--seeds", type=int, help="number of seeds, vmapped in one program")
     t.add_argument("--devices", metavar="N|all",
                    help="devices to shard seeds and envs over (config key 'devices'; default all)")
@@ -55,8 +58,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", metavar="RUN_DIR",
                    help="continue RUN_DIR from its last checkpoint (bit-identical to no interruption)")
     w = sub.add_parser("sweep", help="a grid of options x hyper-parameters x seeds, one program per shape")
-    w.add_argument("spec", nargs="?", help="sweep spec YAML (keys: config, set, options, seeds, grid)")
-    w.add_argument("--config", help="base config YAML (overrides the spec's 'config')")
+    w.add_argument("spec", nargs="?", help="sweep spec YAML or a built-in spec's name (keys: config, "
+                                           "set, options, seeds, grid; config: relative to the spec)")
+    w.add_argument("--config", help="base config YAML or built-in name (overrides the spec's 'config')")
     w.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
                    help="override base config keys")
     w.add_argument("--options", nargs="+", type=int, help="num_options values, e.g. --options 1 2 4")
@@ -99,7 +103,24 @@ def _parser() -> argparse.ArgumentParser:
             q.add_argument("--fps", type=float, help="frames per second (default: real time)")
             q.add_argument("--size", type=int, nargs=2, default=(480, 360), metavar=("W", "H"))
             q.add_argument("--max-frames", type=int, default=1000, help="render at most this many")
+    sub.add_parser("envs", help="list the device envs, how to name host envs, and the built-in configs")
+    c = sub.add_parser("config", help="print every config key: value, kind (static/traced/host), allowed")
+    c.add_argument("--config", help="YAML config or built-in name (default: the built-in defaults)")
+    c.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
+                   help="override config keys")
     return p
+
+
+def _reference(args) -> int:
+    """envs / config: listings generated from the registry and the config module."""
+    from oc_jax.report import reference
+
+    if args.command == "envs":
+        print(reference.envs_text())
+        return 0
+    config = cfg.load(args.config, cfg.parse_overrides(args.set))
+    print(reference.config_text(config, args.config))
+    return 0
 
 
 def _sweep(args) -> int:
@@ -335,6 +356,12 @@ def _train(args) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command in ("envs", "config"):
+        try:
+            return _reference(args)
+        except cfg.ConfigError as e:
+            print(f"oc-jax: error: {e}", file=sys.stderr)
+            return 2
     from oc_jax.run.runner import NumericalError
 
     bad_input = _bad_input()

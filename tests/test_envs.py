@@ -99,3 +99,65 @@ def test_mjx_inverted_pendulum_flags_dtypes_and_fresh_reset():
     assert jax.tree.structure(s0) == jax.tree.structure(s)
     for a, b in zip(jax.tree.leaves(s0), jax.tree.leaves(s)):
         assert a.dtype == b.dtype and a.shape == b.shape and a.weak_type == b.weak_type
+
+
+# --- every brax MJX port: build, reset, 10 vmapped steps (one compiled program per env) -------------
+
+from oc_jax.envs.mjx import BRAX_ENVS  # noqa: E402
+from oc_jax.envs.registry import env_sizes, known_envs  # noqa: E402
+
+NEVER_TERMINATE = ("halfcheetah", "humanoidstandup", "reacher", "pusher")  # brax's done is always 0
+
+
+def check_brax_env(name: str, n: int = 3, steps: int = 10, limit: int = 4) -> None:
+    """reset + `steps` random-action steps of `n` vmapped copies under TimeLimit(`limit`): sizes match
+    BRAX_ENVS, outputs are finite, flags are bool, and a step is truncated exactly when the episode
+    reached `limit` steps without terminating (never both)."""
+    env = make_env(name, episode_length=limit)
+    obs_size, act_size = BRAX_ENVS[name]
+    assert (env.observation_size, env.action_size) == (obs_size, act_size)
+
+    @jax.jit
+    def play(keys, actions):
+        s0 = jax.vmap(env.reset)(keys)
+
+        def body(s, a):
+            s = jax.vmap(env.step)(s, a)
+            return s, (s.obs, s.reward, s.terminated, s.truncated, s.final_obs)
+
+        return s0.obs, jax.lax.scan(body, s0, actions)[1]
+
+    key_r, key_a = jax.random.split(jax.random.PRNGKey(0))
+    actions = jax.random.uniform(key_a, (steps, n, act_size), minval=-1.0, maxval=1.0)
+    obs0, (obs, rew, term, trunc, fin) = jax.device_get(play(jax.random.split(key_r, n), actions))
+    assert obs0.shape == (n, obs_size) and obs.shape == fin.shape == (steps, n, obs_size)
+    assert rew.shape == term.shape == trunc.shape == (steps, n)
+    assert term.dtype == np.bool_ and trunc.dtype == np.bool_
+    for a in (obs0, obs, rew, fin):
+        assert np.all(np.isfinite(a)), name
+    expected, count = np.zeros_like(trunc), np.zeros(n, int)
+    for t in range(steps):
+        count += 1
+        expected[t] = (count == limit) & ~term[t]
+        count[term[t] | expected[t]] = 0
+    np.testing.assert_array_equal(trunc, expected)
+    assert not np.any(term & trunc)
+    live = ~(term | trunc)
+    assert np.array_equal(obs[live], fin[live])  # final_obs differs only where an episode ended
+    if name in NEVER_TERMINATE:
+        assert not term.any()
+
+
+def test_registry_lists_every_brax_port_with_sizes():
+    assert set(BRAX_ENVS) <= set(known_envs())
+    assert env_sizes("hopper") == (11, 3) and env_sizes("no_such_env") is None
+
+
+def test_mjx_hopper_build_reset_step():
+    check_brax_env("hopper")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [n for n in BRAX_ENVS if n != "hopper"])
+def test_mjx_brax_port_build_reset_step(name):
+    check_brax_env(name)

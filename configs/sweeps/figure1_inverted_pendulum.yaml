@@ -4,7 +4,7 @@
 # needs 12x more sequential env steps, which set the wall time on a GPU; each update still sees 5000
 # samples, and the one-step Q_U target does not depend on the rollout length.
 #   oc-jax sweep configs/sweeps/figure1_inverted_pendulum.yaml --out runs/fig1-pendulum
-config: configs/inverted_pendulum.yaml
+config: inverted_pendulum
 set:
   num_envs: 100
 options: [1, 2, 4]

@@ -2,6 +2,6 @@
 # steps, lr 1e-4, epsilon 0.15, T = 5000), 1 and 2 options x 16 seeds. Host-stepped (PyBullet), so
 # cells run one after another: ~2.4 h per cell on a 2-core CPU (176 env steps/s while training).
 # Needs the pyflyt extra (see README).
-config: configs/quadx_waypoints.yaml
+config: quadx_waypoints
 options: [1, 2]
 seeds: 16

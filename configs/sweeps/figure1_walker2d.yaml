@@ -2,7 +2,7 @@
 # lr 1e-4, epsilon 0.15, horizon T = 5000) for 1/2/4 options x 16 seeds, one program per option count.
 # T = 250 envs x 20 steps: an MJX walker step costs ~20 ms on an H100 whatever the batch, so the
 # sequential step count sets the wall time (8 x 625 would take ~20 min per option count).
-config: configs/walker2d.yaml
+config: walker2d
 set:
   num_envs: 250
 options: [1, 2, 4]

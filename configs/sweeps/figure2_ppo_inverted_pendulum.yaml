@@ -3,7 +3,7 @@
 # fewer sequential steps on a GPU, the same 2048 samples per update). With 64 envs no episode of
 # >= 950 steps can end before ~61k env steps per seed, so "first >= 950" is floored there
 # (docs/options.md, "The PPO baseline").
-config: configs/ppo_inverted_pendulum.yaml
+config: ppo_inverted_pendulum
 set:
   total_steps: 500000
   num_envs: 64

@@ -1,5 +1,5 @@
 # Figure 2, our PPO on MJX InvertedPendulum, --small (a 2-core CPU): 2 seeds x 150k steps.
-config: configs/ppo_inverted_pendulum.yaml
+config: ppo_inverted_pendulum
 set:
   total_steps: 150000
 seeds: 2

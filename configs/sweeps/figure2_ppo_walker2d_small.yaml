@@ -1,5 +1,5 @@
 # Figure 2, our PPO on MJX Walker2d, --small (a 2-core CPU): 2 seeds x 50k steps.
-config: configs/ppo_walker2d.yaml
+config: ppo_walker2d
 set:
   total_steps: 50000
 seeds: 2

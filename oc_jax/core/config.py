@@ -320,6 +320,36 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def builtin_config_dir() -> Path:
+    """The shipped configs: `oc_jax/configs` in an installed wheel (pyproject maps the top-level
+    configs/ folder there), the top-level configs/ folder in a source checkout or editable install."""
+    pkg = Path(__file__).resolve().parents[1]
+    return pkg / "configs" if (pkg / "configs").is_dir() else pkg.parent / "configs"
+
+
+def builtin_configs(sub: str = "") -> tuple[str, ...]:
+    """Names of the built-in configs (`sub="sweeps"`: of the built-in sweep specs), sorted."""
+    d = builtin_config_dir() / sub
+    return tuple(sorted(p.stem for p in d.glob("*.yaml"))) if d.is_dir() else ()
+
+
+def resolve_config(path: str | Path, sub: str = "", what: str = "config file") -> Path:
+    """A config argument as a file: an existing path as given, else a bare name (`hopper`,
+    `hopper.yaml`) of a built-in config (`sub="sweeps"`: a built-in sweep spec). Raises ConfigError
+    naming the built-in ones when it is neither."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    name = str(path)
+    if "/" not in name and "\\" not in name:
+        q = builtin_config_dir() / sub / (name if name.endswith((".yaml", ".yml")) else name + ".yaml")
+        if q.is_file():
+            return q
+        raise ConfigError(f"{what} '{path}': not found, and not a built-in name (built-in: "
+                          f"{', '.join(builtin_configs(sub))})")
+    raise ConfigError(f"{what} '{path}': not found")
+
+
 def total_steps_note(requested: Any, config: Config) -> str | None:
     """The one-line notice for a `total_steps` that `Config` rounded down to whole updates (None if
     `requested` was already a multiple of horizon)."""
@@ -331,7 +361,8 @@ def total_steps_note(requested: Any, config: Config) -> str | None:
 
 
 def load(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> Config:
-    """Load a YAML config (or the built-in defaults when `path` is None) and apply overrides."""
+    """Load a YAML config (or the built-in defaults when `path` is None) and apply overrides. `path`
+    is a file, or the bare name of a built-in config (`resolve_config`: `--config hopper`)."""
     return from_dict(load_dict(path, overrides))
 
 
@@ -339,9 +370,7 @@ def load_dict(path: str | Path | None = None, overrides: dict[str, Any] | None =
     """The requested settings, before validation: the YAML file's mapping updated by `overrides`."""
     d: dict[str, Any] = {}
     if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"config file '{path}': not found")
+        p = resolve_config(path)
         try:
             loaded = yaml.safe_load(p.read_text()) or {}
         except (OSError, UnicodeDecodeError) as e:
@@ -353,3 +382,80 @@ def load_dict(path: str | Path | None = None, overrides: dict[str, Any] | None =
         d.update(loaded)
     d.update(overrides or {})
     return d
+
+
+# --- reference: what each key means and which values it takes (data for `oc-jax config` and
+# docs/config.md, generated from here; tests/test_config.py checks every field has an entry) -----
+def _env_allowed() -> str:
+    from oc_jax.envs.registry import HOST_PREFIXES, known_envs  # late: no cycle
+
+    return f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}"
+
+
+_POS, _NONNEG, _NUM, _BOOL = "integer >= 1", "integer >= 0", "number", "true / false"
+FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
+    "env": ("environment: a device (MJX) env name, or a host env gym:<gymnasium id> / pyflyt:<PyFlyt id>",
+            "{env}"),
+    "num_options": ("number of options (1 with algo: ppo)", _POS),
+    "total_steps": ("env steps per seed", f"{_POS}, >= horizon"),
+    "num_envs": ("parallel envs per seed", _POS),
+    "horizon": ("env steps per update per seed, across its envs (the paper's T)",
+                f"{_POS}, a multiple of num_envs"),
+    "update_epochs": ("epochs over each rollout (K)", _POS),
+    "num_minibatches": ("minibatches per epoch (M)", f"{_POS}, a divisor of horizon"),
+    "hidden_sizes": ("hidden layer widths of every network", "list of integers >= 1, e.g. [64, 64]"),
+    "activation": ("hidden-layer activation", " / ".join(ACTIVATIONS)),
+    "episode_length": ("time limit: steps before an episode is truncated", _POS),
+    "init_log_std": ("initial log standard deviation of the Gaussian intra-option policies", _NUM),
+    "iters_per_chunk": ("updates per compiled host-loop chunk (the largest divisor of the update count "
+                        "<= this is used)", _POS),
+    "algo": ("oc: option-critic; ppo: PPO = one option that never terminates (no termination net)",
+             " / ".join(ALGOS)),
+    "option_policy": ("policy over options: epsilon_greedy (the paper) or softmax (PPOC)",
+                      " / ".join(OPTION_POLICIES)),
+    "advantage": ("one_step: Q_U - Q (the paper); gae: lambda-returns (PPOC / PPO)",
+                  " / ".join(ADVANTAGES)),
+    "reset_pool": ("device envs: auto-reset states drawn once per rollout, not every step", _BOOL),
+    "lr": ("Adam learning rate", "number > 0"),
+    "epsilon": ("epsilon of the epsilon-greedy policy over options", "number in [0, 1]"),
+    "eta": ("termination margin, eq. (2)", _NUM),
+    "deliberation_cost": ("c, charged on option termination (r_hat = r - c)", "number >= 0"),
+    "clip_eps": ("PPO clip range, eq. (3) (and of the clipped value loss)", "number in (0, 1)"),
+    "gamma": ("discount", "number in [0, 1]"),
+    "ent_coef": ("intra-option entropy bonus", "number >= 0"),
+    "max_grad_norm": ("gradient-norm clip per network and option (or global, global_grad_clip)",
+                      "number > 0 (inf disables)"),
+    "gae_lambda": ("lambda of the lambda-returns (advantage: gae); 0 gives one_step", "number in [0, 1]"),
+    "vf_coef": ("critic loss weight (matters with global_grad_clip; PPO uses 0.5)", "number >= 0"),
+    "option_ent_coef": ("entropy bonus of the softmax policy over options", "number >= 0"),
+    "normalize_obs": ("running mean/std observation normalisation (clipped to +-10)", _BOOL),
+    "normalize_reward": ("scale rewards by the running std of the discounted return", _BOOL),
+    "normalize_advantage": ("per-minibatch advantage standardisation", _BOOL),
+    "clip_value_loss": ("PPO's clipped value loss (clip range clip_eps)", _BOOL),
+    "global_grad_clip": ("one gradient norm over all networks and options (PPO)", _BOOL),
+    "anneal_lr": ("linear decay of lr to 0 over the run (CleanRL)", _BOOL),
+    "seed": ("first seed (seeds are seed .. seed + num_seeds - 1)", _NONNEG),
+    "num_seeds": ("seeds, vmapped in one compiled program", _POS),
+    "tensorboard": ("also write TensorBoard event files", _BOOL),
+    "checkpoint_every": ("chunks between checkpoints (0: only at the end)", _NONNEG),
+    "devices": ("devices to shard seeds and envs over", "all, or an integer >= 1"),
+    "host_vector": ("host envs: gymnasium vector env, sync or async (worker processes)",
+                    " / ".join(HOST_VECTORS)),
+    "host_step_timeout": ("host envs, async: seconds before a step counts as hung (0: never)",
+                          "number >= 0"),
+}
+
+
+def field_reference(c: Config | None = None) -> list[dict[str, Any]]:
+    """One row per config key, in `Config` order: key, value (of `c`, default `Config()`), default,
+    kind (static / traced / host, `FIELD_KINDS`), allowed values and meaning (`FIELD_DOCS`)."""
+    c = c if c is not None else Config()
+    d, default = to_dict(c), to_dict(Config())
+    rows = []
+    for f in dataclasses.fields(Config):
+        meaning, allowed = FIELD_DOCS.get(f.name, ("", ""))
+        rows.append({"key": f.name, "value": d[f.name], "default": default[f.name],
+                     "kind": FIELD_KINDS[f.name],
+                     "allowed": _env_allowed() if allowed == "{env}" else allowed,
+                     "meaning": meaning})
+    return rows

@@ -1,10 +1,13 @@
 """brax's MuJoCo ports on the MJX backend (`backend="mjx"` passed explicitly: brax defaults to
-`generalized`), adapted to `EnvState`.
+`generalized`), adapted to `EnvState`; `BRAX_ENVS` lists the ones that run there.
 
-brax's `inverted_pendulum` (obs 4, act 1) and `walker2d` (obs 17, act 6) behave like gymnasium's
-*v4* envs (reward on the terminal step, Euler integrator, v4 foot friction), not v5. Actions are in
-[-1, 1]; brax rescales them to the actuators' control range. brax reports termination through
-`done`; time limits are added by our `TimeLimit` wrapper, so a brax step is never a truncation.
+brax's ports behave like gymnasium's *v4* envs (e.g. reward on the terminal step, Euler integrator,
+v4 foot friction), not v5. Actions are in [-1, 1]; brax rescales them to the actuators' control
+range. brax reports termination through `done` (hopper, walker2d, ant, humanoid: unhealthy;
+inverted_pendulum / inverted_double_pendulum: the pole fell; halfcheetah, humanoidstandup, reacher,
+pusher: never); time limits are added by our `TimeLimit` wrapper, so a brax step is never a
+truncation. brax's `swimmer` is not here: brax builds it for its `generalized`/`spring`/`positional`
+backends only (`get_environment("swimmer", backend="mjx")` raises "Unsupported backend: mjx").
 """
 
 from __future__ import annotations
@@ -16,7 +19,21 @@ import jax.numpy as jnp
 
 from oc_jax.envs.base import Env, EnvState, initial_state
 
-BRAX_ENVS = ("inverted_pendulum", "walker2d")
+# name -> (observation size, action size) of brax's default construction on MJX. Kept as data so
+# that listing the envs needs no MJX reset (brax's `observation_size` runs one, eagerly); checked
+# against a jitted reset of every env in tests/test_envs.py.
+BRAX_ENVS: dict[str, tuple[int, int]] = {
+    "inverted_pendulum": (4, 1),
+    "inverted_double_pendulum": (8, 1),
+    "hopper": (11, 3),
+    "walker2d": (17, 6),
+    "halfcheetah": (17, 6),
+    "ant": (27, 8),
+    "humanoid": (244, 17),
+    "humanoidstandup": (244, 17),
+    "reacher": (11, 2),
+    "pusher": (23, 7),
+}
 
 
 class BraxMJXEnv(Env):
@@ -43,6 +60,8 @@ class BraxMJXEnv(Env):
 
     @property
     def observation_size(self) -> int:
+        if self.name in BRAX_ENVS:  # brax's own property runs an (eager) MJX reset
+            return BRAX_ENVS[self.name][0]
         return int(self.brax_env.observation_size)
 
     @property

@@ -1,7 +1,9 @@
 """`make_env(name)`: the one place that maps env names to constructors, with the standard wrappers.
 
-Known names: brax MJX ports (`inverted_pendulum`, `walker2d`), `quadx_waypoints` (the JAX twin of
-PyFlyt's QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and the probe envs used by tests
+Known names: brax's MJX ports (`oc_jax.envs.mjx.BRAX_ENVS`: inverted_pendulum,
+inverted_double_pendulum, hopper, walker2d, halfcheetah, ant, humanoid, humanoidstandup, reacher,
+pusher), `quadx_waypoints` (the JAX twin of PyFlyt's QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and
+the probe envs used by tests
 (`probe_constant`, `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
 stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a
 `UnknownEnvError` listing the known ones.
@@ -12,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from oc_jax.envs.base import Env, wrap
+from oc_jax.envs.mjx import BRAX_ENVS
 
 
 class UnknownEnvError(ValueError):
@@ -46,8 +49,7 @@ def _probe_counter() -> Env:
 
 
 _REGISTRY: dict[str, Callable[[], Env]] = {
-    "inverted_pendulum": _brax("inverted_pendulum"),
-    "walker2d": _brax("walker2d"),
+    **{n: _brax(n) for n in BRAX_ENVS},  # brax itself is imported only when one is built
     "quadx_waypoints": _quadx_waypoints,  # JAX twin of pyflyt:QuadX-Waypoints-v4 (envs/quadx.py)
     "probe_constant": _probe_constant,
     "probe_counter": _probe_counter,
@@ -60,6 +62,20 @@ HOST_PREFIXES = ("gym:", "pyflyt:")  # host-stepped envs (oc_jax/envs/host.py, o
 def is_host_env(name: str) -> bool:
     """`gym:<gymnasium id>` / `pyflyt:<PyFlyt id>`: stepped on the host, not inside jit."""
     return isinstance(name, str) and name.startswith(HOST_PREFIXES) and len(name.split(":", 1)[1]) > 0
+
+
+PROBE_ENVS = ("probe_constant", "probe_counter")  # known answers, for tests
+
+
+def env_sizes(name: str) -> tuple[int, int] | None:
+    """(observation size, action size) of a registered device env without an MJX reset or compile
+    (brax's from `BRAX_ENVS`; the others are cheap to build); None for a name that is not registered."""
+    if name in BRAX_ENVS:
+        return BRAX_ENVS[name]
+    if name not in _REGISTRY:
+        return None
+    env = _REGISTRY[name]()
+    return int(env.observation_size), int(env.action_size)
 
 
 def known_envs() -> tuple[str, ...]:

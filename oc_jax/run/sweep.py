@@ -46,6 +46,7 @@ from oc_jax.core.config import (
     from_dict,
     load,
     parse_overrides,
+    resolve_config,
     to_dict,
 )
 from oc_jax.envs.registry import is_host_env
@@ -93,9 +94,7 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
     """Sweep spec from a YAML file and/or arguments (arguments win)."""
     d: dict[str, Any] = {}
     if spec_path is not None:
-        p = Path(spec_path)
-        if not p.is_file():
-            raise SweepError(f"sweep spec '{spec_path}': not found")
+        p = resolve_config(spec_path, "sweeps", "sweep spec")  # a file, or a built-in spec's name
         try:
             d = yaml.safe_load(p.read_text()) or {}
         except yaml.YAMLError as e:
@@ -107,6 +106,8 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
         if unknown:
             raise SweepError(f"sweep spec key '{unknown[0]}': known keys are {', '.join(SPEC_KEYS)}")
     base_path = config if config is not None else d.get("config")
+    if config is None and base_path is not None and (p.parent / str(base_path)).is_file():
+        base_path = p.parent / str(base_path)  # a spec's `config:` is relative to the spec file
     sets = {**(d.get("set") or {}), **(overrides or {})}
     base = load(base_path, sets)
     g: dict[str, list[Any]] = {}

@@ -1,0 +1,30 @@
+# Our PPO baseline (algo: ppo) on MJX Hopper, the CleanRL / SB3 MuJoCo defaults of configs/ppo_walker2d.yaml
+# (rollout 2048 = 8 envs x 256, 32 minibatches, 10 epochs, lr 3e-4 annealed, GAE(0.95), clip 0.2,
+# vf_coef 0.5, global grad-norm clip 0.5, observation/reward/advantage normalisation, 64x64 tanh).
+#   oc-jax train --config ppo_hopper --seeds 4
+env: hopper
+algo: ppo
+num_options: 1
+total_steps: 1000000
+num_envs: 8
+horizon: 2048
+update_epochs: 10
+num_minibatches: 32
+hidden_sizes: [64, 64]
+activation: tanh
+episode_length: 1000
+advantage: gae
+gae_lambda: 0.95
+gamma: 0.99
+lr: 0.0003
+anneal_lr: true
+clip_eps: 0.2
+clip_value_loss: true
+vf_coef: 0.5
+ent_coef: 0.0
+max_grad_norm: 0.5
+global_grad_clip: true
+normalize_obs: true
+normalize_reward: true
+normalize_advantage: true
+iters_per_chunk: 4

@@ -1,0 +1,71 @@
+"""`oc-jax envs` / `oc-jax config` listings and docs/config.md, all generated from the code's data;
+built-in configs and sweep specs found by name from any directory."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from oc_jax import cli
+from oc_jax.core import config as cfg
+from oc_jax.envs.mjx import BRAX_ENVS
+from oc_jax.report import reference
+from oc_jax.run import sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_every_config_field_is_documented():
+    fields = [f.name for f in dataclasses.fields(cfg.Config)]
+    assert list(cfg.FIELD_DOCS) == fields  # same keys, in the dataclass's order
+    assert all(meaning and allowed for meaning, allowed in cfg.FIELD_DOCS.values())
+    rows = cfg.field_reference(cfg.load("hopper"))
+    assert [r["key"] for r in rows] == fields
+    env = rows[0]
+    assert env["value"] == "hopper" and env["default"] == "inverted_pendulum" and "ant" in env["allowed"]
+
+
+def test_docs_config_md_is_generated_and_current():
+    assert (ROOT / "docs" / "config.md").read_text() == reference.config_markdown(), \
+        "regenerate: python -m oc_jax.report.reference > docs/config.md"
+
+
+def test_envs_lists_device_envs_with_sizes_and_host_prefixes(capsys):
+    assert cli.main(["envs"]) == 0
+    out = capsys.readouterr().out
+    for name, (obs, act) in BRAX_ENVS.items():
+        assert any(line.split() == [name, str(obs), str(act)] for line in out.splitlines()), name
+    assert "gym:<gymnasium id>" in out and "pyflyt:<PyFlyt id>" in out and "ppo_hopper" in out
+
+
+def test_config_by_builtin_name_from_an_empty_directory(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["config", "--config", "ppo_hopper", "--set", "lr=1e-3"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    row = {line.split()[0]: line for line in out[2:] if line.strip() and not line.startswith("*")}
+    assert row["env"].split()[1] == "*hopper" and row["algo"].split()[1] == "*ppo"
+    assert row["lr"].split()[1:3] == ["*0.001", "traced"] and row["seed"].split()[1:3] == ["0", "host"]
+    assert cfg.load("hopper.yaml") == cfg.load(ROOT / "configs" / "hopper.yaml")
+    assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_unknown_config_name_exits_2_naming_the_builtin_ones(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["config", "--config", "hoper"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "'hoper'" in err and "hopper" in err and "ppo_ant" in err
+    with pytest.raises(cfg.ConfigError, match="not found$"):
+        cfg.load("no/such/file.yaml")
+
+
+def test_sweep_spec_by_name_and_config_relative_to_the_spec(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    spec = sweep.make_spec("figure1_walker2d_small")  # a built-in spec; its config: a built-in name
+    assert spec.base["env"] == "walker2d" and spec.grid["num_options"] == [1, 2, 4]
+    d = tmp_path / "specs"
+    d.mkdir()
+    (d / "base.yaml").write_text("env: hopper\ntotal_steps: 4096\n")
+    (d / "s.yaml").write_text("config: base.yaml\noptions: [1, 2]\n")
+    monkeypatch.chdir(ROOT)  # the spec's config is found next to the spec, not in the cwd
+    spec = sweep.make_spec(d / "s.yaml")
+    assert spec.base["env"] == "hopper" and spec.base["total_steps"] == 4096
