@@ -69,3 +69,37 @@ def test_sweep_spec_by_name_and_config_relative_to_the_spec(tmp_path, monkeypatc
     monkeypatch.chdir(ROOT)  # the spec's config is found next to the spec, not in the cwd
     spec = sweep.make_spec(d / "s.yaml")
     assert spec.base["env"] == "hopper" and spec.base["total_steps"] == 4096
+
+
+def test_pyproject_ships_every_subpackage_and_the_configs():
+    import tomllib
+
+    from setuptools import find_packages
+
+    tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+    assert set(find_packages(str(ROOT), include=["oc_jax*"])) <= set(tool["packages"])
+    assert tool["package-dir"]["oc_jax.configs"] == "configs"
+    assert tool["package-data"]["oc_jax.configs"] == ["*.yaml"]
+
+
+@pytest.mark.slow
+def test_wheel_carries_the_configs_and_finds_them_from_an_empty_directory(tmp_path):
+    import os
+    import subprocess
+    import sys
+    import zipfile
+
+    subprocess.run([sys.executable, "-m", "pip", "wheel", str(ROOT), "--no-deps", "-q", "-w",
+                    str(tmp_path / "w")], check=True)
+    (whl,) = (tmp_path / "w").glob("*.whl")
+    names = zipfile.ZipFile(whl).namelist()
+    shipped = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "configs").rglob("*.yaml"))
+    assert sorted(n[len("oc_jax/"):] for n in names if n.endswith(".yaml")) == shipped
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
+                    str(tmp_path / "site"), str(whl)], check=True)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "site")}
+    out = subprocess.run([sys.executable, "-m", "oc_jax", "config", "--config", "ppo_hopper"], cwd=empty,
+                         env=env, capture_output=True, text=True, check=True).stdout
+    assert "*hopper" in out and list(empty.iterdir()) == []
