@@ -103,3 +103,49 @@ def test_inverted_pendulum_one_option_learns():
     ret = np.asarray(m["episode_return"][0])
     assert ret[0] < 15
     assert np.nanmean(ret[-3:]) > 50, ret
+
+
+PADDED_KS = (1, 2, 4)
+
+
+@pytest.mark.parametrize("option_policy", [
+    "epsilon_greedy", pytest.param("softmax", marks=pytest.mark.slow)])  # ~100 s CPU each
+def test_padded_program_runs_each_option_count_as_its_plain_program(option_policy):
+    """One program 4 options wide, with k = 1, 2, 4 active options vmapped: each k's metrics equal
+    the plain k-option program's (same key: same init, same option draws), the [O] statistics read
+    0 / NaN beyond k, and inactive parameters stay bit-identical to their init."""
+    from oc_jax.core.analysis import PER_OPTION_KEYS, cut_options
+
+    base = dict({k: v for k, v in PROBE.items() if k != "num_options"}, env="probe_counter",
+                episode_length=9, total_steps=64 * 3, epsilon=0.5,
+                option_policy=option_policy)
+    padded = Config(**base, num_options=4, max_options=4)
+    tr = make_train(padded)
+    key = jax.random.PRNGKey(7)
+    hp = jax.tree.map(lambda *x: jnp.stack(x), *[padded.replace(num_options=k).hparams()
+                                                 for k in PADDED_KS])
+    keys = jnp.stack([key] * len(PADDED_KS))
+    init = jax.jit(jax.vmap(tr.init))(keys, hp)
+    state, m = jax.jit(jax.vmap(lambda s, h: tr.train_chunk(s, h)))(init, hp)
+    state, m = jax.device_get((state, m))
+    for i, k in enumerate(PADDED_KS):
+        plain = Config(**base, num_options=k)
+        ptr = make_train(plain)
+        _, m_plain = jax.device_get(jax.jit(ptr.train_chunk)(jax.jit(ptr.init)(key, plain.hparams()),
+                                                            plain.hparams()))
+        mine = cut_options({n: v[i] for n, v in m.items()}, k, axis=1)
+        assert set(mine) == set(m_plain)
+        for n in m_plain:
+            np.testing.assert_allclose(np.asarray(mine[n], float), np.asarray(m_plain[n], float),
+                                       rtol=2e-4, atol=1e-5, err_msg=f"k={k} {n}")
+        usage = m["option_usage"][i]  # [iters, 4]
+        assert np.all(usage[:, k:] == 0) and np.allclose(usage[:, :k].sum(-1), 1.0)
+        assert np.all(np.isnan(m["option_beta"][i][:, k:]))
+        for group in ("policy", "termination"):  # inactive slots: bit-identical to their init
+            for a, b in zip(jax.tree.leaves(state.params[group]), jax.tree.leaves(init.params[group])):
+                np.testing.assert_array_equal(a[i, k:], np.asarray(b)[i, k:])
+        q_kernel = state.params["critic"]["params"]["q"]["Dense_2"]["kernel"][i]
+        np.testing.assert_array_equal(q_kernel[:, k:],
+                                      np.asarray(init.params["critic"]["params"]["q"]["Dense_2"]
+                                                 ["kernel"])[i][:, k:])
+    assert set(PER_OPTION_KEYS) <= set(m)

@@ -24,7 +24,9 @@ evaluation trace on the host (`oc_jax.report.evaluate`). The statistics, per hor
                                         duration is <= 1.5 steps (options became primitive
                                         actions); always 0.0 with one option.
 
-Empty means are NaN (e.g. no option ended in the trace).
+Empty means are NaN (e.g. no option ended in the trace). With a padded option axis (config
+`max_options`) the [O] statistics are max_options wide, inactive options reading 0 (usage, histogram)
+or NaN (means); `cut_options` cuts them back to a run's own k (`PER_OPTION_KEYS`).
 """
 
 from __future__ import annotations
@@ -39,6 +41,13 @@ DURATION_BIN_EDGES = (1, 2, 3, 5, 9, 17, 33, 65, 129, 257, 513, 1025)
 NUM_DURATION_BINS = len(DURATION_BIN_EDGES)
 COLLAPSE_USAGE = 0.95  # one option on more than this share of steps
 COLLAPSE_DURATION = 1.5  # mean option duration at or below this many steps
+PER_OPTION_KEYS = ("option_usage", "option_duration_by_option", "option_duration_hist", "option_beta")
+
+
+def cut_options(metrics: dict, k: int, axis: int = 0) -> dict:
+    """The [O] statistics (`PER_OPTION_KEYS`, option axis `axis`) cut to the first k options."""
+    return {n: (np.take(np.asarray(v), np.arange(k), axis=axis) if n in PER_OPTION_KEYS else v)
+            for n, v in metrics.items()}
 
 
 def duration_bin_labels() -> list[str]:
@@ -70,7 +79,8 @@ def entropy(probs: jax.Array) -> jax.Array:
 def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: jax.Array,
                  option_terminated: jax.Array, done: jax.Array, next_beta: jax.Array,
                  option_probs: jax.Array, num_options: int,
-                 valid: jax.Array | None = None) -> dict[str, jax.Array]:
+                 valid: jax.Array | None = None,
+                 num_active: jax.Array | None = None) -> dict[str, jax.Array]:
     """The option statistics of one trace (see the module docstring for each key).
 
     option [T, N] int: w_t, active at s_t.
@@ -80,7 +90,8 @@ def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: ja
     done [T, N] bool: the episode ended at s_{t+1} (terminated or truncated).
     next_beta [T, N, O]: beta_.(s_{t+1});  option_probs [T, N, O]: pi_Omega(.|s_{t+1}).
     valid [T, N] bool (default all): steps that belong to the trace (evaluation episodes padded
-    after their end). Returns a dict of scalars, [O] and [O, B] arrays.
+    after their end). num_active (traced, padded option axis): how many options are in play
+    (default num_options). Returns a dict of scalars, [O] and [O, B] arrays.
     """
     valid = jnp.ones(option.shape, bool) if valid is None else jnp.asarray(valid, bool)
     onehot = jax.nn.one_hot(option, num_options, dtype=jnp.float32)  # [T, N, O]
@@ -103,7 +114,8 @@ def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: ja
     cont = live[:-1] & valid[1:]
     switched = option[1:] != option[:-1]
     mean_dur = masked_mean(dur, ended)
-    collapse = (num_options > 1) & ((jnp.max(usage) > COLLAPSE_USAGE)
+    n_opt = num_options if num_active is None else num_active
+    collapse = (n_opt > 1) & ((jnp.max(usage) > COLLAPSE_USAGE)
                                     | (mean_dur <= COLLAPSE_DURATION))
     return {
         "option_usage": usage,

@@ -13,6 +13,12 @@ is one of three kinds (see `FIELD_KINDS`):
   floats, so an ablation of them is one compiled program vmapped over the switch settings.
 * ``host``    -- read only by the host shell (seed, number of seeds, logging).
 
+Option count as data: ``max_options`` (static) is the network width; unset, it equals
+``num_options`` and the program is the plain k-option one. Set (>= num_options), the networks are
+``max_options`` wide and ``num_options`` enters the program as the traced leaf
+``HParams.num_active_options``: options >= num_options are inactive (never chosen, no gradient,
+parameters and Adam states fixed), so cells with 1, 2 and 4 options vmap through one program.
+
 Every invalid value raises `ConfigError` with one line naming the field and the allowed values.
 Sizes are bounded so that no on-device counter overflows: the step counters and seed indices are int32,
 so `total_steps`, every other count, and `seed + num_seeds - 1` are at most 2**31 - 1 (`INT32_MAX`).
@@ -57,6 +63,7 @@ class Config:
     option_policy: str = "epsilon_greedy"  # policy over options: epsilon_greedy (paper) | softmax (PPOC)
     advantage: str = "one_step"  # one_step: Q_U - Q (paper) | gae: lambda-returns (PPOC / PPO)
     reset_pool: bool = False  # device envs: auto-reset states drawn once per rollout, not every step
+    max_options: int | None = None  # network width; None: num_options (set: num_options is traced)
     # --- traced: hyper-parameters (HParams) ---------------------------------------------------
     lr: float = 3e-4
     epsilon: float = 0.15  # epsilon-greedy policy over options
@@ -111,8 +118,14 @@ class Config:
         n = self.num_iterations
         return max(d for d in range(1, min(self.iters_per_chunk, n) + 1) if n % d == 0)
 
+    @property
+    def option_width(self) -> int:
+        """Width of the option axis of the networks and of [O] metrics (max_options, else num_options)."""
+        return self.num_options if self.max_options is None else self.max_options
+
     def hparams(self) -> HParams:
-        return HParams(**{k: jnp.float32(getattr(self, k)) for k in TRACED_FIELDS})
+        return HParams(**{k: jnp.float32(getattr(self, k)) for k in TRACED_FIELDS},
+                       num_active_options=jnp.float32(self.num_options))
 
     def replace(self, **kw: Any) -> Config:
         return from_dict({**to_dict(self), **kw})
@@ -139,9 +152,10 @@ class HParams:
     clip_value_loss: jnp.ndarray
     global_grad_clip: jnp.ndarray
     anneal_lr: jnp.ndarray
+    num_active_options: jnp.ndarray  # config.num_options; read only when max_options is set
 
 
-TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams))
+TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams) if f.name != "num_active_options")
 TRACED_SWITCHES = ("normalize_obs", "normalize_reward", "normalize_advantage", "clip_value_loss",
                    "global_grad_clip", "anneal_lr")
 HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every", "devices", "host_vector",
@@ -178,6 +192,9 @@ def _validate(c: Config) -> None:
         v = getattr(c, name)
         _check(isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= INT32_MAX, name,
                f"an integer in [1, {INT32_MAX}]", v)
+    _check(c.max_options is None or (isinstance(c.max_options, int) and not isinstance(c.max_options, bool)
+                                     and c.max_options >= c.num_options), "max_options",
+           f"unset (null) or an integer >= num_options={c.num_options}", c.max_options)
     for name in ("seed", "checkpoint_every"):
         v = getattr(c, name)
         _check(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= INT32_MAX, name,
@@ -203,6 +220,7 @@ def _validate(c: Config) -> None:
     if c.algo == "ppo":
         _check(c.num_options == 1, "num_options", "1 with algo: ppo (PPO is the one-option agent)",
                c.num_options)
+        _check(c.max_options in (None, 1), "max_options", "unset or 1 with algo: ppo", c.max_options)
         _check(c.option_policy == "epsilon_greedy", "option_policy",
                "epsilon_greedy with algo: ppo (one option: nothing to choose)", c.option_policy)
     for name in ("tensorboard", "reset_pool") + TRACED_SWITCHES:
@@ -264,6 +282,11 @@ def _coerce(key: str, value: Any) -> Any:
         if any(v is None for v in out):
             raise ConfigError(f"config field 'hidden_sizes': must be a list of integers (got {value!r})")
         return out
+    if key == "max_options":  # null / None: the plain program (width num_options)
+        if value is None or (isinstance(value, str) and value.strip().lower() in ("none", "null", "")):
+            return None
+        i = _as_int(value)
+        return value if i is None else i
     if key == "devices":  # "all" or a count; "4" from a quoted YAML value counts too
         return int(value) if isinstance(value, str) and value.strip().isdigit() else value
     if isinstance(default, bool) or t == "bool":

@@ -14,6 +14,10 @@ Targets (`prepare`): the paper's one-step Q_U (`advantage: one_step`) or option-
 Gradient clipping: each network (and each option) is clipped to max_grad_norm, or, with the traced
 switch `global_grad_clip`, the norm of all gradients together is, as PPO implementations do.
 `anneal_lr` scales lr linearly to 0 over the run (train.lr_schedule passes the scale).
+
+Padded networks (config `max_options`): inactive options have no samples, so no gradient; their
+policy/termination parameters and Adam states are gated like a starved option's, and the critic's
+(and selector's) output columns for them get exactly zero gradient, so Adam leaves them unchanged.
 """
 
 from __future__ import annotations
@@ -87,7 +91,8 @@ def apply_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams,
 def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams,
             advantage: str = "one_step") -> LossInputs:
     """Fix this update's targets with the rollout-time networks, then flatten [T, N] -> [B]."""
-    v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q)  # [T, N]
+    active = nets.active(hp)  # [O] options in play (None: all)
+    v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q, active)  # [T, N]
     cont = continuation(batch.next_q, batch.next_beta, batch.option, v_star)  # U(s', w)
     r_hat = reward_hat(batch.reward, batch.option_terminated, hp.deliberation_cost)
     if advantage == "gae":
@@ -96,7 +101,7 @@ def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams
     else:  # the paper's one-step Q_U (section 1.1)
         target = r_hat + hp.gamma * (1.0 - batch.terminated.astype(r_hat.dtype)) * cont
     v_next = option_value(batch.next_q,
-                          option_probs(nets, params, batch.next_obs, batch.next_q, hp.epsilon))
+                          option_probs(nets, params, batch.next_obs, batch.next_q, hp.epsilon, active))
     q_old = take(nets.q(params, batch.obs), batch.option)
     data = LossInputs(
         obs=batch.obs, next_obs=batch.next_obs, option=batch.option, action=batch.action,

@@ -17,6 +17,11 @@ Beyond the paper (each a config switch, README "Algorithm switches"): lambda-ret
 bootstrapping (`advantage: gae`, PPOC), a learned softmax policy over options (`option_policy:
 softmax`, PPOC), PPO's clipped value loss and per-minibatch advantage standardisation. With one option
 and no terminations the same functions are exactly PPO with GAE (`algo: ppo`).
+
+Padded option axis (config `max_options`): the functions over options take `active`, an [O] bool
+mask of the options in play (None: all). Inactive options are excluded from the epsilon-greedy
+argmax and its uniform draw, from max Q, V_Omega and the softmax policy over options; their losses
+have no samples, hence no gradient. Random draws equal those of the plain k-option program.
 """
 
 from __future__ import annotations
@@ -30,15 +35,22 @@ from oc_jax.core.networks import OptionCriticNets, gaussian_entropy, gaussian_lo
 
 
 # --- policy over options ---------------------------------------------------------------------------
-def epsilon_greedy_probs(q: jax.Array, epsilon: jax.Array) -> jax.Array:
+def mask_options(x: jax.Array, active: jax.Array | None, fill: float = -jnp.inf) -> jax.Array:
+    """x [..., O] with inactive options set to `fill` (x itself when active is None)."""
+    return x if active is None else jnp.where(active, x, fill)
+
+
+def epsilon_greedy_probs(q: jax.Array, epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
     """pi_Omega(w|s) for epsilon-greedy over Q_Omega: q [..., O] -> probs [..., O].
 
     With probability epsilon a uniformly random option (the greedy one included), else the greedy
-    one (ties broken to the lowest index, as argmax does).
+    one (ties broken to the lowest index, as argmax does); inactive options get probability 0.
     """
     num_options = q.shape[-1]
-    greedy = jax.nn.one_hot(jnp.argmax(q, axis=-1), num_options)
-    return (1.0 - epsilon) * greedy + epsilon / num_options
+    greedy = jax.nn.one_hot(jnp.argmax(mask_options(q, active), axis=-1), num_options)
+    if active is None:
+        return (1.0 - epsilon) * greedy + epsilon / num_options
+    return ((1.0 - epsilon) * greedy + epsilon / active.sum()) * active
 
 
 def option_value(q: jax.Array, probs: jax.Array) -> jax.Array:
@@ -46,32 +58,46 @@ def option_value(q: jax.Array, probs: jax.Array) -> jax.Array:
     return jnp.sum(probs * q, axis=-1)
 
 
-def select_option(rng: jax.Array, q: jax.Array, epsilon: jax.Array) -> jax.Array:
-    """Sample w ~ epsilon-greedy(Q_Omega(s, .)): q [..., O] -> int32 [...]."""
+def select_option(rng: jax.Array, q: jax.Array, epsilon: jax.Array,
+                  active: jax.Array | None = None) -> jax.Array:
+    """Sample w ~ epsilon-greedy(Q_Omega(s, .)): q [..., O] -> int32 [...]. The uniform draw is
+    over the k active options (the same integers as the plain k-option program draws)."""
     k_explore, k_random = jax.random.split(rng)
-    random = jax.random.randint(k_random, q.shape[:-1], 0, q.shape[-1])
+    n = q.shape[-1] if active is None else active.sum().astype(jnp.int32)
+    random = jax.random.randint(k_random, q.shape[:-1], 0, n)
     explore = jax.random.uniform(k_explore, q.shape[:-1]) < epsilon
-    return jnp.where(explore, random, jnp.argmax(q, axis=-1)).astype(jnp.int32)
+    return jnp.where(explore, random, jnp.argmax(mask_options(q, active), axis=-1)).astype(jnp.int32)
 
 
-def sample_option(rng: jax.Array, logits: jax.Array) -> jax.Array:
-    """Sample w ~ softmax(logits) (the learned policy over options): [..., O] -> int32 [...]."""
-    return jax.random.categorical(rng, logits, axis=-1).astype(jnp.int32)
+def sample_option(rng: jax.Array, logits: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """Sample w ~ softmax(logits) (the learned policy over options): [..., O] -> int32 [...].
+
+    Padded: the draw of the plain k-option program (categorical over the first k logits, whose
+    Gumbel noise has shape [..., k]) for every k, the one with k = active.sum() kept."""
+    if active is None:
+        return jax.random.categorical(rng, logits, axis=-1).astype(jnp.int32)
+    width = logits.shape[-1]
+    draws = jnp.stack([jax.random.categorical(rng, logits[..., :k], axis=-1)
+                       for k in range(1, width + 1)])  # [O, ...]
+    idx = jnp.clip(active.sum().astype(jnp.int32) - 1, 0, width - 1)
+    return draws[idx].astype(jnp.int32)
 
 
 def option_probs(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
-                 epsilon: jax.Array) -> jax.Array:
+                 epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
     """pi_Omega(.|s) of the active policy over options: obs [..., D], q [..., O] -> [..., O]."""
     if nets.selector is None:
-        return epsilon_greedy_probs(q, epsilon)
-    return jax.nn.softmax(nets.option_logits(params, obs), axis=-1)
+        return epsilon_greedy_probs(q, epsilon, active)
+    return jax.nn.softmax(mask_options(nets.option_logits(params, obs), active), axis=-1)
 
 
-def bootstrap_value(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array) -> jax.Array:
+def bootstrap_value(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
+                    active: jax.Array | None = None) -> jax.Array:
     """V*(s) of the Q_U bootstrap: max Q for epsilon-greedy (the paper), E_pi Q for softmax. [...]"""
     if nets.selector is None:
-        return jnp.max(q, axis=-1)
-    return option_value(q, jax.nn.softmax(nets.option_logits(params, obs), axis=-1))
+        return jnp.max(mask_options(q, active), axis=-1)
+    return option_value(q, jax.nn.softmax(mask_options(nets.option_logits(params, obs), active),
+                                          axis=-1))
 
 
 def take(x: jax.Array, option: jax.Array) -> jax.Array:
@@ -177,8 +203,8 @@ def critic_loss(q: jax.Array, target: jax.Array, q_old: jax.Array | None = None,
     return jnp.where(clip > 0.5, jnp.maximum(loss, jnp.square(target - q_clipped)), loss)
 
 
-def option_policy_loss(logits: jax.Array, q: jax.Array, weight: jax.Array,
-                       ent_coef: jax.Array) -> tuple[jax.Array, jax.Array]:
+def option_policy_loss(logits: jax.Array, q: jax.Array, weight: jax.Array, ent_coef: jax.Array,
+                       active: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Learned softmax policy over options at the arrival states s_{t+1} -> (loss [B], entropy [B]).
 
     The option-value on arrival, U(s', w) = (1 - beta_w(s')) Q(s', w) + beta_w(s') V_Omega(s'),
@@ -186,11 +212,11 @@ def option_policy_loss(logits: jax.Array, q: jax.Array, weight: jax.Array,
     dU/dtheta = beta_w(s') sum_w' dpi_Omega(w'|s')/dtheta Q(s', w'): an exact expectation over
     options (no sampled option, so no baseline is needed and none depends on the chosen option).
     loss = -weight * (sum_w' pi Q + ent_coef H(pi)) with weight = stop_grad(beta_w(s')) [B],
-    logits / q [B, O].
+    logits / q [B, O]; inactive options (`active`) have probability 0 and add nothing.
     """
-    log_p = jax.nn.log_softmax(logits, axis=-1)
+    log_p = jax.nn.log_softmax(mask_options(logits, active), axis=-1)
     p = jnp.exp(log_p)
-    entropy = -jnp.sum(p * log_p, axis=-1)
+    entropy = -jnp.sum(p * mask_options(log_p, active, 0.0), axis=-1)
     value = jnp.sum(p * jax.lax.stop_gradient(q), axis=-1)
     return -jax.lax.stop_gradient(weight) * (value + ent_coef * entropy), entropy
 
@@ -272,7 +298,8 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
     }
     if nets.selector is not None:
         omega, omega_ent = option_policy_loss(nets.option_logits(params, mb.next_obs), mb.next_q,
-                                              mb.next_beta * live, hp.option_ent_coef)
+                                              mb.next_beta * live, hp.option_ent_coef,
+                                              nets.active(hp))
         total = total + omega.mean()
         metrics["loss/option_policy"] = omega.mean()
         metrics["loss/option_entropy"] = omega_ent.mean()

@@ -17,6 +17,12 @@ option that never terminates, so both share every loss and update function.
 Stacking over options makes "update option w" a slice of the option axis, so the learner can give
 each option its own optimizer state with `jax.vmap` (see learner.py).
 
+Padded networks (`padded=True`, config `max_options`): the option axis is `max_options` wide and the
+number of active options k is traced (`HParams.num_active_options`; `active` gives the [O] mask).
+`init(rng, obs_size, num_active=k)` gives the active slots exactly the parameters the plain
+k-option networks get from the same key (every k's init is computed and the right one selected,
+so no key or orthogonal init depends on the width); inactive slots hold the full-width init.
+
 Actions: the Gaussian sample is *clipped* to the env's bounds before it is sent to the env (SB3's
 choice); the log-probability is that of the unclipped sample, which is what the PPO ratio needs.
 """
@@ -121,12 +127,28 @@ class OptionCriticNets(NamedTuple):
     termination: Terminations | None
     critic: Critic
     selector: OptionSelector | None = None
+    padded: bool = False  # option axis max_options wide, the active count traced
 
     @property
     def num_options(self) -> int:
+        """Width of the option axis (max_options when padded)."""
         return self.critic.num_options
 
-    def init(self, rng: jax.Array, obs_size: int) -> dict:
+    def active(self, hp) -> jax.Array | None:
+        """[O] bool mask of the active options (hp.num_active_options), or None when not padded."""
+        if not self.padded:
+            return None
+        return jnp.arange(self.num_options) < hp.num_active_options
+
+    def with_width(self, num_options: int) -> OptionCriticNets:
+        """The same networks, `num_options` wide and not padded."""
+        return OptionCriticNets(*(None if m is None else m.clone(num_options=num_options)
+                                  for m in (self.policy, self.termination, self.critic, self.selector)))
+
+    def init(self, rng: jax.Array, obs_size: int, num_active: jax.Array | None = None) -> dict:
+        """Parameters; padded networks take the traced active count `num_active` (default: all)."""
+        if self.padded and num_active is not None:
+            return self._init_padded(rng, obs_size, num_active)
         k1, k2, k3 = jax.random.split(rng, 3)
         k4 = jax.random.fold_in(rng, 3)  # selector key apart: the other keys match earlier versions
         x = jnp.zeros((obs_size,), jnp.float32)
@@ -136,6 +158,17 @@ class OptionCriticNets(NamedTuple):
         if self.selector is not None:
             params["selector"] = self.selector.init(k4, x)
         return params
+
+    def _init_padded(self, rng: jax.Array, obs_size: int, num_active: jax.Array) -> dict:
+        """The plain k-option init in the first k slots of the full-width init, k = num_active."""
+        width = self.num_options
+        full = self.with_width(width).init(rng, obs_size)
+        candidates = []
+        for k in range(1, width + 1):
+            plain = self.with_width(k).init(rng, obs_size)
+            candidates.append(jax.tree.map(_pad_option_axis, plain, full))
+        idx = jnp.clip(jnp.asarray(num_active).astype(jnp.int32) - 1, 0, width - 1)
+        return jax.tree.map(lambda *xs: jnp.stack(xs)[idx], *candidates)
 
     def pi(self, params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         return self.policy.apply(params["policy"], obs)
@@ -153,23 +186,36 @@ class OptionCriticNets(NamedTuple):
         return self.selector.apply(params["selector"], obs)
 
 
+def _pad_option_axis(plain: jax.Array, full: jax.Array) -> jax.Array:
+    """`full` with `plain` in the first k entries of the one axis where their shapes differ (the
+    option axis; `plain` itself when the shapes agree)."""
+    diff = [a for a, (p, f) in enumerate(zip(plain.shape, full.shape)) if p != f]
+    if not diff:
+        return plain
+    k = plain.shape[diff[0]]
+    rest = jax.lax.slice_in_dim(full, k, full.shape[diff[0]], axis=diff[0])
+    return jnp.concatenate([plain, rest], axis=diff[0])
+
+
 def make_networks(num_options: int, action_size: int, hidden_sizes: Sequence[int] = (64, 64),
                   activation: str = "tanh", init_log_std: float = 0.0, terminations: bool = True,
-                  option_policy: str = "epsilon_greedy") -> OptionCriticNets:
+                  option_policy: str = "epsilon_greedy", padded: bool = False) -> OptionCriticNets:
     hs = tuple(hidden_sizes)
     return OptionCriticNets(
         policy=OptionPolicies(num_options, action_size, hs, activation, init_log_std),
         termination=Terminations(num_options, hs, activation) if terminations else None,
         critic=Critic(num_options, hs, activation),
         selector=OptionSelector(num_options, hs, activation) if option_policy == "softmax" else None,
+        padded=padded,
     )
 
 
 def networks_for(config, action_size: int) -> OptionCriticNets:
-    """The networks a `Config` asks for (algo, option_policy, sizes)."""
-    return make_networks(config.num_options, action_size, config.hidden_sizes, config.activation,
+    """The networks a `Config` asks for (algo, option_policy, sizes; max_options wide and padded
+    when max_options is set)."""
+    return make_networks(config.option_width, action_size, config.hidden_sizes, config.activation,
                          config.init_log_std, terminations=config.algo != "ppo",
-                         option_policy=config.option_policy)
+                         option_policy=config.option_policy, padded=config.max_options is not None)
 
 
 def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:

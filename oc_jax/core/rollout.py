@@ -80,11 +80,12 @@ def act(nets: OptionCriticNets, params: dict, obs: jax.Array, option: jax.Array,
 
 
 def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
-                  epsilon: jax.Array, rng: jax.Array) -> jax.Array:
-    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D]."""
+                  epsilon: jax.Array, rng: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D];
+    only the `active` options [O] (`nets.active(hp)`; None: all) can be chosen."""
     if nets.selector is None:
-        return select_option(rng, q, epsilon)
-    return sample_option(rng, nets.option_logits(params, obs))
+        return select_option(rng, q, epsilon, active)
+    return sample_option(rng, nets.option_logits(params, obs), active)
 
 
 def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,
@@ -102,7 +103,7 @@ def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Ar
     terminated = jax.random.uniform(k_term, option.shape) < take(next_beta, option)
     choose_obs = jnp.where(done[:, None], reset_obs, next_obs)
     q_choose = jnp.where(done[:, None], nets.q(params, reset_obs), next_q)
-    new_option = choose_option(nets, params, choose_obs, q_choose, hp.epsilon, k_opt)
+    new_option = choose_option(nets, params, choose_obs, q_choose, hp.epsilon, k_opt, nets.active(hp))
     next_option = jnp.where(done | terminated, new_option, option)
     return terminated, next_option, next_q, next_beta
 
@@ -146,7 +147,7 @@ def init_actor(nets: OptionCriticNets, params: dict, env_state: EnvState, hp: HP
                rng: jax.Array) -> ActorState:
     """Pick the first options from pi_Omega at s_0 (Algorithm 1, line 4)."""
     norm, obs = first_observation(hp, env_state.obs)
-    option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, rng)
+    option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, rng, nets.active(hp))
     return ActorState(env_state, obs, option, jnp.zeros_like(option), norm)
 
 

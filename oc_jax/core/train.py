@@ -45,18 +45,19 @@ def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.where(m.sum() > 0, (x * m).sum() / jnp.maximum(m.sum(), 1.0), jnp.nan)
 
 
-def rollout_metrics(tr: Transition, log: StepLog, num_options: int,
-                    probs: jax.Array) -> dict[str, jax.Array]:
+def rollout_metrics(tr: Transition, log: StepLog, num_options: int, probs: jax.Array,
+                    num_active: jax.Array | None = None) -> dict[str, jax.Array]:
     """Scalars, [O] and [O, B] arrays summarising one horizon of acting: episode statistics, and
     the option statistics of `oc_jax.core.analysis.option_stats` (usage, durations and their histogram,
     termination probability by option, switch rate, option-policy entropy, collapse).
 
     probs [T, N, O]: pi_Omega(.|s_{t+1}) of the acting policy over options
-    (`losses.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`).
+    (`losses.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`). num_options is the
+    width of the option axis; num_active (traced) the options in play when it is padded.
     """
     done = tr.terminated | tr.truncated
     stats = option_stats(tr.option, log.option_ended, log.option_duration, tr.option_terminated,
-                         done, tr.next_beta, probs, num_options)
+                         done, tr.next_beta, probs, num_options, num_active=num_active)
     return {
         "episode_return": _masked_mean(log.episode_return, log.done),
         "episode_length": _masked_mean(log.episode_length.astype(jnp.float32), log.done),
@@ -90,7 +91,7 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
 
     def init(rng: jax.Array, hp: HParams) -> TrainState:
         k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
-        params = nets.init(k_params, env.observation_size)
+        params = nets.init(k_params, env.observation_size, hp.num_active_options)
         env_state = jax.vmap(env.reset)(jax.random.split(k_env, n_envs))
         actor = init_actor(nets, params, env_state, hp, k_opt)
         return TrainState(params=params, opt_state=init_opt_state(params, hp), actor=actor,
@@ -100,14 +101,16 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
     def iteration(state: TrainState, hp: HParams) -> tuple[TrainState, dict]:
         rng, k_roll, k_upd = jax.random.split(state.rng, 3)
         actor, tr, log = rollout(env, nets, state.params, hp, state.actor, k_roll, t_len)
-        probs = option_probs(nets, state.params, tr.next_obs, tr.next_q, hp.epsilon)  # acting params
+        active = nets.active(hp)  # [O] options in play (None: all)
+        probs = option_probs(nets, state.params, tr.next_obs, tr.next_q, hp.epsilon, active)
         params, opt_state, upd_metrics = update(
             nets, state.params, state.opt_state, tr, hp, k_upd, config.update_epochs,
             config.num_minibatches, config.advantage, lr_schedule(config, hp, state.iteration))
         state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
                            env_steps=state.env_steps + config.horizon,
                            iteration=state.iteration + 1)
-        metrics = {**rollout_metrics(tr, log, config.num_options, probs), **upd_metrics,
+        n_active = None if active is None else hp.num_active_options
+        metrics = {**rollout_metrics(tr, log, config.option_width, probs, n_active), **upd_metrics,
                    "env_steps": state.env_steps}
         return state, metrics
 

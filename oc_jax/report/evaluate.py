@@ -199,7 +199,8 @@ def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: in
         env_state = jax.vmap(env.reset)(jax.random.split(k_reset, episodes))
         norm = norm.replace(discounted_return=jnp.zeros((episodes,), jnp.float32))
         obs = normalize_obs(norm, env_state.obs, hp)
-        option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt)  # line 4
+        option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt,
+                               nets.active(hp))  # line 4
         actor = ActorState(env_state, obs, option, jnp.zeros_like(option), norm)
 
         def step(actor, key):
@@ -241,7 +242,7 @@ def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
         hp = hp.replace(epsilon=jnp.float32(0.0))
     run = _compiled_eval(agent, episodes)
     tr, log, phys = run(params, agent.norm, hp, jax.random.PRNGKey(seed))
-    probs = option_probs(agent.nets, params, tr.next_obs, tr.next_q, hp.epsilon)
+    probs = option_probs(agent.nets, params, tr.next_obs, tr.next_q, hp.epsilon, agent.nets.active(hp))
     tr, log, phys, probs = jax.device_get((tr, log, phys, probs))
     done = np.asarray(log.done)
     valid = (np.cumsum(done, axis=0) - done) == 0  # up to and including the first episode end
@@ -282,8 +283,8 @@ def _host_step_fns(nets: OptionCriticNets):
             jax.jit(lambda p, h, n, w, f, r, rew, d, k: arrive(nets, p, h, n, w, f, r, rew, d, k,
                                                                learn_stats=False)),
             jax.jit(lambda p, n, raw, h, k: (lambda o: (o, choose_option(
-                nets, p, o, nets.q(p, o), h.epsilon, k)))(normalize_obs(n, raw, h))),
-            jax.jit(lambda p, o, q, h: option_probs(nets, p, o, q, h.epsilon)))
+                nets, p, o, nets.q(p, o), h.epsilon, k, nets.active(h))))(normalize_obs(n, raw, h))),
+            jax.jit(lambda p, o, q, h: option_probs(nets, p, o, q, h.epsilon, nets.active(h))))
     return _HOST_FNS[nets]
 
 

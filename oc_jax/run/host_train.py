@@ -103,14 +103,16 @@ def _programs(config: Config, action_size: int) -> dict[str, Any]:
 
     def first_options(params, raw_obs, hp, k_opt):  # as rollout.init_actor
         norm, obs = first_observation(hp, raw_obs)
-        return norm, obs, choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt)
+        return norm, obs, choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt,
+                                        nets.active(hp))
 
     def keys_fn(rng):
         rng, k_roll, k_upd = jax.random.split(rng, 3)
         return rng, jax.random.split(k_roll, config.rollout_length), k_upd
 
     def update_fn(params, opt_state, tr, log, hp, k_upd, lr_scale):
-        probs = option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)  # acting params
+        probs = option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon,
+                             nets.active(hp))  # acting params
         params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs,
                                             config.advantage, lr_scale)
         return params, opt_state, {**rollout_metrics(tr, log, n_opt, probs), **metrics}
