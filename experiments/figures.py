@@ -52,7 +52,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from oc_jax.core.config import FIELD_KINDS, ConfigError, parse_overrides  # noqa: E402
+from oc_jax.core.config import ConfigError, parse_overrides  # noqa: E402
 from oc_jax.report import stats  # noqa: E402
 from oc_jax.run import sweep as sw  # noqa: E402
 
@@ -105,7 +105,8 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
                    overrides: dict[str, Any] | None = None, jobs_per_gpu: int = 1) -> float:
     """Run (or resume) one task's sweep; returns the wall seconds of this call.
 
-    With gpus x jobs_per_gpu > 1, each static group (e.g. option count) is its own subprocess,
+    Cells that differ only in option count run as one packed program (`oc_jax.run.sweep`).
+    With gpus x jobs_per_gpu > 1, each remaining static group is its own subprocess,
     jobs_per_gpu of them sharing a GPU (each gets 1/jobs_per_gpu of its memory): one group's
     compilation (CPU) then overlaps another's training (GPU)."""
     spec = sw.make_spec(spec_file, overrides=overrides, seeds=seeds)
@@ -115,8 +116,8 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
         s = sw.run_sweep(None, out, resume=True, progress=progress)
         if s["interrupted"] is not None:
             raise SystemExit(f"figures: interrupted; rerun the same command to resume {out}")
-    else:  # one subprocess per static group (e.g. option count), each pinned to a free GPU
-        keys = [k for k in spec.grid if FIELD_KINDS[k] == "static"]
+    else:  # one subprocess per program (option counts are packed into one), each on a free GPU
+        keys = sw.split_keys(spec)
         jobs = sorted({tuple((k, sw._fmt(c.setting[k])) for k in keys) for c in sw.cells(spec)})
         free: queue.Queue[int] = queue.Queue()
         for i in range(gpus * jobs_per_gpu):

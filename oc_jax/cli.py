@@ -72,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--resume", metavar="SWEEP_DIR", help="run the cells of SWEEP_DIR not yet finished")
     w.add_argument("--only", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
                    help="run only the cells with these grid values (e.g. num_options=2 seed=0)")
+    w.add_argument("--no-pack", action="store_true",
+                   help="one program per option count (default: option counts packed into one "
+                        "max_options-wide program, num_options traced)")
     w.add_argument("--compile-workers", type=int,
                    help="programs compiled ahead in threads (default: 0 on CPU, up to 4 on a GPU)")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -159,7 +162,7 @@ def _sweep(args) -> int:
             print(f"oc-jax: note: {note}", file=sys.stderr)
     s = sweep.run_sweep(spec, out, resume=bool(args.resume), overwrite=args.overwrite,
                         only=sweep.parse_only(args.only), progress=not args.no_progress,
-                        compile_workers=args.compile_workers)
+                        compile_workers=args.compile_workers, pack=not args.no_pack)
     print(f"sweep folder: {s['out_dir']}  ({s['cells']} cells: {s['done']} done, {s['failed']} failed, "
           f"{s['pending']} pending; this call ran {s['ran']}, skipped {s['skipped']} finished, "
           f"{s['wall_seconds']} s)")

@@ -22,7 +22,8 @@ def _rows(d):
 
 @pytest.fixture(scope="module")
 def swept(tmp_path_factory):
-    """2 options x 2 learning rates (one absurd, so it goes non-finite) x 2 seeds = 8 cells."""
+    """1 and 2 options x 2 learning rates (one absurd, so it goes non-finite) x 2 seeds = 8 cells,
+    packed into one program (num_options traced, 2 options wide)."""
     out = tmp_path_factory.mktemp("sw") / "sweep"
     rc = main(["sweep", "--options", "1", "2", "--seeds", "2", "--grid", "lr=1e-3,1e37",
                "--set", *TINY, "--out", str(out), "--no-progress"])
@@ -50,7 +51,12 @@ def test_sweep_writes_one_cell_per_setting_and_seed(swept):
     assert [r["env_steps"] for r in rows] == [64, 128, 192, 256] and {r["seed"] for r in rows} == {1}
     assert len(rows[0]["option_usage"]) == 2
     summ = json.loads((d / "summary.json").read_text())
-    assert summ["status"] == "done" and summ["group_size"] == 4 and "1" in summ["final_return"]
+    assert summ["status"] == "done" and summ["group_size"] == 8 and "1" in summ["final_return"]
+    one = _rows(swept / "cells" / "num_options=1,lr=0.001,seed=1")  # packed, cut back to its own k
+    assert set(one[0]) == set(rows[0]) and len(one[0]["option_usage"]) == 1
+    assert one[0]["option_usage"] == [1.0] and len(one[0]["option_duration_hist"]) == 1
+    assert json.loads((swept / "cells" / "num_options=1,lr=0.001,seed=1" / "summary.json")
+                      .read_text())["num_options"] == 1
     assert (swept / "curves.png").stat().st_size > 1000
 
 
@@ -66,7 +72,11 @@ def test_sweep_cell_gets_the_key_and_hparams_of_a_train_run_with_that_seed():
                                        "seed": c.seed})
     assert [(c.setting["lr"], c.seed) for c in cs] == [(1e-3, 3), (1e-3, 5), (3e-3, 3), (3e-3, 5)]
     assert len(sweep.groups(cs)) == 1  # traced keys share one program
-    assert len(sweep.groups(sweep.cells(sweep.make_spec(options=[1, 2], seeds=1)))) == 2
+    two = sweep.cells(sweep.make_spec(options=[1, 2], seeds=1))
+    assert len(sweep.groups(two)) == 1 and len(sweep.groups(two, pack=False)) == 2  # packed k
+    cfg = sweep.program_config(sweep.groups(two)[0])
+    assert (cfg.num_options, cfg.max_options) == (2, 2)
+    assert sweep.program_config(cs).max_options is None  # one option count: the plain program
 
 
 def test_resume_skips_finished_cells_and_reruns_cut_off_ones(swept):

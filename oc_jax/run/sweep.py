@@ -2,10 +2,13 @@
 
 A sweep is a base config, a grid of values (`num_options`, traced `HParams` keys such as lr /
 epsilon / eta, or other static keys) and a list of seeds. A *cell* is one grid point x one seed,
-i.e. one training run. Cells whose static fields agree (e.g. the same `num_options`) form a *group*
-that runs as ONE compiled program: their keys and hyper-parameters are stacked and `jax.vmap`ped
-(B = settings x seeds), through the same host loop as `oc-jax train` (`runner.run_chunks`). Seed s
-gets the key it gets in `oc-jax train --set seed=s`, so a cell can be rerun alone.
+i.e. one training run. Cells whose static fields agree form a *group* that runs as ONE compiled
+program: their keys and hyper-parameters are stacked and `jax.vmap`ped (B = settings x seeds),
+through the same host loop as `oc-jax train` (`runner.run_chunks`). Seed s gets the key it gets in
+`oc-jax train --set seed=s`, so a cell can be rerun alone. By default cells that differ only in
+`num_options` are packed into one group too (`pack`): the program is `max_options` wide (the
+largest option count) and each cell's option count is traced (config.py, `max_options`); a cell's
+metrics.jsonl is cut back to its own option count, so it has the fields of a plain run.
 
     SWEEP_DIR/sweep.yaml                 the resolved sweep: base config, grid, seeds
     SWEEP_DIR/cells.csv                  one line per cell: status, setting, seed, final return, timing
@@ -166,17 +169,38 @@ def cells(spec: SweepSpec) -> list[Cell]:
     return out
 
 
-def static_key(config: Config) -> str:
-    """What must agree for cells to share one compiled program (everything but traced/host keys)."""
-    d = {k: v for k, v in to_dict(config).items() if FIELD_KINDS[k] == "static"}
+PACKED_KEYS = ("num_options", "max_options")  # static keys that may differ inside a packed program
+
+
+def static_key(config: Config, pack: bool = True) -> str:
+    """What must agree for cells to share one compiled program (everything but traced/host keys,
+    and with `pack` the option count, which a padded program traces)."""
+    d = {k: v for k, v in to_dict(config).items()
+         if FIELD_KINDS[k] == "static" and not (pack and k in PACKED_KEYS)}
     return json.dumps(d, sort_keys=True)
 
 
-def groups(cs: list[Cell]) -> list[list[Cell]]:
+def groups(cs: list[Cell], pack: bool = True) -> list[list[Cell]]:
     by: dict[str, list[Cell]] = {}
     for c in cs:
-        by.setdefault(static_key(c.config), []).append(c)
+        by.setdefault(static_key(c.config, pack), []).append(c)
     return list(by.values())
+
+
+def split_keys(spec: SweepSpec, pack: bool = True) -> list[str]:
+    """The grid keys whose values need programs of their own (static keys, less the packed ones)."""
+    return [k for k in spec.grid if FIELD_KINDS[k] == "static" and not (pack and k in PACKED_KEYS)]
+
+
+def program_config(cs: list[Cell]) -> Config:
+    """The config a group's program is built from: the first cell's, or, when the cells' option
+    counts differ, one `max_options` wide (the largest count), each cell's count traced."""
+    cfg = cs[0].config
+    if all(c.config.num_options == cfg.num_options and c.config.max_options == cfg.max_options
+           for c in cs):
+        return cfg
+    width = max(c.config.option_width for c in cs)
+    return cfg.replace(num_options=width, max_options=width)
 
 
 def parse_only(items: list[str] | None) -> dict[str, str]:
@@ -319,18 +343,19 @@ def _batch(cs: list[Cell]):
 def _compile(cs: list[Cell]):
     from oc_jax.run.runner import compile_program
 
-    keys, hp = _batch(cs)
-    return compile_program(cs[0].config, keys, hp, hp_batched=True), keys, hp
+    keys, hp = _batch(cs)  # hp.num_active_options: each cell's own option count
+    return compile_program(program_config(cs), keys, hp, hp_batched=True), keys, hp
 
 
 def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int | None:
     """Train one group (one program, cells vmapped); returns the signal number if interrupted."""
     import jax
 
+    from oc_jax.core.analysis import cut_options
     from oc_jax.run.runner import final_returns, metric_rows, nonfinite_seeds, read_metrics, run_chunks
 
     program, keys, hp = compiled
-    cfg = cs[0].config
+    cfg = program_config(cs)
     dirs = [_start_cell(sweep_dir, c) for c in cs]
     files = [open(d / "metrics.jsonl", "w") for d in dirs]
     live = np.ones(len(cs), dtype=bool)
@@ -339,7 +364,7 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
               "device": str(jax.devices()[0])}
 
     def base_summary(c: Cell) -> dict[str, Any]:
-        return {"env": cfg.env, "num_options": cfg.num_options, "setting": c.setting,
+        return {"env": cfg.env, "num_options": c.config.num_options, "setting": c.setting,
                 "seeds": [c.seed], **timing}
 
     def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
@@ -356,14 +381,18 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
                                                   f"step {done * steps_per_chunk}",
                                          "env_steps_per_seed": done * steps_per_chunk})
                 continue
-            for r in metric_rows({k: np.asarray(v)[i:i + 1] for k, v in metrics.items()}, [cs[i].seed]):
+            mine = {k: np.asarray(v)[i:i + 1] for k, v in metrics.items()}  # [1, iters, ...]
+            if cs[i].config.option_width != cfg.option_width:  # packed: [O] metrics cut to this k
+                mine = cut_options(mine, cs[i].config.option_width, axis=2)
+            for r in metric_rows(mine, [cs[i].seed]):
                 files[i].write(json.dumps(r) + "\n")
             files[i].flush()
         return live
 
     try:
         state = program.init(keys, hp)
-        desc = f"{cfg.env} {cfg.num_options}opt x{len(cs)}"
+        ks = sorted({c.config.num_options for c in cs})
+        desc = f"{cfg.env} {'/'.join(map(str, ks))}opt x{len(cs)}"
         loop = run_chunks(cfg, program, state, hp, on_chunk=on_chunk, progress=progress, desc=desc)
     finally:
         for f in files:
@@ -418,8 +447,9 @@ def default_compile_workers(n_groups: int) -> int:
 
 def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = False,
               overwrite: bool = False, only: dict[str, str] | None = None, progress: bool = True,
-              compile_workers: int | None = None) -> dict[str, Any]:
+              compile_workers: int | None = None, pack: bool = True) -> dict[str, Any]:
     """Run every pending cell of the sweep (those matching `only`); returns counts and the folder.
+    `pack` (default) runs cells that differ only in num_options as one padded program.
 
     Fresh (`resume=False`): creates `out_dir` (refusing a non-empty one unless `overwrite`) and writes
     sweep.yaml. `resume=True`: reads `out_dir`/sweep.yaml and skips finished cells.
@@ -438,7 +468,7 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
     every = cells(spec)
     chosen = select(every, only)
     pending = [c for c in chosen if cell_status(out, c) == "pending"]
-    todo = groups(pending)
+    todo = groups(pending, pack)
     device = [g for g in todo if not is_host_env(g[0].config.env)]
     host = [g for g in todo if is_host_env(g[0].config.env)]
     workers = default_compile_workers(len(device)) if compile_workers is None else compile_workers
