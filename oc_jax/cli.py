@@ -30,6 +30,24 @@ from pathlib import Path
 
 from oc_jax.core import config as cfg
 
+CACHE_ENV = "OC_JAX_COMPILE_CACHE"
+
+
+def enable_compile_cache(path: str | None) -> None:
+    """Turn on JAX's persistent compilation cache in `path` (every program, however fast it
+    compiled); None: off. An unusable folder is a ConfigError naming the flag."""
+    if not path:
+        return
+    import jax
+
+    p = os.path.abspath(path)
+    if (os.path.exists(p) and not os.path.isdir(p)) or not os.access(
+            p if os.path.isdir(p) else os.path.dirname(p) or ".", os.W_OK):
+        raise cfg.ConfigError(f"--compile-cache / ${CACHE_ENV}: must be a writable folder (got {path!r})")
+    jax.config.update("jax_compilation_cache_dir", p)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors (exit 2), as every other bad input."""
@@ -55,6 +73,8 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--out", help="run folder (default runs/<env>-<k>opt-<time>)")
     t.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--compile-cache", metavar="DIR", default=os.environ.get(CACHE_ENV),
+                   help=f"JAX persistent compilation cache folder (default ${CACHE_ENV}; unset: off)")
     t.add_argument("--resume", metavar="RUN_DIR",
                    help="continue RUN_DIR from its last checkpoint (bit-identical to no interruption)")
     w = sub.add_parser("sweep", help="a grid of options x hyper-parameters x seeds, one program per shape")
@@ -72,6 +92,8 @@ def _parser() -> argparse.ArgumentParser:
     w.add_argument("--resume", metavar="SWEEP_DIR", help="run the cells of SWEEP_DIR not yet finished")
     w.add_argument("--only", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
                    help="run only the cells with these grid values (e.g. num_options=2 seed=0)")
+    w.add_argument("--compile-cache", metavar="DIR", default=os.environ.get(CACHE_ENV),
+                   help=f"JAX persistent compilation cache folder (default ${CACHE_ENV}; unset: off)")
     w.add_argument("--no-pack", action="store_true",
                    help="one program per option count (default: option counts packed into one "
                         "max_options-wide program, num_options traced)")
@@ -382,6 +404,7 @@ def main(argv: list[str] | None = None) -> int:
             from oc_jax.run.sharding import initialize_distributed
 
             initialize_distributed()
+        enable_compile_cache(getattr(args, "compile_cache", None))
         if args.command == "sweep":
             return _sweep(args)
         if args.command == "plot":

@@ -1,0 +1,88 @@
+"""Where one paper-setting iteration spends its time: the rollout, the target computation
+(`learner.prepare`) and the K x M minibatch loop (`learner.update` less `prepare`), each jitted and
+timed on its own (best of --reps after a warm-up), plus one minibatch step alone.
+
+    python experiments/profile_update.py --config configs/walker2d.yaml configs/inverted_pendulum.yaml \\
+        --out experiments/results/profile/cpu.jsonl
+
+Each row (one per config) is appended to OUT as soon as it is measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+
+import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
+from oc_jax.core.config import load, parse_overrides
+from oc_jax.core.learner import prepare, sgd_step, update
+from oc_jax.core.rollout import rollout
+from oc_jax.core.train import make_train
+
+
+def _time(f, *args, reps: int) -> tuple[float, float]:
+    """(compile s, best run s) of jitted f(*args)."""
+    t0 = time.perf_counter()
+    c = jax.jit(f).lower(*args).compile()
+    comp = time.perf_counter() - t0
+    jax.block_until_ready(c(*args))
+    best = float("inf")
+    for _ in range(reps):
+        t = time.perf_counter()
+        jax.block_until_ready(c(*args))
+        best = min(best, time.perf_counter() - t)
+    return comp, best
+
+
+def profile(cfg, reps: int) -> dict:
+    tr = make_train(cfg)
+    nets, hp = tr.nets, cfg.hparams()
+    state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
+    roll = lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k, cfg.rollout_length)  # noqa: E731
+    c_roll, t_roll = _time(roll, state, jax.random.PRNGKey(1), reps=reps)
+    _, batch, _ = jax.jit(roll)(state, jax.random.PRNGKey(1))
+    c_prep, t_prep = _time(lambda p, b: prepare(nets, p, b, hp, cfg.advantage), state.params, batch,
+                           reps=reps)
+    upd = lambda p, o, b, k: update(nets, p, o, b, hp, k, cfg.update_epochs,  # noqa: E731
+                                    cfg.num_minibatches, cfg.advantage)
+    c_upd, t_upd = _time(upd, state.params, state.opt_state, batch, jax.random.PRNGKey(2), reps=reps)
+    data = jax.jit(lambda p, b: prepare(nets, p, b, hp, cfg.advantage))(state.params, batch)
+    mb = jax.tree.map(lambda x: x[: cfg.minibatch_size], data)
+    c_mb, t_mb = _time(lambda p, o, m: sgd_step(nets, p, o, m, hp), state.params, state.opt_state, mb,
+                       reps=reps)
+    steps = cfg.update_epochs * cfg.num_minibatches
+    c_it, t_it = _time(tr.iteration, state, hp, reps=reps)
+    return dict(env=cfg.env, num_options=cfg.num_options, horizon=cfg.horizon, num_envs=cfg.num_envs,
+                epochs=cfg.update_epochs, minibatches=cfg.num_minibatches, minibatch=cfg.minibatch_size,
+                iteration_s=t_it, rollout_s=t_roll, prepare_s=t_prep,
+                minibatch_loop_s=t_upd - t_prep, per_minibatch_step_ms=1e3 * (t_upd - t_prep) / steps,
+                single_sgd_step_ms=1e3 * t_mb,
+                compile_s=dict(iteration=c_it, rollout=c_roll, prepare=c_prep, update=c_upd, sgd_step=c_mb),
+                device=str(jax.devices()[0]), jax=jax.__version__)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--config", nargs="+", default=["configs/walker2d.yaml", "configs/inverted_pendulum.yaml"])
+    p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend")
+    p.add_argument("--reps", type=int, default=3)
+    p.add_argument("--out", required=True)
+    a = p.parse_args(argv)
+    out = Path(a.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for c in a.config:
+        row = {"config": c, **profile(load(c, parse_overrides(a.set)), a.reps)}
+        with open(out, "a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(json.dumps(row), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    jnp.zeros(())
+    raise SystemExit(main())
