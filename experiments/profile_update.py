@@ -5,7 +5,8 @@ timed on its own (best of --reps after a warm-up), plus one minibatch step alone
     python experiments/profile_update.py --config configs/walker2d.yaml configs/inverted_pendulum.yaml \\
         --out experiments/results/profile/cpu.jsonl
 
-Each row (one per config) is appended to OUT as soon as it is measured.
+Each row (one per config; `default` is the built-in config of a bare `oc-jax train`) is appended to
+OUT as soon as it is measured, with the host's 1-minute load average at the end of the row.
 """
 
 from __future__ import annotations
@@ -76,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for c in a.config:
-        row = {"config": c, **profile(load(c, parse_overrides(a.set)), a.reps)}
+        cfg = load(None if c == "default" else c, parse_overrides(a.set))  # default: oc-jax train's
+        row = {"config": c, "load_average": __import__("os").getloadavg()[0], **profile(cfg, a.reps)}
         with open(out, "a") as f:
             f.write(json.dumps(row) + "\n")
         print(json.dumps(row), flush=True)
