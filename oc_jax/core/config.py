@@ -439,6 +439,9 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "advantage": ("one_step: Q_U - Q (the paper); gae: lambda-returns (PPOC / PPO)",
                   " / ".join(ADVANTAGES)),
     "reset_pool": ("device envs: auto-reset states drawn once per rollout, not every step", _BOOL),
+    "max_options": ("width of the option axis of the networks; set (>= num_options), num_options is "
+                    "traced so 1-, 2- and 4-option agents share one program (docs/sweeps.md)",
+                    "null (= num_options) or an integer >= num_options"),
     "lr": ("Adam learning rate", "number > 0"),
     "epsilon": ("epsilon of the epsilon-greedy policy over options", "number in [0, 1]"),
     "eta": ("termination margin, eq. (2)", _NUM),
