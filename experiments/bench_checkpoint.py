@@ -10,7 +10,7 @@ A host env (gym:/pyflyt:) is measured the same way with one host update per "chu
 
     python experiments/bench_checkpoint.py                               # tiny CPU default
     python experiments/bench_checkpoint.py --config configs/inverted_pendulum.yaml --seeds 16 \\
-        --out experiments/results/bench_checkpoint_gpu.json
+        --out experiments/results/bench_checkpoint/bench_checkpoint_gpu.json
 """
 
 from __future__ import annotations

@@ -58,7 +58,8 @@ def _args() -> argparse.Namespace:
     p.add_argument("--reps", type=int, default=5, help="timed chunks per measurement (after 1 warm-up)")
     p.add_argument("--check", action="store_true", help="seeds mode: compare metrics with 1 device")
     p.add_argument("--cpu-devices", type=int, default=None, help="force N host (CPU) devices")
-    p.add_argument("--out", default=None, help="JSON path (default experiments/results/sharding_<dev>.json)")
+    p.add_argument("--out", default=None,
+                   help="JSON path (default experiments/results/sharding/sharding_<dev>.json)")
     p.add_argument("--md", default=None, help="also write a markdown table here")
     return p.parse_args()
 
@@ -154,7 +155,7 @@ def main() -> None:
                 rollout_length=A.rollout_length, num_minibatches=A.num_minibatches,
                 update_epochs=A.update_epochs, iters_per_chunk=A.iters_per_chunk, reps=A.reps)
     tag = f"{dev.platform}{A.cpu_devices or ''}_{datetime.date.today().isoformat()}"
-    out = A.out or f"experiments/results/sharding_{tag}.json"
+    out = A.out or f"experiments/results/sharding/sharding_{tag}.json"
     rows: list[dict] = []
     print(f"{jax.device_count()} x {dev} ({meta['device_kind']}), jax {jax.__version__}", flush=True)
 
