@@ -1,10 +1,13 @@
 """Record (or check) the sha256 of metrics.jsonl for a few small runs: refactors must keep them.
 
-    python tests/golden/record.py --write   # record tests/golden/metrics_sha256.json
+    python tests/golden/record.py --write   # record this jax version's hashes
     python tests/golden/record.py           # rerun and compare (exit 1 on a mismatch)
 
-The same runs are checked by tests/test_golden.py. Hashes hold for one device kind (x86_64 CPU,
-jax as pinned); on another device the numbers may legitimately differ in the last bits.
+tests/golden/metrics_sha256.json holds one set of hashes per jax version ({"jax": {version: {run:
+sha256}}}): each jax release may legitimately change the last bits, so `--write` records (or
+replaces) only the running version's entry and a check compares against that entry. The same runs
+are checked by tests/test_golden.py, which skips a jax version with no entry. Hashes hold for one
+device kind (x86_64 CPU); on another device the numbers may differ too.
 """
 
 from __future__ import annotations
@@ -47,6 +50,13 @@ def version() -> str:
     return v("jax")
 
 
+def load() -> dict:
+    """The golden file: {"machine": ..., "jax": {jax version: {run name: sha256}}}."""
+    if not GOLDEN.is_file():
+        return {"machine": MACHINE, "jax": {}}
+    return json.loads(GOLDEN.read_text())
+
+
 def sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -65,12 +75,18 @@ def main() -> int:
     a = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         got = {n: run(n, Path(d)) for n in a.names}
+    golden = load()
     if a.write:
-        GOLDEN.write_text(json.dumps({"jax": version(), "machine": MACHINE, "runs": got}, indent=2)
-                          + "\n")
+        golden["jax"][version()] = {**golden["jax"].get(version(), {}), **got}
+        golden["jax"] = dict(sorted(golden["jax"].items()))
+        GOLDEN.write_text(json.dumps(golden, indent=2) + "\n")
         print(json.dumps(got, indent=2))
         return 0
-    want = json.loads(GOLDEN.read_text())["runs"]
+    if version() not in golden["jax"]:
+        print(f"no hashes recorded for jax {version()} (recorded: {', '.join(golden['jax'])}); "
+              "record them with --write")
+        return 1
+    want = golden["jax"][version()]
     bad = [n for n in got if got[n] != want.get(n)]
     print("mismatch: " + ", ".join(bad) if bad else "all match")
     return 1 if bad else 0
