@@ -12,7 +12,8 @@ Three checks, each row written to the JSON as soon as it is measured:
 * contact (`--contact`): the box-plane contact threshold of pybullet (corner height on the pre-step
   pose at which `getContactPoints` first reports the plane).
 
-    python experiments/quadx_validate.py --seeds 5 --out experiments/results/quadx_validation/quadx_validation.json
+    python experiments/quadx_validate.py --seeds 5 \
+        --out experiments/results/quadx_validation/quadx_validation.json
     python experiments/quadx_validate.py --distribution 300 --out ...   # ~3 min on a 2-core CPU
     python experiments/quadx_validate.py --contact
 
