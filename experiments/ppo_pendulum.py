@@ -14,7 +14,7 @@ experiments/sb3_ppo.py (`<dir>/seed=S/metrics.jsonl`), bins every seed's curve a
 * final >= 950: seeds whose mean binned return over the last 10 % of training is >= 950;
 * final IQM over seeds.
 
-    python experiments/ppo_pendulum.py DIR [DIR ...] [--threshold 950] [--out table.md]
+    python experiments/ppo_pendulum.py DIR [DIR ...] [--threshold 950] [--out table.md] [--export D]
 
 The measurements behind docs/options.md ("The PPO baseline") are the sweeps listed there.
 """
@@ -22,6 +22,7 @@ The measurements behind docs/options.md ("The PPO baseline") are the sweeps list
 from __future__ import annotations
 
 import argparse
+import gzip
 import json
 import math
 import sys
@@ -70,12 +71,18 @@ def milestones(curves: dict[int, np.ndarray], edges: np.ndarray,
     }
 
 
+KEEP = ("seed", "env_steps", "episode_return", "episodes")  # the columns the milestones need
+
+
 def _read_jsonl(path: Path) -> list[dict[str, Any]]:
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
 
 
 def groups_of(folder: Path) -> dict[str, list[dict[str, Any]]]:
-    """A run, sweep or SB3 folder -> {label: metric rows (several seeds)}."""
+    """A run, sweep or SB3 folder, or a `--export`ed .jsonl.gz -> {label: metric rows (several seeds)}."""
+    if folder.is_file() and folder.name.endswith(".jsonl.gz"):
+        return {folder.name[:-len(".jsonl.gz")]: _read_jsonl(folder)}
     if (folder / "sweep.yaml").exists():
         from oc_jax.run.sweep import curves
 
@@ -111,7 +118,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("dirs", nargs="+", type=Path)
     p.add_argument("--threshold", type=float, default=THRESHOLD)
     p.add_argument("--out", type=Path, help="also write the markdown table here (and .json beside it)")
+    p.add_argument("--export", type=Path, metavar="DIR",
+                   help="also write each group's rows (columns: " + ", ".join(KEEP) + ") to "
+                        "DIR/<group>.jsonl.gz, which this script reads back like a folder")
     a = p.parse_args(argv)
+    if a.export:
+        a.export.mkdir(parents=True, exist_ok=True)
+        for f in a.dirs:
+            for label, rs in groups_of(f).items():
+                lines = "".join(json.dumps({k: r.get(k) for k in KEEP}) + "\n" for r in rs)
+                name = label.replace(" ", "_").replace(",", "").replace("=", "-")
+                (a.export / f"{name}.jsonl.gz").write_bytes(gzip.compress(lines.encode(), mtime=0))
     md, rows = table(a.dirs, a.threshold)
     print(md)
     if a.out:

@@ -1,0 +1,389 @@
+"""Options against PPO: our PPO and the recommended option agent (1, 2, 4 options) on MJX tasks.
+
+Per task, two sweeps (oc_jax/run/sweep.py), each resumable and written cell by cell:
+
+    OUT/<task>/ppo/   configs/ppo_<task>.yaml, `seeds` seeds (one program)
+    OUT/<task>/oc/    the option config (configs/oc_<task>.yaml if present, else
+                      configs/oc_mujoco.yaml with env=<task>), num_options 1, 2, 4 x `seeds` seeds
+                      (one program per option count, or one for all where the sweep packs them)
+
+Both get the same total_steps and num_envs (horizon = num_envs x rollout length stays the configs'
+2048), and the option agent takes the task-specific keys of the PPO config (`TASK_KEYS`). As soon
+as a task's sweeps are done, OUT/<task>/result.json is written and the report
+(OUT/options_vs_ppo.{md,json,png}) is redrawn from every finished task, so a cut-off run keeps what
+it measured; rerunning the same command resumes (finished cells are skipped).
+
+Report, per task and agent (final return = a seed's mean 5000-step-binned return over the last 10 %
+of training, as in oc_jax.report.stats):
+* final IQM and mean with 95 % percentile-bootstrap CIs over seeds (`stats.summarize`);
+* probability of improvement over PPO, P(X > Y) = mean over seed pairs (x_i, y_j) of
+  [x_i > y_j] + 0.5 [x_i = y_j] (rliable's definition for one task), with a 95 % CI from a
+  bootstrap that resamples each agent's seeds independently;
+* option statistics over the last 10 % of updates: usage per option (sorted per seed, largest
+  first, so "option 1" is each seed's most used one), mean option duration, switch rate, the
+  share of updates flagged as collapsed (analysis.option_collapse), and the seeds whose options
+  stay distinct (>= 2 options each on > 10 % of the steps and mean duration > 5 steps);
+* the mean curve with its 95 % bootstrap band (figure).
+
+    python experiments/options_vs_ppo.py run --out experiments/results/options_vs_ppo      # GPU size
+    python experiments/options_vs_ppo.py run --small --tasks inverted_pendulum --out /tmp/ovp
+    python experiments/options_vs_ppo.py run --gpus 4 --out DIR       # one task per GPU at a time
+    python experiments/options_vs_ppo.py report --out DIR                                    # redraw
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as futures
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from oc_jax.report import stats  # noqa: E402
+
+TASKS = ("walker2d", "hopper", "halfcheetah", "ant", "inverted_pendulum")
+OPTION_COUNTS = (1, 2, 4)
+FINAL_FRACTION = 0.1
+DISTINCT_USAGE = 0.10  # an option counts as used above this share of the steps
+DISTINCT_DURATION = 5.0  # and the options' mean duration must exceed this many steps
+TASK_KEYS = ("episode_length", "init_log_std")  # taken from the task's PPO config by the option agent
+SIZES = {  # total_steps, seeds, num_envs
+    "full": (1_000_000, 16, 128),
+    "small": (8192, 2, 8),
+}
+
+
+# ------------------------------------------------------------------------------------------------
+# statistics (pure numpy; tested against direct numpy references in tests/test_options_vs_ppo.py)
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X > Y) over all seed pairs: mean of [x_i > y_j] + 0.5 [x_i == y_j]  (rliable, one task)."""
+    x, y = np.asarray(x, float)[:, None], np.asarray(y, float)[None, :]
+    return float(np.mean((x > y) + 0.5 * (x == y)))
+
+
+def poi_ci(x: np.ndarray, y: np.ndarray, confidence: float = 0.95, n_resamples: int = 2000,
+           seed: int = 0) -> tuple[float, float]:
+    """Percentile-bootstrap CI of P(X > Y), resampling X's and Y's seeds independently."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2 or len(y) < 2:
+        return math.nan, math.nan
+    rng = np.random.default_rng(seed)
+    xi = rng.integers(0, len(x), (n_resamples, len(x)))
+    yi = rng.integers(0, len(y), (n_resamples, len(y)))
+    xs, ys = x[xi][:, :, None], y[yi][:, None, :]
+    p = np.mean((xs > ys) + 0.5 * (xs == ys), axis=(1, 2))
+    a = (1.0 - confidence) / 2
+    return float(np.quantile(p, a)), float(np.quantile(p, 1 - a))
+
+
+def _seed_rows(rows: list[dict[str, Any]]) -> dict[int, list[dict[str, Any]]]:
+    out: dict[int, list[dict[str, Any]]] = {}
+    for r in rows:
+        out.setdefault(int(r["seed"]), []).append(r)
+    return {s: sorted(v, key=lambda r: r["env_steps"]) for s, v in sorted(out.items())}
+
+
+def _nanmean(values: list[Any]) -> float:
+    a = np.array([np.nan if v is None else v for v in values], dtype=float)
+    return float(np.nanmean(a)) if np.isfinite(a).any() else math.nan
+
+
+def option_summary(rows: list[dict[str, Any]], fraction: float = FINAL_FRACTION) -> dict[str, Any]:
+    """Option statistics of one agent's seeds over the last `fraction` of each seed's updates."""
+    usage, duration, switch, collapse, distinct = [], [], [], [], []
+    for rs in _seed_rows(rows).values():
+        tail = rs[-max(1, int(round(fraction * len(rs)))):]
+        u = np.array([[np.nan if v is None else v for v in r["option_usage"]] for r in tail], float)
+        u = np.sort(np.nanmean(u, axis=0))[::-1]  # per seed, most used option first
+        d = _nanmean([r.get("option_duration") for r in tail])
+        usage.append(u)
+        duration.append(d)
+        switch.append(_nanmean([r.get("switch_rate") for r in tail]))
+        collapse.append(_nanmean([r.get("option_collapse") for r in tail]))
+        distinct.append(bool(np.sum(u > DISTINCT_USAGE) >= 2 and d > DISTINCT_DURATION))
+    if not usage:
+        return {}
+    return {"usage": [float(v) for v in np.mean(np.stack(usage), axis=0)],
+            "duration": _nanmean(duration), "switch_rate": _nanmean(switch),
+            "collapse": _nanmean(collapse), "distinct_seeds": int(sum(distinct)),
+            "seeds": len(usage)}
+
+
+def agent_result(rows: list[dict[str, Any]], total_steps: int, ppo_final: np.ndarray | None,
+                 n_resamples: int = stats.N_RESAMPLES) -> dict[str, Any]:
+    """Final returns, their summary, P(> PPO) with its CI and option statistics of one agent."""
+    edges, by_seed = stats.binned_seeds(rows, total_steps)
+    seeds = sorted(by_seed)
+    curves = np.stack([by_seed[s] for s in seeds])
+    final = stats.final_returns(curves, FINAL_FRACTION)
+    out: dict[str, Any] = {"seeds": seeds, "final": [float(v) for v in final],
+                           **stats.summarize(final, n_resamples=n_resamples),
+                           "options": option_summary(rows)}
+    if ppo_final is not None:
+        out["poi"] = probability_of_improvement(final, ppo_final)
+        out["poi_lo"], out["poi_hi"] = poi_ci(final, ppo_final, n_resamples=n_resamples)
+    mean, lo, hi = stats.mean_ci(curves, n_resamples=n_resamples)
+    out["curve"] = {"edges": [int(e) for e in edges], "mean": _list(mean), "lo": _list(lo),
+                    "hi": _list(hi)}
+    return out
+
+
+def _write(path: Path, text: str) -> None:
+    """Atomic write (tasks running in parallel processes redraw the same report)."""
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _list(a: np.ndarray) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(a, float)]
+
+
+# ------------------------------------------------------------------------------------------------
+# the runs
+
+
+def option_config(task: str) -> Path:
+    own = ROOT / "configs" / f"oc_{task}.yaml"
+    return own if own.is_file() else ROOT / "configs" / "oc_mujoco.yaml"
+
+
+def task_specs(task: str, steps: int, seeds: int, num_envs: int,
+               extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """{'ppo': SweepSpec, 'oc': SweepSpec} of one task (SystemExit naming a missing config)."""
+    from oc_jax.run import sweep as sw
+
+    ppo_cfg = ROOT / "configs" / f"ppo_{task}.yaml"
+    for p in (ppo_cfg, option_config(task)):
+        if not p.is_file():
+            raise SystemExit(f"options_vs_ppo: task '{task}': config {p.relative_to(ROOT)} not found")
+    from oc_jax.core.config import load
+
+    size = {"total_steps": steps, "num_envs": num_envs, **(extra or {})}
+    ppo = sw.make_spec(config=str(ppo_cfg), overrides=size, seeds=seeds)
+    task_keys = {k: getattr(load(str(ppo_cfg)), k) for k in TASK_KEYS}
+    oc = sw.make_spec(config=str(option_config(task)), overrides={"env": task, **task_keys, **size},
+                      options=list(OPTION_COUNTS), seeds=seeds)
+    return {"ppo": ppo, "oc": oc}
+
+
+def _prepare(spec, out: Path) -> None:
+    """Create the sweep folder, or check that an existing one holds this very sweep."""
+    from oc_jax.run import sweep as sw
+
+    if (out / sw.SWEEP_FILE).is_file():
+        old = sw.read_spec(out)
+        if [(c.name, c.config) for c in sw.cells(old)] != [(c.name, c.config) for c in sw.cells(spec)]:
+            raise SystemExit(f"options_vs_ppo: '{out}' holds a different sweep (other size or "
+                             "settings); use another --out")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    sw.write_spec(spec, out)
+
+
+def task_groups(task_dir: Path) -> dict[str, list[dict[str, Any]]]:
+    """{'PPO': rows, 'OC 1': rows, 'OC 2': rows, 'OC 4': rows} of a task's finished cells."""
+    from oc_jax.run import sweep as sw
+
+    out: dict[str, list[dict[str, Any]]] = {}
+    if (task_dir / "ppo" / sw.SWEEP_FILE).is_file():
+        rows = [r for v in sw.curves(task_dir / "ppo").values() for r in v]
+        if rows:
+            out["PPO"] = rows
+    if (task_dir / "oc" / sw.SWEEP_FILE).is_file():
+        for label, rows in sw.curves(task_dir / "oc", by=["num_options"]).items():
+            out[f"OC {label.split('=')[1]}"] = rows
+    return out
+
+
+def task_result(task_dir: Path, n_resamples: int = stats.N_RESAMPLES) -> dict[str, Any]:
+    groups = task_groups(task_dir)
+    if "PPO" not in groups:
+        return {}
+    total = max(int(r["env_steps"]) for v in groups.values() for r in v)
+    ppo = agent_result(groups["PPO"], total, None, n_resamples)
+    res = {"total_steps": total, "agents": {"PPO": ppo}}
+    for label in sorted(k for k in groups if k != "PPO"):
+        res["agents"][label] = agent_result(groups[label], total, np.array(ppo["final"]), n_resamples)
+    return res
+
+
+def _run_parallel(tasks: list[str], out: Path, gpus: int, argv_rest: list[str]) -> int:
+    """One subprocess per task, `gpus` at a time, each pinned to one GPU (CUDA_VISIBLE_DEVICES)."""
+    free: list[int] = list(range(gpus))
+    import threading
+
+    lock = threading.Lock()
+
+    def one(task: str) -> int:
+        with lock:
+            gpu = free.pop(0)
+        try:
+            cmd = [sys.executable, str(Path(__file__).resolve()), "run", "--out", str(out),
+                   "--tasks", task, *argv_rest]
+            env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
+            return subprocess.run(cmd, env=env, cwd=ROOT).returncode
+        finally:
+            with lock:
+                free.append(gpu)
+
+    with futures.ThreadPoolExecutor(gpus) as pool:
+        rcs = list(pool.map(one, tasks))
+    report(out)
+    bad = [t for t, rc in zip(tasks, rcs) if rc]
+    if bad:
+        print(f"options_vs_ppo: task(s) {', '.join(bad)} did not finish; rerun to resume", file=sys.stderr)
+    return 1 if bad else 0
+
+
+def run(tasks: list[str], out: Path, steps: int, seeds: int, num_envs: int,
+        extra: dict[str, Any], progress: bool, gpus: int = 1, argv_rest: list[str] | None = None) -> int:
+    from oc_jax.run import sweep as sw
+
+    specs = {t: task_specs(t, steps, seeds, num_envs, extra) for t in tasks}  # all checked first
+    out.mkdir(parents=True, exist_ok=True)
+    if gpus > 1 and len(tasks) > 1:
+        return _run_parallel(tasks, out, gpus, argv_rest)
+    timing_path = out / f"timing_{'_'.join(tasks)}.json" if len(tasks) == 1 else out / "timing.json"
+    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
+    for t in tasks:
+        for kind in ("ppo", "oc"):
+            d = out / t / kind
+            _prepare(specs[t][kind], d)
+            t0 = time.perf_counter()
+            s = sw.run_sweep(None, d, resume=True, progress=progress)
+            timing[f"{t}/{kind}"] = {"wall_seconds": round(time.perf_counter() - t0, 1),
+                                     "ran_cells": s["ran"], "done": s["done"], "failed": s["failed"]}
+            _write(timing_path, json.dumps(timing, indent=1) + "\n")
+            if s["interrupted"] is not None:
+                print(f"options_vs_ppo: interrupted; rerun the same command to resume {out}",
+                      file=sys.stderr)
+                return 128 + s["interrupted"]
+        _write(out / t / "result.json", json.dumps(task_result(out / t), indent=1) + "\n")
+        report(out)
+        print(f"options_vs_ppo: {t} done ({out / t / 'result.json'})", flush=True)
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------
+# the report
+
+
+def _fmt_ci(r: dict[str, Any], k: str, digits: int = 0) -> str:
+    v, lo, hi = r.get(k), r.get(f"{k}_lo"), r.get(f"{k}_hi")
+    if v is None or not np.isfinite(v):
+        return "–"
+    ci = "" if lo is None or not np.isfinite(lo) else f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+    return f"{v:.{digits}f}{ci}"
+
+
+def report(out: Path) -> dict[str, Any]:
+    """Table (md), data (json) and figure (png) over every task with a result.json in `out`."""
+    results = {t: json.loads((out / t / "result.json").read_text())
+               for t in TASKS if (out / t / "result.json").is_file()}
+    results = {t: r for t, r in results.items() if r}
+    lines = ["| task | agent | seeds | final IQM [95 % CI] | final mean [95 % CI] | IQM / PPO | "
+             "P(> PPO) [95 % CI] | usage per option | mean duration | switch rate | "
+             "collapsed updates | distinct seeds |", "|" + "---|" * 12]
+    for t, res in results.items():
+        ppo_iqm = res["agents"]["PPO"]["iqm"]
+        for label, r in res["agents"].items():
+            o = r.get("options") or {}
+            multi = label != "PPO" and label != "OC 1"
+            usage = " / ".join(f"{u:.2f}" for u in o.get("usage", [])) if multi else "–"
+            ratio = "–" if label == "PPO" or not ppo_iqm else f"{r['iqm'] / ppo_iqm:.2f}"
+            poi = _fmt_ci(r, "poi", 2) if "poi" in r else "–"
+            dist = f"{o.get('distinct_seeds', 0)}/{o.get('seeds', 0)}" if multi else "–"
+            lines.append(
+                f"| {t} | {label} | {len(r['seeds'])} | {_fmt_ci(r, 'iqm')} | {_fmt_ci(r, 'mean')} | "
+                f"{ratio} | {poi} | {usage} | {o.get('duration', math.nan):.1f} | "
+                f"{o.get('switch_rate', math.nan):.3f} | {o.get('collapse', math.nan):.2f} | {dist} |")
+    md = "\n".join(lines) + "\n"
+    _write(out / "options_vs_ppo.md", md)
+    _write(out / "options_vs_ppo.json", json.dumps(results, indent=1) + "\n")
+    if results:
+        tmp = out / f"options_vs_ppo.{os.getpid()}.tmp.png"
+        _figure(results, tmp)
+        os.replace(tmp, out / "options_vs_ppo.png")
+    return results
+
+
+def _figure(results: dict[str, Any], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = len(results)
+    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
+    colors = {"PPO": "k", "OC 1": "tab:blue", "OC 2": "tab:orange", "OC 4": "tab:green"}
+    for ax, (t, res) in zip(axes[0], results.items()):
+        for label, r in res["agents"].items():
+            c = r["curve"]
+            x = np.array(c["edges"])
+            f = lambda k: np.array([np.nan if v is None else v for v in c[k]], float)  # noqa: E731
+            ax.plot(x, f("mean"), color=colors.get(label), lw=1.6, label=f"{label} (n={len(r['seeds'])})")
+            ax.fill_between(x, f("lo"), f("hi"), color=colors.get(label), alpha=0.18, lw=0)
+        ax.set_title(t, fontsize=10)
+        ax.set_xlabel("env steps (per seed)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("episode return")
+    axes[0][0].legend(fontsize=7)
+    fig.text(0.995, 0.005, "5000-step bins; band: 95 % bootstrap CI of the mean over seeds",
+             ha="right", va="bottom", fontsize=7, alpha=0.7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="train (or resume) every task, then report")
+    r.add_argument("--out", type=Path, required=True)
+    r.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
+    r.add_argument("--small", action="store_true", help=f"CPU smoke size {SIZES['small']} "
+                   "(total_steps, seeds, num_envs)")
+    r.add_argument("--steps", type=int, help="total_steps per seed (default 1M)")
+    r.add_argument("--seeds", type=int, help="seeds per agent (default 16)")
+    r.add_argument("--num-envs", type=int, help="envs per seed (default 128: horizon 2048 = 128 x 16)")
+    r.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
+                   help="extra overrides for every run")
+    r.add_argument("--gpus", type=int, default=1,
+                   help="run tasks in parallel, one process per task on each of this many GPUs")
+    r.add_argument("--no-progress", action="store_true")
+    q = sub.add_parser("report", help="redraw the table and figure from finished tasks")
+    q.add_argument("--out", type=Path, required=True)
+    a = p.parse_args(argv)
+    if a.cmd == "report":
+        for t in TASKS:
+            if (a.out / t).is_dir():
+                _write(a.out / t / "result.json", json.dumps(task_result(a.out / t), indent=1) + "\n")
+        report(a.out)
+        print((a.out / "options_vs_ppo.md").read_text())
+        return 0
+    from oc_jax.core.config import parse_overrides
+
+    steps, seeds, num_envs = SIZES["small" if a.small else "full"]
+    steps, seeds, num_envs = a.steps or steps, a.seeds or seeds, a.num_envs or num_envs
+    rest = ["--steps", str(steps), "--seeds", str(seeds), "--num-envs", str(num_envs), "--no-progress",
+            *(["--set", *a.set] if a.set else [])]
+    return run(a.tasks, a.out, steps, seeds, num_envs, parse_overrides(a.set), not a.no_progress,
+               a.gpus, rest)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
