@@ -75,3 +75,19 @@ def test_agent_result_and_report(tmp_path):
     md = (tmp_path / "options_vs_ppo.md").read_text()
     assert "| walker2d | OC 2 | 4 | 22 [22, 22] |" in md and "| 1.29 |" in md
     assert (tmp_path / "options_vs_ppo.png").stat().st_size > 0
+
+
+def test_parallel_tasks_get_one_gpu_each_and_the_same_size(tmp_path, monkeypatch):
+    calls = []
+
+    def fake_run(cmd, env, cwd):
+        calls.append((cmd, env["CUDA_VISIBLE_DEVICES"]))
+        return type("R", (), {"returncode": 0})()
+
+    monkeypatch.setattr(ovp.subprocess, "run", fake_run)
+    rc = ovp._run_parallel(["walker2d", "hopper", "ant"], tmp_path, 2, ["--steps", "10", "--seeds", "2"])
+    assert rc == 0 and len(calls) == 3
+    assert sorted(c[0][c[0].index("--tasks") + 1] for c in calls) == ["ant", "hopper", "walker2d"]
+    assert {g for _, g in calls} <= {"0", "1"}
+    assert all(c[-4:] == ["--steps", "10", "--seeds", "2"] for c, _ in calls)
+    assert (tmp_path / "options_vs_ppo.md").is_file()  # the report is redrawn at the end
