@@ -10,8 +10,10 @@ rerun with the same --out resumes: finished cells are skipped. Curves are binned
 (the paper's smoothing), drawn as the mean over seeds with a 95 % percentile-bootstrap band; the
 final-return table (mean and IQM over seeds, each with a 95 % bootstrap CI) uses each seed's mean
 binned return over the last 10 % of training. A task with no finished run is drawn as a marked
-empty panel saying how to produce it (QuadX-Waypoints is host-stepped: ~2.4 h per 1.5M-step seed on
-a 2-core CPU, so it is only run when asked for with --tasks quadx_waypoints).
+empty panel saying how to produce it. QuadX-Waypoints runs on the JAX twin of PyFlyt's env
+(`quadx_waypoints`, oc_jax/envs/quadx.py, docs/quadx.md), vmapped like the MJX tasks; single-seed
+host PyFlyt runs given with --runs quadx_waypoints=DIR are drawn beside the twin's curves, labelled
+"(PyFlyt)".
 
 --small: the whole figure on a 2-core CPU in <= 30 min: fewer seeds, fewer steps (stamped on the
 figure). Default: the full figure for a GPU, 16 seeds per curve, the paper's step budgets.
@@ -71,14 +73,16 @@ TASKS = {
     "inverted_pendulum": Task("inverted_pendulum", "InvertedPendulum", 500_000, (1, 2, 4),
                               "gym:InvertedPendulum-v5"),
     "walker2d": Task("walker2d", "Walker2d", 500_000, (1, 2, 4), "gym:Walker2d-v5"),
-    "quadx_waypoints": Task("quadx_waypoints", "QuadX-Waypoints", 1_500_000, (1, 2),
-                            "pyflyt:QuadX-Waypoints-v4", host=True),
+    "quadx_waypoints": Task("quadx_waypoints", "QuadX-Waypoints (JAX twin)", 1_500_000, (1, 2),
+                            "pyflyt:QuadX-Waypoints-v4"),
 }
-DEFAULT_TASKS = ("inverted_pendulum", "walker2d")  # MJX: run by default; QuadX only when asked
+DEFAULT_TASKS = ("inverted_pendulum", "walker2d", "quadx_waypoints")
 SMALL = {  # --small: SB3 steps / seeds per task (our runs: configs/sweeps/*_small.yaml)
     "inverted_pendulum": (150_000, 2), "walker2d": (50_000, 2), "quadx_waypoints": (20_000, 1)}
 COLORS = {"1 option": "C0", "2 options": "C1", "4 options": "C2", "ours: PPO": "C3",
-          "SB3 PPO": "C4"}
+          "SB3 PPO": "C4", "1 option (PyFlyt)": "C9", "2 options (PyFlyt)": "C8",
+          "ours: PPO (PyFlyt)": "C6"}
+HOST_SUFFIX = " (PyFlyt)"  # --runs folders of a host env drawn beside a task's on-device sweep
 
 
 def spec_path(fig: str, task: str, small: bool, kind: str = "") -> Path:
@@ -344,15 +348,29 @@ def run_curves(dirs: list[Path], label_fn=lambda cfg: _option_label(cfg.num_opti
                     "budget": budget}
 
 
+def with_extra_runs(task: str, groups: dict[str, list[dict]], st: dict[str, Any], label_fn
+                    ) -> tuple[dict[str, list[dict]], dict[str, Any]]:
+    """Add the task's --runs folders: alone they are the panel (as before); beside a finished sweep
+    (e.g. single-seed host PyFlyt runs beside the twin's 16 seeds) their curves get HOST_SUFFIX."""
+    if task not in EXTRA_RUNS:
+        return groups, st
+    extra, st_extra = run_curves(EXTRA_RUNS[task], label_fn)
+    if not groups:
+        return extra, st_extra
+    for k, v in extra.items():
+        groups[k + HOST_SUFFIX] = v
+    st = {**st, "total_steps": min(st.get("total_steps", st_extra["total_steps"]), st_extra["total_steps"])}
+    return groups, st
+
+
 def figure1(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any]]:
     panels = []
     for t in TASKS.values():
         d = out / "figure1" / t.name
-        if t.name in EXTRA_RUNS:
-            groups, st = run_curves(EXTRA_RUNS[t.name])
-        else:
-            groups, st = sweep_curves(d, lambda c: _option_label(c.config.num_options))
+        groups, st = sweep_curves(d, lambda c: _option_label(c.config.num_options))
+        groups, st = with_extra_runs(t.name, groups, st, lambda cfg: _option_label(cfg.num_options))
         order = {_option_label(k): k for k in (1, 2, 4)}
+        order.update({k + HOST_SUFFIX: v + 10 for k, v in order.items()})
         groups = dict(sorted(groups.items(), key=lambda kv: order.get(kv[0], 99)))
         missing = ""
         if not groups:
@@ -371,10 +389,8 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
     panels = []
     for t in TASKS.values():
         d = out / "figure2" / t.name
-        if t.name in EXTRA_RUNS:
-            groups, st = run_curves(EXTRA_RUNS[t.name], lambda cfg: "ours: PPO")
-        else:
-            groups, st = sweep_curves(d, lambda c: "ours: PPO")
+        groups, st = sweep_curves(d, lambda c: "ours: PPO")
+        groups, st = with_extra_runs(t.name, groups, st, lambda cfg: "ours: PPO")
         rows, st_sb3 = sb3_curves(out / "figure2" / "sb3" / t.name)
         # bin over our budget (SB3 overshoots to a multiple of its 2048-step rollout; those rows drop)
         total = st.get("total_steps") or st_sb3.get("total_steps") or t.steps

@@ -7,7 +7,8 @@
                  [--grid lr=1e-4,3e-4 ...] [--out DIR] [--only K=V ...] [--overwrite]
     oc-jax sweep --resume SWEEP_DIR [--only K=V ...]
     oc-jax plot RUN_OR_SWEEP_DIR ... [--out PNG] [--bin 5000] [--title TEXT]
-    oc-jax eval RUN_DIR [--episodes N] [--deterministic] [--seed S] [--agent SEED] [--out DIR] [--overwrite]
+    oc-jax eval RUN_DIR [--episodes N] [--deterministic] [--seed S] [--agent SEED] [--env ENV] [--out DIR]
+                [--overwrite]
     oc-jax plot-options RUN_DIR [--eval DIR] [--episode K]
     oc-jax render RUN_DIR [--eval DIR] [--episode K] [--out FILE.gif|.mp4] [--fps F] [--size W H]
     oc-jax envs                     the device envs (sizes), how to name host envs, built-in configs
@@ -113,6 +114,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="mean action and greedy option choice (terminations still sampled)")
     e.add_argument("--seed", type=int, default=0, help="evaluation RNG seed (0)")
     e.add_argument("--agent", type=int, help="which training seed's agent (default: the first)")
+    e.add_argument("--env", help="evaluate in this env instead of the trained one (same observation and "
+                                 "action sizes), e.g. a quadx_waypoints run in pyflyt:QuadX-Waypoints-v4")
     e.add_argument("--out", help="output folder (default RUN_DIR/eval)")
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
     for name, help_ in (("plot-options", "plots of what the options do (PNG, into RUN_DIR/plots)"),
@@ -298,7 +301,7 @@ def _analysis_command(args) -> int:
 
     if args.command == "eval":
         s = run_eval(args.run_dir, args.episodes, args.deterministic, args.seed, args.agent,
-                     args.out, args.overwrite)
+                     args.out, args.overwrite, args.env)
         st = s["option_stats"]
         print(f"eval: {s['episodes']} episode(s) of seed {s['agent_seed']}'s agent "
               f"({'deterministic' if s['deterministic'] else 'stochastic'}, seed {s['seed']}): "

@@ -202,3 +202,17 @@ def test_plot_options_without_a_checkpoint_plots_training_only(run_dir, tmp_path
     assert not (cell / "plots" / "option_timeline.png").exists()
     assert main(["render", str(cell)]) == 2  # render needs an evaluation: the error is reported
 
+
+
+def test_eval_in_another_env_checks_sizes_and_records_both(run_dir, tmp_path):
+    """`--env`: an env with the same observation/action sizes is evaluated (eval.json names both);
+    an unknown env or other sizes exit 2 before any folder is written."""
+    for bad in ("nosuch_env", "quadx_waypoints"):  # quadx_waypoints: 27 obs / 4 actions, not 2 / 1
+        assert main(["eval", str(run_dir), "--episodes", "2", "--env", bad,
+                     "--out", str(tmp_path / bad)]) == 2
+        assert not (tmp_path / bad).exists()
+    out = tmp_path / "other"
+    assert main(["eval", str(run_dir), "--episodes", "2", "--env", "probe_constant", "--out", str(out)]) == 0
+    info = json.loads((out / "eval.json").read_text())
+    assert (info["env"], info["trained_env"]) == ("probe_constant", "probe_counter")
+    assert info["returns"] == [12.0, 12.0]  # reward 1 for episode_length 12 steps: the other env ran

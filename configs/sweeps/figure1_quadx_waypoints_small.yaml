@@ -1,7 +1,8 @@
-# Figure 1, QuadX-Waypoints, --small: a smoke run only (1 seed, 25k of the paper's 1.5M steps;
-# ~2.5 min per cell on a 2-core CPU). Needs the pyflyt extra.
-config: quadx_waypoints
+# Figure 1, QuadX-Waypoints, --small (a 2-core CPU): the paper's setting on the JAX twin
+# (configs/quadx_twin.yaml: lr 1e-4, epsilon 0.15, T = 5000 = 8 envs x 625) but 3 seeds and 300k of
+# the 1.5M steps.
+config: quadx_twin
 set:
-  total_steps: 25000
+  total_steps: 300000
 options: [1, 2]
-seeds: 1
+seeds: 3

@@ -303,11 +303,10 @@ def control_step(drone: Drone, setpoint: jax.Array, noise: jax.Array) -> tuple[D
 # --- task ----------------------------------------------------------------------------------------------
 def sample_targets(rng: jax.Array, dtype=jnp.float32) -> jax.Array:
     """WaypointHandler.reset: [4, 3] targets, polar angles uniform in [0, 2 pi), distance in
-    [1, 0.9 dome), z = |d cos phi| floored at min_height."""
-    k1, k2, k3 = jax.random.split(rng, 3)
-    theta = jax.random.uniform(k1, (NUM_TARGETS,), dtype, 0.0, 2.0 * math.pi)
-    phi = jax.random.uniform(k2, (NUM_TARGETS,), dtype, 0.0, 2.0 * math.pi)
-    dist = jax.random.uniform(k3, (NUM_TARGETS,), dtype, 1.0, DOME * 0.9)
+    [1, 0.9 dome), z = |d cos phi| floored at min_height (one uniform draw for all 12 numbers)."""
+    u = jax.random.uniform(rng, (3, NUM_TARGETS), dtype)
+    theta, phi = 2.0 * math.pi * u[0], 2.0 * math.pi * u[1]
+    dist = 1.0 + (DOME * 0.9 - 1.0) * u[2]
     x = dist * jnp.sin(phi) * jnp.cos(theta)
     y = dist * jnp.sin(phi) * jnp.sin(theta)
     z = jnp.abs(dist * jnp.cos(phi))
@@ -379,16 +378,37 @@ class QuadXWaypoints(Env):
                      vel=z3, omega=z3,
                      throttle=z4, pwm=z4, integral=z3, prev_error=z3, contact=jnp.zeros((), bool))
 
+    def settle(self, noise: jax.Array) -> Drone:
+        """The reset's 10 settling control steps (end_reset), noise [10, 2], computed on the vertical
+        axis only. From rest, level, with setpoint (0, 0, 0, -1) (mode 0's preset, thrust clipped
+        to 0) every quantity `control_step` would compute off that axis is exactly zero: the rate
+        error is 0, so the PID output and state stay 0, the mix gives 4 equal PWMs (0 -> clipped to
+        0.05) and the 4 equal thrusts cancel in roll, pitch and yaw; the motor noise is one draw
+        shared by the motors. So throttle, height and vertical speed follow the same formulas as
+        `physics` with omega = 0 and quat = identity (float32 differences of ~1 ulp), for ~1/10 of
+        the cost of the full steps in a per-step auto-reset."""
+        t0, z0, v0 = (jnp.zeros((), self.dtype), jnp.asarray(START_Z, self.dtype),
+                      jnp.zeros((), self.dtype))
+
+        def one(carry, nz):
+            t, z, v = carry
+            t = t + (DT / MOTOR_TAU) * (0.05 - t)
+            t = t + nz * t
+            rpm = t * MAX_RPM
+            f = 4.0 * THRUST_COEF * rpm * rpm - jnp.sign(v) * DRAG_CONST * v * v
+            v = v + DT * (f / MASS - GRAVITY)
+            return (t, z + DT * v, v), None
+
+        (t, z, v), _ = jax.lax.scan(one, (t0, z0, v0), noise.reshape(-1), unroll=True)
+        d = self.initial_drone()
+        return d.replace(pos=d.pos.at[2].set(z), vel=d.vel.at[2].set(v), throttle=jnp.full(4, t),
+                         pwm=jnp.full(4, 0.05, self.dtype))
+
     def reset_from(self, targets: jax.Array, rng: jax.Array) -> EnvState:
         """Reset with given targets [4, 3]: spawn at (0, 0, 1) level and at rest, then the 10
-        settling control steps with setpoint (0, 0, 0, -1) (mode 0's preset, thrust clipped to 0)."""
+        settling control steps (`settle`)."""
         rng, noise = self._noise(rng, SETTLE_CONTROL_STEPS)
-        setpoint = jnp.asarray([0.0, 0.0, 0.0, -1.0], self.dtype)
-
-        def settle(drone, nz):
-            return control_step(drone, setpoint, nz)[0], None
-
-        drone, _ = jax.lax.scan(settle, self.initial_drone(), noise)
+        drone = self.settle(noise)
         false = jnp.zeros((), bool)
         s = QuadXState(drone=drone, targets=targets.astype(self.dtype), reached=jnp.zeros((), jnp.int32),
                        distance=jnp.asarray(jnp.inf, self.dtype), action=jnp.zeros(4, self.dtype),
@@ -399,6 +419,7 @@ class QuadXWaypoints(Env):
     def reset(self, rng: jax.Array) -> EnvState:
         k_targets, k_noise = jax.random.split(rng)
         return self.reset_from(sample_targets(k_targets, self.dtype), k_noise)
+
 
     @staticmethod
     def _distance(s: QuadXState) -> jax.Array:

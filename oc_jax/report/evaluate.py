@@ -149,6 +149,42 @@ def _load_host_agent(run_dir: Path, config: Config) -> Agent:
     return Agent(config, None, trainer.nets, state.params, state.norm, config.seed, meta)
 
 
+def with_env(agent: Agent, env: str) -> Agent:
+    """The same agent acting in another env with the same observation and action sizes (`oc-jax eval
+    --env`): e.g. a policy trained on the `quadx_waypoints` twin evaluated in the real
+    `pyflyt:QuadX-Waypoints-v4` through the host adapter, or the reverse."""
+    from oc_jax.envs.host import HostEnvError, HostVecEnv
+    from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs, make_env
+
+    if not (env in known_envs() or is_host_env(env)):
+        raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "
+                        f"{' / '.join(p + '<id>' for p in HOST_PREFIXES)}")
+    config = agent.config.replace(env=env)
+    if is_host_env(env):
+        try:
+            probe = HostVecEnv(env, 1, config.episode_length)
+        except HostEnvError as e:
+            raise EvalError(f"--env: {e}") from None
+        sizes, new_env = (probe.observation_size, probe.action_size), None
+        probe.close()
+    else:
+        new_env = make_env(env, config.episode_length, config.reset_pool)
+        sizes = (new_env.observation_size, new_env.action_size)
+    obs_size = int(agent.norm.obs.mean.shape[-1])
+    act_size = int(nets_action_size(agent))
+    if sizes != (obs_size, act_size):
+        raise EvalError(f"--env: '{env}' has observation/action sizes {sizes}, the agent "
+                        f"(trained on '{agent.config.env}') {(obs_size, act_size)}")
+    return agent._replace(config=config, env=new_env)
+
+
+def nets_action_size(agent: Agent) -> int:
+    """The action size of an agent's networks (read from its parameters' log-std leaves)."""
+    sizes = {int(x.shape[-1]) for path, x in jax.tree_util.tree_leaves_with_path(agent.params)
+             if "log_std" in _key(path[-1])}
+    return sizes.pop() if len(sizes) == 1 else (agent.env.action_size if agent.env else -1)
+
+
 def with_zero_std(params: dict) -> dict:
     """The same parameters with every policy log-std at -inf: `act` then returns the mean action
     exactly (sigma = 0; its log-prob is NaN and unused)."""
@@ -447,8 +483,9 @@ def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) 
 
 def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = False, seed: int = 0,
              agent_seed: int | None = None, out: str | Path | None = None,
-             overwrite: bool = False) -> dict[str, Any]:
-    """`oc-jax eval`: load, evaluate, write (into RUN_DIR/eval unless `out`); -> eval.json's dict."""
+             overwrite: bool = False, env: str | None = None) -> dict[str, Any]:
+    """`oc-jax eval`: load, evaluate, write (into RUN_DIR/eval unless `out`); -> eval.json's dict.
+    `env`: evaluate in this env instead of the trained one (`with_env`)."""
     if not (isinstance(episodes, int) and episodes >= 1):
         raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
     out_dir = Path(out) if out is not None else Path(run_dir) / EVAL_DIR
@@ -458,10 +495,14 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
         agent = load_agent(run_dir, agent_seed)
     except ConfigError as e:
         raise EvalError(f"run '{run_dir}': {e}") from None
+    trained_env = agent.config.env
+    if env is not None and env != trained_env:
+        agent = with_env(agent, env)
     trace = (evaluate_host if agent.env is None else evaluate)(agent, episodes, deterministic, seed)
     prepare_eval_dir(out_dir, overwrite)
     summary = write_eval(agent, trace, out_dir, {"run_dir": str(run_dir), "seed": seed,
-                                                 "deterministic": deterministic})
+                                                 "deterministic": deterministic,
+                                                 "trained_env": trained_env})
     summary["out_dir"] = str(out_dir)
     return summary
 

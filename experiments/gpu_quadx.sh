@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# QuadX-Waypoints on the JAX twin, the full-size GPU rows (one script; every step writes its results
+# as it goes, and rerunning the same command resumes: finished sweep cells are skipped).
+#   1. Figure 1's QuadX panel: 1 and 2 options x 16 seeds x 1.5M steps (configs/sweeps/figure1_quadx_waypoints.yaml)
+#   2. Figure 2's QuadX panel: our PPO x 16 seeds x 1.5M steps (configs/sweeps/figure2_ppo_quadx_waypoints.yaml)
+#      (figures.py draws both with the committed single-seed PyFlyt runs beside, labelled "(PyFlyt)")
+#   3. transfer: one twin-trained PPO run and one 2-option run (plain `oc-jax train`, seed 0, 1.5M
+#      steps: sweep cells keep no checkpoint) evaluated in PyFlyt and on the twin, 100 episodes each,
+#      beside the committed PyFlyt-trained PPO agent (the host CPU steps PyFlyt)
+#   4. speed: experiments/bench_quadx.py, twin rows only (--skip-host; the host row is a CPU row)
+#     bash experiments/gpu_quadx.sh [OUT]        # OUT default experiments/results/figures
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT=${1:-experiments/results/figures}
+RES=experiments/results
+PYF="quadx_waypoints=$RES/quadx_waypoints_1opt quadx_waypoints=$RES/quadx_waypoints_2opt"
+python experiments/figures.py figure1 --tasks quadx_waypoints --out "$OUT" --runs $PYF
+python experiments/figures.py figure2 --tasks quadx_waypoints --no-sb3 --out "$OUT" \
+    --runs "quadx_waypoints=$RES/quadx_waypoints_ppo"
+for run in ppo oc2; do
+  if [ ! -f "$RES/quadx_twin_$run/summary.json" ]; then
+    if [ "$run" = ppo ]; then cfg="configs/ppo_quadx_twin.yaml"; set="num_seeds=1"
+    else cfg="configs/quadx_twin.yaml"; set="num_seeds=1 num_envs=100"; fi
+    if [ -f "$RES/quadx_twin_$run/config.yaml" ]; then python -m oc_jax train --resume "$RES/quadx_twin_$run"
+    else python -m oc_jax train --config "$cfg" --set $set --out "$RES/quadx_twin_$run" --no-progress; fi
+  fi
+done
+python experiments/quadx_transfer.py --episodes 100 --out "$RES/quadx_transfer_gpu.json" \
+    --runs "$RES/quadx_waypoints_ppo" "$RES/quadx_twin_ppo" "$RES/quadx_twin_oc2"
+python experiments/bench_quadx.py --skip-host --seeds 16 --num-envs 8 100 \
+    --configs configs/quadx_twin.yaml configs/ppo_quadx_twin.yaml --paper \
+    --out "$RES/gpu_bench_quadx_twin.json"
