@@ -72,6 +72,14 @@ def make_pyflyt():
     return env_factory("pyflyt:QuadX-Waypoints-v4")()
 
 
+def _flatten(env):
+    """The FlattenWaypointEnv inside the host adapter's wrapper stack."""
+    e = env
+    while not hasattr(e, "context_length"):
+        e = e.env
+    return e
+
+
 def scale(env, unit: np.ndarray) -> np.ndarray:
     """[-1, 1] -> the Box, as HostVecEnv.scale_action."""
     lo, hi = env.action_space.low, env.action_space.high
@@ -126,7 +134,7 @@ def record_pyflyt(kind: str, seed: int, steps: int, noise: bool = False, env=Non
         if kind == "waypoints":  # same initial state, chosen targets: recompute PyFlyt's state
             env.unwrapped.waypoints.targets = WAYPOINTS.copy()
             env.unwrapped.compute_state()
-            obs = env.observation(env.unwrapped.state)
+            obs = _flatten(env).observation(env.unwrapped.state)
         targets = np.array(env.unwrapped.waypoints.targets, np.float64)
         out = {k: [] for k in ("obs", "reward", "terminated", "truncated", "actions", "reached")}
         out["obs"].append(obs)
