@@ -8,15 +8,27 @@
 #      steps: sweep cells keep no checkpoint) evaluated in PyFlyt and on the twin, 100 episodes each,
 #      beside the committed PyFlyt-trained PPO agent (the host CPU steps PyFlyt)
 #   4. speed: experiments/bench_quadx.py, twin rows only (--skip-host; the host row is a CPU row)
-#     bash experiments/gpu_quadx.sh [OUT]        # OUT default experiments/results/figures
+#     bash experiments/gpu_quadx.sh [PART] [OUT]   # PART: fig1 | fig2 | transfer | bench | all (default)
+#                                                  # OUT default experiments/results/figures
+# Each part resumes when rerun (sweep cells and `oc-jax train --resume`), so the parts fit separate
+# commands of <= 10 min: fig1 (~6-10 min), fig2 (~6 min), transfer (~15 min: rerun to resume the
+# training runs; the PyFlyt episodes step on the host CPU), bench (~8 min). Estimates from the
+# pendulum/walker GPU timings (experiments/results/figures/figure*_timing.json), not measured.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-OUT=${1:-experiments/results/figures}
+PART=${1:-all}
+OUT=${2:-experiments/results/figures}
 RES=experiments/results
 PYF="quadx_waypoints=$RES/quadx_waypoints_1opt quadx_waypoints=$RES/quadx_waypoints_2opt"
+want() { [ "$PART" = all ] || [ "$PART" = "$1" ]; }
+if want fig1; then
 python experiments/figures.py figure1 --tasks quadx_waypoints --out "$OUT" --runs $PYF
+fi
+if want fig2; then
 python experiments/figures.py figure2 --tasks quadx_waypoints --no-sb3 --out "$OUT" \
     --runs "quadx_waypoints=$RES/quadx_waypoints_ppo"
+fi
+if want transfer; then
 for run in ppo oc2; do
   if [ ! -f "$RES/quadx_twin_$run/summary.json" ]; then
     if [ "$run" = ppo ]; then cfg="configs/ppo_quadx_twin.yaml"; set="num_seeds=1"
@@ -27,6 +39,9 @@ for run in ppo oc2; do
 done
 python experiments/quadx_transfer.py --episodes 100 --out "$RES/quadx_transfer_gpu.json" \
     --runs "$RES/quadx_waypoints_ppo" "$RES/quadx_twin_ppo" "$RES/quadx_twin_oc2"
+fi
+if want bench; then
 python experiments/bench_quadx.py --skip-host --seeds 16 --num-envs 8 100 \
     --configs configs/quadx_twin.yaml configs/ppo_quadx_twin.yaml --paper \
     --out "$RES/gpu_bench_quadx_twin.json"
+fi
