@@ -12,7 +12,7 @@ Rows (each written to --out as soon as it is measured, so a cut-off run keeps it
 
 Every twin row carries `x_host_train`: its steps/s over the host training steps/s of the same run.
 
-    python experiments/bench_quadx.py --out experiments/results/cpu_bench_quadx_twin.json
+    python experiments/bench_quadx.py --out experiments/results/bench_quadx_twin_cpu/cpu_bench_quadx_twin.json
     python experiments/bench_quadx.py --skip-host --seeds 16 --num-envs 8 ...      # GPU: twin only
 """
 

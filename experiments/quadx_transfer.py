@@ -6,7 +6,7 @@ return and the waypoints reached (steps whose reward is >= 50: a reach sets the 
 +100, every other step's reward is below 10). Rows are written to --out as soon as measured.
 
     python experiments/quadx_transfer.py --runs experiments/results/quadx_waypoints_ppo RUN_ON_TWIN \\
-        --episodes 100 --out experiments/results/quadx_transfer.json
+        --episodes 100 --out experiments/results/quadx_transfer/quadx_transfer.json
 """
 
 from __future__ import annotations
