@@ -1,7 +1,7 @@
-"""Checkpoint overhead: time per checkpoint (orbax save of the whole training state, as `runner.run`
+"""Checkpoint overhead: time per checkpoint (orbax save of the whole training state, as `oc-jax train`
 writes it) against the time of one compiled chunk, on the current device.
 
-For a config (device env; seeds vmapped as in `runner.run`) it compiles `init` and `train_chunk`,
+For a config (device env; seeds vmapped as in `oc-jax train`) it compiles `init` and `train_chunk`,
 runs one warm-up chunk, then alternates `--chunks` timed chunks with checkpoint saves and one
 restore, and reports: state size, chunk seconds, save / restore seconds (median), and the share
 of wall time spent checkpointing at `checkpoint_every` (save / (checkpoint_every x chunk + save)).
@@ -55,7 +55,7 @@ def bench_device(config, chunks: int, tmp: Path) -> dict:
     for i in range(1, chunks + 1):
         t = time.perf_counter()
         state, m = compiled(state, hp)
-        jax.device_get(m)  # as the runner does: the chunk's metrics come to the host
+        jax.device_get(m)  # as the host loop does: the chunk's metrics come to the host
         jax.block_until_ready(state)
         chunk_s.append(time.perf_counter() - t)
         t = time.perf_counter()

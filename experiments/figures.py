@@ -179,7 +179,7 @@ def _option_label(k: int) -> str:
 
 def sweep_curves(d: Path, label_fn) -> tuple[dict[str, list[dict]], dict[str, Any]]:
     """Finished cells' rows of a sweep folder grouped by `label_fn(cell)`; plus a status summary."""
-    from oc_jax.run.runner import read_metrics
+    from oc_jax.run.metrics import read_metrics
 
     if not (d / sw.SWEEP_FILE).is_file():
         return {}, {"missing": True}
@@ -199,7 +199,7 @@ def sb3_curves(d: Path) -> tuple[list[dict], dict[str, Any]]:
     """Finished seeds' rows of an SB3 task folder (seed=*/ run folders of experiments/sb3_ppo.py);
     plus a status summary. Seeds without a finished summary (cut off, resumable) are counted as
     pending and not drawn."""
-    from oc_jax.run.runner import read_metrics
+    from oc_jax.run.metrics import read_metrics
 
     rows, n, pending, steps = [], 0, 0, 0
     for s in sorted(d.glob("seed=*")):
@@ -225,7 +225,7 @@ def draw(panels: list[Panel], fig_name: str, suptitle: str, small_note: str | No
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from oc_jax.run.runner import draw_curves
+    from oc_jax.report.plots import draw_curves
 
     fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), squeeze=False)
     for ax, p in zip(axes[0], panels):
@@ -329,7 +329,7 @@ def run_curves(dirs: list[Path], label_fn=lambda cfg: _option_label(cfg.num_opti
     count; e.g. the host-stepped QuadX runs, trained one seed at a time), with a status summary
     like `sweep_curves`'."""
     from oc_jax.core.config import load
-    from oc_jax.run.runner import read_metrics
+    from oc_jax.run.metrics import read_metrics
 
     groups: dict[str, list[dict]] = {}
     reached, budget, done = [], 0, 0

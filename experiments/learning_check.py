@@ -20,7 +20,8 @@ import sys
 from pathlib import Path
 
 from oc_jax.core import config as cfg
-from oc_jax.run.runner import read_metrics, run
+from oc_jax.run.metrics import read_metrics
+from oc_jax.run.runner import run
 
 
 def first_last(rows: list[dict], seed: int) -> tuple[float, float] | None:

@@ -120,7 +120,7 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
         vec.close()
     wall = time.perf_counter() - t0
     model.save(ckpt)
-    from oc_jax.run.runner import final_returns, read_metrics
+    from oc_jax.run.metrics import final_returns, read_metrics
 
     final = final_returns(read_metrics(out), [seed])[seed]
     summary = {"status": "done", "algo": "sb3_ppo", "env": env, "seeds": [seed],

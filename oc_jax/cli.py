@@ -19,7 +19,8 @@ one is one line on stderr and exit status 2, with no file created or changed.
 
 Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint), 3 numerical fault,
 4 no headless OpenGL for `render` (the message says how to get one), 128+signal after SIGINT/SIGTERM
-(a checkpoint was written first).
+(a checkpoint was written first, or, before the first one, the run folder was rolled back).
+`train --resume` on a finished run prints one line and exits 0, changing nothing.
 """
 
 from __future__ import annotations
@@ -185,9 +186,16 @@ def _sweep(args) -> int:
                                     cfg.from_dict(spec.base))
         if note:
             print(f"oc-jax: note: {note}", file=sys.stderr)
-    s = sweep.run_sweep(spec, out, resume=bool(args.resume), overwrite=args.overwrite,
-                        only=sweep.parse_only(args.only), progress=not args.no_progress,
-                        compile_workers=args.compile_workers, pack=not args.no_pack)
+    from oc_jax.run.loop import Interrupted
+
+    try:
+        s = sweep.run_sweep(spec, out, resume=bool(args.resume), overwrite=args.overwrite,
+                            only=sweep.parse_only(args.only), progress=not args.no_progress,
+                            compile_workers=args.compile_workers, pack=not args.no_pack)
+    except Interrupted as e:
+        if (Path(out) / sweep.SWEEP_FILE).is_file():
+            e.args = (f"{e}; unfinished cells rerun with: oc-jax sweep --resume {out}",)
+        raise
     print(f"sweep folder: {s['out_dir']}  ({s['cells']} cells: {s['done']} done, {s['failed']} failed, "
           f"{s['pending']} pending; this call ran {s['ran']}, skipped {s['skipped']} finished, "
           f"{s['wall_seconds']} s)")
@@ -201,8 +209,10 @@ def _sweep(args) -> int:
 
 
 def _plot(args) -> int:
+    from oc_jax.report.plots import plot_curves
     from oc_jax.run import preflight, sweep
-    from oc_jax.run.runner import RunDirError, plot_curves, read_metrics
+    from oc_jax.run.folders import RunDirError
+    from oc_jax.run.metrics import read_metrics
 
     preflight.check_count(args.bin, "--bin")
     for d in args.dirs:
@@ -343,8 +353,8 @@ def _bad_input() -> tuple[type[Exception], ...]:
     from oc_jax.envs.registry import UnknownEnvError
     from oc_jax.report.evaluate import EvalError
     from oc_jax.run.checkpoint import CheckpointError
+    from oc_jax.run.folders import RunDirError
     from oc_jax.run.preflight import InputError
-    from oc_jax.run.runner import RunDirError
     from oc_jax.run.sweep import SweepError
 
     return (cfg.ConfigError, UnknownEnvError, HostEnvError, RunDirError, CheckpointError, SweepError,
@@ -390,7 +400,7 @@ def main(argv: list[str] | None = None) -> int:
         except cfg.ConfigError as e:
             print(f"oc-jax: error: {e}", file=sys.stderr)
             return 2
-    from oc_jax.run.runner import NumericalError
+    from oc_jax.run.loop import Finished, Interrupted, NumericalError
 
     bad_input = _bad_input()
     try:
@@ -419,6 +429,20 @@ def main(argv: list[str] | None = None) -> int:
     except NumericalError as e:
         print(f"oc-jax: error: {e}", file=sys.stderr)
         return 3
+    except Finished as e:
+        print(f"oc-jax: {e}")
+        return 0
+    except Interrupted as e:
+        print(f"oc-jax: {e}", file=sys.stderr)
+        if e.worker is not None and e.worker.is_alive():
+            # an XLA compile is still running in its thread: tearing the interpreter down under it
+            # can crash, and nothing of ours is left to flush (the folder was rolled back)
+            import os
+
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(128 + e.signum)
+        return 128 + e.signum
     except KeyboardInterrupt:
         print("oc-jax: interrupted", file=sys.stderr)
         return 130

@@ -18,7 +18,7 @@ from oc_jax.core.analysis import (
 )
 from oc_jax.core.rollout import StepLog, Transition
 from oc_jax.core.train import rollout_metrics
-from oc_jax.run.runner import metric_rows
+from oc_jax.run.metrics import metric_rows
 
 T, N, O = 8, 2, 2
 

@@ -16,7 +16,8 @@ import pytest
 from oc_jax.cli import main
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.run import checkpoint, runner
+from oc_jax.run import checkpoint, drivers, runner
+from oc_jax.run.loop import NumericalError
 
 ROOT = Path(__file__).resolve().parents[1]
 SMALL = dict(env="probe_counter", num_envs=4, horizon=64, num_minibatches=4, total_steps=64 * 8,
@@ -46,6 +47,10 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path):
     assert ma["chunk"] == mb["chunk"] == 4
     for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    # --resume on the finished run: one line, exit 0, no file touched (no compile either)
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "a").rglob("*")}
+    assert main(["train", "--resume", str(tmp_path / "a")]) == 0
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "a").rglob("*")} == stamps
 
 
 def test_resume_without_checkpoint_and_with_corrupt_checkpoint_fail_clearly(tmp_path, capsys):
@@ -88,7 +93,7 @@ def test_checkpoint_config_check_names_the_field_and_tolerates_added_fields(tmp_
 
 
 def test_non_finite_loss_stops_with_metric_seed_and_step(tmp_path, monkeypatch):
-    real = runner.make_train
+    real = drivers.make_train
 
     def poisoned(config):
         tr = real(config)
@@ -101,8 +106,8 @@ def test_non_finite_loss_stops_with_metric_seed_and_step(tmp_path, monkeypatch):
 
         return tr._replace(train_chunk=chunk)
 
-    monkeypatch.setattr(runner, "make_train", poisoned)
-    with pytest.raises(runner.NumericalError,
+    monkeypatch.setattr(drivers, "make_train", poisoned)
+    with pytest.raises(NumericalError,
                        match=r"non-finite loss/critic for seed\(s\) \[0, 1\] .* env step 384.*chunk 2"):
         runner.run(Config(**SMALL), tmp_path / "n", progress=False)
     assert checkpoint.latest(tmp_path / "n") == 2  # the last good checkpoint is kept

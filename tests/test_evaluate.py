@@ -27,7 +27,7 @@ def make_run(out, overrides):
     from oc_jax.core.config import to_dict
     from oc_jax.core.train import make_train, seed_keys
     from oc_jax.run import checkpoint
-    from oc_jax.run.runner import metric_rows
+    from oc_jax.run.metrics import metric_rows
 
     out.mkdir(parents=True)
     cfg = load(None, {**TINY, **overrides})

@@ -221,7 +221,8 @@ def test_crashing_worker_is_restarted():
 
 
 def _run(config, tmp_path):
-    from oc_jax.run.runner import read_metrics, run
+    from oc_jax.run.metrics import read_metrics
+    from oc_jax.run.runner import run
 
     summary = run(config, tmp_path / "run", progress=False)
     for f in ("config.yaml", "metrics.jsonl", "summary.json", "reward_curve.png"):
@@ -345,7 +346,8 @@ def test_env_snapshot_replays_exactly_and_a_diverging_replay_fails_loudly():
 
 def test_host_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path, monkeypatch):
     from oc_jax.run import checkpoint
-    from oc_jax.run.runner import NumericalError, run
+    from oc_jax.run.loop import NumericalError
+    from oc_jax.run.runner import run
 
     real = HostTrainer.iteration
 

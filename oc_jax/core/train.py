@@ -7,8 +7,9 @@
 
 The static part of the config (shapes, epochs, network sizes) is closed over; the traced part
 (`HParams`) and the key are arguments, so seeds and lr/epsilon/eta/... vmap through one program.
-The host shell (runner.py) calls `init` once and `train_chunk` repeatedly (fixed shapes: compiled
-once), observing metrics between chunks. Metrics are per update ([iterations] per seed).
+The host shell (oc_jax/run/drivers.py, driven by oc_jax/run/loop.py) calls `init` once and
+`train_chunk` repeatedly (fixed shapes: compiled once), observing metrics between chunks. Metrics
+are per update ([iterations] per seed).
 """
 
 from __future__ import annotations

@@ -443,11 +443,13 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
             if field in trace.physics}
 
 
-def prepare_eval_dir(out: Path, overwrite: bool) -> Path:
-    from oc_jax.run.runner import prepare_run_dir
+def prepare_eval_dir(out: Path, overwrite: bool):
+    """Claim the evaluation folder (`loop.claim_folder`): on --overwrite only an evaluation folder is
+    replaced, and it is kept aside until the new one is written (put back if writing fails)."""
+    from oc_jax.run.folders import claim_folder
 
-    return prepare_run_dir(out, overwrite, what="evaluation folder",
-                           hint="pass --out for another one or --overwrite", error=EvalError)
+    return claim_folder(out, overwrite, kinds=("eval",), what="evaluation folder",
+                        hint="pass --out for another one or --overwrite", error=EvalError)
 
 
 def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
@@ -489,7 +491,10 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
     if not (isinstance(episodes, int) and episodes >= 1):
         raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
     out_dir = Path(out) if out is not None else Path(run_dir) / EVAL_DIR
-    if out_dir.exists() and not overwrite and (not out_dir.is_dir() or any(out_dir.iterdir())):
+    from oc_jax.run.folders import folder_kind
+
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())) and (
+            not overwrite or folder_kind(out_dir) != "eval"):
         prepare_eval_dir(out_dir, overwrite)  # raises before the (slow) load and compile
     try:
         agent = load_agent(run_dir, agent_seed)
@@ -499,10 +504,15 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
     if env is not None and env != trained_env:
         agent = with_env(agent, env)
     trace = (evaluate_host if agent.env is None else evaluate)(agent, episodes, deterministic, seed)
-    prepare_eval_dir(out_dir, overwrite)
-    summary = write_eval(agent, trace, out_dir, {"run_dir": str(run_dir), "seed": seed,
-                                                 "deterministic": deterministic,
-                                                 "trained_env": trained_env})
+    claim = prepare_eval_dir(out_dir, overwrite)
+    try:
+        summary = write_eval(agent, trace, out_dir, {"run_dir": str(run_dir), "seed": seed,
+                                                     "deterministic": deterministic,
+                                                     "trained_env": trained_env})
+    except BaseException:
+        claim.rollback()
+        raise
+    claim.commit()
     summary["out_dir"] = str(out_dir)
     return summary
 

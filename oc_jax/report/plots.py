@@ -13,6 +13,10 @@ each time; the data files are never touched):
                                shaded); and each seed's share of its most used option;
 * ``option_durations.png``  -- histograms of option durations per option (fixed power-of-two
                                bins): the last 20 % of training updates, and the evaluation.
+
+Reward curves: `plot_curve` draws one run's seeds (the run folder's ``reward_curve.png``);
+`plot_curves` / `draw_curves` draw labelled groups of runs as 5000-step binned means with a 95 %
+bootstrap band (`oc-jax plot`, sweeps' ``curves.png``, the paper figures).
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from oc_jax.core.analysis import duration_bin_labels, option_segments
+from oc_jax.run.metrics import forward_fill, read_metrics
 
 PLOT_DIR = "plots"
 # State quantities plotted per env (columns of trace.csv, see oc_jax/report/evaluate.py STATE_QUANTITIES).
@@ -289,7 +294,6 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
     import yaml
 
     from oc_jax.report.evaluate import EvalError, read_trace
-    from oc_jax.run.runner import read_metrics
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
@@ -320,3 +324,73 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
     if (rows and "option_duration_hist" in rows[0]) or eval_hist is not None:
         written.append(plot_durations(rows, eval_hist, n_opt, out / "option_durations.png", title))
     return written
+
+
+# --- reward curves -------------------------------------------------------------------------------
+def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    curves = []
+    for seed in sorted({r["seed"] for r in rows}):
+        rs = [r for r in rows if r["seed"] == seed]
+        x = np.array([r["env_steps"] for r in rs])
+        y = forward_fill(np.array([np.nan if r["episode_return"] is None else r["episode_return"]
+                                   for r in rs]))
+        curves.append(y)
+        ax.plot(x, y, lw=0.8, alpha=0.4)
+    ys = np.array(curves)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        ax.plot(x, np.nanmean(ys, 0), color="k", lw=2, label=f"mean of {len(curves)} seed(s)")
+    ax.set_xlabel("env steps (per seed)")
+    ax.set_ylabel("episode return")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def draw_curves(ax, stats: dict[str, Any], colors: dict[str, Any] | None = None) -> None:
+    """Draw {label: stats.CurveStats} on `ax`: binned mean over seeds and its 95 % bootstrap band."""
+    for label, cs in stats.items():
+        n = len(cs.seeds)
+        color = (colors or {}).get(label)
+        (line,) = ax.plot(cs.edges, cs.mean, lw=1.8, color=color, label=f"{label} (n={n})")
+        if n >= 2:
+            ax.fill_between(cs.edges, cs.lo, cs.hi, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel("env steps (per seed)")
+    ax.set_ylabel("episode return")
+    ax.grid(alpha=0.3)
+
+
+def plot_curves(curves: dict[str, list[dict[str, Any]]], path: str | Path, title: str,
+                total_steps: int | None = None, bin_steps: int | None = None) -> dict[str, Any]:
+    """Labelled groups of metric rows (several seeds each) -> one PNG (and PDF if path ends .pdf):
+    curves binned over `bin_steps` env steps (the paper's 5000), mean and 95 % bootstrap band over
+    seeds. Returns {label: stats.CurveStats}."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from oc_jax.report import stats
+
+    bin_steps = bin_steps or stats.BIN_STEPS
+    cs = {k: stats.curve_stats(v, total_steps, bin_steps) for k, v in curves.items() if v}
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    draw_curves(ax, cs)
+    ax.set_title(title, fontsize=10)
+    if cs:
+        ax.legend(fontsize=8)
+    ax.text(0.99, 0.01, f"{bin_steps}-step bins; band: 95% bootstrap CI of the mean",
+            transform=ax.transAxes, ha="right", va="bottom", fontsize=7, alpha=0.7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return cs

@@ -1,4 +1,4 @@
-"""The host-side driver: a gymnasium vector env (PyFlyt, gymnasium MuJoCo, ...) through the SAME learner.
+"""The host-side trainer: a gymnasium vector env (PyFlyt, gymnasium MuJoCo, ...) through the SAME learner.
 
 Only env stepping differs from the on-device path (train.py + rollout.py). Per env step the host calls
 
@@ -17,28 +17,26 @@ Fed the same observations, the host and device drivers produce the same transiti
 (tests/test_host.py checks this on a constant-observation probe env).
 
 One seed per run (num_seeds must be 1): seeds of a host env are separate processes/runs.
+`oc_jax.run.drivers.HostDriver` puts a `HostTrainer` behind the host loop's driver interface.
 """
 
 from __future__ import annotations
 
-import json
 import time
-import warnings
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import yaml
 
-from oc_jax.core.config import FIELD_KINDS, Config, ConfigError, to_dict
+from oc_jax.core.config import FIELD_KINDS, Config, ConfigError
 from oc_jax.core.learner import init_opt_state, update
 from oc_jax.core.losses import option_probs
 from oc_jax.core.networks import networks_for
 from oc_jax.core.normalize import NormState
 from oc_jax.core.rollout import StepLog, Transition, act, arrive, choose_option, first_observation
-from oc_jax.core.train import lr_schedule, rollout_metrics, seed_keys
+from oc_jax.core.train import lr_schedule, rollout_metrics
 
 
 class HostState(NamedTuple):
@@ -334,134 +332,6 @@ def host_metrics(ro: HostRollout, restarts: int) -> dict[str, np.ndarray]:
     out["crashed_episodes"] = np.asarray(int(ro.crashed.sum()))
     out["worker_restarts"] = np.asarray(int(restarts))
     return out
-
-
-def run_host(config: Config, out_dir: str | Path | None = None, overwrite: bool = False,
-             progress: bool = True, resume: bool = False,
-             stop_after: int | None = None) -> dict[str, Any]:
-    """Train one seed on a host env and write the same run folder as `runner.run`.
-
-    Checkpoints (learner state, keys, counters, the envs' replay record) are written every
-    `checkpoint_every` chunks of `chunk_iterations` updates, at the end, and at the next update after
-    SIGINT/SIGTERM; a checkpoint's step is the number of updates done. `resume=True` continues
-    `out_dir` from its latest checkpoint, bit-identically to an uninterrupted run. `stop_after=k`
-    stops (with a checkpoint) after k chunks, as if interrupted."""
-    from oc_jax.run import checkpoint
-    from oc_jax.run.runner import (
-        _finite_by_seed,
-        _StopSignal,
-        check_finite,
-        default_out_dir,
-        final_returns,
-        metric_rows,
-        plot_curve,
-        prepare_run_dir,
-        read_metrics,
-    )
-
-    check_host_config(config)
-    if resume:
-        out = Path(out_dir)
-    else:
-        out = prepare_run_dir(out_dir or default_out_dir(config).with_name(
-            default_out_dir(config).name.replace(":", "_").replace("/", "_")), overwrite)
-        (out / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
-    seed = config.seed
-    t0 = time.perf_counter()
-    trainer = HostTrainer(config)
-    n_iter = config.num_iterations
-    every = config.checkpoint_every * config.chunk_iterations
-    rows_written = 0
-    try:
-        if resume:
-            meta = checkpoint.read_meta(out)
-            checkpoint.check_config(meta, config, out)
-            state, meta = trainer.restore(out)
-            rows_written = meta["metric_rows"]
-        else:
-            state = trainer.init(seed_keys(seed, 1)[0])
-    except BaseException:
-        trainer.close()
-        raise
-    start = state.iteration
-    build_s = time.perf_counter() - t0
-    params_finite = jax.jit(lambda p: jnp.all(jnp.stack(
-        [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))[None])
-
-    metrics_path = out / "metrics.jsonl"
-    if resume:  # drop rows written after the checkpoint, so none is duplicated
-        kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
-            if metrics_path.exists() else []
-        metrics_path.write_text("".join(kept))
-    bar = None
-    if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=n_iter * config.horizon, initial=start * config.horizon, unit="step",
-                   unit_scale=True, desc=f"{config.env} {config.num_options}opt (host)")
-    last_return = float("nan")
-    interrupted = None
-    t_train = time.perf_counter()
-    try:
-        with open(metrics_path, "a") as f, _StopSignal() as stop:
-            while state.iteration < n_iter:
-                state, metrics, _ = trainer.iteration(state)
-                it = state.iteration
-                finite = _finite_by_seed({k: np.asarray(v)[None, None] for k, v in metrics.items()},
-                                         np.asarray(params_finite(state.params)))
-                check_finite(finite, [seed], state.env_steps, out, unit="update")
-                rows = metric_rows({k: v[None, None] for k, v in metrics.items()}, [seed])
-                for r in rows:
-                    f.write(json.dumps(r) + "\n")
-                f.flush()
-                rows_written += len(rows)
-                ret = float(metrics["episode_return"])
-                last_return = ret if np.isfinite(ret) else last_return
-                if bar is not None:
-                    bar.update(config.horizon)
-                    bar.set_postfix(ret=f"{last_return:.1f}", sps=f"{(bar.n - start * config.horizon) / (time.perf_counter() - t_train):.0f}")  # noqa: E501
-                if stop_after is not None and it - start >= stop_after * config.chunk_iterations \
-                        and it < n_iter:
-                    stop.signum = 0
-                if it == n_iter or stop.signum is not None or (every and it % every == 0):
-                    trainer.save(out, state, {"metric_rows": rows_written, "config": to_dict(config)})
-                if stop.signum is not None:
-                    interrupted = stop.signum
-                    break
-        train_s = time.perf_counter() - t_train
-    finally:
-        if bar is not None:
-            bar.close()
-        restarts = trainer.env.restarts
-        trainer.close()
-    act_s, upd_s = trainer.timings["acting"], trainer.timings["update"]
-
-    rows = read_metrics(out)
-    done_steps = (state.iteration - start) * config.horizon
-    summary = {
-        "env": config.env, "num_options": config.num_options, "seeds": [seed],
-        "env_steps_per_seed": state.iteration * config.horizon,
-        "compile_seconds": round(build_s, 2), "train_seconds": round(train_s, 2),
-        "steps_per_second": round(done_steps / max(train_s, 1e-9), 1),
-        "final_return": final_returns(rows, [seed]),
-        "device": str(jax.devices()[0]),
-        "resumed_from_update": start if resume else None,
-        "host": {"vector": config.host_vector, "num_envs": config.num_envs,
-                 "acting_seconds": round(act_s, 2), "update_seconds": round(upd_s, 2),
-                 "acting_steps_per_second": round(done_steps / max(act_s, 1e-9), 1),
-                 "worker_restarts": restarts, "env_versions": env_versions(config.env)},
-    }
-    summary["out_dir"] = str(out)
-    if interrupted is not None:
-        summary["interrupted"] = int(interrupted)
-        return summary
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        (out / "summary.json").write_text(json.dumps(
-            {k: v for k, v in summary.items() if k != "out_dir"}, indent=2))
-    plot_curve(rows, out / "reward_curve.png",
-               f"{config.env}, {config.num_options} option(s), 1 seed (host)")
-    return summary
 
 
 def env_versions(name: str) -> dict[str, str]:

@@ -3,10 +3,10 @@
 A sweep is a base config, a grid of values (`num_options`, traced `HParams` keys such as lr /
 epsilon / eta, or other static keys) and a list of seeds. A *cell* is one grid point x one seed,
 i.e. one training run. Cells whose static fields agree form a *group* that runs as ONE compiled
-program: their keys and hyper-parameters are stacked and `jax.vmap`ped (B = settings x seeds),
-through the same host loop as `oc-jax train` (`runner.run_chunks`). Seed s gets the key it gets in
-`oc-jax train --set seed=s`, so a cell can be rerun alone. By default cells that differ only in
-`num_options` are packed into one group too (`pack`): the program is `max_options` wide (the
+program: their keys and hyper-parameters are stacked and `jax.vmap`ped (B = settings x seeds): a
+`drivers.DeviceDriver` run through the same chunk loop as `oc-jax train` (`loop.drive`). Seed s gets
+the key it gets in `oc-jax train --set seed=s`, so a cell can be rerun alone. By default cells that
+differ only in `num_options` are packed into one group too (`pack`): the program is `max_options` wide (the
 largest option count) and each cell's option count is traced (config.py, `max_options`); a cell's
 metrics.jsonl is cut back to its own option count, so it has the fields of a plain run.
 
@@ -20,8 +20,13 @@ metrics.jsonl is cut back to its own option count, so it has the fields of a pla
 A cell whose losses or parameters go non-finite is marked failed and stops logging; the others
 in its program finish. `resume` skips cells that have a summary (done or failed) and reruns the
 rest from scratch (resumption is per whole cell: vmapped groups write no mid-run checkpoints).
-Host-stepped envs (gym:, pyflyt:) cannot be vmapped; their cells run one after another through
-`run_host`, and a cut-off host cell resumes from its own checkpoint.
+Host-stepped envs (gym:, pyflyt:) cannot be vmapped; their cells run one after another as
+`oc-jax train` runs (`runner.run`), and a cut-off host cell resumes from its own checkpoint.
+
+Signals and --overwrite as for runs (oc_jax/run/loop.py): SIGINT/SIGTERM only set a flag, acted on
+between programs, at chunk boundaries and at once during a compile. A replaced sweep folder is kept
+aside until the first cell of the new sweep has finished; a sweep stopped or failed before that is
+rolled back (no folder, or the old one renamed back).
 """
 
 from __future__ import annotations
@@ -53,9 +58,11 @@ from oc_jax.core.config import (
     to_dict,
 )
 from oc_jax.envs.registry import is_host_env
+from oc_jax.run.folders import SWEEP_FILE, claim_folder
+from oc_jax.run.loop import Interrupted, StopSignal, wait_for
+from oc_jax.run.metrics import read_metrics
 
 SPEC_KEYS = ("config", "set", "options", "seeds", "grid")
-SWEEP_FILE = "sweep.yaml"
 
 
 class SweepError(ValueError):
@@ -313,8 +320,6 @@ def write_table(sweep_dir: Path, spec: SweepSpec) -> Path:
 
 def curves(sweep_dir: str | Path, by: list[str] | None = None) -> dict[str, list[dict[str, Any]]]:
     """Finished cells' metric rows grouped by setting (all grid keys, or those in `by`), seeds merged."""
-    from oc_jax.run.runner import read_metrics
-
     spec = read_spec(sweep_dir)
     out: dict[str, list[dict[str, Any]]] = {}
     for c in cells(spec):
@@ -340,27 +345,32 @@ def _batch(cs: list[Cell]):
     return keys, hp
 
 
-def _compile(cs: list[Cell]):
-    from oc_jax.run.runner import compile_program
+def _driver(cs: list[Cell]):
+    """One group's device driver: the cells' keys and hyper-parameters stacked (B = len(cs))."""
+    from oc_jax.run.drivers import DeviceDriver
 
     keys, hp = _batch(cs)  # hp.num_active_options: each cell's own option count
-    return compile_program(program_config(cs), keys, hp, hp_batched=True), keys, hp
+    driver = DeviceDriver(program_config(cs), keys, hp, hp_batched=True, seeds=list(range(len(cs))))
+    ks = sorted({c.config.num_options for c in cs})
+    driver.desc = f"{cs[0].config.env} {'/'.join(map(str, ks))}opt x{len(cs)}"
+    return driver
 
 
-def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int | None:
+def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: StopSignal) -> int | None:
     """Train one group (one program, cells vmapped); returns the signal number if interrupted."""
     import jax
 
     from oc_jax.core.analysis import cut_options
-    from oc_jax.run.runner import final_returns, metric_rows, nonfinite_seeds, read_metrics, run_chunks
+    from oc_jax.run.loop import drive, nonfinite_seeds
+    from oc_jax.run.metrics import final_returns, metric_rows
 
-    program, keys, hp = compiled
     cfg = program_config(cs)
+    state = wait_for(driver.start, stop, "before the group's first chunk")
     dirs = [_start_cell(sweep_dir, c) for c in cs]
     files = [open(d / "metrics.jsonl", "w") for d in dirs]
     live = np.ones(len(cs), dtype=bool)
-    steps_per_chunk = cfg.chunk_iterations * cfg.horizon
-    timing = {"compile_seconds": round(program.compile_seconds, 2), "group_size": len(cs),
+    steps_per_chunk = driver.steps_per_chunk
+    timing = {"compile_seconds": round(driver.compile_seconds, 2), "group_size": len(cs),
               "device": str(jax.devices()[0])}
 
     def base_summary(c: Cell) -> dict[str, Any]:
@@ -390,10 +400,7 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
         return live
 
     try:
-        state = program.init(keys, hp)
-        ks = sorted({c.config.num_options for c in cs})
-        desc = f"{cfg.env} {'/'.join(map(str, ks))}opt x{len(cs)}"
-        loop = run_chunks(cfg, program, state, hp, on_chunk=on_chunk, progress=progress, desc=desc)
+        loop = drive(driver, state, stop, on_chunk=on_chunk, progress=progress)
     finally:
         for f in files:
             f.close()
@@ -411,20 +418,24 @@ def _run_group(sweep_dir: Path, cs: list[Cell], compiled, progress: bool) -> int
 
 
 def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> int | None:
-    """One host-env cell through `run_host`; a cut-off cell with a checkpoint resumes from it
+    """One host-env cell as `oc-jax train` runs it; a cut-off cell with a checkpoint resumes from it
     (host runs checkpoint like device runs). Returns the signal number if interrupted."""
     from oc_jax.run import checkpoint
-    from oc_jax.run.host_train import run_host
-    from oc_jax.run.runner import NumericalError
+    from oc_jax.run.loop import Finished, NumericalError
+    from oc_jax.run.runner import run
 
     d = cell_dir(sweep_dir, c)
     resume = (d / "config.yaml").is_file() and checkpoint.latest(d) is not None
-    if not resume:
-        d = _start_cell(sweep_dir, c)
-        (d / "config.yaml").unlink()  # run_host writes it
     try:
-        s = run_host(c.config, d, overwrite=not resume, progress=progress, resume=resume)
+        try:
+            if not resume and d.exists():
+                shutil.rmtree(d)  # this sweep's own cut-off cell: rerun from scratch
+            s = run(c.config, d, progress=progress, resume=resume)
+        except Finished:  # trained to the end, stopped before its summary: rerun from scratch
+            shutil.rmtree(d)
+            s = run(c.config, d, progress=progress)
     except NumericalError as e:
+        d.mkdir(parents=True, exist_ok=True)
         _write_summary(d, {"env": c.config.env, "num_options": c.config.num_options,
                            "setting": c.setting, "seeds": [c.seed], "status": "failed",
                            "error": str(e)})
@@ -434,6 +445,7 @@ def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> int | None:
     s = {k: v for k, v in s.items() if k != "out_dir"}
     _write_summary(d, {**s, "setting": c.setting, "status": "done", "group_size": 1,
                        "final_return": {str(k): v for k, v in s["final_return"].items()}})
+    return None
 
 
 def default_compile_workers(n_groups: int) -> int:
@@ -451,22 +463,37 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
     """Run every pending cell of the sweep (those matching `only`); returns counts and the folder.
     `pack` (default) runs cells that differ only in num_options as one padded program.
 
-    Fresh (`resume=False`): creates `out_dir` (refusing a non-empty one unless `overwrite`) and writes
-    sweep.yaml. `resume=True`: reads `out_dir`/sweep.yaml and skips finished cells.
-    """
-    from oc_jax.run.runner import prepare_run_dir
-
+    Fresh (`resume=False`): creates `out_dir` (refusing a non-empty one unless `overwrite` and it is
+    an oc-jax run or sweep folder) and writes sweep.yaml. `resume=True`: reads `out_dir`/sweep.yaml
+    and skips finished cells. A signal before the first cell finished raises `loop.Interrupted`
+    (a fresh sweep's folder rolled back); after it, the summary's "interrupted" names the signal."""
     out = Path(out_dir)
-    if resume:
-        spec = read_spec(out)
-    else:
-        if spec is None:
+    with StopSignal() as stop:
+        if resume:
+            spec = read_spec(out)
+        elif spec is None:
             raise SweepError("no sweep spec given")
-        prepare_run_dir(out, overwrite)
-        write_spec(spec, out)
-    only = only or {}
-    every = cells(spec)
-    chosen = select(every, only)
+        only = only or {}
+        every = cells(spec)
+        chosen = select(every, only)
+        if stop.signum is not None:
+            raise Interrupted(stop.signum, "before the sweep folder was created")
+        claim = None
+        if not resume:
+            claim = claim_folder(out, overwrite, what="sweep folder")
+        try:
+            if claim is not None:
+                write_spec(spec, out)
+            return _run_cells(spec, out, every, chosen, claim, stop, progress, compile_workers,
+                              pack)
+        except BaseException:
+            if claim is not None:
+                claim.rollback()  # no-op once a cell has finished (committed)
+            raise
+
+
+def _run_cells(spec: SweepSpec, out: Path, every: list[Cell], chosen: list[Cell], claim, stop: StopSignal,
+               progress: bool, compile_workers: int | None, pack: bool) -> dict[str, Any]:
     pending = [c for c in chosen if cell_status(out, c) == "pending"]
     todo = groups(pending, pack)
     device = [g for g in todo if not is_host_env(g[0].config.env)]
@@ -475,27 +502,38 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
     t0 = time.perf_counter()
     interrupted = None
     pool = futures.ThreadPoolExecutor(workers) if workers > 0 and device else None
+    drivers = [_driver(g) for g in device]
+
+    def finished_one() -> None:
+        write_table(out, spec)
+        if claim is not None:
+            claim.commit()  # a cell of the new sweep is finished: a replaced folder goes now
+
     try:
-        jobs = [pool.submit(_compile, g) for g in device] if pool else [None] * len(device)
-        for g, job in zip(device, jobs):
-            compiled = job.result() if job is not None else _compile(g)
-            interrupted = _run_group(out, g, compiled, progress)
-            del compiled
-            write_table(out, spec)
+        jobs = [pool.submit(d.compile) for d in drivers] if pool else [None] * len(device)
+        for g, driver, job in zip(device, drivers, jobs):
+            what = f"while compiling the program of {g[0].name} and {len(g) - 1} more cell(s)"
+            wait_for(job.result if job is not None else driver.compile, stop, what)
+            interrupted = _run_group(out, g, driver, progress, stop)
+            driver.program = None  # free the program before the next one runs
             if interrupted is not None:
                 break
+            finished_one()
         if interrupted is None:
             for g in host:
                 for c in g:
                     interrupted = _run_host_cell(out, c, progress)
-                    write_table(out, spec)
                     if interrupted is not None:
                         break
+                    finished_one()
                 if interrupted is not None:
                     break
+        if interrupted is not None and claim is not None and not claim.done:
+            raise Interrupted(interrupted, "before the first cell finished; the sweep folder was "
+                              + ("put back" if claim.aside is not None else "removed"))
     finally:
         if pool is not None:
-            pool.shutdown(wait=interrupted is None, cancel_futures=True)
+            pool.shutdown(wait=interrupted is None and stop.signum is None, cancel_futures=True)
     write_table(out, spec)
     status = [cell_status(out, c) for c in every]
     summary = {"out_dir": str(out), "cells": len(every), "ran": len(pending),
@@ -508,7 +546,7 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
 
 
 def plot_sweep(sweep_dir: str | Path, path: str | Path | None = None) -> Path:
-    from oc_jax.run.runner import plot_curves
+    from oc_jax.report.plots import plot_curves
 
     spec = read_spec(sweep_dir)
     path = Path(path) if path is not None else Path(sweep_dir) / "curves.png"

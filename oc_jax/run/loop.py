@@ -1,0 +1,419 @@
+"""The one host loop: run folder, metrics.jsonl, progress, signals, checkpoint cadence, summary.
+
+`train(driver, out_dir, ...)` runs any `Driver` (oc_jax/run/drivers.py: the device driver's
+compiled vmapped chunks, or the host driver's gymnasium stepping) and owns everything around it,
+in this order:
+
+1. SIGINT/SIGTERM handlers that only set a flag (`StopSignal`) are installed first, so no
+   KeyboardInterrupt is ever raised inside JAX/XLA (that left XLA's state half-torn and the
+   interpreter segfaulted on exit, 139, when Ctrl-C came during a compile);
+2. `driver.check(...)`: cheap checks of the config, env and (on resume) checkpoint, before any
+   folder exists; a finished run given to `--resume` raises `Finished` and nothing is touched;
+3. the run folder is claimed (`folders.claim_folder`): created, or on `--overwrite` an existing oc-jax run
+   or sweep folder is renamed aside to `.<name>.replaced-<pid>` (anything else is refused);
+4. the compile (`driver.start()` / `driver.restore()`) runs in a worker thread while the main
+   thread waits for it or for a signal; a signal there raises `Interrupted`: the claimed folder is
+   rolled back (removed; a replaced one renamed back) -- no folder, or the untouched old one;
+5. the chunk loop (`drive`): metrics rows appended per chunk, non-finite guard, checkpoints every
+   `driver.checkpoint_every` chunks, at the end and at the chunk boundary after a signal. The first
+   checkpoint commits the claim (the replaced run is deleted only then); any failure before it
+   rolls the claim back;
+6. summary.json and reward_curve.png (not on interruption: the folder stays resumable).
+
+`drive` (the chunk loop alone) is also what a sweep group runs, with its own per-cell writer.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import jax
+import numpy as np
+import yaml
+
+from oc_jax.core.config import Config, to_dict
+from oc_jax.run import sharding
+from oc_jax.run.folders import CONFIG_FILE, Claim, RunDirError, claim_folder
+from oc_jax.run.metrics import METRICS_FILE, final_returns, metric_rows, read_metrics
+
+
+class NumericalError(RuntimeError):
+    """Losses, advantages, Q_U targets or parameters went non-finite (one line)."""
+
+
+class Interrupted(Exception):
+    """SIGINT/SIGTERM before the first checkpoint: the claimed folder was rolled back.
+
+    `worker` is the compile thread if it was still running (the CLI then leaves with `os._exit`,
+    so that the interpreter is not torn down under a running XLA compile)."""
+
+    def __init__(self, signum: int, what: str, worker: threading.Thread | None = None):
+        super().__init__(f"stopped (signal {signum}) {what}")
+        self.signum, self.worker = signum, worker
+
+
+class Finished(Exception):
+    """`--resume` on a run whose last checkpoint is its final one: nothing to do, nothing changed."""
+
+
+def default_out_dir(config: Config) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    name = f"{config.env}-{config.num_options}opt-{stamp}".replace(":", "_").replace("/", "_")
+    return Path("runs") / name
+
+
+# --- non-finite guard ----------------------------------------------------------------------------
+def finite_by_seed(metrics: dict[str, np.ndarray], params_ok: np.ndarray) -> dict[str, np.ndarray]:
+    """Per metric that must be finite, a [B] bool array (episode_return may be NaN: no episode).
+
+    metrics: {name: [B, iters]}; params_ok: [B] bool (all parameters finite)."""
+    checks = {k: np.all(np.isfinite(np.asarray(v, dtype=float)), axis=1)
+              for k, v in metrics.items() if k.startswith(("loss/", "adv/", "q_u/"))}
+    checks["params"] = np.asarray(params_ok, bool)
+    return checks
+
+
+def nonfinite_seeds(finite: dict[str, np.ndarray], seeds: list[int]) -> dict[str, list[int]]:
+    """Which seeds went non-finite, per metric: {metric: [seed, ...]} (empty: all finite).
+
+    `finite` is `finite_by_seed(metrics, params_ok)` of one chunk ({metric: [B] bool}); `seeds`
+    names the B elements. A sweep marks the union of these seeds failed."""
+    return {k: [seeds[i] for i in np.flatnonzero(~np.asarray(v, bool))]
+            for k, v in finite.items() if not np.all(v)}
+
+
+def check_finite(finite: dict[str, np.ndarray], seeds: list[int], env_step: int, run_dir: Path,
+                 unit: str = "chunk") -> None:
+    """Raise NumericalError (one line: metric, seed(s), env step, last good checkpoint) if any seed
+    went non-finite. `unit` names what the run's checkpoint steps count (chunks; updates on host)."""
+    from oc_jax.run import checkpoint
+
+    bad = nonfinite_seeds(finite, seeds)
+    if bad:
+        k, bad_seeds = next(iter(bad.items()))
+        last = checkpoint.latest(run_dir)
+        raise NumericalError(
+            f"non-finite {k} for seed(s) {bad_seeds} in the updates up to env step {env_step}; "
+            f"stopped. Last good checkpoint: "
+            f"{'none' if last is None else f'{unit} {last} in {Path(run_dir) / checkpoint.CKPT_DIR}'}")
+
+
+# --- signals -------------------------------------------------------------------------------------
+class StopSignal:
+    """SIGINT/SIGTERM set `signum` (nothing is raised); the loop acts on it between phases and at
+    chunk boundaries. Nested use is fine: the outer handlers come back on exit, and a signal seen by
+    an inner one is passed on to the outer one."""
+
+    def __init__(self):
+        self.signum: int | None = None
+
+    def __enter__(self) -> StopSignal:
+        self._old = {}
+        if threading.current_thread() is threading.main_thread():
+            self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def _handle(self, signum, frame) -> None:
+        self.signum = signum
+
+    def __exit__(self, *exc) -> None:
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        outer = self._old.get(self.signum) if self.signum else None
+        if isinstance(getattr(outer, "__self__", None), StopSignal):
+            outer(self.signum, None)
+
+
+def wait_for(fn: Callable[[], Any], stop: StopSignal, what: str) -> Any:
+    """`fn()` in a worker thread (a compile: seconds to minutes); returns its result. A signal
+    meanwhile raises `Interrupted(..., worker=thread)` at once, without waiting for XLA."""
+    if stop.signum is not None:
+        raise Interrupted(stop.signum, what)
+    box: dict[str, Any] = {}
+
+    def target():
+        try:
+            box["value"] = fn()
+        except BaseException as e:  # noqa: BLE001  (re-raised in the main thread)
+            box["error"] = e
+
+    t = threading.Thread(target=target, name="oc-jax-compile")
+    t.start()
+    while t.is_alive():
+        t.join(0.05)
+        if stop.signum is not None and t.is_alive():
+            raise Interrupted(stop.signum, what, worker=t)
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+# --- drivers -------------------------------------------------------------------------------------
+class Driver(Protocol):
+    """What the loop drives. A loop step ("chunk") is `steps_per_chunk` env steps per seed for each
+    of `len(seeds)` vmapped elements; a checkpoint's step counts loop steps (named by `unit`)."""
+
+    config: Config
+    seeds: list[int]  # names of the B elements (rows of metrics.jsonl carry them)
+    unit: str  # what a checkpoint step counts: "chunk" (device) or "update" (host)
+    n_chunks: int  # loop steps of the whole run
+    steps_per_chunk: int  # env steps per element per loop step
+    checkpoint_every: int  # loop steps between checkpoints (0: only at the end / on a signal)
+    stop_scale: int  # loop steps per config chunk (`stop_after` counts config chunks)
+    desc: str  # progress bar label
+    title: str  # reward curve title
+    compile_seconds: float  # set by start / restore
+
+    def check(self, out: Path | None) -> None:
+        """Cheap checks before any folder is made; `out` is the run folder on resume (its latest
+        checkpoint must exist and belong to the config), else None."""
+
+    def start(self) -> Any:
+        """Compile and initialise -> state."""
+
+    def restore(self, out: Path) -> tuple[Any, dict[str, Any]]:
+        """Compile and restore the latest checkpoint of `out` -> (state, meta)."""
+
+    def chunk(self, state: Any) -> tuple[Any, dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """One loop step -> (state, metrics {name: [B, iters]}, finite {name: [B] bool})."""
+
+    def save(self, out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
+        """Checkpoint `step` (loop steps done) with `meta` (+ the driver's own fields)."""
+
+    def summary(self, start: int, resumed: bool) -> dict[str, Any]:
+        """Driver fields of summary.json (device, mesh, host timings, resumed_from_...)."""
+
+    def close(self) -> None: ...
+
+
+class LoopResult(NamedTuple):
+    state: Any
+    done: int  # loop steps done in total (including those before a resume)
+    interrupted: int | None  # signal number (0: stop_after), None if it ran to the end
+    train_seconds: float
+
+
+def drive(driver: Driver, state: Any, stop: StopSignal, *,
+          on_chunk: Callable[[int, dict[str, np.ndarray], dict[str, np.ndarray]], np.ndarray],
+          start: int = 0, save: Callable[[int, Any], None] | None = None, progress: bool = True,
+          stop_after: int | None = None) -> LoopResult:
+    """The chunk loop: chunk after chunk from the driver, then on the host.
+
+    After each chunk, `on_chunk(done, metrics, finite)` gets the chunk's metrics ([B, iters] numpy)
+    and the per-element finite checks ({name: [B] bool}); it writes rows, may raise, and returns the
+    [B] mask of elements still running (the loop ends early when none is). `save(done, state)` is
+    called every `driver.checkpoint_every` chunks, at the end and after a signal (then the loop
+    stops). `stop_after=k` stops after k config chunks as if interrupted (signal 0)."""
+    n_chunks, steps = driver.n_chunks, driver.steps_per_chunk
+    batch = len(driver.seeds)
+    bar = None
+    if progress and sharding.is_main_process():
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_chunks * steps, initial=start * steps, unit="step", unit_scale=True,
+                   desc=driver.desc)
+    last_return = float("nan")
+    interrupted = None
+    t_train = time.perf_counter()
+    done = start
+    try:
+        for done in range(start + 1, n_chunks + 1):
+            state, metrics, finite = driver.chunk(state)
+            live = np.asarray(on_chunk(done, metrics, finite), dtype=bool)
+            with warnings.catch_warnings():  # no episode ended in this chunk -> NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                ret = np.nanmean(np.asarray(metrics["episode_return"], dtype=float)[live]) \
+                    if live.any() else np.nan
+            last_return = ret if np.isfinite(ret) else last_return
+            if bar is not None:
+                bar.update(steps)
+                sps = batch * (done - start) * steps / (time.perf_counter() - t_train)
+                bar.set_postfix(ret=f"{last_return:.1f}", sps=f"{sps:.0f}")
+            if not live.any():
+                break
+            if stop_after is not None and done - start >= stop_after * driver.stop_scale \
+                    and done < n_chunks:
+                stop.signum = 0
+            if sharding.any_process(stop.signum is not None) and stop.signum is None:
+                stop.signum = 15  # another process was signalled: checkpoint and stop together
+            if save is not None and (done == n_chunks or stop.signum is not None or (
+                    driver.checkpoint_every and done % driver.checkpoint_every == 0)):
+                save(done, state)
+            if stop.signum is not None:
+                interrupted = stop.signum
+                break
+    finally:
+        if bar is not None:
+            bar.close()
+    return LoopResult(state, done, interrupted, time.perf_counter() - t_train)
+
+
+class _ProcessLog:
+    """`RUN_DIR/logs/process_<i>.log`: this process's own timestamped lines (appended on resume)."""
+
+    def __init__(self, out: Path):
+        path = out / "logs" / f"process_{jax.process_index()}.log"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._f = open(path, "a")
+
+    def write(self, line: str) -> None:
+        self._f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}\n")
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def _claim_collectively(out: Path, overwrite: bool, config: Config) -> Claim | None:
+    """Process 0 claims the folder and writes config.yaml; every process stops on its error."""
+    claim, error = None, None
+    if sharding.is_main_process():
+        try:
+            claim = claim_folder(out, overwrite)
+            (out / CONFIG_FILE).write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+        except RunDirError as e:
+            error = e
+        except OSError as e:
+            if claim is not None:
+                claim.rollback()
+            error = RunDirError(f"run folder '{out}': cannot be written ({e.strerror})")
+    if sharding.any_process(error is not None):
+        raise error or RunDirError(f"process 0 could not prepare run folder '{out}'")
+    return claim
+
+
+def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = False,
+          progress: bool = True, resume: bool = False, stop_after: int | None = None) -> dict[str, Any]:
+    """Run `driver` into a run folder (see the module docstring for the order); -> the summary.
+
+    Interrupted after the loop started: the summary with "interrupted" (a checkpoint was written,
+    the folder resumes). Before that: `Interrupted` (folder rolled back). `resume=True` continues
+    `out_dir` from its latest checkpoint, bit-identically; `Finished` if there is nothing left."""
+    from oc_jax.run import checkpoint
+
+    config = driver.config
+    main_process = sharding.is_main_process()
+    with StopSignal() as stop:
+        claim = None
+        try:
+            if resume:
+                out = Path(out_dir)
+                last = checkpoint.latest(out) if (out / checkpoint.CKPT_DIR).is_dir() else None
+                if last is not None and last >= driver.n_chunks and (out / "summary.json").is_file():
+                    raise Finished(f"run '{out}' already finished ({last * driver.steps_per_chunk} env "
+                                   f"steps per seed, {driver.unit} {last} of {driver.n_chunks}); "
+                                   "nothing to resume, nothing changed")
+                driver.check(out)
+            else:
+                driver.check(None)
+                if out_dir is None and jax.process_count() > 1:
+                    raise RunDirError("a multi-process run needs --out (one folder on a filesystem "
+                                      "every process sees)")
+                out = Path(out_dir or default_out_dir(config))
+            if stop.signum is not None:
+                raise Interrupted(stop.signum, "before the run folder was created")
+            claim = None if resume else _claim_collectively(out, overwrite, config)
+            return _train(driver, out, claim, stop, progress, resume, stop_after, main_process)
+        except BaseException:
+            if claim is not None:
+                claim.rollback()  # no-op once committed (after the first checkpoint)
+            raise
+        finally:
+            driver.close()
+
+
+def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, progress: bool,
+           resume: bool, stop_after: int | None, main_process: bool) -> dict[str, Any]:
+    config = driver.config
+    start, rows_written = 0, 0
+    what = "during the compile; " + ("the run folder is unchanged" if resume else
+                                     "the run folder was removed" if claim is None or claim.aside is None
+                                     else "the replaced run folder was put back")
+    if resume:
+        state, meta = wait_for(lambda: driver.restore(out), stop, what)
+        start, rows_written = int(meta["step"]), int(meta["metric_rows"])
+    else:
+        state = wait_for(driver.start, stop, what)
+    if stop.signum is not None:
+        raise Interrupted(stop.signum, what)
+    log = _ProcessLog(out)
+    log.write(f"process {jax.process_index()}/{jax.process_count()}: local devices "
+              f"{[str(d) for d in jax.local_devices()]}; {'resume' if resume else 'start'}")
+    log.write(f"compiled in {driver.compile_seconds:.1f} s")
+    writer = None
+    if config.tensorboard and main_process:
+        from tensorboardX import SummaryWriter
+
+        writer = SummaryWriter(str(out / "tb"))
+    seeds, steps = driver.seeds, driver.steps_per_chunk
+    written = [rows_written]
+
+    def save(done: int, state: Any) -> None:
+        driver.save(out, done, state, {"metric_rows": written[0], "config": to_dict(config)})
+        if claim is not None and main_process:
+            claim.commit()  # the new run is resumable now: the replaced one goes
+
+    metrics_path = out / METRICS_FILE
+    if resume and main_process:  # drop rows written after the checkpoint, so none is duplicated
+        kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
+            if metrics_path.exists() else []
+        metrics_path.write_text("".join(kept))
+    try:
+        with open(metrics_path, "a") if main_process else open(os.devnull, "w") as f:
+            def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
+                check_finite(finite, seeds, done * steps, out, unit=driver.unit)
+                rows = metric_rows(metrics, seeds)
+                for r in rows:
+                    f.write(json.dumps(r) + "\n")
+                f.flush()
+                written[0] += len(rows)
+                log.write(f"{driver.unit} {done}: env step {done * steps} per seed")
+                if writer is not None:
+                    for r in rows:
+                        for k, v in r.items():
+                            if isinstance(v, (int, float)) and k not in ("seed", "env_steps"):
+                                writer.add_scalar(f"seed{r['seed']}/{k}", v, r["env_steps"])
+                return np.ones(len(seeds), dtype=bool)
+
+            loop = drive(driver, state, stop, on_chunk=on_chunk, start=start, save=save,
+                         progress=progress, stop_after=stop_after)
+        log.write(f"{'stopped' if loop.interrupted is not None else 'done'} after {driver.unit} "
+                  f"{loop.done}, {loop.train_seconds:.1f} s of training")
+    finally:
+        if writer is not None:
+            writer.close()
+        log.close()
+    done, train_s = loop.done, loop.train_seconds
+    extra = driver.summary(start, resume)
+    if not main_process:
+        return {"out_dir": str(out), "process": jax.process_index(),
+                **({"interrupted": int(loop.interrupted)} if loop.interrupted is not None else {})}
+    from oc_jax.report.plots import plot_curve
+
+    rows = read_metrics(out)
+    done_steps = (done - start) * steps * len(seeds)
+    summary = {
+        "env": config.env, "num_options": config.num_options, "seeds": seeds,
+        "env_steps_per_seed": done * steps,
+        "compile_seconds": round(driver.compile_seconds, 2), "train_seconds": round(train_s, 2),
+        "steps_per_second": round(done_steps / max(train_s, 1e-9), 1),
+        "final_return": final_returns(rows, seeds), "device": str(jax.devices()[0]), **extra,
+    }
+    summary["out_dir"] = str(out)
+    if loop.interrupted is not None:
+        summary["interrupted"] = int(loop.interrupted)
+        return summary
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        (out / "summary.json").write_text(json.dumps(
+            {k: v for k, v in summary.items() if k != "out_dir"}, indent=2))
+    plot_curve(rows, out / "reward_curve.png", driver.title)
+    return summary

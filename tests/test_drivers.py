@@ -1,0 +1,50 @@
+"""Both drivers (oc_jax/run/drivers.py) through the one host loop: chunks, checkpoints in the
+driver's unit, stop and resume. Probe env on device, a toy gymnasium env on the host (tiny nets)."""
+
+import json
+from functools import partial
+
+from host_toy_envs import Walk
+
+from oc_jax.core.config import Config
+from oc_jax.envs.host import HostVecEnv
+from oc_jax.run import checkpoint, loop
+from oc_jax.run.drivers import DeviceDriver, HostDriver, make_driver
+
+DEVICE = Config(env="probe_counter", num_envs=4, horizon=32, total_steps=32 * 4, iters_per_chunk=2,
+                num_minibatches=4, update_epochs=1, hidden_sizes=(8,), episode_length=10, num_seeds=2)
+HOST = Config(env="probe_constant", num_envs=2, horizon=16, total_steps=16 * 4, iters_per_chunk=2,
+              num_minibatches=4, update_epochs=1, hidden_sizes=(8,), checkpoint_every=0)
+
+
+def _rows(d):
+    return [json.loads(x) for x in (d / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_make_driver_picks_the_host_driver_for_host_envs():
+    assert isinstance(make_driver(DEVICE), DeviceDriver)
+    assert isinstance(make_driver(Config(env="gym:Pendulum-v1")), HostDriver)
+
+
+def test_device_driver_stops_checkpoints_chunks_and_resumes_through_the_loop(tmp_path):
+    out = tmp_path / "dev"
+    part = loop.train(DeviceDriver(DEVICE), out, progress=False, stop_after=1)
+    assert part["interrupted"] == 0 and checkpoint.latest(out) == 1  # step = chunks (2 updates)
+    rows = _rows(out)
+    assert [(r["seed"], r["env_steps"]) for r in rows] == [(0, 32), (0, 64), (1, 32), (1, 64)]
+    s = loop.train(DeviceDriver(DEVICE), out, progress=False, resume=True)
+    assert s["resumed_from_chunk"] == 1 and s["env_steps_per_seed"] == 128 and s["devices"] == 1
+    assert checkpoint.latest(out) == 2 and len(_rows(out)) == 2 * 4
+
+
+def test_host_driver_stops_checkpoints_updates_and_resumes_bit_identically(tmp_path):
+    def driver():
+        return HostDriver(HOST, env=HostVecEnv("toy", HOST.num_envs, make=partial(Walk, 5)))
+
+    loop.train(driver(), tmp_path / "a", progress=False)
+    part = loop.train(driver(), tmp_path / "b", progress=False, stop_after=1)
+    assert part["interrupted"] == 0 and checkpoint.latest(tmp_path / "b") == 2  # step = updates
+    s = loop.train(driver(), tmp_path / "b", progress=False, resume=True)
+    assert s["resumed_from_update"] == 2 and s["host"]["num_envs"] == 2
+    assert [r["env_steps"] for r in _rows(tmp_path / "b")] == [16, 32, 48, 64]
+    assert (tmp_path / "a/metrics.jsonl").read_bytes() == (tmp_path / "b/metrics.jsonl").read_bytes()
