@@ -10,11 +10,11 @@
 env: walker2d
 algo: oc
 num_options: 2
-option_policy: epsilon_greedy
+option_policy: softmax  # the search's pick (docs/options.md), as are eta and option_ent_coef
 epsilon: 0.15
-eta: 0.01
-deliberation_cost: 0.0
-option_ent_coef: 0.01
+eta: 0.1
+deliberation_cost: 0.0  # the search's pick
+option_ent_coef: 0.1
 total_steps: 1000000
 num_envs: 8
 horizon: 2048
