@@ -57,7 +57,8 @@ def wrong_values(kind: str) -> st.SearchStrategy:
         return st.one_of(nothing, st.integers(), st.booleans(), st.lists(st.integers(), max_size=0),
                          st.lists(bad_item, min_size=1, max_size=3))
     if "|" in kind:  # a union such as `int | str` ("all" or a count): invalid for every member
-        return st.one_of(nothing, containers, st.booleans(), st.integers(max_value=-1), junk_text)
+        wrong = [containers, st.booleans(), st.integers(max_value=-1), junk_text]
+        return st.one_of(*wrong if "None" in kind else [nothing, *wrong])  # `int | None`: None is valid
     raise AssertionError(f"no strategy for field type {kind!r}: extend wrong_values")
 
 
