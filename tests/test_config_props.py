@@ -132,7 +132,8 @@ VALID = {
     "deliberation_cost": st.floats(0.0, 1.0), "clip_eps": st.floats(1e-3, 0.999), "gamma": unit,
     "ent_coef": st.floats(0.0, 0.1), "max_grad_norm": st.one_of(st.floats(1e-3, 100.0),
                                                                   st.just(math.inf)),
-    "seed": st.integers(0, 2**31 - 1), "num_seeds": st.integers(1, 64), "tensorboard": st.booleans(),
+    # seed + num_seeds - 1 must fit int32, so seeds stop 64 short of 2**31 - 1
+    "seed": st.integers(0, 2**31 - 64), "num_seeds": st.integers(1, 64), "tensorboard": st.booleans(),
     "checkpoint_every": st.integers(0, 1000), "host_vector": st.sampled_from(cfg.HOST_VECTORS),
     "host_step_timeout": st.floats(0.0, 1e4),
     "devices": st.one_of(st.just("all"), st.integers(1, 64)),
@@ -157,6 +158,8 @@ def _cli_value(v) -> str:
 def test_valid_configs_are_accepted_and_round_trip(d, tmp_path_factory):
     c = cfg.from_dict(d)
     for k, v in d.items():
+        if k == "total_steps":  # rounded down to whole updates (and recorded so)
+            v = v // c.horizon * c.horizon
         assert getattr(c, k) == (tuple(v) if k == "hidden_sizes" else v), k
     path = tmp_path_factory.mktemp("cfg") / "c.yaml"
     path.write_text(yaml.safe_dump(cfg.to_dict(c), sort_keys=False))
