@@ -15,6 +15,7 @@ Both implement `loop.Driver`: `check` (cheap, before any folder exists), `start`
 
 from __future__ import annotations
 
+import threading
 import time
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -49,19 +50,47 @@ def compile_program(config: Config, keys: jax.Array, hp: Any, hp_batched: bool =
 
     The B elements and each element's envs are split over the devices of `config.devices`
     (`sharding.make_mesh`; a `ShardingError` says which sizes work). Thread-safe, so a sweep can
-    compile several static shapes at once."""
+    compile several static shapes at once.
+
+    The init program (env reset, orthogonal inits: about 40 % of the compile of the default run)
+    compiles in a second thread while the chunk is traced and compiled: XLA compiles release the
+    GIL, so on a 2-core CPU the two overlap (the programs and their numbers are unchanged)."""
     t0 = time.perf_counter()
     trainer = make_train(config)
     mesh = sharding.make_mesh(int(np.shape(keys)[0]), config.num_envs, config.devices)
     sharded = sharding.shard_trainer(trainer, mesh, hp_batched)
     abstract = sharded.abstract(keys, hp)
-    init_c = sharded.compile_init(keys, hp)
+    init_join = _in_thread(lambda: sharded.compile_init(keys, hp))
     chunk_c = sharded.compile_chunk(abstract, hp)
+    init_c = init_join()
     params_finite = jax.jit(jax.vmap(lambda p: jnp.all(jnp.stack(
         [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))),
         out_shardings=jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec()))
     return Program(trainer, init_c, chunk_c, params_finite, abstract, time.perf_counter() - t0,
                    mesh, sharded)
+
+
+def _in_thread(fn: Any) -> Any:
+    """Start fn() in a daemon thread (so an interrupted compile never holds the interpreter
+    open); returns a function that waits for it and returns its result or re-raises its error."""
+    out: dict[str, Any] = {}
+
+    def target() -> None:
+        try:
+            out["value"] = fn()
+        except BaseException as e:  # noqa: BLE001  (handed to the joining thread)
+            out["error"] = e
+
+    t = threading.Thread(target=target, name="oc-jax-compile-init", daemon=True)
+    t.start()
+
+    def join() -> Any:
+        t.join()
+        if "error" in out:
+            raise out["error"]
+        return out["value"]
+
+    return join
 
 
 class DeviceDriver:
