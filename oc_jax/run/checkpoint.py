@@ -77,6 +77,15 @@ def _first_line(e: BaseException) -> str:
     return msg[:200]
 
 
+def latest_or_raise(run_dir: Path) -> int:
+    """The latest checkpoint step of `run_dir`; CheckpointError (one line) if it has none."""
+    step = latest(run_dir)
+    if step is None:
+        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
+                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    return step
+
+
 def verify(run_dir: Path) -> dict[str, Any]:
     """Read the latest checkpoint of `run_dir` whole (arrays as numpy, no restore target) -> its meta.
 
@@ -84,10 +93,7 @@ def verify(run_dir: Path) -> dict[str, Any]:
     number of arrays disagrees with its meta. Costs one read of the checkpoint, no compile."""
     import orbax.checkpoint as ocp
 
-    step = latest(run_dir)
-    if step is None:
-        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
-                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    step = latest_or_raise(run_dir)
     try:
         with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
             out = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(),
@@ -107,10 +113,7 @@ def read_meta(run_dir: Path) -> dict[str, Any]:
     """The `meta` of the latest checkpoint (to build the restore target of variable-size states)."""
     import orbax.checkpoint as ocp
 
-    step = latest(run_dir)
-    if step is None:
-        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
-                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    step = latest_or_raise(run_dir)
     try:
         with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
             return mngr.restore(step, args=ocp.args.Composite(meta=ocp.args.JsonRestore()))["meta"]
@@ -126,10 +129,7 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
     (a checkpoint does not depend on the device layout that wrote it); others come back as numpy."""
     import orbax.checkpoint as ocp
 
-    step = latest(run_dir)
-    if step is None:
-        raise CheckpointError(f"run folder '{run_dir}' has no checkpoint to resume from "
-                              f"(expected {Path(run_dir) / CKPT_DIR}/<chunk>/)")
+    step = latest_or_raise(run_dir)
     leaves, treedef = jax.tree.flatten(abstract_state)
     target = {k: jax.ShapeDtypeStruct(v.shape, v.dtype, sharding=getattr(v, "sharding", None))
               for k, v in _leaves(abstract_state).items()}
