@@ -95,14 +95,7 @@ def spec_path(fig: str, task: str, small: bool, kind: str = "") -> Path:
 
 def _prepare(spec: sw.SweepSpec, out: Path) -> None:
     """Create the sweep folder, or check an existing one holds this very sweep (then it resumes)."""
-    if (out / sw.SWEEP_FILE).is_file():
-        old = sw.read_spec(out)  # compare resolved cells, so config keys added since then default
-        if [(c.name, c.config) for c in sw.cells(old)] != [(c.name, c.config) for c in sw.cells(spec)]:
-            raise SystemExit(f"figures: '{out}' holds a different sweep (other size or settings); "
-                             "use another --out")
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    sw.write_spec(spec, out)
+    sw.open_spec_folder(spec, out, "figures")
 
 
 def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, progress: bool,

@@ -184,14 +184,7 @@ def _prepare(spec, out: Path) -> None:
     """Create the sweep folder, or check that an existing one holds this very sweep."""
     from oc_jax.run import sweep as sw
 
-    if (out / sw.SWEEP_FILE).is_file():
-        old = sw.read_spec(out)
-        if [(c.name, c.config) for c in sw.cells(old)] != [(c.name, c.config) for c in sw.cells(spec)]:
-            raise SystemExit(f"options_vs_ppo: '{out}' holds a different sweep (other size or "
-                             "settings); use another --out")
-        return
-    out.mkdir(parents=True, exist_ok=True)
-    sw.write_spec(spec, out)
+    sw.open_spec_folder(spec, out, "options_vs_ppo")
 
 
 def task_groups(task_dir: Path) -> dict[str, list[dict[str, Any]]]:

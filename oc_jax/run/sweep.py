@@ -253,6 +253,19 @@ def write_spec(spec: SweepSpec, out: Path) -> None:
         {"base": spec.base, "grid": spec.grid, "seeds": spec.seeds}, sort_keys=False))
 
 
+def open_spec_folder(spec: SweepSpec, out: Path, prog: str) -> None:
+    """Create sweep folder `out` holding `spec`, or check that an existing one holds this very sweep
+    (its resolved cells compared, so config keys added since then default); then it resumes.
+    A different sweep there is a one-line SystemExit naming `prog`."""
+    if (out / SWEEP_FILE).is_file():
+        if [(c.name, c.config) for c in cells(read_spec(out))] != [(c.name, c.config) for c in cells(spec)]:
+            raise SystemExit(f"{prog}: '{out}' holds a different sweep (other size or settings); "
+                             "use another --out")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    write_spec(spec, out)
+
+
 def read_spec(sweep_dir: str | Path) -> SweepSpec:
     p = Path(sweep_dir) / SWEEP_FILE
     if not p.is_file():
