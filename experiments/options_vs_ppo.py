@@ -243,7 +243,8 @@ def _run_parallel(tasks: list[str], out: Path, gpus: int, argv_rest: list[str]) 
 
 
 def run(tasks: list[str], out: Path, steps: int, seeds: int, num_envs: int,
-        extra: dict[str, Any], progress: bool, gpus: int = 1, argv_rest: list[str] | None = None) -> int:
+        extra: dict[str, Any], progress: bool, gpus: int = 1, argv_rest: list[str] | None = None,
+        pack: bool = True) -> int:
     from oc_jax.run import sweep as sw
 
     specs = {t: task_specs(t, steps, seeds, num_envs, extra) for t in tasks}  # all checked first
@@ -257,7 +258,7 @@ def run(tasks: list[str], out: Path, steps: int, seeds: int, num_envs: int,
             d = out / t / kind
             _prepare(specs[t][kind], d)
             t0 = time.perf_counter()
-            s = sw.run_sweep(None, d, resume=True, progress=progress)
+            s = sw.run_sweep(None, d, resume=True, progress=progress, pack=pack)
             timing[f"{t}/{kind}"] = {"wall_seconds": round(time.perf_counter() - t0, 1),
                                      "ran_cells": s["ran"], "done": s["done"], "failed": s["failed"]}
             _write(timing_path, json.dumps(timing, indent=1) + "\n")
@@ -357,13 +358,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="extra overrides for every run")
     r.add_argument("--gpus", type=int, default=1,
                    help="run tasks in parallel, one process per task on each of this many GPUs")
+    r.add_argument("--no-pack", action="store_true",
+                   help="one program per option count instead of one padded program for 1, 2 and 4 "
+                        "options (smaller programs: each finishes, and is kept, on its own)")
     r.add_argument("--no-progress", action="store_true")
     q = sub.add_parser("report", help="redraw the table and figure from finished tasks")
     q.add_argument("--out", type=Path, required=True)
     a = p.parse_args(argv)
     if a.cmd == "report":
-        for t in TASKS:
-            if (a.out / t).is_dir():
+        for t in TASKS:  # recomputed from the cells where they are here; a result.json kept alone
+            # (the cells of a finished task need not be kept) is left as it is
+            if (a.out / t / "ppo" / "cells").is_dir():
                 _write(a.out / t / "result.json", json.dumps(task_result(a.out / t), indent=1) + "\n")
         report(a.out)
         print((a.out / "options_vs_ppo.md").read_text())
@@ -374,8 +379,10 @@ def main(argv: list[str] | None = None) -> int:
     steps, seeds, num_envs = a.steps or steps, a.seeds or seeds, a.num_envs or num_envs
     rest = ["--steps", str(steps), "--seeds", str(seeds), "--num-envs", str(num_envs), "--no-progress",
             *(["--set", *a.set] if a.set else [])]
+    if a.no_pack:
+        rest.append("--no-pack")
     return run(a.tasks, a.out, steps, seeds, num_envs, parse_overrides(a.set), not a.no_progress,
-               a.gpus, rest)
+               a.gpus, rest, pack=not a.no_pack)
 
 
 if __name__ == "__main__":
