@@ -165,6 +165,13 @@ def train_steps_per_second(cfg: Config, repeats: int = 2) -> tuple[float, float]
     return repeats * cfg.chunk_iterations * cfg.horizon * cfg.num_seeds / dt, compile_s
 
 
+def update_minibatches(num_envs: int) -> int:
+    """Minibatches per epoch, ours and brax's alike: 32, or one per env below 32 envs (brax splits
+    its batch by env: batch_size x num_minibatches == num_envs), so both take the same number of
+    Adam steps of the same size per update."""
+    return min(32, num_envs)
+
+
 def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: int,
              num_evals: int = 4, update_epochs: int = 10, hidden=(64, 64), seed: int = 0,
              backend: str | None = "mjx") -> dict:
@@ -172,7 +179,7 @@ def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: in
 
     One training step collects num_envs x unroll_length env steps (batch_size * num_minibatches ==
     num_envs) and does `update_epochs` passes over `num_minibatches` minibatches -- the same shape
-    of update as ours (32 minibatches, 10 epochs, 64x64 tanh MLPs through brax's factory). No
+    of update as ours (`update_minibatches`, 10 epochs, 64x64 tanh MLPs through brax's factory). No
     evaluations are run (run_evals=False); `training/sps` is brax's own per-epoch figure."""
     import functools
 
@@ -181,7 +188,7 @@ def brax_ppo(env_name: str, num_envs: int, unroll_length: int, num_timesteps: in
     from brax.training.agents.ppo import train as ppo
 
     env = brax_envs.get_environment(env_name, **({} if backend is None else dict(backend=backend)))
-    num_minibatches = min(32, num_envs)
+    num_minibatches = update_minibatches(num_envs)
     batch_size = num_envs // num_minibatches
     per_step = batch_size * num_minibatches * unroll_length
     num_timesteps = max(num_timesteps, (max(num_evals - 1, 1)) * per_step)
@@ -336,7 +343,7 @@ def main(argv: list[str] | None = None) -> None:
                 ceiling, _ = raw_steps_per_second(make_env(env), s * n, a.rollout_length)
                 for o in a.options:
                     horizon = n * a.rollout_length
-                    shape = dict(env=env, num_envs=n, horizon=horizon, num_minibatches=32,
+                    shape = dict(env=env, num_envs=n, horizon=horizon, num_minibatches=update_minibatches(n),
                                  total_steps=horizon * a.iters_per_chunk * 4, num_seeds=s,
                                  iters_per_chunk=a.iters_per_chunk)
                     if o == "ppo":
@@ -345,6 +352,7 @@ def main(argv: list[str] | None = None) -> None:
                         cfg = Config(**shape, num_options=int(o))
                     ours, comp = train_steps_per_second(cfg)
                     row = dict(env=env, num_envs=n, seeds=s, num_options=cfg.num_options,
+                               num_minibatches=cfg.num_minibatches,
                                algo=cfg.algo, ceiling_sps=ceiling,
                                train_sps=ours, ratio=ours / ceiling, compile_s=comp,
                                peak_bytes=peak_bytes(), device=str(dev), jax=jax.__version__)

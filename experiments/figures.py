@@ -296,7 +296,11 @@ def _status_note(st: dict[str, Any], envs: bool = True) -> str:
     if st.get("missing"):
         return ""
     if "runs" in st:  # plain run folders (--runs)
-        bits = [f"{st['total_steps'] / 1e3:.0f}k steps", f"{st['runs']} run folder(s)"]
+        bits = [f"{st['total_steps'] / 1e3:.0f}k steps"]
+        if envs and st.get("num_envs"):
+            bits.append(f"{st['num_envs']} envs/seed")
+        bits.append(f"{st['seeds']} seeds in {st['runs']} run folder(s)" if st.get("seeds", 1) > st["runs"]
+                    else f"{st['runs']} run folder(s)")
         if st["pending"]:
             bits.append(f"{st['pending']} unfinished (budget {st['budget'] / 1e3:.0f}k; drawn to the "
                         "step all runs reached)")
@@ -325,9 +329,11 @@ def run_curves(dirs: list[Path], label_fn=lambda cfg: _option_label(cfg.num_opti
     from oc_jax.run.metrics import read_metrics
 
     groups: dict[str, list[dict]] = {}
-    reached, budget, done = [], 0, 0
+    reached, budget, done, seeds, envs = [], 0, 0, 0, set()
     for d in dirs:
         cfg = load(d / "config.yaml")
+        seeds += cfg.num_seeds
+        envs.add(cfg.num_envs)
         rows = read_metrics(d)
         reached.append(max((int(r["env_steps"]) for r in rows), default=0))
         steps = cfg.num_iterations * cfg.horizon  # what a finished run reaches (whole updates)
@@ -338,16 +344,34 @@ def run_curves(dirs: list[Path], label_fn=lambda cfg: _option_label(cfg.num_opti
     # unfinished runs: bin only up to the step every run has reached (no forward-filled tail)
     total = min(reached + [budget])
     return groups, {"done": done, "pending": len(dirs) - done, "total_steps": total, "runs": len(dirs),
-                    "budget": budget}
+                    "budget": budget, "seeds": seeds, "num_envs": envs.pop() if len(envs) == 1 else None}
+
+
+def _is_host_run(d: Path) -> bool:
+    """A --runs folder trained on a host-stepped env (PyFlyt or gymnasium), not on device."""
+    from oc_jax.core.config import load
+
+    return ":" in load(d / "config.yaml").env
 
 
 def with_extra_runs(task: str, groups: dict[str, list[dict]], st: dict[str, Any], label_fn
                     ) -> tuple[dict[str, list[dict]], dict[str, Any]]:
-    """Add the task's --runs folders: alone they are the panel (as before); beside a finished sweep
-    (e.g. single-seed host PyFlyt runs beside the twin's 16 seeds) their curves get HOST_SUFFIX."""
+    """Add the task's --runs folders. On-device runs (e.g. a resumable 16-seed `oc-jax train` on
+    the QuadX twin) join the panel's own curves; host-stepped runs (e.g. single-seed PyFlyt) are the
+    panel when nothing on device is there, and are drawn beside it with HOST_SUFFIX otherwise."""
     if task not in EXTRA_RUNS:
         return groups, st
-    extra, st_extra = run_curves(EXTRA_RUNS[task], label_fn)
+    device = [d for d in EXTRA_RUNS[task] if not _is_host_run(d)]
+    host = [d for d in EXTRA_RUNS[task] if _is_host_run(d)]
+    if device:
+        dev, st_dev = run_curves(device, label_fn)
+        st = st_dev if not groups else {**st, "total_steps": min(st.get("total_steps", st_dev["total_steps"]),
+                                                                 st_dev["total_steps"])}
+        for k, v in dev.items():
+            groups.setdefault(k, []).extend(v)
+    if not host:
+        return groups, st
+    extra, st_extra = run_curves(host, label_fn)
     if not groups:
         return extra, st_extra
     for k, v in extra.items():
@@ -447,7 +471,8 @@ def main(argv: list[str] | None = None) -> int:
         task, sep, run = item.partition("=")
         if not sep or task not in TASKS:
             p.error(f"--runs: expected TASK=RUN_DIR with TASK one of {', '.join(TASKS)}, got '{item}'")
-        if not (Path(run) / "metrics.jsonl").is_file() or not (Path(run) / "config.yaml").is_file():
+        has_metrics = any((Path(run) / f).is_file() for f in ("metrics.jsonl", "metrics.jsonl.gz"))
+        if not has_metrics or not (Path(run) / "config.yaml").is_file():
             p.error(f"--runs: '{run}' is not an oc-jax run folder (no config.yaml / metrics.jsonl)")
         EXTRA_RUNS.setdefault(task, []).append(Path(run))
     out = Path(a.out) if a.out else ROOT / "experiments" / "results" / f"figures{'_small' if a.small else ''}"

@@ -1,12 +1,14 @@
 """metrics.jsonl rows: one JSON row per (seed, update), written by the host loop, read by reports.
 
 `metric_rows` turns a chunk's metric arrays ([B, iters] per key) into rows; `read_metrics` reads a
-run folder's rows back; `forward_fill` and `final_returns` give each seed's last logged episode
-return (updates in which no episode ended log NaN, written as null).
+run folder's rows back (from `metrics.jsonl.gz` where an archived folder keeps only that);
+`forward_fill` and `final_returns` give each seed's last logged episode return (updates in which no
+episode ended log NaN, written as null).
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 from pathlib import Path
@@ -37,7 +39,10 @@ def metric_rows(metrics: dict[str, np.ndarray], seeds: list[int]) -> list[dict[s
 
 
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
-    with open(Path(run_dir) / METRICS_FILE) as f:
+    """The rows of `run_dir`/metrics.jsonl, or of metrics.jsonl.gz when only that is there."""
+    path = Path(run_dir) / METRICS_FILE
+    opener = open if path.is_file() or not path.with_suffix(".jsonl.gz").is_file() else gzip.open
+    with opener(path if opener is open else path.with_suffix(".jsonl.gz"), "rt") as f:
         return [json.loads(line) for line in f if line.strip()]
 
 

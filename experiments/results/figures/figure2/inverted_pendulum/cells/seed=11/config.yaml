@@ -1,6 +1,6 @@
 env: inverted_pendulum
 num_options: 1
-total_steps: 500000
+total_steps: 499712
 num_envs: 64
 horizon: 2048
 update_epochs: 10
@@ -10,11 +10,13 @@ hidden_sizes:
 - 64
 activation: tanh
 episode_length: 1000
-init_log_std: 0.0
+init_log_std: -1.0986
 iters_per_chunk: 4
 algo: ppo
 option_policy: epsilon_greedy
 advantage: gae
+reset_pool: false
+max_options: null
 lr: 0.0003
 epsilon: 0.15
 eta: 0.01
