@@ -8,6 +8,9 @@
 #   figure1   Figure 1's MJX part as packed programs: per task ONE program of 3 option counts x 32
 #             seeds, 500k steps each, paper settings (configs/sweeps/figure1_<task>.yaml), wall clock
 #             with compile -> $OUT/figure1.jsonl (+ the sweep folders' cells.csv)
+#   figure1_overlap  the same two programs started at once on the one GPU (each given 45 % of its
+#             memory), so one's compilation (host CPU) overlaps the other's training; wall clock of
+#             the pair and of each -> $OUT/figure1_overlap.jsonl
 #   agents256 256 walker agents (2 options) x 500k steps in one program (oc-jax train --seeds 256)
 #             -> $OUT/agents256.jsonl
 #   sweep_walker2d, sweep_inverted_pendulum
@@ -21,11 +24,11 @@
 # Needs brax / mujoco / mujoco-mjx: wheels in ./.whl are installed to /tmp/site when present
 # (see /work/shared/device/README.md).
 set -euo pipefail
-PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache [tiny]}
+PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache [tiny]}
 SIZE=${2:-full}
 OUT=${OUT:?set OUT to an output folder}
-case "$PART" in figure1|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache) ;;
-  *) echo "unknown part '$PART': one of figure1, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache" >&2
+case "$PART" in figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache) ;;
+  *) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache" >&2
      exit 2 ;;
 esac
 mkdir -p "$OUT"
@@ -71,6 +74,25 @@ figure1)
       train_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1/$task/cells.csv'))); print(max(float(x['train_seconds'] or 0) for x in r))")" \
       cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS"
   done ;;
+figure1_overlap)
+  t0=$(date +%s.%N)
+  pids=()
+  for task in inverted_pendulum walker2d; do
+    ( s0=$(date +%s.%N)
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m oc_jax sweep "configs/sweeps/figure1_${task}.yaml" \
+        --seeds "$SEEDS" --no-progress --out "$OUT/figure1_overlap/$task" --set "${TINY[@]}" checkpoint_every=0
+      s1=$(date +%s.%N)
+      row "$OUT/figure1_overlap.jsonl" task="$task" seeds_per_count="$SEEDS" option_counts=1/2/4 \
+        wall_s="$(python3 -c "print(round($s1 - $s0, 1))")" \
+        compile_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1_overlap/$task/cells.csv'))); print(max(float(x['compile_seconds'] or 0) for x in r))")" \
+        train_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1_overlap/$task/cells.csv'))); print(max(float(x['train_seconds'] or 0) for x in r))")" \
+        cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS (started with the other task)" ) &
+    pids+=($!)
+  done
+  for p in "${pids[@]}"; do wait "$p"; done
+  t1=$(date +%s.%N)
+  row "$OUT/figure1_overlap.jsonl" task=both seeds_per_count="$SEEDS" option_counts=1/2/4 \
+    wall_s="$(python3 -c "print(round($t1 - $t0, 1))")" cmd="both sweeps started at once" ;;
 agents256)
   t0=$(date +%s.%N)
   python3 -m oc_jax train --config configs/walker2d.yaml --seeds "$AGENTS" --no-progress \
@@ -107,6 +129,6 @@ cache)
     row "$OUT/cache.jsonl" run="$run" wall_s="$(python3 -c "print(round($t1 - $t0, 1))")" \
       compile_s="$(python3 -c "import json; print(json.load(open('$OUT/cache_$run/summary.json'))['compile_seconds'])")"
   done ;;
-*) echo "unknown part '$PART': one of figure1, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache" >&2
+*) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache" >&2
    exit 2 ;;
 esac

@@ -75,6 +75,10 @@ def test_agent_result_and_report(tmp_path):
     md = (tmp_path / "options_vs_ppo.md").read_text()
     assert "| walker2d | OC 2 | 4 | 22 [22, 22] |" in md and "| 1.29 |" in md
     assert (tmp_path / "options_vs_ppo.png").stat().st_size > 0
+    # `report` on a folder that keeps a task's result.json without its cells leaves it as it is
+    before = (tmp_path / "walker2d" / "result.json").read_bytes()
+    assert ovp.main(["report", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "walker2d" / "result.json").read_bytes() == before
 
 
 def test_parallel_tasks_get_one_gpu_each_and_the_same_size(tmp_path, monkeypatch):

@@ -41,6 +41,35 @@ ACTIVATION_FNS: dict[str, Callable] = {"tanh": nn.tanh, "relu": nn.relu, "elu": 
                                        "gelu": nn.gelu}
 
 
+def orthogonal(scale: float) -> Callable:
+    """`nn.initializers.orthogonal(scale)`, the same numbers, with the QR behind it evaluated one
+    matrix at a time when the init is batched (vmapped seeds, options stacked with `nn.vmap`).
+
+    A batched QR runs jaxlib's LAPACK kernels through `ParallelBatchMap`, which waits on sub-tasks
+    queued on XLA:CPU's intra-op pool from inside a task of that pool. With two such QRs running at
+    once on a 2-thread pool (2 cores) both threads wait and the program never finishes (seen with
+    gdb: every worker parked, the main thread in `block_until_ready`). Under vmap this initializer
+    maps the batch with `lax.map` (a scan of single-matrix QRs), which LAPACK computes exactly as
+    it computes each matrix of a batch.
+    """
+    base = nn.initializers.orthogonal(scale)
+
+    def init(key: jax.Array, shape: Sequence[int], dtype=jnp.float32) -> jax.Array:
+        @jax.custom_batching.custom_vmap
+        def draw(k):
+            return base(k, shape, dtype)
+
+        @draw.def_vmap
+        def _batched(axis_size, in_batched, k):
+            if not in_batched[0]:
+                return draw(k), False
+            return jax.lax.map(draw, k), True
+
+        return draw(key)
+
+    return init
+
+
 class MLP(nn.Module):
     hidden_sizes: Sequence[int]
     out_dim: int
@@ -51,8 +80,8 @@ class MLP(nn.Module):
     def __call__(self, x: jax.Array) -> jax.Array:
         act = ACTIVATION_FNS[self.activation]
         for h in self.hidden_sizes:
-            x = act(nn.Dense(h, kernel_init=nn.initializers.orthogonal(np.sqrt(2)))(x))
-        return nn.Dense(self.out_dim, kernel_init=nn.initializers.orthogonal(self.out_scale))(x)
+            x = act(nn.Dense(h, kernel_init=orthogonal(np.sqrt(2)))(x))
+        return nn.Dense(self.out_dim, kernel_init=orthogonal(self.out_scale))(x)
 
 
 def _stacked_mlp(num_options: int) -> type[nn.Module]:
