@@ -49,8 +49,8 @@ def orthogonal(scale: float) -> Callable:
     queued on XLA:CPU's intra-op pool from inside a task of that pool. With two such QRs running at
     once on a 2-thread pool (2 cores) both threads wait and the program never finishes (seen with
     gdb: every worker parked, the main thread in `block_until_ready`). Under vmap this initializer
-    maps the batch with `lax.map` (a scan of single-matrix QRs), which LAPACK computes exactly as
-    it computes each matrix of a batch.
+    maps the batch with `lax.map` on the CPU (a scan of single-matrix QRs, which LAPACK computes
+    exactly as it computes each matrix of a batch); GPUs keep the batched QR (no such pool there).
     """
     base = nn.initializers.orthogonal(scale)
 
@@ -63,7 +63,9 @@ def orthogonal(scale: float) -> Callable:
         def _batched(axis_size, in_batched, k):
             if not in_batched[0]:
                 return draw(k), False
-            return jax.lax.map(draw, k), True
+            # CPU: a scan of single-matrix QRs; other backends keep the batched QR they ran before
+            return jax.lax.platform_dependent(k, cpu=lambda k: jax.lax.map(draw, k),
+                                              default=jax.vmap(lambda k: base(k, shape, dtype))), True
 
         return draw(key)
 
