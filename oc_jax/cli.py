@@ -212,11 +212,11 @@ def _plot(args) -> int:
     from oc_jax.report.plots import plot_curves
     from oc_jax.run import preflight, sweep
     from oc_jax.run.folders import RunDirError
-    from oc_jax.run.metrics import read_metrics
+    from oc_jax.run.metrics import has_metrics, read_metrics
 
     preflight.check_count(args.bin, "--bin")
     for d in args.dirs:
-        if not ((Path(d) / sweep.SWEEP_FILE).is_file() or (Path(d) / "metrics.jsonl").is_file()):
+        if not ((Path(d) / sweep.SWEEP_FILE).is_file() or has_metrics(d)):
             raise RunDirError(f"'{d}' is neither a run folder (metrics.jsonl) nor a sweep folder "
                               f"({sweep.SWEEP_FILE})")
     out = Path(args.out) if args.out else (Path(args.dirs[0]) / "curves.png" if len(args.dirs) == 1

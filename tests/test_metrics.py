@@ -5,7 +5,7 @@ import json
 
 import numpy as np
 
-from oc_jax.run.metrics import METRICS_FILE, final_returns, metric_rows, read_metrics
+from oc_jax.run.metrics import METRICS_FILE, final_returns, has_metrics, metric_rows, read_metrics
 
 
 def test_rows_round_trip_plain_and_gzipped(tmp_path):
@@ -21,6 +21,7 @@ def test_rows_round_trip_plain_and_gzipped(tmp_path):
     (plain / METRICS_FILE).write_text(text)
     with gzip.open(archived / (METRICS_FILE + ".gz"), "wt") as f:
         f.write(text)
+    assert has_metrics(plain) and has_metrics(archived) and not has_metrics(tmp_path)
     assert read_metrics(plain) == rows
     assert read_metrics(archived) == rows
     assert final_returns(read_metrics(archived), [3, 7]) == {3: 1.5, 7: 2.0}

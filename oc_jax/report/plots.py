@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from oc_jax.core.analysis import duration_bin_labels, option_segments
-from oc_jax.run.metrics import forward_fill, read_metrics
+from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
 
 PLOT_DIR = "plots"
 # State quantities plotted per env (columns of trace.csv, see oc_jax/report/evaluate.py STATE_QUANTITIES).
@@ -317,7 +317,7 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
                 f"{info['returns'][episode]:.1f}" if episode < len(info["returns"]) else ""))
         except ValueError as e:
             raise EvalError(str(e)) from None
-    rows = read_metrics(run_dir) if (run_dir / "metrics.jsonl").is_file() else []
+    rows = read_metrics(run_dir) if has_metrics(run_dir) else []
     title = f"{env}, {n_opt} options, {len({r['seed'] for r in rows})} seed(s)"
     if rows and "option_usage" in rows[0]:
         written.append(plot_usage(rows, n_opt, out / "option_usage.png", title, agent_seed))

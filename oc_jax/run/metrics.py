@@ -38,6 +38,12 @@ def metric_rows(metrics: dict[str, np.ndarray], seeds: list[int]) -> list[dict[s
     return rows
 
 
+def has_metrics(run_dir: str | Path) -> bool:
+    """Whether `run_dir` holds metrics rows (metrics.jsonl, or an archived metrics.jsonl.gz)."""
+    p = Path(run_dir) / METRICS_FILE
+    return p.is_file() or p.with_suffix(".jsonl.gz").is_file()
+
+
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
     """The rows of `run_dir`/metrics.jsonl, or of metrics.jsonl.gz when only that is there."""
     path = Path(run_dir) / METRICS_FILE
