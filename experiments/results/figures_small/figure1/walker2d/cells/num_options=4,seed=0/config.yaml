@@ -16,6 +16,7 @@ algo: oc
 option_policy: epsilon_greedy
 advantage: one_step
 reset_pool: false
+max_options: null
 lr: 0.0001
 epsilon: 0.15
 eta: 0.01
