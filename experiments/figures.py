@@ -57,6 +57,7 @@ sys.path.insert(0, str(ROOT))
 from oc_jax.core.config import ConfigError, parse_overrides  # noqa: E402
 from oc_jax.report import stats  # noqa: E402
 from oc_jax.run import sweep as sw  # noqa: E402
+from oc_jax.run.metrics import has_metrics  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -361,8 +362,9 @@ def with_extra_runs(task: str, groups: dict[str, list[dict]], st: dict[str, Any]
     panel when nothing on device is there, and are drawn beside it with HOST_SUFFIX otherwise."""
     if task not in EXTRA_RUNS:
         return groups, st
-    device = [d for d in EXTRA_RUNS[task] if not _is_host_run(d)]
-    host = [d for d in EXTRA_RUNS[task] if _is_host_run(d)]
+    device, host = [], []
+    for d in EXTRA_RUNS[task]:
+        (host if _is_host_run(d) else device).append(d)
     if device:
         dev, st_dev = run_curves(device, label_fn)
         st = st_dev if not groups else {**st, "total_steps": min(st.get("total_steps", st_dev["total_steps"]),
@@ -471,8 +473,7 @@ def main(argv: list[str] | None = None) -> int:
         task, sep, run = item.partition("=")
         if not sep or task not in TASKS:
             p.error(f"--runs: expected TASK=RUN_DIR with TASK one of {', '.join(TASKS)}, got '{item}'")
-        has_metrics = any((Path(run) / f).is_file() for f in ("metrics.jsonl", "metrics.jsonl.gz"))
-        if not has_metrics or not (Path(run) / "config.yaml").is_file():
+        if not has_metrics(run) or not (Path(run) / "config.yaml").is_file():
             p.error(f"--runs: '{run}' is not an oc-jax run folder (no config.yaml / metrics.jsonl)")
         EXTRA_RUNS.setdefault(task, []).append(Path(run))
     out = Path(a.out) if a.out else ROOT / "experiments" / "results" / f"figures{'_small' if a.small else ''}"

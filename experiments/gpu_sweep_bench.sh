@@ -61,32 +61,31 @@ else
   SEEDS=32; TINY=(); SWEEP_SEEDS=(1 8 32 128 256); RATIO_ENVS=(1024 4096); AGENTS=256
 fi
 
+fig1_task() {  # fig1_task ROWS DIR TASK NOTE [ENV...]: one task's packed sweep, then its row in ROWS
+  local rows=$1 dir=$2 task=$3 note=$4; shift 4
+  local s0 s1
+  s0=$(date +%s.%N)
+  env "$@" python3 -m oc_jax sweep "configs/sweeps/figure1_${task}.yaml" --seeds "$SEEDS" --no-progress \
+    --out "$dir/$task" --set "${TINY[@]}" checkpoint_every=0
+  s1=$(date +%s.%N)
+  row "$rows" task="$task" seeds_per_count="$SEEDS" option_counts=1/2/4 \
+    wall_s="$(python3 -c "print(round($s1 - $s0, 1))")" \
+    compile_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$dir/$task/cells.csv'))); print(max(float(x['compile_seconds'] or 0) for x in r))")" \
+    train_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$dir/$task/cells.csv'))); print(max(float(x['train_seconds'] or 0) for x in r))")" \
+    cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS$note"
+}
+
 case "$PART" in
 figure1)
   for task in inverted_pendulum walker2d; do
-    t0=$(date +%s.%N)
-    python3 -m oc_jax sweep "configs/sweeps/figure1_${task}.yaml" --seeds "$SEEDS" --no-progress \
-      --out "$OUT/figure1/$task" --set "${TINY[@]}" checkpoint_every=0
-    t1=$(date +%s.%N)
-    row "$OUT/figure1.jsonl" task="$task" seeds_per_count="$SEEDS" option_counts=1/2/4 \
-      wall_s="$(python3 -c "print(round($t1 - $t0, 1))")" \
-      compile_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1/$task/cells.csv'))); print(max(float(x['compile_seconds'] or 0) for x in r))")" \
-      train_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1/$task/cells.csv'))); print(max(float(x['train_seconds'] or 0) for x in r))")" \
-      cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS"
+    fig1_task "$OUT/figure1.jsonl" "$OUT/figure1" "$task" ""
   done ;;
 figure1_overlap)
   t0=$(date +%s.%N)
   pids=()
   for task in inverted_pendulum walker2d; do
-    ( s0=$(date +%s.%N)
-      XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m oc_jax sweep "configs/sweeps/figure1_${task}.yaml" \
-        --seeds "$SEEDS" --no-progress --out "$OUT/figure1_overlap/$task" --set "${TINY[@]}" checkpoint_every=0
-      s1=$(date +%s.%N)
-      row "$OUT/figure1_overlap.jsonl" task="$task" seeds_per_count="$SEEDS" option_counts=1/2/4 \
-        wall_s="$(python3 -c "print(round($s1 - $s0, 1))")" \
-        compile_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1_overlap/$task/cells.csv'))); print(max(float(x['compile_seconds'] or 0) for x in r))")" \
-        train_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$OUT/figure1_overlap/$task/cells.csv'))); print(max(float(x['train_seconds'] or 0) for x in r))")" \
-        cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS (started with the other task)" ) &
+    fig1_task "$OUT/figure1_overlap.jsonl" "$OUT/figure1_overlap" "$task" " (started with the other task)" \
+      XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 &
     pids+=($!)
   done
   for p in "${pids[@]}"; do wait "$p"; done

@@ -38,17 +38,22 @@ def metric_rows(metrics: dict[str, np.ndarray], seeds: list[int]) -> list[dict[s
     return rows
 
 
+def _metrics_file(run_dir: str | Path) -> Path:
+    """`run_dir`/metrics.jsonl, or metrics.jsonl.gz when only the archived file is there."""
+    plain = Path(run_dir) / METRICS_FILE
+    archived = plain.with_name(METRICS_FILE + ".gz")
+    return archived if not plain.is_file() and archived.is_file() else plain
+
+
 def has_metrics(run_dir: str | Path) -> bool:
     """Whether `run_dir` holds metrics rows (metrics.jsonl, or an archived metrics.jsonl.gz)."""
-    p = Path(run_dir) / METRICS_FILE
-    return p.is_file() or p.with_suffix(".jsonl.gz").is_file()
+    return _metrics_file(run_dir).is_file()
 
 
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
     """The rows of `run_dir`/metrics.jsonl, or of metrics.jsonl.gz when only that is there."""
-    path = Path(run_dir) / METRICS_FILE
-    opener = open if path.is_file() or not path.with_suffix(".jsonl.gz").is_file() else gzip.open
-    with opener(path if opener is open else path.with_suffix(".jsonl.gz"), "rt") as f:
+    path = _metrics_file(run_dir)
+    with (gzip.open(path, "rt") if path.suffix == ".gz" else open(path)) as f:
         return [json.loads(line) for line in f if line.strip()]
 
 
