@@ -19,16 +19,20 @@
 #   ratios    ours vs raw stepping and brax PPO, walker2d 1024 and 4096 envs
 #             -> $OUT/bench_walker.{json,md}
 #   cache     persistent compilation cache: the same train compiled cold then warm -> $OUT/cache.jsonl
+#   profile   one iteration's parts (rollout, targets, minibatch loop) at paper settings, walker2d and
+#             inverted_pendulum -> $OUT/profile.jsonl; with BASELINE=learner.py of an earlier commit,
+#             also that update against today's, per-minibatch step (default, paper pendulum and
+#             walker2d, the option agent of configs/oc_mujoco.yaml) -> $OUT/profile_ab.jsonl
 # SIZE: "full" (default) or "tiny" (a CPU smoke test of the same commands, minutes on 2 cores).
 #
 # Needs brax / mujoco / mujoco-mjx: wheels in ./.whl are installed to /tmp/site when present
 # (see /work/shared/device/README.md).
 set -euo pipefail
-PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache [tiny]}
+PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache|profile [tiny]}
 SIZE=${2:-full}
 OUT=${OUT:?set OUT to an output folder}
-case "$PART" in figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache) ;;
-  *) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache" >&2
+case "$PART" in figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache|profile) ;;
+  *) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache, profile" >&2
      exit 2 ;;
 esac
 mkdir -p "$OUT"
@@ -128,6 +132,16 @@ cache)
     row "$OUT/cache.jsonl" run="$run" wall_s="$(python3 -c "print(round($t1 - $t0, 1))")" \
       compile_s="$(python3 -c "import json; print(json.load(open('$OUT/cache_$run/summary.json'))['compile_seconds'])")"
   done ;;
-*) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache" >&2
+profile)
+  tset=(); [ ${#TINY[@]} -gt 0 ] && tset=(--set "${TINY[@]}")
+  if [ -n "${BASELINE:-}" ]; then
+    python3 experiments/profile_update.py --baseline "$BASELINE" --reps 5 --out "$OUT/profile_ab.jsonl" \
+      --config default configs/inverted_pendulum.yaml configs/walker2d.yaml "${tset[@]}"
+    python3 experiments/profile_update.py --baseline "$BASELINE" --reps 5 --out "$OUT/profile_ab.jsonl" \
+      --config configs/oc_mujoco.yaml --set num_envs=128 "${TINY[@]}"
+  fi
+  python3 experiments/profile_update.py --reps 3 --out "$OUT/profile.jsonl" \
+    --config configs/inverted_pendulum.yaml configs/walker2d.yaml "${tset[@]}" ;;
+*) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache, profile" >&2
    exit 2 ;;
 esac

@@ -7,6 +7,14 @@ timed on its own (best of --reps after a warm-up), plus one minibatch step alone
 
 Each row (one per config; `default` is the built-in config of a bare `oc-jax train`) is appended to
 OUT as soon as it is measured, with the host's 1-minute load average at the end of the row.
+
+Before/after an update change (`--baseline FILE`, a learner.py of an earlier commit, e.g. from
+`git show COMMIT:oc_jax/core/learner.py > /tmp/learner_before.py`): both updates are compiled in one
+process and timed alternately (best of --reps), so both see the same machine state; the row holds
+each one's per-minibatch-step time (the update less `prepare`, over K x M steps) and their ratio.
+
+    python experiments/profile_update.py --baseline /tmp/learner_before.py --config default \
+        configs/inverted_pendulum.yaml --out experiments/results/profile/cpu_ab.jsonl
 """
 
 from __future__ import annotations
@@ -67,18 +75,62 @@ def profile(cfg, reps: int) -> dict:
                 device=str(jax.devices()[0]), jax=jax.__version__)
 
 
+def compare(cfg, baseline: str, reps: int) -> dict:
+    """Per-minibatch-step ms of `update` from the learner module file `baseline` and of today's."""
+    import importlib.util
+
+    from oc_jax.core import learner
+
+    spec = importlib.util.spec_from_file_location("learner_baseline", baseline)
+    old = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(old)
+    tr = make_train(cfg)
+    nets, hp = tr.nets, cfg.hparams()
+    state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
+    _, batch, _ = jax.jit(lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k,
+                                               cfg.rollout_length))(state, jax.random.PRNGKey(1))
+    args = (state.params, state.opt_state, batch, jax.random.PRNGKey(2))
+    compiled, compile_s = {}, {}
+    for name, mod in (("baseline", old), ("current", learner)):
+        f = lambda p, o, b, k, mod=mod: mod.update(nets, p, o, b, hp, k, cfg.update_epochs,  # noqa: E731
+                                                   cfg.num_minibatches, cfg.advantage)
+        t0 = time.perf_counter()
+        compiled[name] = jax.jit(f).lower(*args).compile()
+        compile_s[name] = time.perf_counter() - t0
+        jax.block_until_ready(compiled[name](*args))
+    prep = jax.jit(lambda p, b: prepare(nets, p, b, hp, cfg.advantage)).lower(state.params, batch).compile()
+    jax.block_until_ready(prep(state.params, batch))
+    best = dict.fromkeys([*compiled, "prepare"], float("inf"))
+    for _ in range(reps):
+        for name, c in [*compiled.items(), ("prepare", lambda *a: prep(a[0], a[2]))]:
+            t = time.perf_counter()
+            jax.block_until_ready(c(*args))
+            best[name] = min(best[name], time.perf_counter() - t)
+    steps = cfg.update_epochs * cfg.num_minibatches
+    ms = {n: 1e3 * (best[n] - best["prepare"]) / steps for n in compiled}
+    return dict(env=cfg.env, algo=cfg.algo, num_options=cfg.num_options, horizon=cfg.horizon,
+                num_envs=cfg.num_envs, epochs=cfg.update_epochs, minibatches=cfg.num_minibatches,
+                minibatch=cfg.minibatch_size, baseline=baseline,
+                per_minibatch_step_ms_baseline=ms["baseline"], per_minibatch_step_ms=ms["current"],
+                ratio=ms["current"] / ms["baseline"], update_compile_s=compile_s, reps=reps,
+                device=str(jax.devices()[0]), jax=jax.__version__)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", nargs="+", default=["configs/walker2d.yaml", "configs/inverted_pendulum.yaml"])
     p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend")
     p.add_argument("--reps", type=int, default=3)
+    p.add_argument("--baseline", metavar="LEARNER_PY",
+                   help="A/B the update against this learner.py (per-minibatch-step time, same process)")
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for c in a.config:
         cfg = load(None if c == "default" else c, parse_overrides(a.set))  # default: oc-jax train's
-        row = {"config": c, "load_average": __import__("os").getloadavg()[0], **profile(cfg, a.reps)}
+        res = compare(cfg, a.baseline, a.reps) if a.baseline else profile(cfg, a.reps)
+        row = {"config": c, "load_average": __import__("os").getloadavg()[0], **res}
         with open(out, "a") as f:
             f.write(json.dumps(row) + "\n")
         print(json.dumps(row), flush=True)

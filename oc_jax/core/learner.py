@@ -15,6 +15,10 @@ Gradient clipping: each network (and each option) is clipped to max_grad_norm, o
 switch `global_grad_clip`, the norm of all gradients together is, as PPO implementations do.
 `anneal_lr` scales lr linearly to 0 over the run (train.lr_schedule passes the scale).
 
+Flat groups (`FlatGroups`): inside `update` each network's parameters and Adam moments are one flat
+array ([P], or [O, P] per option) for the whole K x M scan, so a minibatch step runs a few large
+optimizer kernels rather than a few per leaf (experiments/results/profile/README.md: before/after).
+
 Padded networks (config `max_options`): inactive options have no samples, so no gradient; their
 policy/termination parameters and Adam states are gated like a starved option's, and the critic's
 (and selector's) output columns for them get exactly zero gradient, so Adam leaves them unchanged.
@@ -22,11 +26,13 @@ policy/termination parameters and Adam states are gated like a starved option's,
 
 from __future__ import annotations
 
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import optax
+from jax.flatten_util import ravel_pytree
 
 from oc_jax.core.config import HParams
 from oc_jax.core.losses import (
@@ -66,26 +72,86 @@ def _select(mask: jax.Array, new: Any, old: Any) -> Any:
         lambda n, o: jnp.where(mask.reshape(mask.shape + (1,) * (n.ndim - 1)), n, o), new, old)
 
 
+# --- flat parameter groups -----------------------------------------------------------------------
+# Adam and the norm clips are elementwise or whole-group reductions, so they give the same step on
+# one flat vector per network ([P], or [O, P] for per-option groups) as on its ~7 leaves. The update
+# keeps parameters and Adam moments flat through its K x M minibatch scan (raveled once per update,
+# unraveled once at its end), so each minibatch step runs a few large optimizer kernels instead of a
+# few per leaf. The rounding is not bit-for-bit that of the per-leaf step (XLA vectorises
+# differently shaped loops differently); tests/test_learner.py holds both to the per-option loop.
+class FlatGroups(NamedTuple):
+    """Ravel/unravel each parameter group (and pytrees shaped like it) to/from one flat array."""
+
+    ravel: dict[str, Callable[[Any], jax.Array]]
+    unravel: dict[str, Callable[[jax.Array], Any]]
+
+    @classmethod
+    def of(cls, params: dict) -> FlatGroups:
+        ravel, unravel = {}, {}
+        for k, v in params.items():
+            if k in PER_OPTION:  # [O, ...] leaves -> [O, P]
+                _, un = ravel_pytree(jax.tree.map(lambda x: x[0], v))
+                ravel[k], unravel[k] = jax.vmap(lambda t: ravel_pytree(t)[0]), jax.vmap(un)
+            else:
+                _, un = ravel_pytree(v)
+                ravel[k], unravel[k] = (lambda t: ravel_pytree(t)[0]), un
+        return cls(ravel, unravel)
+
+    def flat(self, tree: dict) -> dict:
+        return {k: self.ravel[k](v) for k, v in tree.items()}
+
+    def tree(self, flat: dict) -> dict:
+        return {k: self.unravel[k](v) for k, v in flat.items()}
+
+    def flat_state(self, opt_state: dict) -> dict:
+        return {k: _map_moments(v, self.ravel[k]) for k, v in opt_state.items()}
+
+    def tree_state(self, opt_state: dict) -> dict:
+        return {k: _map_moments(v, self.unravel[k]) for k, v in opt_state.items()}
+
+
+def _map_moments(state: Any, f: Callable) -> Any:
+    """f applied to the Adam moments (mu, nu) inside one group's optimizer state."""
+    is_adam = lambda s: isinstance(s, optax.ScaleByAdamState)  # noqa: E731
+    return jax.tree.map(lambda s: s._replace(mu=f(s.mu), nu=f(s.nu)) if is_adam(s) else s, state,
+                        is_leaf=is_adam)
+
+
+def apply_flat_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams,
+                         counts: dict[str, jax.Array],
+                         lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict]:
+    """One optimizer step on flat groups (`FlatGroups`): params/grads {group: [P] or [O, P]}.
+
+    Under `global_grad_clip` all gradients are first scaled by min(1, max_grad_norm / ||g||) over
+    every group together; else each network (and each option) is clipped to max_grad_norm by
+    `make_optimizer`. `counts[group]` [O] gates each option's step for per-option groups.
+    """
+    norm = jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in grads.values()))
+    scale = jnp.where(hp.global_grad_clip > 0.5,
+                      jnp.minimum(1.0, hp.max_grad_norm / jnp.maximum(norm, 1e-12)), 1.0)
+    tx = make_optimizer(hp, lr_scale)
+    new_params, new_state = {}, {}
+    for k, p in params.items():
+        g = grads[k] * scale
+        if k in PER_OPTION:
+            upd, st = jax.vmap(tx.update)(g, opt_state[k], p)
+            has = counts[k] > 0
+            new_params[k] = jnp.where(has[:, None], optax.apply_updates(p, upd), p)
+            new_state[k] = _select(has, st, opt_state[k])
+        else:
+            upd, new_state[k] = tx.update(g, opt_state[k], p)
+            new_params[k] = optax.apply_updates(p, upd)
+    return new_params, new_state
+
+
 def apply_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams,
                     counts: dict[str, jax.Array],
                     lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict]:
-    """One optimizer step; `counts[group]` [O] gates each option's step for per-option groups."""
-    norm = optax.tree.norm(grads)
-    scale = jnp.where(hp.global_grad_clip > 0.5,
-                      jnp.minimum(1.0, hp.max_grad_norm / jnp.maximum(norm, 1e-12)), 1.0)
-    grads = jax.tree.map(lambda g: g * scale, grads)
-    tx = make_optimizer(hp, lr_scale)
-    new_params, new_state = {}, {}
-    for k in params:
-        if k in PER_OPTION:
-            upd, st = jax.vmap(tx.update)(grads[k], opt_state[k], params[k])
-            p = optax.apply_updates(params[k], upd)
-            has = counts[k] > 0
-            new_params[k], new_state[k] = _select(has, p, params[k]), _select(has, st, opt_state[k])
-        else:
-            upd, new_state[k] = tx.update(grads[k], opt_state[k], params[k])
-            new_params[k] = optax.apply_updates(params[k], upd)
-    return new_params, new_state
+    """One optimizer step on parameter trees (`apply_flat_gradients` on their flat groups)."""
+    fg = FlatGroups.of(params)
+    p, s = apply_flat_gradients(fg.flat(params), fg.flat_state(opt_state), fg.flat(grads), hp, counts,
+                                lr_scale)
+    return fg.tree(p), fg.tree_state(s)
 
 
 def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams,
@@ -112,13 +178,23 @@ def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams
     return jax.tree.map(lambda x: x.reshape((-1,) + x.shape[2:]), data)
 
 
+def flat_sgd_step(nets: OptionCriticNets, fg: FlatGroups, params: dict, opt_state: dict,
+                  mb: LossInputs, hp: HParams,
+                  lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict, dict]:
+    """One minibatch on flat groups: gradients of the summed option-critic loss, then the
+    per-option step (`apply_flat_gradients`)."""
+    grads, metrics = jax.grad(option_critic_loss, has_aux=True)(fg.tree(params), nets, mb, hp)
+    counts = {"policy": metrics.pop("counts"), "termination": metrics.pop("term_counts")}
+    params, opt_state = apply_flat_gradients(params, opt_state, fg.flat(grads), hp, counts, lr_scale)
+    return params, opt_state, metrics
+
+
 def sgd_step(nets: OptionCriticNets, params: dict, opt_state: dict, mb: LossInputs, hp: HParams,
              lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict, dict]:
-    """One minibatch: gradients of the summed option-critic loss, then the per-option step."""
-    grads, metrics = jax.grad(option_critic_loss, has_aux=True)(params, nets, mb, hp)
-    counts = {"policy": metrics.pop("counts"), "termination": metrics.pop("term_counts")}
-    params, opt_state = apply_gradients(params, opt_state, grads, hp, counts, lr_scale)
-    return params, opt_state, metrics
+    """One minibatch on parameter trees (`flat_sgd_step` between a ravel and an unravel)."""
+    fg = FlatGroups.of(params)
+    p, s, m = flat_sgd_step(nets, fg, fg.flat(params), fg.flat_state(opt_state), mb, hp, lr_scale)
+    return fg.tree(p), fg.tree_state(s), m
 
 
 def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transition, hp: HParams,
@@ -127,6 +203,7 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
     """K epochs x M shuffled minibatches over one horizon of transitions -> (params, opt, metrics)."""
     data = prepare(nets, params, batch, hp, advantage)
     n = data.obs.shape[0]
+    fg = FlatGroups.of(params)  # parameters and Adam moments stay flat through the K x M steps
 
     def epoch(carry, key):
         perm = jax.random.permutation(key, n)
@@ -135,14 +212,15 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
 
         def minibatch(carry, mb):
             p, s = carry
-            p, s, m = sgd_step(nets, p, s, mb, hp, lr_scale)
+            p, s, m = flat_sgd_step(nets, fg, p, s, mb, hp, lr_scale)
             return (p, s), m
 
         carry, m = jax.lax.scan(minibatch, carry, mbs)
         return carry, m
 
-    (params, opt_state), metrics = jax.lax.scan(epoch, (params, opt_state),
+    (params, opt_state), metrics = jax.lax.scan(epoch, (fg.flat(params), fg.flat_state(opt_state)),
                                                 jax.random.split(rng, epochs))
+    params, opt_state = fg.tree(params), fg.tree_state(opt_state)
     metrics = jax.tree.map(jnp.mean, metrics)
     metrics["adv/mean"], metrics["adv/std"] = data.advantage.mean(), data.advantage.std()
     metrics["q_u/mean"] = data.target.mean()
