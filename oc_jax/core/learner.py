@@ -17,7 +17,8 @@ switch `global_grad_clip`, the norm of all gradients together is, as PPO impleme
 
 Flat groups (`FlatGroups`): inside `update` each network's parameters and Adam moments are one flat
 array ([P], or [O, P] per option) for the whole K x M scan, so a minibatch step runs a few large
-optimizer kernels rather than a few per leaf (experiments/results/profile/README.md: before/after).
+optimizer kernels rather than a few per leaf, and the loss metrics are summed in the scan's carry
+(experiments/results/profile/README.md: before/after).
 
 Padded networks (config `max_options`): inactive options have no samples, so no gradient; their
 policy/termination parameters and Adam states are gated like a starved option's, and the critic's
@@ -211,17 +212,20 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
         mbs = shard_minibatches(mbs)  # split over the mesh's env axis, if any (sharding.py)
 
         def minibatch(carry, mb):
-            p, s = carry
+            p, s, total = carry
             p, s, m = flat_sgd_step(nets, fg, p, s, mb, hp, lr_scale)
-            return (p, s), m
+            return (p, s, jax.tree.map(jnp.add, total, m)), None
 
-        carry, m = jax.lax.scan(minibatch, carry, mbs)
-        return carry, m
+        carry, _ = jax.lax.scan(minibatch, carry, mbs)
+        return carry, None
 
-    (params, opt_state), metrics = jax.lax.scan(epoch, (fg.flat(params), fg.flat_state(opt_state)),
-                                                jax.random.split(rng, epochs))
+    carry = (fg.flat(params), fg.flat_state(opt_state))
+    mb0 = jax.tree.map(lambda x: x[: n // num_minibatches], data)
+    zeros = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype),
+                         jax.eval_shape(lambda: flat_sgd_step(nets, fg, *carry, mb0, hp, lr_scale)[2]))
+    (params, opt_state, total), _ = jax.lax.scan(epoch, (*carry, zeros), jax.random.split(rng, epochs))
     params, opt_state = fg.tree(params), fg.tree_state(opt_state)
-    metrics = jax.tree.map(jnp.mean, metrics)
+    metrics = jax.tree.map(lambda t: t / (epochs * num_minibatches), total)  # means over K x M steps
     metrics["adv/mean"], metrics["adv/std"] = data.advantage.mean(), data.advantage.std()
     metrics["q_u/mean"] = data.target.mean()
     return params, opt_state, metrics
