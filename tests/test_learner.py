@@ -1,4 +1,5 @@
-"""The masked all-options update equals a per-option loop (Algorithm 1, lines 17-22)."""
+"""The masked all-options update equals a per-option loop (Algorithm 1, lines 17-22), and the flat
+update equals the per-leaf optimizer."""
 
 import jax
 import jax.numpy as jnp
@@ -7,7 +8,7 @@ import optax
 
 from oc_jax.core import losses
 from oc_jax.core.config import Config
-from oc_jax.core.learner import init_opt_state, make_optimizer, sgd_step, update
+from oc_jax.core.learner import init_opt_state, make_optimizer, prepare, sgd_step, update
 from oc_jax.core.networks import gaussian_log_prob, make_networks
 from oc_jax.core.rollout import Transition
 
@@ -128,3 +129,60 @@ def test_update_runs_epochs_and_minibatches_and_is_finite():
         params, opt_state, tr)
     assert int(s["critic"][1][0].count) == 3 * 4  # K epochs x M minibatches critic steps
     assert all(np.isfinite(float(v)) for v in m.values())
+
+
+def per_leaf_step(nets, params, opt_state, mb, hp):
+    """Reference for the flat update: the optimizer on parameter trees, leaf by leaf (optax as
+    documented), with the per-option vmap and the starved-option gating."""
+    grads, metrics = jax.grad(losses.option_critic_loss, has_aux=True)(params, nets, mb, hp)
+    counts = {"policy": metrics.pop("counts"), "termination": metrics.pop("term_counts")}
+    tx = make_optimizer(hp)
+    new_p, new_s = {}, {}
+    for k in params:
+        if k in counts:
+            upd, st = jax.vmap(tx.update)(grads[k], opt_state[k], params[k])
+            has = counts[k] > 0
+            sel = lambda n, o: jax.tree.map(  # noqa: E731
+                lambda a, b: jnp.where(has.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), n, o)
+            new_p[k], new_s[k] = sel(optax.apply_updates(params[k], upd), params[k]), sel(st, opt_state[k])
+        else:
+            upd, new_s[k] = tx.update(grads[k], opt_state[k], params[k])
+            new_p[k] = optax.apply_updates(params[k], upd)
+    return new_p, new_s, metrics
+
+
+def test_flat_update_equals_per_leaf_optimizer_over_epochs_and_minibatches():
+    """`update` keeps parameters and Adam moments flat through its K x M scan and sums the metrics
+    in the carry; the same permutations stepped through the per-leaf optimizer agree with it."""
+    hp, nets, params, opt_state, _ = setup()
+    r = np.random.default_rng(9)
+    T, N, K, M = 8, 4, 2, 4
+    tr = Transition(
+        obs=jnp.asarray(r.normal(size=(T, N, D)), jnp.float32),
+        option=jnp.asarray(r.integers(0, O, (T, N)), jnp.int32),
+        action=jnp.asarray(r.normal(size=(T, N, A)), jnp.float32), log_prob=jnp.full((T, N), -2.0),
+        reward=jnp.asarray(r.normal(size=(T, N)), jnp.float32),
+        terminated=jnp.asarray(r.random((T, N)) < 0.1), truncated=jnp.zeros((T, N), bool),
+        next_obs=jnp.asarray(r.normal(size=(T, N, D)), jnp.float32),
+        next_q=jnp.asarray(r.normal(size=(T, N, O)), jnp.float32),
+        next_beta=jnp.asarray(r.random((T, N, O)), jnp.float32),
+        option_terminated=jnp.asarray(r.random((T, N)) < 0.3))
+    rng = jax.random.PRNGKey(3)
+    p_flat, s_flat, m_flat = jax.jit(lambda p, s, t: update(nets, p, s, t, hp, rng, K, M))(
+        params, opt_state, tr)
+
+    data = prepare(nets, params, tr, hp)
+    step = jax.jit(lambda p, s, mb: per_leaf_step(nets, p, s, mb, hp))
+    p, s, seen = params, opt_state, []
+    for key in jax.random.split(rng, K):
+        perm = jax.random.permutation(key, T * N)
+        for j in range(M):
+            idx = perm.reshape(M, -1)[j]
+            p, s, m = step(p, s, jax.tree.map(lambda x: x[idx], data))
+            seen.append(m)
+    assert_trees_close(p_flat, p, rtol=1e-5, atol=1e-6)
+    assert_trees_close(s_flat, s, rtol=1e-5, atol=1e-6)
+    for name in seen[0]:
+        np.testing.assert_allclose(float(m_flat[name]), np.mean([float(m[name]) for m in seen]),
+                                   rtol=1e-5, atol=1e-6)
+    assert int(s_flat["critic"][1][0].count) == K * M
