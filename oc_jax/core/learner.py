@@ -79,7 +79,8 @@ def _select(mask: jax.Array, new: Any, old: Any) -> Any:
 # keeps parameters and Adam moments flat through its K x M minibatch scan (raveled once per update,
 # unraveled once at its end), so each minibatch step runs a few large optimizer kernels instead of a
 # few per leaf. The rounding is not bit-for-bit that of the per-leaf step (XLA vectorises
-# differently shaped loops differently); tests/test_learner.py holds both to the per-option loop.
+# differently shaped loops differently); tests/test_learner.py holds the flat update to the per-option
+# loop and to the per-leaf optimizer.
 class FlatGroups(NamedTuple):
     """Ravel/unravel each parameter group (and pytrees shaped like it) to/from one flat array."""
 
