@@ -48,13 +48,19 @@ def _time(f, *args, reps: int) -> tuple[float, float]:
     return comp, best
 
 
-def profile(cfg, reps: int) -> dict:
+def _setup(cfg):
+    """(train, nets, hparams, initial state, rollout fn, one rollout batch) for a config."""
     tr = make_train(cfg)
     nets, hp = tr.nets, cfg.hparams()
     state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
     roll = lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k, cfg.rollout_length)  # noqa: E731
-    c_roll, t_roll = _time(roll, state, jax.random.PRNGKey(1), reps=reps)
     _, batch, _ = jax.jit(roll)(state, jax.random.PRNGKey(1))
+    return tr, nets, hp, state, roll, batch
+
+
+def profile(cfg, reps: int) -> dict:
+    tr, nets, hp, state, roll, batch = _setup(cfg)
+    c_roll, t_roll = _time(roll, state, jax.random.PRNGKey(1), reps=reps)
     c_prep, t_prep = _time(lambda p, b: prepare(nets, p, b, hp, cfg.advantage), state.params, batch,
                            reps=reps)
     upd = lambda p, o, b, k: update(nets, p, o, b, hp, k, cfg.update_epochs,  # noqa: E731
@@ -84,11 +90,7 @@ def compare(cfg, baseline: str, reps: int) -> dict:
     spec = importlib.util.spec_from_file_location("learner_baseline", baseline)
     old = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(old)
-    tr = make_train(cfg)
-    nets, hp = tr.nets, cfg.hparams()
-    state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
-    _, batch, _ = jax.jit(lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k,
-                                               cfg.rollout_length))(state, jax.random.PRNGKey(1))
+    _, nets, hp, state, _, batch = _setup(cfg)
     args = (state.params, state.opt_state, batch, jax.random.PRNGKey(2))
     compiled, compile_s = {}, {}
     for name, mod in (("baseline", old), ("current", learner)):
@@ -125,6 +127,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="A/B the update against this learner.py (per-minibatch-step time, same process)")
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
+    if a.baseline and not Path(a.baseline).is_file():
+        p.error(f"--baseline: no such file {a.baseline!r} (a learner.py of an earlier commit)")
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     for c in a.config:

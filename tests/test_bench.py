@@ -35,3 +35,23 @@ def test_bench_sb3_peer_rejects_envs_without_a_gymnasium_version(capsys):
         bench.main(["--env", "probe_counter", "--sb3-steps", "2048"])
     err = capsys.readouterr().err
     assert "--sb3-steps" in err and "probe_counter" in err and "inverted_pendulum, walker2d" in err
+
+
+def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
+    """profile_update.py --baseline: today's update against a learner.py file, one row per config."""
+    path = ROOT / "experiments" / "profile_update.py"
+    spec = importlib.util.spec_from_file_location("profile_update", path)
+    prof = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(prof)
+    out = tmp_path / "ab.jsonl"
+    prof.main(["--baseline", str(ROOT / "oc_jax" / "core" / "learner.py"), "--reps", "1", "--out", str(out),
+               "--config", "default", "--set", "env=probe_counter", "total_steps=64", "horizon=32",
+               "num_envs=4", "num_minibatches=2", "update_epochs=2"])
+    (row,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert row["config"] == "default" and row["env"] == "probe_counter"
+    assert row["epochs"] == 2 and row["minibatches"] == 2
+    assert row["per_minibatch_step_ms"] > 0 and row["per_minibatch_step_ms_baseline"] > 0
+    assert row["ratio"] == pytest.approx(row["per_minibatch_step_ms"] / row["per_minibatch_step_ms_baseline"])
+    with pytest.raises(SystemExit) as e:
+        prof.main(["--baseline", str(tmp_path / "missing.py"), "--out", str(out)])
+    assert e.value.code == 2 and len(out.read_text().splitlines()) == 1
