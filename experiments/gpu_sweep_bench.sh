@@ -21,7 +21,7 @@
 #   cache     persistent compilation cache: the same train compiled cold then warm -> $OUT/cache.jsonl
 #   profile   one iteration's parts (rollout, targets, minibatch loop) at paper settings, walker2d and
 #             inverted_pendulum -> $OUT/profile.jsonl; with BASELINE=learner.py of an earlier commit,
-#             also that update against today's, per-minibatch step (default, paper pendulum and
+#             also that update against the current one, per-minibatch step (default, paper pendulum and
 #             walker2d, the option agent of configs/oc_mujoco.yaml) -> $OUT/profile_ab.jsonl
 # SIZE: "full" (default) or "tiny" (a CPU smoke test of the same commands, minutes on 2 cores).
 #

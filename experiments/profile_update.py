@@ -82,7 +82,7 @@ def profile(cfg, reps: int) -> dict:
 
 
 def compare(cfg, baseline: str, reps: int) -> dict:
-    """Per-minibatch-step ms of `update` from the learner module file `baseline` and of today's."""
+    """Per-minibatch-step ms of `update` from the learner module file `baseline` and of the current one."""
     import importlib.util
 
     from oc_jax.core import learner

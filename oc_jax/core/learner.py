@@ -138,7 +138,7 @@ def apply_flat_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams
         if k in PER_OPTION:
             upd, st = jax.vmap(tx.update)(g, opt_state[k], p)
             has = counts[k] > 0
-            new_params[k] = jnp.where(has[:, None], optax.apply_updates(p, upd), p)
+            new_params[k] = _select(has, optax.apply_updates(p, upd), p)
             new_state[k] = _select(has, st, opt_state[k])
         else:
             upd, new_state[k] = tx.update(g, opt_state[k], p)
