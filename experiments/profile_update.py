@@ -34,33 +34,46 @@ from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
 
 
-def _time(f, *args, reps: int) -> tuple[float, float]:
-    """(compile s, best run s) of jitted f(*args)."""
+def _compile(f, *args):
+    """(compiled f, compile s) of jitted f(*args)."""
     t0 = time.perf_counter()
     c = jax.jit(f).lower(*args).compile()
-    comp = time.perf_counter() - t0
+    return c, time.perf_counter() - t0
+
+
+def _best(c, *args, reps: int) -> float:
+    """Best wall s of `reps` runs of the compiled c(*args), after one warm-up run."""
     jax.block_until_ready(c(*args))
     best = float("inf")
     for _ in range(reps):
         t = time.perf_counter()
         jax.block_until_ready(c(*args))
         best = min(best, time.perf_counter() - t)
-    return comp, best
+    return best
+
+
+def _time(f, *args, reps: int) -> tuple[float, float]:
+    """(compile s, best run s) of jitted f(*args)."""
+    c, comp = _compile(f, *args)
+    return comp, _best(c, *args, reps=reps)
 
 
 def _setup(cfg):
-    """(train, nets, hparams, initial state, rollout fn, one rollout batch) for a config."""
+    """(train, nets, hparams, initial state, compiled rollout, its compile s, one rollout batch) for a
+    config. The rollout is compiled here once: compiling the same program again in this process hits
+    JAX's in-memory cache, so its compile time is taken now."""
     tr = make_train(cfg)
     nets, hp = tr.nets, cfg.hparams()
     state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
     roll = lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k, cfg.rollout_length)  # noqa: E731
-    _, batch, _ = jax.jit(roll)(state, jax.random.PRNGKey(1))
-    return tr, nets, hp, state, roll, batch
+    roll, c_roll = _compile(roll, state, jax.random.PRNGKey(1))
+    _, batch, _ = roll(state, jax.random.PRNGKey(1))
+    return tr, nets, hp, state, roll, c_roll, batch
 
 
 def profile(cfg, reps: int) -> dict:
-    tr, nets, hp, state, roll, batch = _setup(cfg)
-    c_roll, t_roll = _time(roll, state, jax.random.PRNGKey(1), reps=reps)
+    tr, nets, hp, state, roll, c_roll, batch = _setup(cfg)
+    t_roll = _best(roll, state, jax.random.PRNGKey(1), reps=reps)
     c_prep, t_prep = _time(lambda p, b: prepare(nets, p, b, hp, cfg.advantage), state.params, batch,
                            reps=reps)
     upd = lambda p, o, b, k: update(nets, p, o, b, hp, k, cfg.update_epochs,  # noqa: E731
@@ -90,7 +103,7 @@ def compare(cfg, baseline: str, reps: int) -> dict:
     spec = importlib.util.spec_from_file_location("learner_baseline", baseline)
     old = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(old)
-    _, nets, hp, state, _, batch = _setup(cfg)
+    _, nets, hp, state, _, _, batch = _setup(cfg)
     args = (state.params, state.opt_state, batch, jax.random.PRNGKey(2))
     compiled, compile_s = {}, {}
     for name, mod in (("baseline", old), ("current", learner)):

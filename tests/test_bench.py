@@ -38,7 +38,7 @@ def test_bench_sb3_peer_rejects_envs_without_a_gymnasium_version(capsys):
 
 
 def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
-    """profile_update.py --baseline: today's update against a learner.py file, one row per config."""
+    """profile_update.py --baseline: the current update against a learner.py file, one row per config."""
     path = ROOT / "experiments" / "profile_update.py"
     spec = importlib.util.spec_from_file_location("profile_update", path)
     prof = importlib.util.module_from_spec(spec)
@@ -55,3 +55,20 @@ def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
     with pytest.raises(SystemExit) as e:
         prof.main(["--baseline", str(tmp_path / "missing.py"), "--out", str(out)])
     assert e.value.code == 2 and len(out.read_text().splitlines()) == 1
+
+
+def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
+    """profile_update.py (no --baseline): one row per config with the rollout / targets / minibatch
+    loop times and each part's compile seconds."""
+    spec = importlib.util.spec_from_file_location("profile_update", ROOT / "experiments" / "profile_update.py")
+    prof = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(prof)
+    out = tmp_path / "parts.jsonl"
+    prof.main(["--reps", "1", "--out", str(out), "--config", "default", "--set", "env=probe_counter",
+               "total_steps=64", "horizon=32", "num_envs=4", "num_minibatches=2", "update_epochs=2"])
+    (row,) = [json.loads(line) for line in out.read_text().splitlines()]
+    assert row["env"] == "probe_counter" and row["horizon"] == 32
+    assert set(row["compile_s"]) == {"iteration", "rollout", "prepare", "update", "sgd_step"}
+    assert all(v > 0 for v in row["compile_s"].values())
+    assert row["rollout_s"] > 0 and row["iteration_s"] > 0
+    assert row["per_minibatch_step_ms"] == pytest.approx(1e3 * row["minibatch_loop_s"] / (2 * 2))
