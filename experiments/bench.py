@@ -79,6 +79,13 @@ if not hasattr(jax, "device_put_sharded"):
 _LOCK_PATH: str | None = None
 
 
+def use_gpu_lock(path: str | None) -> None:
+    """Serialise this process's GPU-executing sections with other processes holding `path`
+    (None: no lock)."""
+    global _LOCK_PATH
+    _LOCK_PATH = path
+
+
 @contextlib.contextmanager
 def device_lock():
     """Exclusive file lock around GPU-executing sections (no-op without --gpu-lock)."""
@@ -120,7 +127,9 @@ def raw_steps_per_second(env, batch: int, rollout: int, steps: int = 200,
     Returns (best env steps/s over `reps` timed runs after a warm-up, compile s). Shared with
     experiments/bench_autoreset.py.
     """
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+    with device_lock():
+        state = jax.block_until_ready(
+            jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch)))
     n_rollouts = max(1, steps // rollout)
 
     def run(s, key):
@@ -282,7 +291,6 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> None:
-    global _LOCK_PATH
     p = argparse.ArgumentParser()
     p.add_argument("--env", nargs="+", default=["inverted_pendulum"])
     p.add_argument("--num-envs", nargs="+", type=int, default=[8])
@@ -304,7 +312,7 @@ def main(argv: list[str] | None = None) -> None:
     a = p.parse_args(argv)
     if a.sb3_steps and (bad := [e for e in a.env if e not in SB3_ENVS]):
         p.error(f"--sb3-steps: no gymnasium version of {bad}; allowed envs: {', '.join(SB3_ENVS)}")
-    _LOCK_PATH = a.gpu_lock
+    use_gpu_lock(a.gpu_lock)
     import brax
 
     dev = jax.devices()[0]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import json
 import platform
 import time
@@ -40,7 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 AGENT_STEPS = 500_000  # the paper's steps per agent
 
 
+@functools.cache
 def _bench():
+    """experiments/bench.py as a module, loaded once (so its lock setting is shared)."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("experiments_bench", ROOT / "experiments" / "bench.py")
@@ -49,13 +52,20 @@ def _bench():
     return mod
 
 
+def lock():
+    """experiments/bench.py's device lock (--gpu-lock): held while this process executes on the device."""
+    return _bench().device_lock()
+
+
 def brax_raw_steps_per_second(name: str, batch: int, steps: int = 100) -> tuple[float, float]:
     """brax's own MJX env (no wrappers), vmapped over `batch`, random actions, in one `lax.scan` of
     `steps` steps: (env steps/s after a warm-up, compile s)."""
     from brax import envs as brax_envs
 
     env = brax_envs.get_environment(name, backend="mjx")
-    state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), batch))
+    with lock():
+        keys = jax.random.split(jax.random.PRNGKey(0), batch)
+        state = jax.block_until_ready(jax.jit(jax.vmap(env.reset))(keys))
 
     def run(s, key):
         def f(s, k):
@@ -67,10 +77,12 @@ def brax_raw_steps_per_second(name: str, batch: int, steps: int = 100) -> tuple[
     t0 = time.perf_counter()
     run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
-    t = time.perf_counter()
-    jax.block_until_ready(run(state, jax.random.PRNGKey(2)))
-    return steps * batch / (time.perf_counter() - t), compile_s
+    with lock():
+        jax.block_until_ready(run(state, jax.random.PRNGKey(1)))
+        t = time.perf_counter()
+        jax.block_until_ready(run(state, jax.random.PRNGKey(2)))
+        dt = time.perf_counter() - t
+    return steps * batch / dt, compile_s
 
 
 def program_config(env: str, options: list[int], seeds: int, overrides: dict):
@@ -92,15 +104,19 @@ def train_row(cfg, options: list[int], seeds: int, chunks: int) -> dict:
     hp = jax.tree.map(lambda *x: jnp.stack(x), *hps)
     t0 = time.perf_counter()
     init = jax.jit(jax.vmap(tr.init)).lower(keys, hp).compile()
-    state = jax.block_until_ready(init(keys, hp))
-    chunk = jax.jit(jax.vmap(tr.train_chunk)).lower(state, hp).compile()
     compile_s = time.perf_counter() - t0
-    state, m = jax.block_until_ready(chunk(state, hp))  # warm-up
-    t = time.perf_counter()
-    for _ in range(chunks):
-        state, m = chunk(state, hp)
-    jax.block_until_ready(m)
-    dt = time.perf_counter() - t
+    with lock():
+        state = jax.block_until_ready(init(keys, hp))
+    t0 = time.perf_counter()
+    chunk = jax.jit(jax.vmap(tr.train_chunk)).lower(state, hp).compile()
+    compile_s += time.perf_counter() - t0
+    with lock():
+        state, m = jax.block_until_ready(chunk(state, hp))  # warm-up
+        t = time.perf_counter()
+        for _ in range(chunks):
+            state, m = chunk(state, hp)
+        jax.block_until_ready(m)
+        dt = time.perf_counter() - t
     steps = chunks * cfg.chunk_iterations * cfg.horizon * agents
     sps = steps / dt
     per_agent = AGENT_STEPS / sps  # the program's 500k-step run divided by its agents
@@ -141,9 +157,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="override the paper config, e.g. num_envs=250 (horizon stays 5000)")
     p.add_argument("--chunks", type=int, default=2, help="timed chunks after the warm-up chunk")
     p.add_argument("--no-ceilings", action="store_true", help="skip the two stepping ceilings")
+    p.add_argument("--gpu-lock", default=None, metavar="PATH",
+                   help="file lock shared with other bench runs on the same device: only the sections "
+                        "that execute on the device are serialised, so compilations overlap")
     p.add_argument("--out", required=True, help="output path stem: writes OUT.jsonl and OUT.md")
     a = p.parse_args(argv)
     bench = _bench()
+    bench.use_gpu_lock(a.gpu_lock)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     dev = jax.devices()[0]

@@ -60,7 +60,8 @@ def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
 def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
     """profile_update.py (no --baseline): one row per config with the rollout / targets / minibatch
     loop times and each part's compile seconds."""
-    spec = importlib.util.spec_from_file_location("profile_update", ROOT / "experiments" / "profile_update.py")
+    spec = importlib.util.spec_from_file_location("profile_update",
+                                                  ROOT / "experiments" / "profile_update.py")
     prof = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(prof)
     out = tmp_path / "parts.jsonl"
@@ -72,3 +73,19 @@ def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
     assert all(v > 0 for v in row["compile_s"].values())
     assert row["rollout_s"] > 0 and row["iteration_s"] > 0
     assert row["per_minibatch_step_ms"] == pytest.approx(1e3 * row["minibatch_loop_s"] / (2 * 2))
+
+
+def test_bench_sweep_rows_under_a_shared_gpu_lock(tmp_path):
+    """bench_sweep.py writes one row per agent count as it goes; with --gpu-lock the device-executing
+    sections take that file lock (the lock file exists afterwards)."""
+    spec = importlib.util.spec_from_file_location("bench_sweep", ROOT / "experiments" / "bench_sweep.py")
+    sweep = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sweep)
+    out, lock = tmp_path / "rows", tmp_path / "gpu.lock"
+    sweep.main(["--env", "inverted_pendulum", "--seeds", "1", "2", "--no-ceilings", "--chunks", "1",
+                "--gpu-lock", str(lock), "--out", str(out), "--set", "env=probe_counter", "total_steps=64",
+                "horizon=32", "num_envs=4", "num_minibatches=2", "update_epochs=1", "iters_per_chunk=1"])
+    rows = [json.loads(line) for line in out.with_suffix(".jsonl").read_text().splitlines()]
+    assert [r["agents"] for r in rows] == [1, 2]
+    assert all(r["train_sps"] > 0 and r["compile_s"] > 0 for r in rows)
+    assert lock.exists() and "| inverted_pendulum |" in out.with_suffix(".md").read_text()
