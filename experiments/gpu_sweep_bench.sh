@@ -16,6 +16,8 @@
 #   sweep_walker2d, sweep_inverted_pendulum
 #             sweep-shaped rows of one task, seeds 1 8 32 128 256 (2 options), with both stepping
 #             ceilings -> $OUT/bench_sweep_<task>.{jsonl,md}
+#   sweeps    both of the above at once on the one GPU (each given 45 % of its memory), sharing a
+#             --gpu-lock so that only their compilations overlap, never their device work
 #   ratios    ours vs raw stepping and brax PPO, walker2d 1024 and 4096 envs
 #             -> $OUT/bench_walker.{json,md}
 #   cache     persistent compilation cache: the same train compiled cold then warm -> $OUT/cache.jsonl
@@ -28,11 +30,11 @@
 # Needs brax / mujoco / mujoco-mjx: wheels in ./.whl are installed to /tmp/site when present
 # (see /work/shared/device/README.md).
 set -euo pipefail
-PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache|profile [tiny]}
+PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|sweeps|ratios|cache|profile [tiny]}
 SIZE=${2:-full}
 OUT=${OUT:?set OUT to an output folder}
-case "$PART" in figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|ratios|cache|profile) ;;
-  *) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache, profile" >&2
+case "$PART" in figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|sweeps|ratios|cache|profile) ;;
+  *) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, sweeps, ratios, cache, profile" >&2
      exit 2 ;;
 esac
 mkdir -p "$OUT"
@@ -119,6 +121,15 @@ sweep_walker2d|sweep_inverted_pendulum)
   task=${PART#sweep_}
   python3 experiments/bench_sweep.py --env "$task" --seeds "${SWEEP_SEEDS[@]}" \
     --set num_envs=250 "${TINY[@]}" --chunks 1 --out "$OUT/bench_sweep_$task" ;;
+sweeps)
+  pids=()
+  for task in inverted_pendulum walker2d; do
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 experiments/bench_sweep.py --env "$task" \
+      --seeds "${SWEEP_SEEDS[@]}" --set num_envs=250 "${TINY[@]}" --chunks 1 --gpu-lock "$OUT/gpu.lock" \
+      --out "$OUT/bench_sweep_$task" &
+    pids+=($!)
+  done
+  for p in "${pids[@]}"; do wait "$p"; done ;;
 ratios)
   extra=(); [ "$SIZE" = tiny ] && extra=(--brax-timesteps 4096 --iters-per-chunk 1)
   python3 experiments/bench.py --env walker2d --num-envs "${RATIO_ENVS[@]}" --options 2 ppo \
@@ -142,6 +153,6 @@ profile)
   fi
   python3 experiments/profile_update.py --reps 3 --out "$OUT/profile.jsonl" \
     --config configs/inverted_pendulum.yaml configs/walker2d.yaml "${tset[@]}" ;;
-*) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, ratios, cache, profile" >&2
+*) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, sweeps, ratios, cache, profile" >&2
    exit 2 ;;
 esac
