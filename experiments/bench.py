@@ -156,6 +156,18 @@ def raw_steps_per_second(env, batch: int, rollout: int, steps: int = 200,
     return n_rollouts * rollout * batch / best, compile_s
 
 
+def timed_chunks(chunk, state, hp, n: int) -> float:
+    """Wall seconds of `n` calls of the compiled `chunk(state, hp)` after one warm-up call, each
+    feeding the next its state, under the device lock."""
+    with device_lock():
+        state, _ = jax.block_until_ready(chunk(state, hp))  # warm-up
+        t = time.perf_counter()
+        for _ in range(n):
+            state, m = chunk(state, hp)
+        jax.block_until_ready(m)
+        return time.perf_counter() - t
+
+
 def train_steps_per_second(cfg: Config, repeats: int = 2) -> tuple[float, float]:
     tr = make_train(cfg)
     hp = cfg.hparams()
@@ -164,13 +176,7 @@ def train_steps_per_second(cfg: Config, repeats: int = 2) -> tuple[float, float]
     state = jax.block_until_ready(init(seed_keys(0, cfg.num_seeds), hp))
     chunk = jax.jit(jax.vmap(tr.train_chunk, in_axes=(0, None))).lower(state, hp).compile()
     compile_s = time.perf_counter() - t0
-    with device_lock():
-        state, _ = jax.block_until_ready(chunk(state, hp))  # warm-up
-        t = time.perf_counter()
-        for _ in range(repeats):
-            state, m = chunk(state, hp)
-        jax.block_until_ready(m)
-        dt = time.perf_counter() - t
+    dt = timed_chunks(chunk, state, hp, repeats)
     return repeats * cfg.chunk_iterations * cfg.horizon * cfg.num_seeds / dt, compile_s
 
 

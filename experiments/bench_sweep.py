@@ -110,13 +110,7 @@ def train_row(cfg, options: list[int], seeds: int, chunks: int) -> dict:
     t0 = time.perf_counter()
     chunk = jax.jit(jax.vmap(tr.train_chunk)).lower(state, hp).compile()
     compile_s += time.perf_counter() - t0
-    with lock():
-        state, m = jax.block_until_ready(chunk(state, hp))  # warm-up
-        t = time.perf_counter()
-        for _ in range(chunks):
-            state, m = chunk(state, hp)
-        jax.block_until_ready(m)
-        dt = time.perf_counter() - t
+    dt = _bench().timed_chunks(chunk, state, hp, chunks)
     steps = chunks * cfg.chunk_iterations * cfg.horizon * agents
     sps = steps / dt
     per_agent = AGENT_STEPS / sps  # the program's 500k-step run divided by its agents
