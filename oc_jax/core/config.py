@@ -64,6 +64,7 @@ class Config:
     advantage: str = "one_step"  # one_step: Q_U - Q (paper) | gae: lambda-returns (PPOC / PPO)
     reset_pool: bool = False  # device envs: auto-reset states drawn once per rollout, not every step
     max_options: int | None = None  # network width; None: num_options (set: num_options is traced)
+    physics: str = "auto"  # MuJoCo envs: auto | native (MuJoCo C, CPU) | mjx (envs/registry.py)
     # --- traced: hyper-parameters (HParams) ---------------------------------------------------
     lr: float = 3e-4
     epsilon: float = 0.15  # epsilon-greedy policy over options
@@ -182,11 +183,24 @@ def _check(ok: bool, field: str, allowed: str, value: Any) -> None:
 
 
 def _validate(c: Config) -> None:
-    from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs  # late: no cycle
+    from oc_jax.envs import registry  # late: no cycle
+    from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs
+
+    PHYSICS, UnknownEnvError, check_physics = (registry.PHYSICS, registry.UnknownEnvError,
+                                               registry.check_physics)
 
     _check(c.env in known_envs() or is_host_env(c.env), "env",
            f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}",
            c.env)
+    _check(c.physics in PHYSICS, "physics", f"one of {', '.join(PHYSICS)}", c.physics)
+    if is_host_env(c.env):
+        _check(c.physics == "auto", "physics",
+               "auto with a host env (gymnasium / PyFlyt step their own physics)", c.physics)
+    else:
+        try:
+            check_physics(c.env, c.physics)
+        except UnknownEnvError as e:
+            raise ConfigError(str(e)) from None
     for name in ("num_options", "total_steps", "num_envs", "horizon", "update_epochs",
                  "num_minibatches", "episode_length", "iters_per_chunk", "num_seeds"):
         v = getattr(c, name)
@@ -442,6 +456,9 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "max_options": ("width of the option axis of the networks; set (>= num_options), num_options is "
                     "traced so 1-, 2- and 4-option agents share one program (docs/sweeps.md)",
                     "null (= num_options) or an integer >= num_options"),
+    "physics": ("MuJoCo envs: the physics engine; auto: native on a CPU device, mjx elsewhere; native: "
+                "MuJoCo's C engine through a callback (CPU only); mjx: MJX (brax ports: mjx only)",
+                " / ".join(("auto", "native", "mjx"))),
     "lr": ("Adam learning rate", "number > 0"),
     "epsilon": ("epsilon of the epsilon-greedy policy over options", "number in [0, 1]"),
     "eta": ("termination margin, eq. (2)", _NUM),

@@ -86,7 +86,8 @@ class Trainer(NamedTuple):
 
 def make_train(config: Config, env: Env | None = None) -> Trainer:
     """Build the pure training functions for `config` (env from the registry unless given)."""
-    env = env if env is not None else make_env(config.env, config.episode_length, config.reset_pool)
+    env = env if env is not None else make_env(config.env, config.episode_length, config.reset_pool,
+                                                    config.physics)
     nets = networks_for(config, env.action_size)
     n_envs, t_len = config.num_envs, config.rollout_length
 

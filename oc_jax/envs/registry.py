@@ -1,10 +1,15 @@
-"""`make_env(name)`: the one place that maps env names to constructors, with the standard wrappers.
+"""`make_env(name, physics=...)`: the one place that maps env names to constructors, with the standard
+wrappers, and picks the physics engine.
 
-Known names: brax's MJX ports (`oc_jax.envs.mjx.BRAX_ENVS`: inverted_pendulum,
-inverted_double_pendulum, hopper, walker2d, halfcheetah, ant, humanoid, humanoidstandup, reacher,
-pusher), `quadx_waypoints` (the JAX twin of PyFlyt's QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and
-the probe envs used by tests
-(`probe_constant`, `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
+Known names: Gymnasium's v5 MuJoCo tasks under their Gymnasium ids (`oc_jax.envs.tasks.TASKS`:
+InvertedPendulum-v5, Walker2d-v5, Hopper-v5, HalfCheetah-v5, Ant-v5, Humanoid-v5), each on two
+engines -- `native` (MuJoCo's C engine through a callback, oc_jax/envs/native.py) and `mjx`
+(oc_jax/envs/mjx_task.py) -- chosen by the config field `physics` (`auto`: native when JAX's default
+device is a CPU, mjx elsewhere; `resolve_physics`); brax's MJX ports (`oc_jax.envs.mjx.BRAX_ENVS`:
+inverted_pendulum, inverted_double_pendulum, hopper, walker2d, halfcheetah, ant, humanoid,
+humanoidstandup, reacher, pusher; MJX only), `quadx_waypoints` (the JAX twin of PyFlyt's
+QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and the probe envs used by tests (`probe_constant`,
+`probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
 stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a
 `UnknownEnvError` listing the known ones.
 """
@@ -15,10 +20,17 @@ from collections.abc import Callable
 
 from oc_jax.envs.base import Env, wrap
 from oc_jax.envs.mjx import BRAX_ENVS
+from oc_jax.envs.tasks import TASK_SIZES, TASKS
 
 
 class UnknownEnvError(ValueError):
     pass
+
+
+ENGINES = ("native", "mjx")  # the physics engines of the MuJoCo envs
+PHYSICS = ("auto",) + ENGINES  # config field `physics`
+# Gymnasium tasks MJX cannot run (checked by tests/test_tasks.py against mjx.put_model)
+MJX_LACKS: dict[str, str] = {"Humanoid-v5": "the PGS solver of its model"}
 
 
 def _brax(name: str) -> Callable[[], Env]:
@@ -48,7 +60,18 @@ def _probe_counter() -> Env:
     return CounterEnv()
 
 
+def _task(name: str, engine: str) -> Env:
+    if engine == "native":
+        from oc_jax.envs.native import NativeEnv
+
+        return NativeEnv(TASKS[name])
+    from oc_jax.envs.mjx_task import MJXTaskEnv
+
+    return MJXTaskEnv(TASKS[name])
+
+
 _REGISTRY: dict[str, Callable[[], Env]] = {
+    **{n: (lambda n=n: _task(n, "native")) for n in TASKS},  # default engine; see make_env
     **{n: _brax(n) for n in BRAX_ENVS},  # brax itself is imported only when one is built
     "quadx_waypoints": _quadx_waypoints,  # JAX twin of pyflyt:QuadX-Waypoints-v4 (envs/quadx.py)
     "probe_constant": _probe_constant,
@@ -67,11 +90,66 @@ def is_host_env(name: str) -> bool:
 PROBE_ENVS = ("probe_constant", "probe_counter")  # known answers, for tests
 
 
+def env_engines(name: str) -> tuple[str, ...]:
+    """The physics engines env `name` runs on: ("native", "mjx") for a Gymnasium task (less the ones
+    it lacks, `MJX_LACKS`), ("mjx",) for a brax port, () for JAX envs, probes and host envs."""
+    if name in TASKS:
+        return tuple(e for e in ENGINES if not (e == "mjx" and name in MJX_LACKS))
+    return ("mjx",) if name in BRAX_ENVS else ()
+
+
+def check_physics(name: str, physics: str) -> None:
+    """`physics` can be asked of env `name` on any device: "auto", or an engine the env has
+    (UnknownEnvError, one line, otherwise). Which device runs it is `resolve_physics`'s part."""
+    if physics not in PHYSICS:
+        raise UnknownEnvError(f"config field 'physics': must be one of {', '.join(PHYSICS)} "
+                              f"(got {physics!r})")
+    engines = env_engines(name)
+    if physics != "auto" and physics not in engines:
+        if name in MJX_LACKS and physics == "mjx":
+            why = f"MJX lacks {MJX_LACKS[name]}; it runs on physics: native"
+        elif engines:
+            why = f"it runs on physics: {' / '.join(engines)} (or auto)"
+        else:
+            why = "it has no choice of physics engine: physics must be auto"
+        raise UnknownEnvError(f"config field 'physics': env '{name}' cannot run on physics: "
+                              f"{physics} ({why})")
+
+
+def resolve_physics(name: str, physics: str = "auto", backend: str | None = None) -> str | None:
+    """The engine env `name` runs on with `physics` on JAX backend `backend` (default: JAX's default
+    backend): auto is native on "cpu" and mjx elsewhere; None for envs without engines. Raises
+    UnknownEnvError (one line) for native off the CPU or an engine the env lacks."""
+    check_physics(name, physics)
+    engines = env_engines(name)
+    if not engines:
+        return None
+    if backend is None:
+        import jax
+
+        backend = jax.default_backend()
+    engine = physics
+    if physics == "auto":
+        engine = "native" if backend == "cpu" and "native" in engines else "mjx"
+    if engine == "native" and backend != "cpu":
+        raise UnknownEnvError(f"config field 'physics': native (MuJoCo's C engine) runs on a CPU "
+                              f"device only, and JAX's default device is {backend}: use physics: "
+                              "mjx or auto")
+    if engine not in engines:
+        raise UnknownEnvError(f"config field 'physics': env '{name}' on {backend} would run on "
+                              f"physics: {engine}, which it lacks ({MJX_LACKS.get(name, '')}); it "
+                              f"runs on physics: {' / '.join(engines)} only")
+    return engine
+
+
 def env_sizes(name: str) -> tuple[int, int] | None:
     """(observation size, action size) of a registered device env without an MJX reset or compile
-    (brax's from `BRAX_ENVS`; the others are cheap to build); None for a name that is not registered."""
+    (brax's from `BRAX_ENVS`, the tasks' from `TASK_SIZES`; the others are cheap to build); None
+    for a name that is not registered."""
     if name in BRAX_ENVS:
         return BRAX_ENVS[name]
+    if name in TASK_SIZES:
+        return TASK_SIZES[name]
     if name not in _REGISTRY:
         return None
     env = _REGISTRY[name]()
@@ -83,12 +161,16 @@ def known_envs() -> tuple[str, ...]:
     return tuple(_REGISTRY)
 
 
-def make_env(name: str, episode_length: int = 1000, reset_pool: bool = False) -> Env:
+def make_env(name: str, episode_length: int = 1000, reset_pool: bool = False,
+             physics: str = "auto") -> Env:
     """Build env `name` wrapped with TimeLimit(episode_length) -> fresh AutoReset -> EpisodeStats
-    (`reset_pool`: the auto-reset draws its fresh states once per rollout, `base.AutoReset`)."""
+    (`reset_pool`: the auto-reset draws its fresh states once per rollout, `base.AutoReset`) on the
+    engine `resolve_physics(name, physics)` picks."""
     if is_host_env(name):
         raise UnknownEnvError(f"env '{name}' is a host env: it runs through oc_jax.run.host_train "
                               "(oc-jax train dispatches to it), not make_env")
     if name not in _REGISTRY:
         raise UnknownEnvError(f"unknown env '{name}': known envs are {', '.join(known_envs())}")
-    return wrap(_REGISTRY[name](), episode_length, reset_pool)
+    engine = resolve_physics(name, physics)
+    env = _task(name, engine) if name in TASKS else _REGISTRY[name]()
+    return wrap(env, episode_length, reset_pool)

@@ -159,7 +159,7 @@ def with_env(agent: Agent, env: str) -> Agent:
     if not (env in known_envs() or is_host_env(env)):
         raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "
                         f"{' / '.join(p + '<id>' for p in HOST_PREFIXES)}")
-    config = agent.config.replace(env=env)
+    config = agent.config.replace(env=env, physics="auto")  # the target's default engine
     if is_host_env(env):
         try:
             probe = HostVecEnv(env, 1, config.episode_length)
@@ -168,7 +168,7 @@ def with_env(agent: Agent, env: str) -> Agent:
         sizes, new_env = (probe.observation_size, probe.action_size), None
         probe.close()
     else:
-        new_env = make_env(env, config.episode_length, config.reset_pool)
+        new_env = make_env(env, config.episode_length, config.reset_pool, config.physics)
         sizes = (new_env.observation_size, new_env.action_size)
     obs_size = int(agent.norm.obs.mean.shape[-1])
     act_size = int(nets_action_size(agent))

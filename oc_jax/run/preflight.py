@@ -103,9 +103,27 @@ def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR") -> Config:
 
 
 def check_env(config: Config) -> None:
-    """The env of `config` can be built: device envs are known names (config validation); a host
-    env is built once, its spaces checked, and closed (`oc_jax.envs.host.check_env`)."""
+    """The env of `config` can be built: device envs are known names (config validation) whose
+    physics engine runs on this device (`registry.resolve_physics`: native only on a CPU, not an
+    engine the task lacks) and whose model file loads (`tasks.check_model`); a host env is built
+    once, its spaces checked, and closed (`oc_jax.envs.host.check_env`)."""
     if not is_host_env(config.env):
+        from oc_jax.envs.registry import UnknownEnvError, resolve_physics
+        from oc_jax.envs.tasks import TASKS, ModelError, load_model
+
+        try:
+            engine = resolve_physics(config.env, config.physics)
+            if config.env in TASKS:
+                load_model(TASKS[config.env])
+        except (UnknownEnvError, ModelError) as e:
+            raise ConfigError(str(e)) from None
+        if engine == "mjx" and config.env in TASKS:
+            from oc_jax.envs.mjx_task import EngineUnsupported, put_model
+
+            try:
+                put_model(TASKS[config.env])
+            except EngineUnsupported as e:
+                raise ConfigError(str(e)) from None
         return
     from oc_jax.envs.host import check_env as check_host_env
     from oc_jax.run.host_train import check_host_config

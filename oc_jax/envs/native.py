@@ -1,0 +1,259 @@
+"""The MuJoCo C engine inside the compiled program: a Gymnasium v5 task stepped by `mujoco.mj_step`
+through one `jax.pure_callback` per batch.
+
+`NativeEnv(task)` is an `Env` whose step is a pure function of (physics state, action):
+
+* the physics state lives in the `EnvState` pytree losslessly: MuJoCo's float64 state
+  (`mj_getState` with `mjSTATE_FULLPHYSICS | mjSTATE_WARMSTART`: time, qpos, qvel, act, plugin
+  state and the solver's warm start, so stepping from it reproduces Gymnasium's persistent `MjData`
+  bit for bit), followed by the task's `track` quantity of that state (the position whose change is
+  the forward velocity, which Gymnasium reads from the persistent data before stepping), viewed as
+  uint32 pairs (`inner` [2 * (state size + track size)] uint32);
+* `step` calls `jax.pure_callback(..., vmap_method="broadcast_all")`: under `vmap` (envs, seeds,
+  hyper-parameters) the callback receives the whole batch at once. For each env it sets the state
+  and `ctrl`, runs `mj_step(m, d, nstep=frame_skip)` (then `mj_rnePostConstraint`, as Gymnasium's
+  `MujocoEnv` does, where the task reads `cfrc_ext`) and reads the state back; the task's reward,
+  termination and observation (`oc_jax.envs.tasks`) are then computed for the whole batch in numpy
+  float64 -- Gymnasium's own arithmetic -- and handed back in float32;
+* `reset` draws the reset noise with JAX (from the key) and a callback builds the state as
+  Gymnasium's `reset` does: `mj_resetData`, qpos = init_qpos + noise, qvel = init_qvel + noise,
+  `mj_forward`.
+
+The callback depends on nothing but its inputs (each call takes scratch `MjData` from a pool, so
+concurrent calls never share one), which is what makes it sound under jit, vmap and sharding.
+Batches of at least `threads_from` envs are split over a thread pool (`mj_step` runs without the
+GIL); the threshold and thread count are `OC_JAX_NATIVE_THREADS` / `..._FROM` (defaults from
+experiments/bench_engines.py). Under sharding over several CPU devices XLA runs a host callback on
+one device, so the stepping is not split over the mesh (results are unchanged).
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from oc_jax.envs.base import Env, EnvState, initial_state
+from oc_jax.envs.tasks import Task, bound, load_model
+
+
+def _f64_to_u32(x: np.ndarray) -> np.ndarray:
+    """[..., n] float64 -> [..., 2n] uint32 (the same bytes)."""
+    x = np.ascontiguousarray(x, np.float64)
+    return x.view(np.uint32).reshape(x.shape[:-1] + (2 * x.shape[-1],))
+
+
+def _u32_to_f64(x: np.ndarray) -> np.ndarray:
+    """[..., 2n] uint32 -> [..., n] float64 (the same bytes)."""
+    x = np.ascontiguousarray(x, np.uint32)
+    return x.view(np.float64).reshape(x.shape[:-1] + (x.shape[-1] // 2,))
+
+
+class NativeEngine:
+    """Host side of `NativeEnv`: the model, a pool of scratch `MjData`, and the batched step/reset."""
+
+    def __init__(self, task: Task, threads: int | None = None, threads_from: int | None = None):
+        import mujoco
+
+        self.mujoco = mujoco
+        self.task = task
+        self.m = load_model(task)
+        self.spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS | mujoco.mjtState.mjSTATE_WARMSTART)
+        self.nstate = int(mujoco.mj_stateSize(self.m, self.spec))
+        self.width = self.nstate + task.track_size  # float64 per env in the carry
+        self.dt = float(self.m.opt.timestep * task.frame_skip)
+        self.observe, self.track, self.reward = bound(task, self.m, np)
+        lo, hi = self.m.actuator_ctrlrange[:, 0], self.m.actuator_ctrlrange[:, 1]
+        self.ctrl_mid = ((hi + lo) / 2).astype(np.float32)
+        self.ctrl_half = ((hi - lo) / 2).astype(np.float32)
+        self.init_qpos = self.m.qpos0.copy()
+        self.init_qvel = np.zeros(self.m.nv)
+        self.threads = threads if threads is not None else int(os.environ.get(
+            "OC_JAX_NATIVE_THREADS", min(os.cpu_count() or 1, 8)))
+        self.threads_from = threads_from if threads_from is not None else int(os.environ.get(
+            "OC_JAX_NATIVE_THREADS_FROM", 256))
+        self._pool: queue.SimpleQueue = queue.SimpleQueue()
+        self._executor: ThreadPoolExecutor | None = None
+        self._lock = threading.Lock()
+        d = mujoco.MjData(self.m)
+        mujoco.mj_forward(self.m, d)
+        self._shapes = {f: np.shape(getattr(d, f)) for f in task.fields}
+        self.obs_size = int(self.observe({f: np.array(getattr(d, f))[None]
+                                          for f in task.fields}).shape[-1])
+
+    # --- scratch data -------------------------------------------------------------------------------
+    def _data(self):
+        try:
+            return self._pool.get_nowait()
+        except queue.Empty:
+            return self.mujoco.MjData(self.m)
+
+    def _map(self, fn, n: int) -> None:
+        """fn(start, stop, data) over [0, n) in chunks: one chunk below `threads_from`, else one per
+        thread; each chunk gets its own scratch MjData."""
+        if n < self.threads_from or self.threads <= 1:
+            d = self._data()
+            try:
+                fn(0, n, d)
+            finally:
+                self._pool.put(d)
+            return
+        with self._lock:
+            if self._executor is None:
+                self._executor = ThreadPoolExecutor(self.threads, thread_name_prefix="oc-jax-mujoco")
+        k = self.threads
+        bounds = [(i * n // k, (i + 1) * n // k) for i in range(k)]
+
+        def run(b: tuple[int, int]) -> None:
+            d = self._data()
+            try:
+                fn(b[0], b[1], d)
+            finally:
+                self._pool.put(d)
+
+        list(self._executor.map(run, bounds))
+
+    def _alloc(self, n: int) -> dict[str, np.ndarray]:
+        """Empty [n, ...] float64 arrays for the data fields the task reads."""
+        return {f: np.empty((n,) + s) for f, s in self._shapes.items()}
+
+    # --- the callbacks ---------------------------------------------------------------------------------
+    def step(self, state: np.ndarray, ctrl: np.ndarray) -> tuple[np.ndarray, ...]:
+        """state [..., 2W] uint32, ctrl [..., nu] float32 -> (state [..., 2W] uint32, obs [..., D]
+        float32, reward [...] float32, terminated [...] bool)."""
+        mj, m, spec, ns = self.mujoco, self.m, self.spec, self.nstate
+        batch = state.shape[:-1]
+        x = _u32_to_f64(state.reshape(-1, state.shape[-1]))
+        u = np.asarray(ctrl, np.float64).reshape(-1, ctrl.shape[-1])
+        n = x.shape[0]
+        out = np.empty((n, self.width))
+        q = self._alloc(n)
+        fields, post, fs = self.task.fields, self.task.rne_post, self.task.frame_skip
+
+        def work(lo: int, hi: int, d: Any) -> None:
+            for i in range(lo, hi):
+                mj.mj_setState(m, d, x[i, :ns], spec)
+                d.ctrl[:] = u[i]
+                mj.mj_step(m, d, nstep=fs)
+                if post:
+                    mj.mj_rnePostConstraint(m, d)
+                mj.mj_getState(m, d, out[i, :ns], spec)
+                for f in fields:
+                    q[f][i] = getattr(d, f)
+
+        self._map(work, n)
+        reward, terminated = self.reward(q, x[:, ns:], u, self.dt)
+        out[:, ns:] = self.track(q)
+        obs = self.observe(q)
+        return (_f64_to_u32(out).reshape(batch + (2 * self.width,)),
+                obs.astype(np.float32).reshape(batch + (self.obs_size,)),
+                np.asarray(reward, np.float32).reshape(batch),
+                np.asarray(terminated, bool).reshape(batch))
+
+    def reset(self, qpos_noise: np.ndarray, qvel_noise: np.ndarray) -> tuple[np.ndarray, ...]:
+        """qpos_noise [..., nq], qvel_noise [..., nv] float32 -> (state [..., 2W] uint32, obs [..., D])."""
+        mj, m, spec, ns = self.mujoco, self.m, self.spec, self.nstate
+        batch = qpos_noise.shape[:-1]
+        qp = self.init_qpos + np.asarray(qpos_noise, np.float64).reshape(-1, m.nq)
+        qv = self.init_qvel + np.asarray(qvel_noise, np.float64).reshape(-1, m.nv)
+        n = qp.shape[0]
+        out = np.empty((n, self.width))
+        q = self._alloc(n)
+        fields = self.task.fields
+
+        def work(lo: int, hi: int, d: Any) -> None:
+            for i in range(lo, hi):
+                mj.mj_resetData(m, d)
+                d.qpos[:] = qp[i]
+                d.qvel[:] = qv[i]
+                mj.mj_forward(m, d)
+                mj.mj_getState(m, d, out[i, :ns], spec)
+                for f in fields:
+                    q[f][i] = getattr(d, f)
+
+        self._map(work, n)
+        out[:, ns:] = self.track(q)
+        obs = self.observe(q)
+        return (_f64_to_u32(out).reshape(batch + (2 * self.width,)),
+                obs.astype(np.float32).reshape(batch + (self.obs_size,)))
+
+    # --- views of a carried state (host side; tests, transfer) --------------------------------------------
+    def qpos_qvel(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """qpos [..., nq], qvel [..., nv] (float64) of carried states [..., 2W]."""
+        x = _u32_to_f64(np.asarray(state))
+        m = self.m
+        return x[..., 1:1 + m.nq], x[..., 1 + m.nq:1 + m.nq + m.nv]  # after `time`
+
+    def mj_state(self, state: np.ndarray) -> np.ndarray:
+        """The MuJoCo state [..., nstate] (float64, `self.spec`) of carried states [..., 2W]."""
+        return _u32_to_f64(np.asarray(state))[..., :self.nstate]
+
+
+_ENGINES: dict[str, NativeEngine] = {}
+_ENGINES_LOCK = threading.Lock()
+
+
+def engine(task: Task) -> NativeEngine:
+    """The process's one `NativeEngine` of `task` (its model loaded once)."""
+    with _ENGINES_LOCK:
+        if task.id not in _ENGINES:
+            _ENGINES[task.id] = NativeEngine(task)
+        return _ENGINES[task.id]
+
+
+def reset_noise(task: Task, nq: int, nv: int, rng: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """Gymnasium's `reset_model` noise: qpos + U(-s, s); qvel + U(-s, s) or s * N(0, 1)."""
+    k1, k2 = jax.random.split(rng)
+    s = task.noise_scale
+    qpos = jax.random.uniform(k1, (nq,), jnp.float32, -s, s)
+    if task.qvel_noise == "normal":
+        qvel = s * jax.random.normal(k2, (nv,), jnp.float32)
+    else:
+        qvel = jax.random.uniform(k2, (nv,), jnp.float32, -s, s)
+    return qpos, qvel
+
+
+class NativeEnv(Env):
+    """A Gymnasium v5 task on MuJoCo's C engine (module docstring). Actions in [-1, 1] map to the
+    actuators' ctrl range (mid + half_range * a)."""
+
+    def __init__(self, task: Task):
+        self.task = task
+        self.engine = engine(task)
+        e = self.engine
+        self._state_shape = jax.ShapeDtypeStruct((2 * e.width,), jnp.uint32)
+        self._obs_shape = jax.ShapeDtypeStruct((e.obs_size,), jnp.float32)
+
+    def ctrl(self, action: jax.Array) -> jax.Array:
+        """[A] action in [-1, 1] -> [A] float32 ctrl in the model's range."""
+        e = self.engine
+        return jnp.asarray(e.ctrl_mid) + jnp.asarray(e.ctrl_half) * action.astype(jnp.float32)
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        m = self.engine.m
+        qpos_noise, qvel_noise = reset_noise(self.task, m.nq, m.nv, rng)
+        inner, obs = jax.pure_callback(self.engine.reset, (self._state_shape, self._obs_shape),
+                                       qpos_noise, qvel_noise, vmap_method="broadcast_all")
+        return initial_state(inner, obs)
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        shapes = (self._state_shape, self._obs_shape, jax.ShapeDtypeStruct((), jnp.float32),
+                  jax.ShapeDtypeStruct((), jnp.bool_))
+        inner, obs, reward, terminated = jax.pure_callback(
+            self.engine.step, shapes, state.inner, self.ctrl(action), vmap_method="broadcast_all")
+        return state.replace(inner=inner, obs=obs, final_obs=obs, reward=reward,
+                             terminated=terminated, truncated=jnp.zeros((), bool))
+
+    @property
+    def observation_size(self) -> int:
+        return self.engine.obs_size
+
+    @property
+    def action_size(self) -> int:
+        return int(self.engine.m.nu)
