@@ -77,7 +77,7 @@ OUT_OF_RANGE = {
     "eta": st.sampled_from([math.inf, -math.inf]),
     "init_log_std": st.sampled_from([math.inf, -math.inf]),
     "host_step_timeout": st.one_of(st.floats(max_value=-1e-9), st.just(math.inf)),
-    "activation": junk_text, "env": junk_text, "host_vector": junk_text,
+    "activation": junk_text, "env": junk_text, "host_vector": junk_text, "physics": junk_text,
 }
 
 
@@ -137,6 +137,7 @@ VALID = {
     "checkpoint_every": st.integers(0, 1000), "host_vector": st.sampled_from(cfg.HOST_VECTORS),
     "host_step_timeout": st.floats(0.0, 1e4),
     "devices": st.one_of(st.just("all"), st.integers(1, 64)),
+    "physics": st.just("auto"),  # every env takes auto; the engine rules: tests/test_tasks.py
 }
 VALID = {k: v for k, v in VALID.items() if k in FIELDS}  # fields added later keep their defaults
 

@@ -34,7 +34,7 @@ def test_envs_lists_device_envs_with_sizes_and_host_prefixes(capsys):
     assert cli.main(["envs"]) == 0
     out = capsys.readouterr().out
     for name, (obs, act) in BRAX_ENVS.items():
-        assert any(line.split() == [name, str(obs), str(act)] for line in out.splitlines()), name
+        assert any(line.split()[:3] == [name, str(obs), str(act)] for line in out.splitlines()), name
     assert "gym:<gymnasium id>" in out and "pyflyt:<PyFlyt id>" in out and "ppo_hopper" in out
 
 

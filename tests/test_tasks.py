@@ -197,6 +197,18 @@ def test_physics_resolution_and_its_errors():
         assert "physics" in str(e.value) and "\n" not in str(e.value)
 
 
+@settings(max_examples=60, deadline=None)
+@given(env=st.sampled_from(list(registry.known_envs()) + ["gym:Walker2d-v5", "pyflyt:QuadX-Waypoints-v4"]),
+       physics=st.sampled_from(registry.PHYSICS))
+def test_a_config_takes_exactly_the_engines_its_env_has(env, physics):
+    ok = physics == "auto" or (not registry.is_host_env(env) and physics in env_engines(env))
+    try:
+        Config(env=env, physics=physics)
+        assert ok, (env, physics)
+    except ConfigError as e:
+        assert not ok and "'physics'" in str(e), (env, physics, e)
+
+
 def test_mjx_lacks_exactly_the_listed_tasks():
     from oc_jax.envs.mjx_task import EngineUnsupported, put_model
 

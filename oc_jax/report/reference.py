@@ -10,7 +10,7 @@ tests/test_reference.py checks that docs/config.md equals `config_markdown()`.
 from __future__ import annotations
 
 from oc_jax.core import config as cfg
-from oc_jax.envs.registry import PROBE_ENVS, env_sizes, known_envs
+from oc_jax.envs.registry import PROBE_ENVS, env_engines, env_sizes, known_envs
 
 HOST_ENV_HELP = (
     ("gym:<gymnasium id>", "any gymnasium id with a Box action space, e.g. gym:Hopper-v5, "
@@ -26,12 +26,15 @@ KIND_HELP = {
 
 def envs_text() -> str:
     """`oc-jax envs`: the device envs with their sizes, how to name host envs, the built-in configs."""
-    lines = ["Device envs (brax MJX ports and JAX envs, stepped inside the compiled program):",
-             f"  {'name':<26} {'obs':>4} {'act':>4}"]
+    lines = ["Device envs (stepped inside the compiled program): Gymnasium's v5 MuJoCo tasks on two "
+             "engines (config key physics: auto = native on a CPU, mjx elsewhere), brax's MJX ports, "
+             "JAX envs:",
+             f"  {'name':<26} {'obs':>4} {'act':>4}  physics"]
     for name in known_envs():
         if name not in PROBE_ENVS:
             obs, act = env_sizes(name)
-            lines.append(f"  {name:<26} {obs:>4} {act:>4}")
+            engines = " / ".join(env_engines(name)) or "-"
+            lines.append(f"  {name:<26} {obs:>4} {act:>4}  {engines}")
     lines.append(f"  (test probes: {', '.join(PROBE_ENVS)})")
     lines += ["", "Host envs (stepped on the host by vector envs; any id):"]
     lines += [f"  {k:<26} {v}" for k, v in HOST_ENV_HELP]
