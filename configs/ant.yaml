@@ -1,7 +1,8 @@
-# Option-Critic + intra-option PPO on MJX Ant, the paper's section-3 setting (as configs/walker2d.yaml):
+# Option-Critic + intra-option PPO on Gymnasium's Ant-v5, the paper's section-3 setting (as configs/walker2d.yaml):
 # 500k steps, lr 1e-4, epsilon 0.15, horizon 5000. Not tuned for this env.
 #   oc-jax train --config ant --set num_options=4
-env: ant
+env: Ant-v5
+physics: auto       # native (MuJoCo C) on a CPU, mjx on a GPU; the brax port: env: ant
 num_options: 2
 total_steps: 500000
 num_envs: 8          # horizon = num_envs x rollout length (8 x 625)

@@ -1,6 +1,8 @@
-# The built-in default (what `oc-jax train` runs with no --config): a small CPU run that learns
-# MJX InvertedPendulum with 2 options in about a minute of training on 2 cores.
-env: inverted_pendulum
+# The built-in default (what `oc-jax train` runs with no --config): a small CPU run, 2 options on
+# Gymnasium's InvertedPendulum-v5 (physics: auto = MuJoCo's C engine on a CPU, MJX on a GPU).
+# brax's port of the task: --set env=inverted_pendulum
+env: InvertedPendulum-v5
+physics: auto
 num_options: 2
 total_steps: 150000
 num_envs: 8

@@ -1,6 +1,7 @@
-# Paper setting (section 3): MJX InvertedPendulum, 500k steps, lr 1e-4, epsilon 0.15, horizon 5000.
+# Paper setting (section 3): Gymnasium's InvertedPendulum-v5, 500k steps, lr 1e-4, epsilon 0.15, horizon 5000.
 # Options 1/2/4 via override:  oc-jax train --config configs/inverted_pendulum.yaml --set num_options=4
-env: inverted_pendulum
+env: InvertedPendulum-v5
+physics: auto       # native (MuJoCo C) on a CPU, mjx on a GPU; the brax port: env: inverted_pendulum
 num_options: 2
 total_steps: 500000
 num_envs: 8          # horizon = num_envs x rollout length (8 x 625)

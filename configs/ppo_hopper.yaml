@@ -1,8 +1,9 @@
-# Our PPO baseline (algo: ppo) on MJX Hopper, the CleanRL / SB3 MuJoCo defaults of configs/ppo_walker2d.yaml
+# Our PPO baseline (algo: ppo) on Gymnasium's Hopper-v5, the CleanRL / SB3 MuJoCo defaults of configs/ppo_walker2d.yaml
 # (rollout 2048 = 8 envs x 256, 32 minibatches, 10 epochs, lr 3e-4 annealed, GAE(0.95), clip 0.2,
 # vf_coef 0.5, global grad-norm clip 0.5, observation/reward/advantage normalisation, 64x64 tanh).
 #   oc-jax train --config ppo_hopper --seeds 4
-env: hopper
+env: Hopper-v5
+physics: auto       # native (MuJoCo C) on a CPU, mjx on a GPU; the brax port: env: hopper
 algo: ppo
 num_options: 1
 total_steps: 1000000

@@ -8,7 +8,8 @@
 # is std 3 there: about a third of the samples clipped, episodes of ~5 steps at the start).
 # docs/options.md ("The PPO baseline") has the measurements.
 #   oc-jax train --config configs/ppo_inverted_pendulum.yaml --seeds 4
-env: inverted_pendulum
+env: InvertedPendulum-v5
+physics: auto       # native (MuJoCo C) on a CPU, mjx on a GPU; the brax port: env: inverted_pendulum
 algo: ppo
 num_options: 1
 total_steps: 500000

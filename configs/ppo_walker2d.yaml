@@ -4,7 +4,8 @@
 # observation and reward normalisation, advantage standardisation, 64x64 tanh, orthogonal init,
 # state-independent log-std. CleanRL steps 1 env x 2048; MJX steps 8 envs x 256 (same batch).
 #   oc-jax train --config configs/ppo_walker2d.yaml --seeds 4
-env: walker2d
+env: Walker2d-v5
+physics: auto       # native (MuJoCo C) on a CPU, mjx on a GPU; the brax port: env: walker2d
 algo: ppo
 num_options: 1
 total_steps: 1000000

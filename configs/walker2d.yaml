@@ -1,6 +1,7 @@
-# Paper setting (section 3): MJX Walker2d, 500k steps, lr 1e-4, epsilon 0.15, horizon 5000.
+# Paper setting (section 3): Gymnasium's Walker2d-v5, 500k steps, lr 1e-4, epsilon 0.15, horizon 5000.
 # Options 1/2/4 via override:  oc-jax train --config configs/walker2d.yaml --set num_options=4
-env: walker2d
+env: Walker2d-v5
+physics: auto       # native (MuJoCo C) on a CPU, mjx on a GPU; the brax port: env: walker2d
 num_options: 2
 total_steps: 500000
 num_envs: 8          # horizon = num_envs x rollout length (8 x 625)

@@ -10,8 +10,10 @@ rerun with the same --out resumes: finished cells are skipped. Curves are binned
 (the paper's smoothing), drawn as the mean over seeds with a 95 % percentile-bootstrap band; the
 final-return table (mean and IQM over seeds, each with a 95 % bootstrap CI) uses each seed's mean
 binned return over the last 10 % of training. A task with no finished run is drawn as a marked
-empty panel saying how to produce it. QuadX-Waypoints runs on the JAX twin of PyFlyt's env
-(`quadx_waypoints`, oc_jax/envs/quadx.py, docs/quadx.md), vmapped like the MJX tasks; single-seed
+empty panel saying how to produce it. The MuJoCo panels run Gymnasium's InvertedPendulum-v5 and
+Walker2d-v5 (configs/inverted_pendulum.yaml, walker2d.yaml, ppo_*.yaml: `physics: auto`, MuJoCo's C
+engine on a CPU and MJX on a GPU), the same tasks SB3 runs through gymnasium. QuadX-Waypoints runs on the JAX twin of PyFlyt's env
+(`quadx_waypoints`, oc_jax/envs/quadx.py, docs/quadx.md), vmapped like the MuJoCo tasks; single-seed
 host PyFlyt runs given with --runs quadx_waypoints=DIR are drawn beside the twin's curves, labelled
 "(PyFlyt)".
 
@@ -71,9 +73,9 @@ class Task:
 
 
 TASKS = {
-    "inverted_pendulum": Task("inverted_pendulum", "InvertedPendulum", 500_000, (1, 2, 4),
+    "inverted_pendulum": Task("inverted_pendulum", "InvertedPendulum-v5", 500_000, (1, 2, 4),
                               "gym:InvertedPendulum-v5"),
-    "walker2d": Task("walker2d", "Walker2d", 500_000, (1, 2, 4), "gym:Walker2d-v5"),
+    "walker2d": Task("walker2d", "Walker2d-v5", 500_000, (1, 2, 4), "gym:Walker2d-v5"),
     "quadx_waypoints": Task("quadx_waypoints", "QuadX-Waypoints (JAX twin)", 1_500_000, (1, 2),
                             "pyflyt:QuadX-Waypoints-v4"),
 }

@@ -20,6 +20,8 @@ JAX = version("jax")
 
 @pytest.mark.skipif(JAX not in GOLDEN or platform.machine() != "x86_64",
                     reason=f"hashes recorded for jax {', '.join(GOLDEN)} on x86_64, not jax {JAX}")
-@pytest.mark.parametrize("name", ["pendulum_2opt", "host_pendulum_v1"])
+@pytest.mark.parametrize("name", ["pendulum_2opt", "default_v5_2opt", "host_pendulum_v1"])
 def test_metrics_hash_unchanged(name, tmp_path):
+    if name not in GOLDEN[JAX]:
+        pytest.skip(f"{name}: no hash recorded for jax {JAX}")
     assert record.run(name, tmp_path) == GOLDEN[JAX][name], f"{name}: metrics.jsonl changed"

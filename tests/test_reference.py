@@ -22,7 +22,8 @@ def test_every_config_field_is_documented():
     rows = cfg.field_reference(cfg.load("hopper"))
     assert [r["key"] for r in rows] == fields
     env = rows[0]
-    assert env["value"] == "hopper" and env["default"] == "inverted_pendulum" and "ant" in env["allowed"]
+    assert env["value"] == "Hopper-v5" and env["default"] == "InvertedPendulum-v5"
+    assert "ant" in env["allowed"] and "Ant-v5" in env["allowed"]
 
 
 def test_docs_config_md_is_generated_and_current():

@@ -47,7 +47,7 @@ class ConfigError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class Config:
     # --- static: shapes and program structure -------------------------------------------------
-    env: str = "inverted_pendulum"
+    env: str = "InvertedPendulum-v5"
     num_options: int = 2
     total_steps: int = 150_000  # env steps per seed; rounded down to a multiple of horizon
     num_envs: int = 8  # parallel envs per seed

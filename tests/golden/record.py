@@ -26,11 +26,15 @@ GOLDEN = HERE / "metrics_sha256.json"
 
 # name -> oc-jax train arguments (small: a few updates each; every setting spelled out, so that
 # changing a shipped config or a default does not change what is checked)
+# The pendulum_* runs are brax's MJX port (env=inverted_pendulum, the default before the default
+# moved to Gymnasium's InvertedPendulum-v5); default_v5_2opt is today's default env on the CPU
+# (physics auto -> MuJoCo's C engine).
 RUNS: dict[str, list[str]] = {
-    "pendulum_2opt": ["--set", "total_steps=8192"],
-    "pendulum_4opt_2seeds": ["--seeds", "2", "--set", "num_options=4", "total_steps=4096",
-                             "horizon=1024", "num_minibatches=8"],
-    "pendulum_ppo": ["--set", "algo=ppo", "num_options=1", "total_steps=4096", "num_envs=8",
+    "pendulum_2opt": ["--set", "env=inverted_pendulum", "total_steps=8192"],
+    "pendulum_4opt_2seeds": ["--seeds", "2", "--set", "env=inverted_pendulum", "num_options=4",
+                             "total_steps=4096", "horizon=1024", "num_minibatches=8"],
+    "default_v5_2opt": ["--set", "env=InvertedPendulum-v5", "physics=auto", "total_steps=8192"],
+    "pendulum_ppo": ["--set", "env=inverted_pendulum", "algo=ppo", "num_options=1", "total_steps=4096", "num_envs=8",
                      "horizon=2048", "update_epochs=10", "num_minibatches=32", "advantage=gae",
                      "gae_lambda=0.95", "gamma=0.99", "lr=0.0003", "anneal_lr=true", "clip_eps=0.2",
                      "clip_value_loss=true", "vf_coef=0.5", "ent_coef=0.0", "max_grad_norm=0.5",

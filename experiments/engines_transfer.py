@@ -1,0 +1,94 @@
+"""Transfer between the engines: train on one engine, evaluate on the others, 100 episodes each.
+
+For each task (default InvertedPendulum-v5 and Walker2d-v5, short runs for a CPU) one agent is
+trained with `oc-jax train --config <task config> --set physics=native` and one with
+`physics=mjx`; each is then evaluated (stochastic policy, as trained; `--episodes` episodes in
+parallel, one per env, each to its end or the 1000-step limit) on
+
+* the native engine (MuJoCo C through the callback),
+* the MJX engine,
+* gymnasium on the host (`gym:<id>` through oc_jax/envs/host.py, episodes one after another),
+
+and the mean return (with its standard error) and mean episode length go to one JSON file and a
+markdown table.
+
+    python experiments/engines_transfer.py --out experiments/results/engines/transfer_cpu
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = {"InvertedPendulum-v5": "inverted_pendulum", "Walker2d-v5": "walker2d"}
+
+
+def evaluate_on(run_dir: Path, episodes: int, seed: int) -> dict:
+    from oc_jax.envs import make_env
+    from oc_jax.report.evaluate import evaluate, evaluate_host, load_agent, with_env
+
+    agent = load_agent(run_dir)
+    cfg = agent.config
+    out = {}
+    for physics in ("native", "mjx"):
+        a = agent._replace(config=cfg.replace(physics=physics),
+                           env=make_env(cfg.env, cfg.episode_length, cfg.reset_pool, physics))
+        tr = evaluate(a, episodes, seed=seed)
+        out[physics] = tr
+    out["gymnasium"] = evaluate_host(with_env(agent, f"gym:{cfg.env}"), episodes, seed=seed)
+    rows = {}
+    for k, tr in out.items():
+        ret, ln = np.asarray(tr.episode_return, float), np.asarray(tr.episode_length, float)
+        rows[k] = {"return_mean": float(ret.mean()), "return_se": float(ret.std() / np.sqrt(len(ret))),
+                   "length_mean": float(ln.mean()), "episodes": int(len(ret))}
+    return rows
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/engines/transfer_cpu")
+    ap.add_argument("--tasks", nargs="+", default=list(CONFIGS))
+    ap.add_argument("--steps", nargs="+", type=int, default=[100_000, 50_000],
+                    help="training steps per task (in --tasks order)")
+    ap.add_argument("--runs", type=Path, default=Path("/tmp/oc_jax_transfer_runs"),
+                    help="where the training run folders go (not committed)")
+    ap.add_argument("--episodes", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    a = ap.parse_args()
+    a.out.mkdir(parents=True, exist_ok=True)
+    result_file = a.out / "transfer.json"
+    result = json.loads(result_file.read_text()) if result_file.is_file() else {}
+    for task, steps in zip(a.tasks, a.steps):
+        for trained in ("native", "mjx"):
+            run = a.runs / f"{task}_{trained}"
+            if not (run / "summary.json").is_file():
+                subprocess.run([sys.executable, "-m", "oc_jax", "train", "--config", CONFIGS[task],
+                                "--set", f"physics={trained}", f"total_steps={steps}",
+                                "checkpoint_every=0", "--out", str(run), "--no-progress",
+                                "--overwrite"], cwd=ROOT, check=True)
+            summary = json.loads((run / "summary.json").read_text())
+            result[f"{task} trained on {trained}"] = {
+                "task": task, "trained_on": trained, "train_steps": summary["env_steps_per_seed"],
+                "train_final_return": summary["final_return"], "eval": evaluate_on(run, a.episodes,
+                                                                                   a.seed)}
+            result_file.write_text(json.dumps(result, indent=1) + "\n")
+            print(json.dumps(result[f"{task} trained on {trained}"]), flush=True)
+    lines = ["| task | trained on | steps | eval: native | eval: mjx | eval: gymnasium (host) |",
+             "|---|---|---|---|---|---|"]
+    for r in result.values():
+        cells = [f"{r['eval'][k]['return_mean']:.1f} ± {r['eval'][k]['return_se']:.1f} "
+                 f"(len {r['eval'][k]['length_mean']:.0f})" for k in ("native", "mjx", "gymnasium")]
+        lines.append(f"| {r['task']} | {r['trained_on']} | {r['train_steps']} | " + " | ".join(cells) + " |")
+    (a.out / "transfer.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
