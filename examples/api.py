@@ -21,6 +21,7 @@ import jax.numpy as jnp
 from oc_jax.core.config import load
 from oc_jax.core.normalize import normalize_obs
 from oc_jax.report.evaluate import load_agent, run_eval
+from oc_jax.report.plots import plot_curve
 from oc_jax.run.runner import run
 
 
@@ -65,7 +66,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     overrides = parse_overrides(a.set) | ({"total_steps": a.steps} if a.steps else {})
     config = load(a.config, overrides)                                  # 1. config -> train
-    summary = run(config, a.out, overwrite=True, progress=False)
+    summary = run(config, a.out, overwrite=True, progress=False, curve=plot_curve)
     print(f"trained: {summary['steps_per_second']:.0f} env steps/s, final return "
           f"{summary['final_return']}")
     ev = run_eval(a.out, episodes=a.episodes, deterministic=True, overwrite=True)  # 2. evaluate

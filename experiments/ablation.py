@@ -38,9 +38,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import oc_jax  # noqa: F401  (sets the XLA CPU flag)
 from oc_jax.core.config import HParams, load
 from oc_jax.core.train import make_train, seed_keys
+from oc_jax.quiet import configure_runtime
 from oc_jax.report import stats
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -226,4 +226,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     main()

@@ -37,10 +37,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core.config import Config, load
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
+from oc_jax.quiet import configure_runtime
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -405,5 +405,6 @@ def main(argv: list[str] | None = None) -> None:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     jnp.zeros(())  # initialise the backend after the flag is set
     main()

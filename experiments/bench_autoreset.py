@@ -19,9 +19,9 @@ import json
 import jax
 from bench import raw_steps_per_second  # experiments/ is on sys.path when run as a script
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.envs import make_env
 from oc_jax.envs.base import AutoReset
+from oc_jax.quiet import configure_runtime
 
 
 def without_autoreset(env):
@@ -65,4 +65,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     raise SystemExit(main())

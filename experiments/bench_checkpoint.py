@@ -26,10 +26,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core.config import load, parse_overrides, to_dict
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import is_host_env
+from oc_jax.quiet import configure_runtime
 from oc_jax.run import checkpoint
 
 TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
@@ -126,4 +126,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     main()

@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core.config import load, parse_overrides
+from oc_jax.quiet import configure_runtime
 
 
 def bench(config, raw_steps: int, iterations: int) -> dict:
@@ -87,4 +87,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     main()

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import jax
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core.config import load, parse_overrides
+from oc_jax.quiet import configure_runtime
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -108,4 +108,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     raise SystemExit(main())

@@ -70,7 +70,7 @@ if A.cpu_devices:  # before jax initialises its backend
                                f" --xla_force_host_platform_device_count={A.cpu_devices}").strip()
     os.environ["JAX_PLATFORMS"] = "cpu"
 
-import oc_jax  # noqa: E402,F401,I001  (first: its XLA:CPU flag must be in XLA_FLAGS before jax loads)
+from oc_jax.quiet import configure_runtime  # noqa: E402,I001  (called first in __main__)
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -242,4 +242,5 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     main()

@@ -32,10 +32,10 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
+from oc_jax.quiet import configure_runtime
 
 ROOT = Path(__file__).resolve().parents[1]
 AGENT_STEPS = 500_000  # the paper's steps per agent
@@ -192,4 +192,5 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     raise SystemExit(main())

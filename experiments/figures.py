@@ -56,6 +56,7 @@ sys.path.insert(0, str(ROOT))
 
 from oc_jax.core.config import ConfigError, parse_overrides  # noqa: E402
 from oc_jax.report import stats  # noqa: E402
+from oc_jax.report import sweeps as sweep_report  # noqa: E402
 from oc_jax.run import sweep as sw  # noqa: E402
 from oc_jax.run.metrics import has_metrics  # noqa: E402
 
@@ -116,7 +117,7 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
             raise SystemExit(f"figures: interrupted; rerun the same command to resume {out}")
     else:  # one subprocess per program (option counts are packed into one), each on a free GPU
         keys = sw.split_keys(spec)
-        jobs = sorted({tuple((k, sw._fmt(c.setting[k])) for k in keys) for c in sw.cells(spec)})
+        jobs = sorted({tuple((k, sw.fmt_value(c.setting[k])) for k in keys) for c in sw.cells(spec)})
         free: queue.Queue[int] = queue.Queue()
         for i in range(gpus * jobs_per_gpu):
             free.put(i % gpus)
@@ -135,7 +136,7 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
 
         with futures.ThreadPoolExecutor(gpus * jobs_per_gpu) as pool:
             rcs = list(pool.map(one, jobs))
-        sw.write_table(out, spec)
+        sweep_report.write_table(out, spec)
         if any(rcs):
             print(f"figures: {sum(1 for r in rcs if r)} sweep process(es) failed in {out}", file=sys.stderr)
     return time.perf_counter() - t0

@@ -20,6 +20,7 @@ import sys
 from pathlib import Path
 
 from oc_jax.core import config as cfg
+from oc_jax.report.plots import plot_curve
 from oc_jax.run.metrics import read_metrics
 from oc_jax.run.runner import run
 
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"learning_check: error: {e}", file=sys.stderr)
         return 2
     out = Path(a.out)
-    summary = run(config, out / "run", overwrite=True, progress=False)
+    summary = run(config, out / "run", overwrite=True, progress=False, curve=plot_curve)
     rows = read_metrics(out / "run")
     seeds = list(range(config.seed, config.seed + config.num_seeds))
     for name in ("reward_curve.png", "metrics.jsonl", "config.yaml", "summary.json"):

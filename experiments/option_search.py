@@ -40,6 +40,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from oc_jax.report import stats  # noqa: E402
+from oc_jax.report import sweeps as sweep_report  # noqa: E402
 
 GRIDS: dict[str, dict[str, list[Any]]] = {
     "epsilon_greedy": {"deliberation_cost": [0.0, 0.01, 0.1], "eta": [0.01, 0.1]},
@@ -81,7 +82,7 @@ def select(dirs: list[Path]) -> dict[str, Any]:
     for d in dirs:
         spec = sw.read_spec(d)
         task, policy = spec.base["env"], spec.base["option_policy"]
-        for label, rows in sw.curves(d).items():
+        for label, rows in sweep_report.curves(d).items():
             table.setdefault(f"option_policy={policy}, {label}", {})[task] = setting_scores(rows)
     tasks = sorted({t for v in table.values() for t in v})
     complete = {k: v for k, v in table.items() if all(t in v for t in tasks)}

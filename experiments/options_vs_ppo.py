@@ -51,6 +51,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from oc_jax.report import stats  # noqa: E402
+from oc_jax.report import sweeps as sweep_report  # noqa: E402
 
 TASKS = ("walker2d", "hopper", "halfcheetah", "ant", "inverted_pendulum")
 OPTION_COUNTS = (1, 2, 4)
@@ -193,11 +194,11 @@ def task_groups(task_dir: Path) -> dict[str, list[dict[str, Any]]]:
 
     out: dict[str, list[dict[str, Any]]] = {}
     if (task_dir / "ppo" / sw.SWEEP_FILE).is_file():
-        rows = [r for v in sw.curves(task_dir / "ppo").values() for r in v]
+        rows = [r for v in sweep_report.curves(task_dir / "ppo").values() for r in v]
         if rows:
             out["PPO"] = rows
     if (task_dir / "oc" / sw.SWEEP_FILE).is_file():
-        for label, rows in sw.curves(task_dir / "oc", by=["num_options"]).items():
+        for label, rows in sweep_report.curves(task_dir / "oc", by=["num_options"]).items():
             out[f"OC {label.split('=')[1]}"] = rows
     return out
 

@@ -84,7 +84,7 @@ def groups_of(folder: Path) -> dict[str, list[dict[str, Any]]]:
     if folder.is_file() and folder.name.endswith(".jsonl.gz"):
         return {folder.name[:-len(".jsonl.gz")]: _read_jsonl(folder)}
     if (folder / "sweep.yaml").exists():
-        from oc_jax.run.sweep import curves
+        from oc_jax.report.sweeps import curves
 
         return {f"{folder.name} {k}".strip(): v for k, v in curves(folder).items()}
     if (folder / "metrics.jsonl").exists():

@@ -22,12 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core import learner, losses
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.networks import ACTIVATION_FNS
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
+from oc_jax.quiet import configure_runtime
 
 ALL_OPTIONS = losses.option_critic_loss
 
@@ -94,4 +94,5 @@ def main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     sys.exit(main(sys.argv[1:]))

@@ -27,11 +27,11 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.learner import prepare, sgd_step, update
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
+from oc_jax.quiet import configure_runtime
 
 
 def _compile(f, *args):
@@ -155,5 +155,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
     jnp.zeros(())
     raise SystemExit(main())

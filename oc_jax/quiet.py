@@ -8,7 +8,16 @@ output: pybullet's "argv[0]=" and build-time lines, logs of the checkpoint libra
 `sys.stdout` / `sys.stderr` (PyFlyt's prints) for the duration of a call. On exit the captured lines
 that do not match `NOISE` are written to stderr, so real errors stay visible (`drop_all=True` drops
 them all: checkpoint reads, whose failure is one exception message). This module imports
-only the standard library: host-env worker processes and the package `__init__` use it.
+only the standard library: host-env worker processes and the CLI's first lines use it.
+
+`configure_runtime()` is what the CLI and the trainers' entry points call when they start (never on
+import): it installs the import filter and sets one XLA:CPU flag, unless the user set it,
+`--xla_cpu_enable_concurrency_optimized_scheduler=false`. With jax 0.10's CPU
+"concurrency-optimized" scheduler, init programs intermittently never finished their first
+execution on 2-core machines (all XLA threads parked). The cause found later: batched LAPACK QRs
+(the orthogonal init of vmapped seeds and stacked options) waiting on XLA:CPU's intra-op pool from
+inside it; `networks.orthogonal` now runs those QRs one matrix at a time. The flag touches only the
+CPU backend, changes no number, and acts only if set before jax initialises its backend.
 """
 
 from __future__ import annotations
@@ -73,6 +82,17 @@ class _QuietFinder(importlib.abc.MetaPathFinder):
         if spec is not None and spec.loader is not None:
             spec.loader = _QuietLoader(spec.loader)
         return spec
+
+
+XLA_CPU_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
+
+
+def configure_runtime() -> None:
+    """The process-wide settings of an oc-jax command (idempotent): the XLA:CPU flag in XLA_FLAGS
+    (unless already there) and `install_import_filter()`."""
+    if XLA_CPU_FLAG not in os.environ.get("XLA_FLAGS", ""):
+        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {XLA_CPU_FLAG}=false").strip()
+    install_import_filter()
 
 
 def install_import_filter() -> None:

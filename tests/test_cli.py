@@ -123,7 +123,7 @@ BAD = [
     (["sweep", "--options", "1", "2", "--only", "num_options=3"], "matches no cell"),
     (["sweep", "--only", "num_options"], "--only 'num_options': must be KEY=VALUE"),
     (["sweep", "--options", "1", "--only", "lr=1"], "--only key 'lr': not a grid key"),
-    (["sweep", "--seeds", "0"], "sweep field 'seeds': must be a count >= 1"),
+    (["sweep", "--seeds", "0"], "sweep field 'seeds': must be a count in [1, "),
     (["sweep", "--compile-workers", "-1"], "--compile-workers: must be an integer in [0, 64]"),
     (["sweep", "--set", "env=gym:CartPole-v1"], "only Box observation"),
     (["sweep", "--out", "afile"], "is a file, not a folder"),
@@ -212,8 +212,9 @@ def test_bad_input_in_a_subprocess(argv, match, tmp_path):
 
 @pytest.mark.slow
 def test_mjx_import_prints_no_warp_lines():
-    r = subprocess.run([sys.executable, "-c", "import oc_jax, mujoco.mjx"], capture_output=True,
-                       text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    code = "from oc_jax.quiet import configure_runtime as c; c(); import mujoco.mjx"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 0, r.stderr
     assert "warp" not in r.stdout + r.stderr
 

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 
-import oc_jax  # noqa: F401  (XLA flag before jax)
 from oc_jax.core.config import Config, ConfigError
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train, seed_keys
@@ -221,10 +220,11 @@ def test_crashing_worker_is_restarted():
 
 
 def _run(config, tmp_path):
+    from oc_jax.report.plots import plot_curve
     from oc_jax.run.metrics import read_metrics
     from oc_jax.run.runner import run
 
-    summary = run(config, tmp_path / "run", progress=False)
+    summary = run(config, tmp_path / "run", progress=False, curve=plot_curve)
     for f in ("config.yaml", "metrics.jsonl", "summary.json", "reward_curve.png"):
         assert (tmp_path / "run" / f).is_file(), f
     rows = read_metrics(tmp_path / "run")

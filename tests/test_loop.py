@@ -16,6 +16,7 @@ import yaml
 
 from oc_jax.cli import main
 from oc_jax.core.config import Config
+from oc_jax.report.plots import plot_curve
 from oc_jax.run import checkpoint, folders, loop
 
 CFG = Config(env="probe_counter", num_envs=4, horizon=8, total_steps=8 * 6, iters_per_chunk=1,
@@ -81,8 +82,9 @@ def tree_hash(root: Path) -> dict[str, str]:
 
 
 def old_run(path: Path) -> dict[str, str]:
-    """A finished run folder to be replaced (config.yaml + metrics.jsonl + checkpoints/)."""
+    """A finished run folder to be replaced (marker, config.yaml + metrics.jsonl + checkpoints/)."""
     (path / "checkpoints" / "3").mkdir(parents=True)
+    folders.write_marker(path, "run")
     (path / "config.yaml").write_text("env: probe_counter\n")
     (path / "metrics.jsonl").write_text('{"seed": 0, "env_steps": 8}\n')
     (path / "checkpoints" / "3" / "blob").write_bytes(os.urandom(64))
@@ -91,7 +93,7 @@ def old_run(path: Path) -> dict[str, str]:
 
 def test_a_run_writes_rows_checkpoints_summary_and_closes_the_driver(tmp_path):
     d = CountingDriver()
-    s = loop.train(d, tmp_path / "r", progress=False)
+    s = loop.train(d, tmp_path / "r", progress=False, curve=plot_curve)
     rows = [json.loads(x) for x in (tmp_path / "r/metrics.jsonl").read_text().splitlines()]
     assert [(r["seed"], r["env_steps"]) for r in rows[:4]] == [(0, 8), (1, 8), (0, 16), (1, 16)]
     assert len(rows) == 2 * 6 and s["env_steps_per_seed"] == 48 and s["final_return"] == {0: 6.0, 1: 7.0}

@@ -232,6 +232,8 @@ def test_two_processes_env_axis_across_processes(tmp_path):
 
 
 if __name__ == "__main__":
-    import oc_jax  # noqa: F401  (appends its XLA:CPU flag to XLA_FLAGS, keeping the device count)
+    from oc_jax.quiet import configure_runtime
+
+    configure_runtime()  # appends its XLA:CPU flag to XLA_FLAGS, keeping the device count
 
     _worker(Path(sys.argv[1]))

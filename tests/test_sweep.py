@@ -10,6 +10,7 @@ import yaml
 from oc_jax.cli import main
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import seed_keys
+from oc_jax.report import sweeps as sweep_report
 from oc_jax.run import sweep
 
 TINY = ["env=probe_counter", "num_envs=4", "horizon=64", "num_minibatches=4", "update_epochs=2",
@@ -106,7 +107,7 @@ def test_plot_redraws_sweeps_and_runs(swept, tmp_path):
     pdf = tmp_path / "c.pdf"
     assert main(["plot", str(swept), str(run_dir), "--out", str(pdf), "--title", "t"]) == 0
     assert pdf.read_bytes()[:4] == b"%PDF"
-    labels = sweep.curves(swept)
+    labels = sweep_report.curves(swept)
     assert set(labels) == {"num_options=1, lr=0.001", "num_options=2, lr=0.001"}  # failed: left out
     assert {r["seed"] for r in labels["num_options=1, lr=0.001"]} == {0, 1}
 

@@ -46,8 +46,8 @@ from oc_jax.core.networks import OptionCriticNets
 from oc_jax.core.normalize import NormState, normalize_obs
 from oc_jax.core.rollout import ActorState, choose_option, rollout
 from oc_jax.envs.base import Env
+from oc_jax.run.folders import EVAL_DIR, check_replaceable, staged_folder
 
-EVAL_DIR = "eval"
 # Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
 STATE_QUANTITIES: dict[str, dict[str, tuple[str, int]]] = {
     "inverted_pendulum": {"cart_position": ("qpos", 0), "pole_angle": ("qpos", 1)},
@@ -443,15 +443,6 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
             if field in trace.physics}
 
 
-def prepare_eval_dir(out: Path, overwrite: bool):
-    """Claim the evaluation folder (`loop.claim_folder`): on --overwrite only an evaluation folder is
-    replaced, and it is kept aside until the new one is written (put back if writing fails)."""
-    from oc_jax.run.folders import claim_folder
-
-    return claim_folder(out, overwrite, kinds=("eval",), what="evaluation folder",
-                        hint="pass --out for another one or --overwrite", error=EvalError)
-
-
 def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
     """Write returns.csv, trace.csv, physics.npz (MJX) and eval.json into `out` (already prepared)."""
     with open(out / "returns.csv", "w", newline="") as f:
@@ -491,11 +482,11 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
     if not (isinstance(episodes, int) and episodes >= 1):
         raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
     out_dir = Path(out) if out is not None else Path(run_dir) / EVAL_DIR
-    from oc_jax.run.folders import folder_kind
-
-    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())) and (
-            not overwrite or folder_kind(out_dir) != "eval"):
-        prepare_eval_dir(out_dir, overwrite)  # raises before the (slow) load and compile
+    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):  # before the slow part
+        if not overwrite:
+            raise EvalError(f"evaluation folder '{out_dir}' already exists and is not empty: pass "
+                            "--out for another one or --overwrite")
+        check_replaceable(out_dir, ("eval",), "evaluation folder", error=EvalError)
     try:
         agent = load_agent(run_dir, agent_seed)
     except ConfigError as e:
@@ -504,15 +495,11 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
     if env is not None and env != trained_env:
         agent = with_env(agent, env)
     trace = (evaluate_host if agent.env is None else evaluate)(agent, episodes, deterministic, seed)
-    claim = prepare_eval_dir(out_dir, overwrite)
-    try:
-        summary = write_eval(agent, trace, out_dir, {"run_dir": str(run_dir), "seed": seed,
-                                                     "deterministic": deterministic,
-                                                     "trained_env": trained_env})
-    except BaseException:
-        claim.rollback()
-        raise
-    claim.commit()
+    # written into a marked temporary sibling, then swapped in whole (folders.staged_folder)
+    with staged_folder(out_dir, "eval", overwrite, "evaluation folder", EvalError) as tmp:
+        summary = write_eval(agent, trace, tmp, {"run_dir": str(run_dir), "seed": seed,
+                                                 "deterministic": deterministic,
+                                                 "trained_env": trained_env})
     summary["out_dir"] = str(out_dir)
     return summary
 

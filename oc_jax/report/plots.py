@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 
 from oc_jax.core.analysis import duration_bin_labels, option_segments
+from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, atomic_file, open_folder
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
 
-PLOT_DIR = "plots"
 # State quantities plotted per env (columns of trace.csv, see oc_jax/report/evaluate.py STATE_QUANTITIES).
 STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
                 "inverted_pendulum": ("pole_angle", "cart_position"),
@@ -45,6 +45,16 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Write `fig` atomically (temporary sibling, then rename) with `folders.OUTPUT_TAG` in its
+    metadata, so a later `--overwrite` knows the file is oc-jax's; closes nothing."""
+    path = Path(path)
+    key = {".png": "Software", ".pdf": "Creator", ".svg": "Creator"}.get(path.suffix.lower())
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, **({"metadata": {key: OUTPUT_TAG}} if key else {}))
+    return path
 
 
 def option_colors(n: int) -> list:
@@ -113,7 +123,7 @@ def plot_timeline(trace: dict[str, np.ndarray], episode: int, num_options: int, 
         ax.grid(alpha=0.25)
     axes[-1].set_xlabel("step")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -203,7 +213,7 @@ def plot_usage(rows: list[dict[str, Any]], num_options: int, path: Path, title: 
         if ax.get_legend_handles_labels()[0]:
             ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -244,7 +254,7 @@ def plot_durations(rows: list[dict[str, Any]], eval_hist: np.ndarray | None, num
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -284,7 +294,7 @@ def plot_trajectory_3d(position: np.ndarray, option: np.ndarray, targets: np.nda
     ax.legend(handles=handles + ax.get_legend_handles_labels()[0], fontsize=8, loc="upper left")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 
@@ -293,15 +303,25 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
     """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
     import yaml
 
-    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.report.evaluate import EvalError
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
         raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    env, n_opt = cfg["env"], int(cfg["num_options"])
     out = run_dir / PLOT_DIR
-    out.mkdir(exist_ok=True)
+    lock = open_folder(out, "plots", "plots folder", EvalError)  # marked, one writer
+    try:
+        return _plot_options(run_dir, out, cfg, eval_dir, episode)
+    finally:
+        lock.release()
+
+
+def _plot_options(run_dir: Path, out: Path, cfg: dict[str, Any], eval_dir: str | Path | None,
+                  episode: int) -> list[Path]:
+    from oc_jax.report.evaluate import EvalError, read_trace
+
+    env, n_opt = cfg["env"], int(cfg["num_options"])
     written = []
     eval_hist, agent_seed = None, None
     if eval_dir is not None and (Path(eval_dir) / "trace.csv").is_file():
@@ -352,7 +372,7 @@ def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -391,6 +411,6 @@ def plot_curves(curves: dict[str, list[dict[str, Any]]], path: str | Path, title
     ax.text(0.99, 0.01, f"{bin_steps}-step bins; band: 95% bootstrap CI of the mean",
             transform=ax.transAxes, ha="right", va="bottom", fontsize=7, alpha=0.7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return cs

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oc_jax.run.folders import OUTPUT_TAG, atomic_file
+
 GL_BACKENDS = ("egl", "osmesa")
 MAX_FPS = 25.0
 # tab10, as the plots (RGB 0-255)
@@ -112,17 +114,17 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
     stride = max(1, int(np.ceil(1.0 / (dt * MAX_FPS) - 1e-6))) if fps is None else 1
     fps = 1.0 / (dt * stride) if fps is None else fps
     idx = np.arange(0, len(qpos), stride)[:max_frames]
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as tmp, atomic_file(out) as part:  # renamed into place at the end
         mujoco.mj_saveModel(model, str(Path(tmp) / "model.mjb"), None)
         np.savez(Path(tmp) / "frames.npz", qpos=qpos[idx], option=option[idx], beta=beta[idx],
                  step=idx)
         spec = {"model": str(Path(tmp) / "model.mjb"), "frames": str(Path(tmp) / "frames.npz"),
-                "out": str(out), "fps": fps, "size": list(size), "camera": CAMERAS.get(env_name, {})}
+                "out": str(part), "fps": fps, "size": list(size), "camera": CAMERAS.get(env_name, {})}
         r = subprocess.run([sys.executable, "-m", "oc_jax.report.render", json.dumps(spec)],
                            env=_gl_env(backend), capture_output=True, text=True, timeout=1800)
-    if r.returncode != 0:
-        last = (r.stderr.strip().splitlines() or ["failed"])[-1]
-        raise RenderError(f"rendering with MUJOCO_GL={backend} failed: {last[:300]}")
+        if r.returncode != 0:
+            last = (r.stderr.strip().splitlines() or ["failed"])[-1]
+            raise RenderError(f"rendering with MUJOCO_GL={backend} failed: {last[:300]}")
     return out
 
 
@@ -241,7 +243,8 @@ def _worker(spec: dict) -> None:
         from PIL import Image
 
         imgs = [Image.fromarray(x) for x in frames]
-        imgs[0].save(out, save_all=True, append_images=imgs[1:], loop=0,
+        imgs[0].save(out, format="GIF", save_all=True, append_images=imgs[1:], loop=0,
+                     comment=OUTPUT_TAG.encode(),
                      duration=int(round(1000.0 / spec["fps"])), optimize=False)
     else:
         try:

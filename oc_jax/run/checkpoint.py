@@ -168,3 +168,43 @@ def check_config(meta: dict[str, Any], config: Any, run_dir: Path) -> None:
         raise CheckpointError(
             f"checkpoint in '{run_dir}' was written with a different config than its config.yaml "
             f"(field '{k}': {old.get(k)!r} in the checkpoint, {now.get(k)!r} in config.yaml)")
+
+
+def check_metrics(run_dir: Path, meta: dict[str, Any], seeds: list[int]) -> None:
+    """metrics.jsonl of `run_dir` agrees with the checkpoint `meta` before a resume: it holds at
+    least the `metric_rows` rows the checkpoint was written after (complete JSON lines), of the
+    run's `seeds`, none past the checkpoint's env steps. Else CheckpointError saying what is
+    missing (a resume would otherwise leave a silent gap in the curve)."""
+    import json
+
+    from oc_jax.run.metrics import METRICS_FILE
+
+    want = int(meta.get("metric_rows", 0))
+    path = Path(run_dir) / METRICS_FILE
+    where = f"checkpoint {meta.get('chunk', meta.get('iteration', meta.get('step', '?')))} in '{run_dir}'"
+    try:
+        lines = path.read_text().splitlines()[:want] if want else []
+    except FileNotFoundError:
+        lines = []
+    except (OSError, UnicodeDecodeError) as e:
+        raise CheckpointError(f"'{path}': cannot be read ({getattr(e, 'strerror', None) or e})") from None
+    rows = []
+    for i, line in enumerate(lines):
+        try:
+            r = json.loads(line)
+            rows.append((int(r["seed"]), int(r["env_steps"])))
+        except (ValueError, KeyError, TypeError):
+            raise CheckpointError(f"'{path}' line {i + 1} is not a metrics row (corrupt); {where} "
+                                  f"needs its first {want} rows intact") from None
+    if len(rows) < want:
+        raise CheckpointError(f"'{path}' holds {len(rows)} rows but {where} was written after {want}: "
+                              f"{want - len(rows)} rows are missing, so resuming would leave a gap in "
+                              "the curve; put the lost rows back or start the run again")
+    stray = sorted({s for s, _ in rows} - set(seeds))
+    if stray:
+        raise CheckpointError(f"'{path}' has rows of seed(s) {stray} that the run (seeds {seeds}) does "
+                              "not have: it belongs to another run")
+    steps = meta.get("env_steps")
+    if steps is not None and rows and max(t for _, t in rows) > int(steps):
+        raise CheckpointError(f"'{path}' has rows past env step {steps}, where {where} stands: it does "
+                              "not belong to this checkpoint")

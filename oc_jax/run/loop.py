@@ -9,16 +9,20 @@ in this order:
    interpreter segfaulted on exit, 139, when Ctrl-C came during a compile);
 2. `driver.check(...)`: cheap checks of the config, env and (on resume) checkpoint, before any
    folder exists; a finished run given to `--resume` raises `Finished` and nothing is touched;
-3. the run folder is claimed (`folders.claim_folder`): created, or on `--overwrite` an existing oc-jax run
-   or sweep folder is renamed aside to `.<name>.replaced-<pid>` (anything else is refused);
+3. the run folder is claimed (`folders.claim_folder`): created, marked as oc-jax's and locked (one
+   writer), or on `--overwrite` an existing marked oc-jax run or sweep folder is renamed aside to
+   `.<name>.replaced-<pid>` (anything else is refused); a resumed folder is locked;
 4. the compile (`driver.start()` / `driver.restore()`) runs in a worker thread while the main
    thread waits for it or for a signal; a signal there raises `Interrupted`: the claimed folder is
    rolled back (removed; a replaced one renamed back) -- no folder, or the untouched old one;
-5. the chunk loop (`drive`): metrics rows appended per chunk, non-finite guard, checkpoints every
+5. the chunk loop (`drive`): metrics rows appended per chunk (after checking the folder is still
+   there and writable, else one line: `RunDirError`), non-finite guard, checkpoints every
    `driver.checkpoint_every` chunks, at the end and at the chunk boundary after a signal. The first
    checkpoint commits the claim (the replaced run is deleted only then); any failure before it
    rolls the claim back;
-6. summary.json and reward_curve.png (not on interruption: the folder stays resumable).
+6. summary.json (atomic) and, through the `curve` callback the shell passes, reward_curve.png (not
+   on interruption: the folder stays resumable). A resume first checks that metrics.jsonl agrees
+   with the checkpoint (`checkpoint.check_metrics`).
 
 `drive` (the chunk loop alone) is also what a sweep group runs, with its own per-cell writer.
 """
@@ -27,7 +31,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import threading
 import time
 import warnings
@@ -40,9 +43,12 @@ import numpy as np
 import yaml
 
 from oc_jax.core.config import Config, to_dict
-from oc_jax.run import sharding
-from oc_jax.run.folders import CONFIG_FILE, Claim, RunDirError, claim_folder
+from oc_jax.run import checkpoint, sharding
+from oc_jax.run.folders import CONFIG_FILE, Claim, RunDirError, claim_folder, lock_existing, write_text
 from oc_jax.run.metrics import METRICS_FILE, final_returns, metric_rows, read_metrics
+from oc_jax.run.signals import StopSignal
+
+Curve = Callable[[list[dict[str, Any]], Path, str], Any]  # (metric rows, png path, title)
 
 
 class NumericalError(RuntimeError):
@@ -94,8 +100,6 @@ def check_finite(finite: dict[str, np.ndarray], seeds: list[int], env_step: int,
                  unit: str = "chunk") -> None:
     """Raise NumericalError (one line: metric, seed(s), env step, last good checkpoint) if any seed
     went non-finite. `unit` names what the run's checkpoint steps count (chunks; updates on host)."""
-    from oc_jax.run import checkpoint
-
     bad = nonfinite_seeds(finite, seeds)
     if bad:
         k, bad_seeds = next(iter(bad.items()))
@@ -106,32 +110,7 @@ def check_finite(finite: dict[str, np.ndarray], seeds: list[int], env_step: int,
             f"{'none' if last is None else f'{unit} {last} in {Path(run_dir) / checkpoint.CKPT_DIR}'}")
 
 
-# --- signals -------------------------------------------------------------------------------------
-class StopSignal:
-    """SIGINT/SIGTERM set `signum` (nothing is raised); the loop acts on it between phases and at
-    chunk boundaries. Nested use is fine: the outer handlers come back on exit, and a signal seen by
-    an inner one is passed on to the outer one."""
-
-    def __init__(self):
-        self.signum: int | None = None
-
-    def __enter__(self) -> StopSignal:
-        self._old = {}
-        if threading.current_thread() is threading.main_thread():
-            self._old = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
-        return self
-
-    def _handle(self, signum, frame) -> None:
-        self.signum = signum
-
-    def __exit__(self, *exc) -> None:
-        for s, h in self._old.items():
-            signal.signal(s, h)
-        outer = self._old.get(self.signum) if self.signum else None
-        if isinstance(getattr(outer, "__self__", None), StopSignal):
-            outer(self.signum, None)
-
-
+# --- signals (StopSignal: oc_jax/run/signals.py) ----------------------------------------------
 def wait_for(fn: Callable[[], Any], stop: StopSignal, what: str) -> Any:
     """`fn()` in a worker thread (a compile: seconds to minutes); returns its result. A signal
     meanwhile raises `Interrupted(..., worker=thread)` at once, without waiting for XLA."""
@@ -273,12 +252,13 @@ class _ProcessLog:
 
 
 def _claim_collectively(out: Path, overwrite: bool, config: Config) -> Claim | None:
-    """Process 0 claims the folder and writes config.yaml; every process stops on its error."""
+    """Process 0 claims the folder (marked, locked) and writes config.yaml; every process stops on
+    its error."""
     claim, error = None, None
     if sharding.is_main_process():
         try:
             claim = claim_folder(out, overwrite)
-            (out / CONFIG_FILE).write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
+            write_text(out / CONFIG_FILE, yaml.safe_dump(to_dict(config), sort_keys=False))
         except RunDirError as e:
             error = e
         except OSError as e:
@@ -291,18 +271,19 @@ def _claim_collectively(out: Path, overwrite: bool, config: Config) -> Claim | N
 
 
 def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = False,
-          progress: bool = True, resume: bool = False, stop_after: int | None = None) -> dict[str, Any]:
+          progress: bool = True, resume: bool = False, stop_after: int | None = None,
+          curve: Curve | None = None) -> dict[str, Any]:
     """Run `driver` into a run folder (see the module docstring for the order); -> the summary.
 
     Interrupted after the loop started: the summary with "interrupted" (a checkpoint was written,
     the folder resumes). Before that: `Interrupted` (folder rolled back). `resume=True` continues
-    `out_dir` from its latest checkpoint, bit-identically; `Finished` if there is nothing left."""
-    from oc_jax.run import checkpoint
-
+    `out_dir` from its latest checkpoint, bit-identically; `Finished` if there is nothing left.
+    `curve(rows, path, title)` draws reward_curve.png at the end (the shell passes
+    `oc_jax.report.plots.plot_curve`; None: no figure)."""
     config = driver.config
     main_process = sharding.is_main_process()
     with StopSignal() as stop:
-        claim = None
+        claim = lock = None
         try:
             if resume:
                 out = Path(out_dir)
@@ -320,18 +301,34 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
                 out = Path(out_dir or default_out_dir(config))
             if stop.signum is not None:
                 raise Interrupted(stop.signum, "before the run folder was created")
-            claim = None if resume else _claim_collectively(out, overwrite, config)
-            return _train(driver, out, claim, stop, progress, resume, stop_after, main_process)
+            if resume:
+                lock = lock_existing(out) if main_process else None
+            else:
+                claim = _claim_collectively(out, overwrite, config)
+            return _train(driver, out, claim, stop, progress, resume, stop_after, main_process, curve)
         except BaseException:
             if claim is not None:
                 claim.rollback()  # no-op once committed (after the first checkpoint)
             raise
         finally:
+            if claim is not None:
+                claim.release()
+            if lock is not None:
+                lock.release()
             driver.close()
 
 
+def _identity(p: Path) -> tuple[int, int] | None:
+    try:
+        st = os.stat(p)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino
+
+
 def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, progress: bool,
-           resume: bool, stop_after: int | None, main_process: bool) -> dict[str, Any]:
+           resume: bool, stop_after: int | None, main_process: bool,
+           curve: Curve | None) -> dict[str, Any]:
     config = driver.config
     start, rows_written = 0, 0
     what = "during the compile; " + ("the run folder is unchanged" if resume else
@@ -340,23 +337,39 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
     if resume:
         state, meta = wait_for(lambda: driver.restore(out), stop, what)
         start, rows_written = int(meta["step"]), int(meta["metric_rows"])
+        if main_process:  # rows, seeds and steps agree with the checkpoint (else one line)
+            checkpoint.check_metrics(out, meta, driver.seeds)
     else:
         state = wait_for(driver.start, stop, what)
     if stop.signum is not None:
         raise Interrupted(stop.signum, what)
-    log = _ProcessLog(out)
+    ident = _identity(out)
+
+    def folder_ok(done: int) -> None:
+        """The run folder is still the one this run writes: else stop with one line."""
+        if main_process and (_identity(out) != ident or not os.access(out, os.W_OK | os.X_OK)):
+            if claim is not None:
+                claim.done = True  # nothing of ours is left to roll back
+            raise RunDirError(f"run folder '{out}' was deleted, replaced or made unwritable during "
+                              f"the run; stopped after {driver.unit} {done} (nothing more written)")
+
+    try:
+        log = _ProcessLog(out)
+    except OSError as e:
+        raise RunDirError(f"run folder '{out}': cannot be written ({e.strerror})") from None
     log.write(f"process {jax.process_index()}/{jax.process_count()}: local devices "
               f"{[str(d) for d in jax.local_devices()]}; {'resume' if resume else 'start'}")
     log.write(f"compiled in {driver.compile_seconds:.1f} s")
     writer = None
     if config.tensorboard and main_process:
-        from tensorboardX import SummaryWriter
+        from tensorboardX import SummaryWriter  # optional dependency: imported only when asked for
 
         writer = SummaryWriter(str(out / "tb"))
     seeds, steps = driver.seeds, driver.steps_per_chunk
     written = [rows_written]
 
     def save(done: int, state: Any) -> None:
+        folder_ok(done)
         driver.save(out, done, state, {"metric_rows": written[0], "config": to_dict(config)})
         if claim is not None and main_process:
             claim.commit()  # the new run is resumable now: the replaced one goes
@@ -365,15 +378,20 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
     if resume and main_process:  # drop rows written after the checkpoint, so none is duplicated
         kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
             if metrics_path.exists() else []
-        metrics_path.write_text("".join(kept))
+        write_text(metrics_path, "".join(kept))
     try:
         with open(metrics_path, "a") if main_process else open(os.devnull, "w") as f:
             def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
                 check_finite(finite, seeds, done * steps, out, unit=driver.unit)
+                folder_ok(done)
                 rows = metric_rows(metrics, seeds)
-                for r in rows:
-                    f.write(json.dumps(r) + "\n")
-                f.flush()
+                try:
+                    for r in rows:
+                        f.write(json.dumps(r) + "\n")
+                    f.flush()
+                except OSError as e:
+                    raise RunDirError(f"run folder '{out}': cannot be written ({e.strerror}); stopped "
+                                      f"after {driver.unit} {done - 1}") from None
                 written[0] += len(rows)
                 log.write(f"{driver.unit} {done}: env step {done * steps} per seed")
                 if writer is not None:
@@ -396,8 +414,6 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
     if not main_process:
         return {"out_dir": str(out), "process": jax.process_index(),
                 **({"interrupted": int(loop.interrupted)} if loop.interrupted is not None else {})}
-    from oc_jax.report.plots import plot_curve
-
     rows = read_metrics(out)
     done_steps = (done - start) * steps * len(seeds)
     summary = {
@@ -413,7 +429,8 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
         return summary
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        (out / "summary.json").write_text(json.dumps(
+        write_text(out / "summary.json", json.dumps(
             {k: v for k, v in summary.items() if k != "out_dir"}, indent=2))
-    plot_curve(rows, out / "reward_curve.png", driver.title)
+    if curve is not None:
+        curve(rows, out / "reward_curve.png", driver.title)
     return summary

@@ -19,6 +19,7 @@ from typing import Any
 
 from oc_jax.core.config import INT32_MAX, Config, ConfigError
 from oc_jax.envs.registry import is_host_env
+from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, PLOT_DIR, check_output_file, check_replaceable
 
 
 class InputError(ValueError):
@@ -42,34 +43,36 @@ def _check_creatable(p: Path, flag: str) -> None:
 
 
 def check_new_dir(out: str | Path, overwrite: bool = False, what: str = "run folder",
-                  flag: str = "--out", hint: str = "choose another --out or pass --overwrite") -> None:
+                  flag: str = "--out", hint: str = "choose another --out or pass --overwrite",
+                  kinds: tuple[str, ...] = ("run", "sweep")) -> None:
     """`out` can become a new output folder: absent (and creatable), or an empty writable folder, or
-    (with `overwrite`) an existing writable one; a file is never one."""
+    (with `overwrite`) a marked oc-jax folder of one of `kinds` that no process is writing
+    (`folders.check_replaceable`); a file is never one."""
     p = Path(out)
-    if not p.exists():
+    if not p.exists() and not p.is_symlink():
         _check_creatable(p, flag)
         return
-    if not p.is_dir():
+    if not p.is_dir() or p.is_symlink():
         raise InputError(f"{flag} '{p}': is a file, not a folder: choose another {flag}")
-    if any(p.iterdir()) and not overwrite:
-        raise InputError(f"{what} '{p}' already exists and is not empty: {hint}")
+    if any(p.iterdir()):
+        if not overwrite:
+            raise InputError(f"{what} '{p}' already exists and is not empty: {hint}")
+        check_replaceable(p, kinds, what, flag, error=InputError)
     if not os.access(p, os.W_OK | os.X_OK) or not os.access(_nearest_existing(p.parent), os.W_OK):
         raise InputError(f"{flag} '{p}': folder is not writable")
 
 
 def check_new_file(path: str | Path, suffixes: Iterable[str], flag: str = "--out",
-                   exist_ok: bool = True) -> None:
-    """`path` can be written as a new output file with one of `suffixes` (e.g. ('.png', '.pdf'))."""
+                   overwrite: bool = False) -> None:
+    """`path` can be written as an output file with one of `suffixes` (e.g. ('.png', '.pdf')):
+    absent and creatable, or (with `overwrite`) a file oc-jax wrote (`folders.check_output_file`)."""
     p, suffixes = Path(path), tuple(suffixes)
     if p.suffix.lower() not in suffixes:
         raise InputError(f"{flag} '{p}': must end in {' or '.join(suffixes)}")
-    if p.exists():
-        if p.is_dir():
-            raise InputError(f"{flag} '{p}': is a folder, not a file")
-        if not exist_ok:
-            raise InputError(f"{flag} '{p}': already exists: pass another {flag}")
-        if not os.access(p, os.W_OK):
-            raise InputError(f"{flag} '{p}': file is not writable")
+    if p.exists() or p.is_symlink():
+        check_output_file(p, overwrite, flag, error=InputError)
+        if not os.access(p.parent, os.W_OK | os.X_OK):
+            raise InputError(f"{flag} '{p}': its folder is not writable")
         return
     _check_creatable(p, flag)
 
@@ -94,10 +97,10 @@ def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR") -> Config:
     from oc_jax.core import config as cfg
 
     p = Path(run_dir)
-    if not (p / "config.yaml").is_file():
-        raise InputError(f"{flag} '{p}': is not a run folder (no config.yaml)")
+    if not (p / CONFIG_FILE).is_file():
+        raise InputError(f"{flag} '{p}': is not a run folder (no {CONFIG_FILE})")
     try:
-        return cfg.load(p / "config.yaml")
+        return cfg.load(p / CONFIG_FILE)
     except ConfigError as e:
         raise InputError(f"{flag} '{p}': its config.yaml is not valid ({e})") from None
 
@@ -129,6 +132,7 @@ def check_resume(run_dir: str | Path, config: Config) -> dict[str, Any]:
 
     meta = checkpoint.verify(Path(run_dir))
     checkpoint.check_config(meta, config, Path(run_dir))
+    checkpoint.check_metrics(Path(run_dir), meta, list(range(config.seed, config.seed + config.num_seeds)))
     if is_host_env(config.env) and ("env" not in meta or "iteration" not in meta):
         raise checkpoint.CheckpointError(f"checkpoint in '{run_dir}' is not a host-env checkpoint")
     return meta
@@ -151,3 +155,64 @@ def preflight(config: Config, out: str | Path | None, resume: bool = False,
             raise InputError(f"--resume '{out}': folder is not writable")
     else:
         check_new_dir(out if out is not None else Path("runs") / "new", overwrite)
+
+
+MAX_EVAL_EPISODES = 10_000  # eval plays its episodes in parallel, one batch
+
+
+def check_analysis(args: Any) -> None:
+    """Pre-flight of eval / plot-options / render: every argument, before anything is written.
+
+    `args`: the parsed command line (`command`, `run_dir`; eval: `episodes`, `seed`, `agent`,
+    `out`, `overwrite`; plot-options / render: `eval_dir`, `episode`; render: `fps`, `size`,
+    `max_frames`, `out`)."""
+    import json
+
+    from oc_jax.envs.mjx import BRAX_ENVS
+    from oc_jax.run import checkpoint
+
+    run_dir = Path(args.run_dir)
+    config = check_run_dir(run_dir)
+    if args.command == "eval":
+        check_count(args.episodes, "--episodes", 1, MAX_EVAL_EPISODES)
+        check_count(args.seed, "--seed", 0, INT32_MAX)
+        seeds = list(range(config.seed, config.seed + config.num_seeds))
+        if args.agent is not None and args.agent not in seeds:
+            raise InputError(f"--agent {args.agent}: must be one of the run's seeds {seeds[0]}..{seeds[-1]}")
+        checkpoint.verify(run_dir)
+        check_new_dir(args.out or run_dir / EVAL_DIR, args.overwrite, what="evaluation folder",
+                      hint="pass --out for another one or --overwrite", kinds=("eval",))
+        return
+    check_count(args.episode, "--episode", 0, INT32_MAX)
+    eval_dir = Path(args.eval_dir) if args.eval_dir else run_dir / EVAL_DIR
+    if (eval_dir / "trace.csv").is_file():
+        try:
+            n = int(json.loads((eval_dir / "eval.json").read_text())["episodes"])
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise InputError(f"--eval '{eval_dir}': its eval.json cannot be read ({type(e).__name__})") \
+                from None
+    elif args.eval_dir:
+        raise InputError(f"--eval '{eval_dir}': holds no evaluation (no trace.csv)")
+    else:  # evaluated first (10 episodes) into RUN_DIR/eval
+        n = 10
+        if args.command == "render":
+            checkpoint.verify(run_dir)
+        check_new_dir(eval_dir, False, what="evaluation folder",
+                      hint="pass --eval for the evaluation to use")
+    if args.episode >= n:
+        raise InputError(f"--episode {args.episode}: must be in 0..{n - 1} (the evaluation's episodes)")
+    if args.command == "plot-options":
+        check_new_dir(run_dir / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots", what="plots folder",
+                      kinds=("plots",))
+        return
+    pyflyt = config.env.startswith("pyflyt:")
+    if not pyflyt and config.env not in BRAX_ENVS:
+        raise InputError(f"env '{config.env}' has no MuJoCo model to render (renderable: "
+                         f"{', '.join(BRAX_ENVS)} and pyflyt:<id>)")
+    check_positive(args.fps, "--fps")
+    check_count(args.size[0], "--size W", 1, 8192)
+    check_count(args.size[1], "--size H", 1, 8192)
+    check_count(args.max_frames, "--max-frames")
+    default = f"episode{args.episode}_trajectory.png" if pyflyt else f"episode{args.episode}.gif"
+    check_new_file(args.out or eval_dir / default, (".png", ".pdf") if pyflyt else (".gif", ".mp4"),
+                   overwrite=getattr(args, "overwrite", False))

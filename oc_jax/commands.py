@@ -1,0 +1,311 @@
+"""The commands behind `oc-jax` (oc_jax/cli.py parses; this module runs): each checks its arguments
+(oc_jax/run/preflight.py), runs the shell (oc_jax/run) and draws or tables the results
+(oc_jax/report), and turns every known failure into an exit status with one line on stderr.
+
+Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint, an output path, any OSError:
+one line naming the path), 3 numerical fault, 4 no headless OpenGL for `render`, 128 + signal
+after SIGINT/SIGTERM.
+
+Function-local imports here are for start-up time only: `oc-jax config`, `oc-jax envs` and every
+exit-2 check load jax and the config (a few seconds) but not the trainer's modules
+(oc_jax.run.loop / runner / sweep: brax's normaliser, orbax), matplotlib (oc_jax.report.plots,
+oc_jax.report.sweeps) or the evaluator (oc_jax.report.evaluate / render), which a command imports
+when it gets to them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+from oc_jax.core import config as cfg
+from oc_jax.run import preflight
+from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, SWEEP_FILE, RunDirError
+from oc_jax.run.metrics import has_metrics
+
+CACHE_ENV = "OC_JAX_COMPILE_CACHE"
+# exceptions meaning bad input (exit 2), each with one line: (module, name); a module not imported
+# yet cannot have raised its error, so none is imported just to catch it
+BAD_INPUT = (("oc_jax.core.config", "ConfigError"), ("oc_jax.envs.registry", "UnknownEnvError"),
+             ("oc_jax.envs.host", "HostEnvError"), ("oc_jax.run.folders", "RunDirError"),
+             ("oc_jax.run.checkpoint", "CheckpointError"), ("oc_jax.run.sweep_spec", "SweepError"),
+             ("oc_jax.report.evaluate", "EvalError"), ("oc_jax.run.preflight", "InputError"),
+             ("oc_jax.run.sharding", "ShardingError"))
+
+
+def _errors(names: tuple[tuple[str, str], ...]) -> tuple[type[BaseException], ...]:
+    return tuple(getattr(sys.modules[m], n) for m, n in names
+                 if m in sys.modules and hasattr(sys.modules[m], n))
+
+
+def enable_compile_cache(path: str | None) -> None:
+    """Turn on JAX's persistent compilation cache in `path` (every program, however fast it
+    compiled); None: off. An unusable folder is a ConfigError naming the flag."""
+    if not path:
+        return
+    import jax
+
+    p = os.path.abspath(path)
+    if (os.path.exists(p) and not os.path.isdir(p)) or not os.access(
+            p if os.path.isdir(p) else os.path.dirname(p) or ".", os.W_OK):
+        raise cfg.ConfigError(f"--compile-cache / ${CACHE_ENV}: must be a writable folder (got {path!r})")
+    jax.config.update("jax_compilation_cache_dir", p)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def reference(args: argparse.Namespace) -> int:
+    """envs / config: listings generated from the registry and the config module."""
+    from oc_jax.report import reference as ref  # start-up: only these two commands need it
+
+    if args.command == "envs":
+        print(ref.envs_text())
+        return 0
+    config = cfg.load(args.config, cfg.parse_overrides(args.set))
+    print(ref.config_text(config, args.config))
+    return 0
+
+
+def sweep(args: argparse.Namespace) -> int:
+    from oc_jax.report import sweeps as sweep_report  # start-up (matplotlib)
+    from oc_jax.run import sweep as sw  # start-up (the trainer)
+    from oc_jax.run.loop import Interrupted
+
+    if args.compile_workers is not None:
+        preflight.check_count(args.compile_workers, "--compile-workers", 0, 64)
+    if args.resume:
+        if args.spec or args.config or args.set or args.options or args.seeds or args.grid or args.out:
+            raise cfg.ConfigError("--resume takes the sweep folder's own sweep.yaml: drop the spec, "
+                                  "--config/--set/--options/--seeds/--grid/--out")
+        spec, out = None, args.resume
+        checked = sw.read_spec(out)
+        if not os.access(out, os.W_OK | os.X_OK):
+            raise preflight.InputError(f"--resume '{out}': folder is not writable")
+    else:
+        spec = checked = sw.make_spec(args.spec, args.config, cfg.parse_overrides(args.set),
+                                      args.options, args.seeds, sw.parse_grid(args.grid))
+        out = args.out or f"runs/sweep-{spec.base['env'].replace(':', '_').replace('/', '_')}-" \
+                          f"{time.strftime('%Y%m%d-%H%M%S')}"
+        preflight.check_new_dir(out, args.overwrite, what="sweep folder")
+    chosen = sw.select(sw.cells(checked), sw.parse_only(args.only))
+    for env in sorted({c.config.env for c in chosen}):  # each env builds (host envs: one made)
+        preflight.check_env(next(c.config for c in chosen if c.config.env == env))
+    if spec is not None and spec.note:  # the base config's total_steps was rounded down
+        print(f"oc-jax: note: {spec.note}", file=sys.stderr)
+    try:
+        s = sw.run_sweep(spec, out, resume=bool(args.resume), overwrite=args.overwrite,
+                         only=sw.parse_only(args.only), progress=not args.no_progress,
+                         compile_workers=args.compile_workers, pack=not args.no_pack,
+                         on_cell_done=sweep_report.write_table)
+    except Interrupted as e:
+        if (Path(out) / SWEEP_FILE).is_file():
+            e.args = (f"{e}; unfinished cells rerun with: oc-jax sweep --resume {out}",)
+        raise
+    if s["done"]:
+        sweep_report.plot_sweep(s["out_dir"])
+    print(f"sweep folder: {s['out_dir']}  ({s['cells']} cells: {s['done']} done, {s['failed']} failed, "
+          f"{s['pending']} pending; this call ran {s['ran']}, skipped {s['skipped']} finished, "
+          f"{s['wall_seconds']} s)")
+    if s["interrupted"] is not None:
+        print(f"oc-jax: stopped (signal {s['interrupted']}); unfinished cells rerun with: "
+              f"oc-jax sweep --resume {s['out_dir']}", file=sys.stderr)
+        return 128 + s["interrupted"]
+    if s["done"]:
+        print(f"table: {s['out_dir']}/cells.csv  curves: {s['out_dir']}/curves.png")
+    return 0
+
+
+def plot(args: argparse.Namespace) -> int:
+    from oc_jax.report.plots import plot_curves  # start-up (matplotlib)
+    from oc_jax.report.sweeps import curves
+    from oc_jax.run.metrics import read_metrics
+
+    preflight.check_count(args.bin, "--bin")
+    for d in args.dirs:
+        if not ((Path(d) / SWEEP_FILE).is_file() or has_metrics(d)):
+            raise RunDirError(f"'{d}' is neither a run folder (metrics.jsonl) nor a sweep folder "
+                              f"({SWEEP_FILE})")
+    out = Path(args.out) if args.out else (Path(args.dirs[0]) / "curves.png" if len(args.dirs) == 1
+                                           else Path("curves.png"))
+    preflight.check_new_file(out, (".png", ".pdf", ".svg"), overwrite=args.overwrite)
+    groups: dict = {}
+    for d in args.dirs:
+        p = Path(d)
+        try:
+            if (p / SWEEP_FILE).is_file():
+                for label, rows in curves(p).items():
+                    groups[f"{p.name}: {label}" if len(args.dirs) > 1 else label] = rows
+            else:
+                groups[p.name] = read_metrics(p)
+        except (OSError, ValueError, KeyError, TypeError) as e:  # ValueError: a corrupt JSON line
+            raise RunDirError(f"'{d}': its metrics cannot be read ({type(e).__name__}: "
+                              f"{(str(e).splitlines() or [''])[0][:120]})") from None
+    if not any(groups.values()):
+        raise RunDirError("no finished runs to plot in " + ", ".join(args.dirs))
+    plot_curves(groups, out, args.title or ", ".join(Path(d).name for d in args.dirs),
+                bin_steps=args.bin)
+    print(f"curves: {out}")
+    return 0
+
+
+def analysis(args: argparse.Namespace) -> int:
+    """eval / plot-options / render."""
+    from oc_jax.report.evaluate import EvalError, run_eval  # start-up (the evaluator)
+    from oc_jax.run.checkpoint import CheckpointError
+
+    preflight.check_analysis(args)
+    if args.command == "eval":
+        s = run_eval(args.run_dir, args.episodes, args.deterministic, args.seed, args.agent,
+                     args.out, args.overwrite, args.env)
+        st = s["option_stats"]
+        print(f"eval: {s['episodes']} episode(s) of seed {s['agent_seed']}'s agent "
+              f"({'deterministic' if s['deterministic'] else 'stochastic'}, seed {s['seed']}): "
+              f"return {s['return_mean']:.1f} +- {s['return_std']:.1f}; option usage "
+              f"{[round(u, 3) for u in st['option_usage']]}, mean duration {st['option_duration']}")
+        print(f"written to {s['out_dir']}")
+        return 0
+    eval_dir = Path(args.eval_dir) if args.eval_dir else Path(args.run_dir) / EVAL_DIR
+    if not (eval_dir / "trace.csv").is_file():
+        if args.eval_dir:
+            raise EvalError(f"'{eval_dir}' holds no evaluation (no trace.csv)")
+        print(f"no evaluation in {eval_dir}: evaluating 10 episodes first (oc-jax eval)", file=sys.stderr)
+        try:
+            run_eval(args.run_dir, out=eval_dir)
+        except CheckpointError as e:  # e.g. a sweep cell: no checkpoint, training plots only
+            if args.command != "plot-options":
+                raise
+            print(f"oc-jax: cannot evaluate ({e}); plotting the training statistics only",
+                  file=sys.stderr)
+            eval_dir = None
+    if args.command == "plot-options":
+        from oc_jax.report.plots import plot_options
+
+        for path in plot_options(args.run_dir, eval_dir, args.episode):
+            print(path)
+        return 0
+    from oc_jax.report.render import render_episode
+
+    print(render_episode(args.run_dir, eval_dir, args.episode, args.out, args.fps,
+                         tuple(args.size), args.max_frames))
+    return 0
+
+
+def train(args: argparse.Namespace) -> dict:
+    from oc_jax.report.plots import plot_curve  # start-up (matplotlib, the trainer)
+    from oc_jax.run.runner import run
+
+    note = None
+    if args.resume:
+        if args.config or args.set or args.seeds is not None or args.out or args.devices:
+            raise cfg.ConfigError("--resume takes the run folder's own config.yaml: drop "
+                                  "--config/--set/--seeds/--devices/--out")
+        if not (Path(args.resume) / CONFIG_FILE).is_file():
+            raise RunDirError(f"'{args.resume}' is not a run folder (no {CONFIG_FILE})")
+        config = cfg.load(Path(args.resume) / CONFIG_FILE)
+    else:
+        overrides = cfg.parse_overrides(args.set)
+        if args.seeds is not None:
+            overrides["num_seeds"] = args.seeds
+        if args.devices is not None:
+            overrides["devices"] = args.devices
+        requested = cfg.load_dict(args.config, overrides)
+        config = cfg.from_dict(requested)
+        note = cfg.total_steps_note(requested.get("total_steps", cfg.Config.total_steps), config)
+    preflight.preflight(config, args.resume or args.out, resume=bool(args.resume),
+                        overwrite=args.overwrite)
+    if note:
+        print(f"oc-jax: note: {note}", file=sys.stderr)
+    return run(config, args.resume or args.out, overwrite=args.overwrite,
+               progress=not args.no_progress, resume=bool(args.resume), curve=plot_curve)
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())
+
+
+def dispatch(args: argparse.Namespace) -> int:
+    """Run the parsed command -> exit status (see the module docstring)."""
+    try:
+        return _dispatch(args)
+    except OSError as e:  # disk full, name too long, permission, a folder gone: one line, the path
+        where = f"'{e.filename}': " if e.filename else ""
+        print(f"oc-jax: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # only where no handler of ours was installed (in-process callers)
+        print("oc-jax: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args: argparse.Namespace) -> int:
+    if args.command in ("envs", "config"):
+        try:
+            return reference(args)
+        except cfg.ConfigError as e:
+            print(f"oc-jax: error: {_one_line(e)}", file=sys.stderr)
+            return 2
+    loop_errors = (("oc_jax.run.loop", "NumericalError"), ("oc_jax.run.loop", "Finished"),
+                   ("oc_jax.run.loop", "Interrupted"), ("oc_jax.report.render", "RenderError"))
+    try:
+        if args.command in ("eval", "plot-options", "render"):
+            return analysis(args)
+        if getattr(args, "distributed", False):  # before anything touches a device
+            from oc_jax.run.sharding import initialize_distributed
+
+            initialize_distributed()
+        enable_compile_cache(getattr(args, "compile_cache", None))
+        if args.command == "sweep":
+            return sweep(args)
+        if args.command == "plot":
+            return plot(args)
+        summary = train(args)
+    except BaseException as e:
+        if isinstance(e, _errors(BAD_INPUT)):
+            print(f"oc-jax: error: {_one_line(e)}", file=sys.stderr)
+            return 2
+        if not isinstance(e, _errors(loop_errors)):
+            raise
+        return _loop_exit(e)
+    return _report_run(summary)
+
+
+def _loop_exit(e: BaseException) -> int:
+    name = type(e).__name__
+    if name == "RenderError":
+        print(f"oc-jax: error: {e}", file=sys.stderr)
+        return 4
+    if name == "NumericalError":
+        print(f"oc-jax: error: {e}", file=sys.stderr)
+        return 3
+    if name == "Finished":
+        print(f"oc-jax: {e}")
+        return 0
+    print(f"oc-jax: {e}", file=sys.stderr)  # Interrupted
+    if e.worker is not None and e.worker.is_alive():
+        # an XLA compile is still running in its thread: tearing the interpreter down under it
+        # can crash, and nothing of ours is left to flush (the folder was rolled back)
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(128 + e.signum)
+    return 128 + e.signum
+
+
+def _report_run(summary: dict) -> int:
+    if summary.get("process", 0) != 0:  # a worker of a multi-process run: process 0 reports
+        print(f"oc-jax: process {summary['process']} done; run folder {summary['out_dir']}")
+        return 128 + summary["interrupted"] if "interrupted" in summary else 0
+    if "interrupted" in summary:
+        print(f"oc-jax: stopped (signal {summary['interrupted']}) after "
+              f"{summary['env_steps_per_seed']} env steps per seed; checkpoint saved. Resume with: "
+              f"oc-jax train --resume {summary['out_dir']}", file=sys.stderr)
+        return 128 + summary["interrupted"]
+    print(f"run folder: {summary['out_dir']}")
+    print(f"compile {summary['compile_seconds']} s, train {summary['train_seconds']} s, "
+          f"{summary['steps_per_second']:.0f} env steps/s ({summary['device']}"
+          + (f" and {summary['devices'] - 1} more, mesh {summary['mesh']}" if summary.get("devices", 1) > 1
+             else "") + ")")
+    print(f"final episode return per seed: {summary['final_return']}")
+    print(f"curve: {summary['out_dir']}/reward_curve.png")
+    return 0

@@ -1,0 +1,88 @@
+"""A sweep folder on disk: its sweep.yaml, its cells' folders and their status.
+
+    SWEEP_DIR/.oc-jax                    the ownership marker (kind: sweep; oc_jax/run/folders.py)
+    SWEEP_DIR/sweep.yaml                 the resolved sweep: base config, grid, seeds
+    SWEEP_DIR/cells.csv                  one line per cell (oc_jax/report/sweeps.py)
+    SWEEP_DIR/curves.png                 binned mean +- 95 % bootstrap band per setting (report)
+    SWEEP_DIR/cells/<cell>/config.yaml   the cell's resolved config (seed=s, num_seeds=1)
+    SWEEP_DIR/cells/<cell>/metrics.jsonl one row per update, as `oc-jax train` writes
+    SWEEP_DIR/cells/<cell>/summary.json  status done | failed (+ error), final return, group timing
+
+Every file is written atomically (`folders.write_text`); each cell folder carries a run marker.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from oc_jax.core.config import to_dict
+from oc_jax.run.folders import SWEEP_FILE, write_marker, write_text
+from oc_jax.run.sweep_spec import Cell, SweepError, SweepSpec, cells
+
+
+def write_spec(spec: SweepSpec, out: Path) -> None:
+    write_text(out / SWEEP_FILE, yaml.safe_dump(
+        {"base": spec.base, "grid": spec.grid, "seeds": spec.seeds}, sort_keys=False))
+
+
+def open_spec_folder(spec: SweepSpec, out: Path, prog: str) -> None:
+    """Create sweep folder `out` holding `spec`, or check that an existing one holds this very sweep
+    (its resolved cells compared, so config keys added since then default); then it resumes.
+    A different sweep there is a one-line SystemExit naming `prog`."""
+    if (out / SWEEP_FILE).is_file():
+        if [(c.name, c.config) for c in cells(read_spec(out))] != [(c.name, c.config) for c in cells(spec)]:
+            raise SystemExit(f"{prog}: '{out}' holds a different sweep (other size or settings); "
+                             "use another --out")
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    if not any(out.iterdir()):
+        write_marker(out, "sweep")
+    write_spec(spec, out)
+
+
+def read_spec(sweep_dir: str | Path) -> SweepSpec:
+    p = Path(sweep_dir) / SWEEP_FILE
+    if not p.is_file():
+        raise SweepError(f"'{sweep_dir}' is not a sweep folder (no {SWEEP_FILE})")
+    try:
+        d = yaml.safe_load(p.read_text())
+        spec = SweepSpec(d["base"], d["grid"], d["seeds"])
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as e:
+        raise SweepError(f"'{p}': not a readable sweep spec ({type(e).__name__}: "
+                         f"{(str(e).splitlines() or [''])[0][:120]}); keys base, grid, seeds") from None
+    cells(spec)
+    return spec
+
+
+def cell_dir(sweep_dir: Path, cell: Cell) -> Path:
+    return Path(sweep_dir) / "cells" / cell.name
+
+
+def cell_status(sweep_dir: Path, cell: Cell) -> str:
+    """'done', 'failed' (finished) or 'pending' (not run, or cut off mid-run)."""
+    p = cell_dir(sweep_dir, cell) / "summary.json"
+    if not p.is_file():
+        return "pending"
+    try:
+        return json.loads(p.read_text()).get("status", "done")
+    except json.JSONDecodeError:
+        return "pending"
+
+
+def start_cell(sweep_dir: Path, cell: Cell) -> Path:
+    d = cell_dir(sweep_dir, cell)
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    write_marker(d, "run")
+    write_text(d / "config.yaml", yaml.safe_dump(to_dict(cell.config), sort_keys=False))
+    return d
+
+
+def write_summary(d: Path, summary: dict[str, Any]) -> None:
+    write_text(d / "summary.json", json.dumps(summary, indent=2))
