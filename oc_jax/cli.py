@@ -36,7 +36,7 @@ import os
 import sys
 
 from oc_jax.quiet import configure_runtime
-from oc_jax.run.signals import install_exit_handlers
+from oc_jax.run.signals import install_exit_handlers, restore_handlers
 
 CACHE_ENV = "OC_JAX_COMPILE_CACHE"
 
@@ -135,15 +135,20 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`oc-jax ...` -> exit status."""
-    install_exit_handlers()  # first: a signal from here on exits 128 + N, cleanly
-    configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
-    args = _parser().parse_args(argv)
-    # The one function-local import of the CLI: jax, orbax and matplotlib load only after the signal
-    # handling above is in place (a Ctrl-C during these imports then exits 130 without a traceback).
-    from oc_jax import commands
+    """`oc-jax ...` -> exit status. Called with `argv` (in-process, e.g. tests), the signal
+    handlers in place before are put back on return; the `oc-jax` script keeps ours to its exit."""
+    old = install_exit_handlers()  # first: a signal from here on exits 128 + N, cleanly
+    try:
+        configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
+        args = _parser().parse_args(argv)
+        # The one function-local import of the CLI: jax, orbax and matplotlib load only after the
+        # signal handling above is in place (a Ctrl-C during these imports exits 130, no traceback).
+        from oc_jax import commands
 
-    return commands.dispatch(args)
+        return commands.dispatch(args)
+    finally:
+        if argv is not None:
+            restore_handlers(old)
 
 
 if __name__ == "__main__":

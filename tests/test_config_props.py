@@ -43,9 +43,12 @@ def wrong_values(kind: str) -> st.SearchStrategy:
     if kind == "int":
         return st.one_of(nothing, containers, nonnumeric_text, st.booleans(),
                          st.floats(allow_nan=True).filter(lambda v: not float(v).is_integer()),
-                         st.integers(max_value=-1))
-    if kind == "float":
-        return st.one_of(nothing, containers, nonnumeric_text, st.booleans(), st.just(math.nan))
+                         st.integers(max_value=-1), st.integers(min_value=2**31))  # past int32
+    if kind == "float":  # past what float32 holds: overflows to inf, or underflows to 0
+        beyond_f32 = st.one_of(st.floats(min_value=3.5e38, allow_infinity=False),
+                               st.floats(min_value=5e-324, max_value=1.1e-38))
+        return st.one_of(nothing, containers, nonnumeric_text, st.booleans(), st.just(math.nan),
+                         beyond_f32, beyond_f32.map(lambda v: -v))
     if kind == "bool":
         return st.one_of(nothing, containers, st.integers(min_value=2), st.floats(allow_nan=False),
                          junk_text)
@@ -121,21 +124,27 @@ def shapes(draw):
             "total_steps": horizon * draw(st.integers(1, 50)) + draw(st.integers(0, horizon - 1))}
 
 
-unit = st.floats(0.0, 1.0)
+def f32(lo: float, hi: float) -> st.SearchStrategy:
+    """Numbers the program can hold: float32, no float32 subnormals (validation refuses those)."""
+    import numpy as np
+
+    return st.floats(float(np.float32(lo)), float(np.float32(hi)), width=32, allow_subnormal=False)
+
+
+unit = f32(0.0, 1.0)
 VALID = {
     "env": st.sampled_from(list(known_envs()) + ["gym:Pendulum-v1", "pyflyt:QuadX-Waypoints-v4"]),
     "num_options": st.integers(1, 8), "update_epochs": st.integers(1, 20),
     "hidden_sizes": st.lists(st.integers(1, 256), min_size=1, max_size=3).map(tuple),
     "activation": st.sampled_from(cfg.ACTIVATIONS), "episode_length": st.integers(1, 10_000),
-    "init_log_std": st.floats(-5.0, 2.0), "iters_per_chunk": st.integers(1, 20),
-    "lr": st.floats(1e-7, 1.0), "epsilon": unit, "eta": st.floats(-1.0, 1.0),
-    "deliberation_cost": st.floats(0.0, 1.0), "clip_eps": st.floats(1e-3, 0.999), "gamma": unit,
-    "ent_coef": st.floats(0.0, 0.1), "max_grad_norm": st.one_of(st.floats(1e-3, 100.0),
-                                                                  st.just(math.inf)),
+    "init_log_std": f32(-5.0, 2.0), "iters_per_chunk": st.integers(1, 20),
+    "lr": f32(1e-7, 1.0), "epsilon": unit, "eta": f32(-1.0, 1.0),
+    "deliberation_cost": f32(0.0, 1.0), "clip_eps": f32(1e-3, 0.999), "gamma": unit,
+    "ent_coef": f32(0.0, 0.1), "max_grad_norm": st.one_of(f32(1e-3, 100.0), st.just(math.inf)),
     # seed + num_seeds - 1 must fit int32, so seeds stop 64 short of 2**31 - 1
     "seed": st.integers(0, 2**31 - 64), "num_seeds": st.integers(1, 64), "tensorboard": st.booleans(),
     "checkpoint_every": st.integers(0, 1000), "host_vector": st.sampled_from(cfg.HOST_VECTORS),
-    "host_step_timeout": st.floats(0.0, 1e4),
+    "host_step_timeout": f32(0.0, 1e4),
     "devices": st.one_of(st.just("all"), st.integers(1, 64)),
 }
 VALID = {k: v for k, v in VALID.items() if k in FIELDS}  # fields added later keep their defaults

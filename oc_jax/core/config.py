@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 import jax.numpy as jnp
+import numpy as np
 import yaml
 from flax import struct
 
@@ -181,8 +182,36 @@ def _check(ok: bool, field: str, allowed: str, value: Any) -> None:
         raise ConfigError(f"config field '{field}': must be {allowed} (got {value!r})")
 
 
+FLOAT32_MAX = float(np.finfo(np.float32).max)  # 3.4028235e38
+FLOAT32_TINY = float(np.finfo(np.float32).tiny)  # 1.1754944e-38, the smallest normal float32
+INT32_MIN = -(2**31)
+
+
+def _type_range(name: str, v: Any) -> None:
+    """Every number fits the type it becomes inside the program, whatever the field (derived from
+    the value and the field's annotation, so every field gets it): floats are float32 there (a
+    finite value must be 0 or a normal float32, |v| in [1.2e-38, 3.4e38]: lr=1e39 would overflow
+    to inf and lr=1e-46 underflow to 0), integers int32. Lists (hidden_sizes) item by item."""
+    if isinstance(v, (list, tuple)):
+        for x in v:
+            _type_range(name, x)
+        return
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return
+    if isinstance(v, int) and "int" in str(_FIELD_TYPES.get(name, "")):
+        _check(INT32_MIN <= v <= INT32_MAX, name, f"an integer int32 can hold, in [{INT32_MIN}, {INT32_MAX}]",
+               v)
+        return
+    if math.isfinite(v) and v != 0:
+        _check(FLOAT32_TINY <= abs(v) <= FLOAT32_MAX, name,
+               f"0 or a number float32 can hold, {FLOAT32_TINY:.8g} <= |x| <= {FLOAT32_MAX:.8g}", v)
+
+
 def _validate(c: Config) -> None:
     from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs  # late: no cycle
+
+    for f in dataclasses.fields(c):
+        _type_range(f.name, getattr(c, f.name))
 
     _check(c.env in known_envs() or is_host_env(c.env), "env",
            f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}",

@@ -184,6 +184,15 @@ def _read_pid(fd: int) -> int | str:
         return "unknown"
 
 
+def check_not_locked(path: str | Path, what: str = "run folder",
+                     error: type[Exception] = RunDirError) -> None:
+    """No other process is writing folder `path` (else one line naming its pid)."""
+    holder = lock_holder(path) if Path(path).is_dir() else None
+    if holder is not None:
+        raise error(f"{what} '{path}' is being written by process {holder}: wait for it to finish, "
+                    "or choose another folder")
+
+
 class FolderLock:
     """The exclusive writer's lock of a folder (`fcntl.flock` on `LOCK` inside it, holding the pid);
     `release()` (idempotent) or the process's exit frees it."""
@@ -396,6 +405,7 @@ def claim_folder(out_dir: str | Path, overwrite: bool = False, kinds: tuple[str,
     out = Path(out_dir)
     aside = aside_lock = None
     if out.is_symlink() or (out.exists() and (not out.is_dir() or any(out.iterdir()))):
+        check_not_locked(out, what, error)
         if not overwrite:
             raise error(f"{what} '{out}' already exists and is not empty: {hint}")
         check_replaceable(out, kinds, what, error=error)
@@ -420,6 +430,7 @@ def claim_folder(out_dir: str | Path, overwrite: bool = False, kinds: tuple[str,
             created = None
             if not out.is_dir() or out.is_symlink():
                 raise error(f"{what} '{out}': is a file, not a folder: {hint}") from None
+        check_not_locked(out, what, error)
         lock = FolderLock(out, what, error)
         if any(c.name != LOCK for c in out.iterdir()):  # filled meanwhile by another process
             raise error(f"{what} '{out}' already exists and is not empty: {hint}")

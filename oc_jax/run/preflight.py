@@ -19,7 +19,14 @@ from typing import Any
 
 from oc_jax.core.config import INT32_MAX, Config, ConfigError
 from oc_jax.envs.registry import is_host_env
-from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, PLOT_DIR, check_output_file, check_replaceable
+from oc_jax.run.folders import (
+    CONFIG_FILE,
+    EVAL_DIR,
+    PLOT_DIR,
+    check_not_locked,
+    check_output_file,
+    check_replaceable,
+)
 
 
 class InputError(ValueError):
@@ -34,8 +41,19 @@ def _nearest_existing(p: Path) -> Path:
 
 
 def _check_creatable(p: Path, flag: str) -> None:
-    """`p` (absent) can be created: its nearest existing ancestor is a writable folder."""
+    """`p` (absent) can be created: its names fit the filesystem, and its nearest existing ancestor
+    is a writable folder."""
     a = _nearest_existing(p)
+    try:
+        name_max = os.pathconf(a if a.is_dir() else a.parent, "PC_NAME_MAX")
+        path_max = os.pathconf(a if a.is_dir() else a.parent, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = 255, 4096
+    long = next((n for n in Path(os.path.abspath(p)).parts if len(os.fsencode(n)) > name_max), None)
+    if long is not None or len(os.fsencode(os.path.abspath(p))) >= path_max:
+        raise InputError(f"{flag} '{p}': cannot be created: "
+                         + (f"a name is longer than {name_max} bytes" if long else
+                            f"the path is longer than {path_max} bytes"))
     if not a.is_dir():
         raise InputError(f"{flag} '{p}': cannot be created: '{a}' is a file, not a folder")
     if not os.access(a, os.W_OK | os.X_OK):
@@ -55,6 +73,7 @@ def check_new_dir(out: str | Path, overwrite: bool = False, what: str = "run fol
     if not p.is_dir() or p.is_symlink():
         raise InputError(f"{flag} '{p}': is a file, not a folder: choose another {flag}")
     if any(p.iterdir()):
+        check_not_locked(p, what, InputError)
         if not overwrite:
             raise InputError(f"{what} '{p}' already exists and is not empty: {hint}")
         check_replaceable(p, kinds, what, flag, error=InputError)

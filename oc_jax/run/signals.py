@@ -44,11 +44,18 @@ def _handle(signum, frame) -> None:
     _exit_now(signum)
 
 
-def install_exit_handlers() -> None:
-    """SIGINT/SIGTERM -> cleanups, one line, exit 128 + signal (main thread only; idempotent)."""
-    if threading.current_thread() is threading.main_thread():
-        for s in SIGNALS:
-            signal.signal(s, _handle)
+def install_exit_handlers() -> dict[int, object]:
+    """SIGINT/SIGTERM -> cleanups, one line, exit 128 + signal (main thread only; idempotent);
+    -> the handlers it replaced (for `restore_handlers`)."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, _handle) for s in SIGNALS}
+
+
+def restore_handlers(old: dict[int, object]) -> None:
+    """Put back the handlers `install_exit_handlers` replaced (in-process callers of the CLI)."""
+    for s, h in old.items():
+        signal.signal(s, h)
 
 
 @contextlib.contextmanager
