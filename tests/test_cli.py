@@ -5,6 +5,7 @@ row costs milliseconds); a few rows also run as real subprocesses (imports inclu
 the noise checks run a host PyFlyt env and (slow) a whole small training run in a subprocess.
 """
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -87,7 +88,9 @@ BAD = [
     # train, device and host path
     (["train", "--set", "env=gym:NoSuchEnv-v0"], "gymnasium cannot make 'NoSuchEnv-v0'"),
     (["train", "--set", "env=gym:Pendulum-v9"], "gymnasium cannot make 'Pendulum-v9'"),
-    (["train", "--set", "env=pyflyt:Nope-v0"], "unknown PyFlyt id; known: pyflyt:"),
+    pytest.param(["train", "--set", "env=pyflyt:Nope-v0"], "unknown PyFlyt id; known: pyflyt:",
+                 marks=pytest.mark.skipif(importlib.util.find_spec("PyFlyt") is None,
+                                          reason="PyFlyt is not installed (it cannot be on Python >= 3.12)")),
     (["train", "--set", "env=gym:CartPole-v1"], "only Box observation and Box action spaces"),
     (["train", "--set", "env=gym:Blackjack-v1"], "only Box observation and Box action spaces"),
     (["train", "--set", "env=nope"], "config field 'env'"),
@@ -161,7 +164,8 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("argv, match", BAD, ids=[" ".join(a) for a, _ in BAD])
+@pytest.mark.parametrize("argv, match", BAD,
+                         ids=[" ".join(getattr(p, "values", p)[0]) for p in BAD])
 def test_bad_input_is_exit_2_one_line_nothing_written(argv, match, world, capsys, monkeypatch):
     if "ro/" in " ".join(argv) and os.geteuid() == 0:
         pytest.skip("root writes into read-only folders")
@@ -190,7 +194,8 @@ class _nothing:
 
 def test_the_table_covers_every_subcommand():
     assert len(BAD) >= 30
-    assert {a[0] for a, _ in BAD} == {"train", "sweep", "plot", "eval", "plot-options", "render"}
+    assert {getattr(p, "values", p)[0][0] for p in BAD} == {"train", "sweep", "plot", "eval",
+                                                            "plot-options", "render"}
 
 
 @pytest.mark.parametrize("argv, match", [

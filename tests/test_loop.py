@@ -209,3 +209,19 @@ def test_resume_of_a_finished_run_changes_nothing(tmp_path, capsys):
         loop.train(CountingDriver(), tmp_path / "r", resume=True, progress=False)
     assert tree_hash(tmp_path / "r") == before
     assert {p: p.stat().st_mtime_ns for p in (tmp_path / "r").rglob("*")} == stamps
+
+
+def test_a_run_whose_folder_is_deleted_stops_with_one_line(tmp_path):
+    import shutil
+
+    out = tmp_path / "r"
+
+    def delete(k):  # the user removes the run folder while it trains
+        if k == 3:
+            shutil.rmtree(out)
+
+    d = CountingDriver(on_chunk=delete)
+    with pytest.raises(folders.RunDirError, match="was deleted, replaced or made unwritable") as e:
+        loop.train(d, out, progress=False)
+    assert "\n" not in str(e.value) and not out.exists() and d.closed
+    assert sorted(os.listdir(tmp_path)) == []  # nothing recreated, nothing written elsewhere

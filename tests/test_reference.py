@@ -74,10 +74,11 @@ def test_sweep_spec_by_name_and_config_relative_to_the_spec(tmp_path, monkeypatc
 def test_pyproject_ships_every_subpackage_and_the_configs():
     import tomllib
 
-    from setuptools import find_packages
-
     tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
-    assert set(find_packages(str(ROOT), include=["oc_jax*"])) <= set(tool["packages"])
+    # every folder of oc_jax/ with an __init__.py (setuptools' find_packages, without setuptools:
+    # a fresh Python 3.12 venv has none)
+    found = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "oc_jax").rglob("__init__.py")}
+    assert found and found <= set(tool["packages"]), found - set(tool["packages"])
     assert tool["package-dir"]["oc_jax.configs"] == "configs"
     assert tool["package-data"]["oc_jax.configs"] == ["*.yaml"]
 

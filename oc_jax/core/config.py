@@ -210,9 +210,6 @@ def _type_range(name: str, v: Any) -> None:
 def _validate(c: Config) -> None:
     from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs  # late: no cycle
 
-    for f in dataclasses.fields(c):
-        _type_range(f.name, getattr(c, f.name))
-
     _check(c.env in known_envs() or is_host_env(c.env), "env",
            f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}",
            c.env)
@@ -280,6 +277,8 @@ def _validate(c: Config) -> None:
            c.host_vector)
     _check(_is_number(c.host_step_timeout) and 0 <= c.host_step_timeout < math.inf,
            "host_step_timeout", "a finite number of seconds >= 0 (0: no timeout)", c.host_step_timeout)
+    for f in dataclasses.fields(c):  # last: each field's own range (narrower) speaks first
+        _type_range(f.name, getattr(c, f.name))
 
 
 _FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}

@@ -12,13 +12,16 @@ compile needed): the pre-flight check of `--resume`.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from oc_jax.core.config import ConfigError, from_dict, to_dict
 from oc_jax.quiet import silenced
+from oc_jax.run.metrics import METRICS_FILE
 
 CKPT_DIR = "checkpoints"
 
@@ -28,7 +31,7 @@ class CheckpointError(ValueError):
 
 
 def _manager(run_dir: Path, create: bool):
-    import orbax.checkpoint as ocp
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
     return ocp.CheckpointManager(
         (Path(run_dir) / CKPT_DIR).absolute(),
@@ -154,8 +157,6 @@ def check_config(meta: dict[str, Any], config: Any, run_dir: Path) -> None:
     """A checkpoint belongs to `config` (the run folder's config.yaml): else CheckpointError naming
     the first differing field. Fields added to `Config` after the checkpoint was written count as
     their defaults, so runs stay resumable across versions that only add settings."""
-    from oc_jax.core.config import ConfigError, from_dict, to_dict
-
     saved = meta.get("config")
     try:
         same = saved is not None and from_dict(saved) == config
@@ -175,10 +176,6 @@ def check_metrics(run_dir: Path, meta: dict[str, Any], seeds: list[int]) -> None
     least the `metric_rows` rows the checkpoint was written after (complete JSON lines), of the
     run's `seeds`, none past the checkpoint's env steps. Else CheckpointError saying what is
     missing (a resume would otherwise leave a silent gap in the curve)."""
-    import json
-
-    from oc_jax.run.metrics import METRICS_FILE
-
     want = int(meta.get("metric_rows", 0))
     path = Path(run_dir) / METRICS_FILE
     where = f"checkpoint {meta.get('chunk', meta.get('iteration', meta.get('step', '?')))} in '{run_dir}'"

@@ -12,13 +12,19 @@ compiling anything.
 
 from __future__ import annotations
 
+import json
+import math
 import os
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+import jax
+
 from oc_jax.core.config import INT32_MAX, Config, ConfigError
+from oc_jax.core.config import load as load_config
 from oc_jax.envs.registry import is_host_env
+from oc_jax.run import checkpoint
 from oc_jax.run.folders import (
     CONFIG_FILE,
     EVAL_DIR,
@@ -104,8 +110,6 @@ def check_count(value: Any, flag: str, low: int = 1, high: int = INT32_MAX) -> N
 
 def check_positive(value: Any, flag: str) -> None:
     """A finite number > 0 (None: not given, fine)."""
-    import math
-
     if value is not None and not (isinstance(value, (int, float)) and math.isfinite(value)
                                   and value > 0):
         raise InputError(f"{flag}: must be a finite number > 0 (got {value!r})")
@@ -113,13 +117,11 @@ def check_positive(value: Any, flag: str) -> None:
 
 def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR") -> Config:
     """A run folder: its config.yaml loads -> the Config."""
-    from oc_jax.core import config as cfg
-
     p = Path(run_dir)
     if not (p / CONFIG_FILE).is_file():
         raise InputError(f"{flag} '{p}': is not a run folder (no {CONFIG_FILE})")
     try:
-        return cfg.load(p / CONFIG_FILE)
+        return load_config(p / CONFIG_FILE)
     except ConfigError as e:
         raise InputError(f"{flag} '{p}': its config.yaml is not valid ({e})") from None
 
@@ -129,6 +131,7 @@ def check_env(config: Config) -> None:
     env is built once, its spaces checked, and closed (`oc_jax.envs.host.check_env`)."""
     if not is_host_env(config.env):
         return
+    # start-up: gymnasium and the host trainer load only for host envs
     from oc_jax.envs.host import check_env as check_host_env
     from oc_jax.run.host_train import check_host_config
 
@@ -140,15 +143,13 @@ def check_devices(config: Config) -> None:
     """Device runs: the seeds and envs can be laid out on `config.devices` (ShardingError if not)."""
     if is_host_env(config.env):
         return
-    from oc_jax.run import sharding
+    from oc_jax.run import sharding  # start-up: the sharded trainer (brax's normaliser), device runs only
 
     sharding.make_mesh(config.num_seeds, config.num_envs, config.devices)
 
 
 def check_resume(run_dir: str | Path, config: Config) -> dict[str, Any]:
     """`run_dir` holds a readable checkpoint written with `config` -> its meta (CheckpointError)."""
-    from oc_jax.run import checkpoint
-
     meta = checkpoint.verify(Path(run_dir))
     checkpoint.check_config(meta, config, Path(run_dir))
     checkpoint.check_metrics(Path(run_dir), meta, list(range(config.seed, config.seed + config.num_seeds)))
@@ -164,8 +165,6 @@ def preflight(config: Config, out: str | Path | None, resume: bool = False,
     `resume` the run folder's latest checkpoint is readable and belongs to `config`."""
     check_env(config)
     check_devices(config)
-    import jax
-
     if jax.process_index() != 0:  # multi-process: process 0 owns the folder (and may have made it)
         return
     if resume:
@@ -185,10 +184,7 @@ def check_analysis(args: Any) -> None:
     `args`: the parsed command line (`command`, `run_dir`; eval: `episodes`, `seed`, `agent`,
     `out`, `overwrite`; plot-options / render: `eval_dir`, `episode`; render: `fps`, `size`,
     `max_frames`, `out`)."""
-    import json
-
-    from oc_jax.envs.mjx import BRAX_ENVS
-    from oc_jax.run import checkpoint
+    from oc_jax.envs.mjx import BRAX_ENVS  # start-up: brax and mujoco load only for these commands
 
     run_dir = Path(args.run_dir)
     config = check_run_dir(run_dir)
