@@ -5,6 +5,7 @@ row costs milliseconds); a few rows also run as real subprocesses (imports inclu
 the noise checks run a host PyFlyt env and (slow) a whole small training run in a subprocess.
 """
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -87,7 +88,9 @@ BAD = [
     # train, device and host path
     (["train", "--set", "env=gym:NoSuchEnv-v0"], "gymnasium cannot make 'NoSuchEnv-v0'"),
     (["train", "--set", "env=gym:Pendulum-v9"], "gymnasium cannot make 'Pendulum-v9'"),
-    (["train", "--set", "env=pyflyt:Nope-v0"], "unknown PyFlyt id; known: pyflyt:"),
+    pytest.param(["train", "--set", "env=pyflyt:Nope-v0"], "unknown PyFlyt id; known: pyflyt:",
+                 marks=pytest.mark.skipif(importlib.util.find_spec("PyFlyt") is None,
+                                          reason="PyFlyt is not installed (it cannot be on Python >= 3.12)")),
     (["train", "--set", "env=gym:CartPole-v1"], "only Box observation and Box action spaces"),
     (["train", "--set", "env=gym:Blackjack-v1"], "only Box observation and Box action spaces"),
     (["train", "--set", "env=nope"], "config field 'env'"),
@@ -123,7 +126,7 @@ BAD = [
     (["sweep", "--options", "1", "2", "--only", "num_options=3"], "matches no cell"),
     (["sweep", "--only", "num_options"], "--only 'num_options': must be KEY=VALUE"),
     (["sweep", "--options", "1", "--only", "lr=1"], "--only key 'lr': not a grid key"),
-    (["sweep", "--seeds", "0"], "sweep field 'seeds': must be a count >= 1"),
+    (["sweep", "--seeds", "0"], "sweep field 'seeds': must be a count in [1, "),
     (["sweep", "--compile-workers", "-1"], "--compile-workers: must be an integer in [0, 64]"),
     (["sweep", "--set", "env=gym:CartPole-v1"], "only Box observation"),
     (["sweep", "--out", "afile"], "is a file, not a folder"),
@@ -161,7 +164,8 @@ BAD = [
 ]
 
 
-@pytest.mark.parametrize("argv, match", BAD, ids=[" ".join(a) for a, _ in BAD])
+@pytest.mark.parametrize("argv, match", BAD,
+                         ids=[" ".join(getattr(p, "values", p)[0]) for p in BAD])
 def test_bad_input_is_exit_2_one_line_nothing_written(argv, match, world, capsys, monkeypatch):
     if "ro/" in " ".join(argv) and os.geteuid() == 0:
         pytest.skip("root writes into read-only folders")
@@ -190,7 +194,8 @@ class _nothing:
 
 def test_the_table_covers_every_subcommand():
     assert len(BAD) >= 30
-    assert {a[0] for a, _ in BAD} == {"train", "sweep", "plot", "eval", "plot-options", "render"}
+    assert {getattr(p, "values", p)[0][0] for p in BAD} == {"train", "sweep", "plot", "eval",
+                                                            "plot-options", "render"}
 
 
 @pytest.mark.parametrize("argv, match", [
@@ -212,8 +217,9 @@ def test_bad_input_in_a_subprocess(argv, match, tmp_path):
 
 @pytest.mark.slow
 def test_mjx_import_prints_no_warp_lines():
-    r = subprocess.run([sys.executable, "-c", "import oc_jax, mujoco.mjx"], capture_output=True,
-                       text=True, timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    code = "from oc_jax.quiet import configure_runtime as c; c(); import mujoco.mjx"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert r.returncode == 0, r.stderr
     assert "warp" not in r.stdout + r.stderr
 
