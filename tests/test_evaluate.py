@@ -141,7 +141,7 @@ def test_timeline_colours_walker_state_by_option(tmp_path):
 def test_greedy_selector_picks_the_argmax_option():
     """--deterministic with the learned softmax policy over options: the argmax option."""
     from oc_jax.core.networks import networks_for
-    from oc_jax.core.rollout import choose_option
+    from oc_jax.core.selection import choose_option
     from oc_jax.report.evaluate import deterministic_params
 
     cfg = load(None, {"env": "probe_counter", "option_policy": "softmax", "num_options": 3,

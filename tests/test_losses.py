@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from oc_jax.core import losses
+from oc_jax.core import losses, selection
 
 rng = np.random.default_rng(0)
 B, O = 64, 3
@@ -21,16 +21,16 @@ def test_epsilon_greedy_value_matches_numpy():
     q = rng.normal(size=(B, O)).astype(np.float32)
     for eps in (0.0, 0.15, 1.0):
         ref = (np_eps_greedy_probs(q, eps) * q).sum(-1)
-        probs = losses.epsilon_greedy_probs(jnp.asarray(q), eps)
-        np.testing.assert_allclose(losses.option_value(jnp.asarray(q), probs), ref, rtol=1e-5, atol=1e-6)
-        np.testing.assert_allclose(losses.epsilon_greedy_probs(jnp.asarray(q), eps).sum(-1), 1.0,
+        probs = selection.epsilon_greedy_probs(jnp.asarray(q), eps)
+        np.testing.assert_allclose(selection.option_value(jnp.asarray(q), probs), ref, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(selection.epsilon_greedy_probs(jnp.asarray(q), eps).sum(-1), 1.0,
                                    rtol=1e-6)
 
 
 def test_select_option_frequencies():
     q = jnp.asarray([[0.0, 2.0, 1.0]])
     keys = jax.random.split(jax.random.PRNGKey(0), 20000)
-    picks = jax.vmap(lambda k: losses.select_option(k, q, 0.3))(keys)[:, 0]
+    picks = jax.vmap(lambda k: selection.select_option(k, q, 0.3))(keys)[:, 0]
     freq = np.bincount(np.asarray(picks), minlength=3) / len(picks)
     np.testing.assert_allclose(freq, [0.1, 0.8, 0.1], atol=0.015)
 
@@ -69,7 +69,7 @@ def test_termination_advantage_and_loss_match_numpy():
     eps, eta = 0.15, 0.01
     v = (np_eps_greedy_probs(next_q, eps) * next_q).sum(-1)
     ref_adv = next_q[np.arange(B), option] - v + eta
-    v_jax = losses.option_value(jnp.asarray(next_q), losses.epsilon_greedy_probs(jnp.asarray(next_q), eps))
+    v_jax = selection.option_value(jnp.asarray(next_q), selection.epsilon_greedy_probs(jnp.asarray(next_q), eps))
     adv = losses.termination_advantage(jnp.asarray(next_q), jnp.asarray(option), v_jax, eta)
     np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-6)
     beta = rng.random(B).astype(np.float32)

@@ -42,12 +42,10 @@ from oc_jax.core.losses import (
     continuation,
     lambda_returns,
     option_critic_loss,
-    option_probs,
-    option_value,
     reward_hat,
-    take,
     termination_advantage,
 )
+from oc_jax.core.selection import option_probs, option_value, take
 from oc_jax.core.networks import OptionCriticNets
 from oc_jax.core.rollout import Transition
 

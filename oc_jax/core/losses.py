@@ -1,4 +1,4 @@
-"""The paper's math: policy over options, V_Omega, the Q_U / lambda-return targets, and the losses.
+"""The paper's math: the Q_U / lambda-return targets and the losses (pi_Omega itself: selection.py).
 
 All functions are pure and work on flat batches ([B] samples, [O] options). Index conventions, as
 in the paper (section 1.1) and Option-Critic:
@@ -19,9 +19,8 @@ softmax`, PPOC), PPO's clipped value loss and per-minibatch advantage standardis
 and no terminations the same functions are exactly PPO with GAE (`algo: ppo`).
 
 Padded option axis (config `max_options`): the functions over options take `active`, an [O] bool
-mask of the options in play (None: all). Inactive options are excluded from the epsilon-greedy
-argmax and its uniform draw, from max Q, V_Omega and the softmax policy over options; their losses
-have no samples, hence no gradient. Random draws equal those of the plain k-option program.
+mask of the options in play (None: all). Inactive options are excluded from max Q, V_Omega and the
+softmax policy over options; their losses have no samples, hence no gradient.
 """
 
 from __future__ import annotations
@@ -32,65 +31,10 @@ import jax
 import jax.numpy as jnp
 
 from oc_jax.core.networks import OptionCriticNets, gaussian_entropy, gaussian_log_prob
+from oc_jax.core.selection import mask_options, option_value, take
 
 
-# --- policy over options ---------------------------------------------------------------------------
-def mask_options(x: jax.Array, active: jax.Array | None, fill: float = -jnp.inf) -> jax.Array:
-    """x [..., O] with inactive options set to `fill` (x itself when active is None)."""
-    return x if active is None else jnp.where(active, x, fill)
-
-
-def epsilon_greedy_probs(q: jax.Array, epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """pi_Omega(w|s) for epsilon-greedy over Q_Omega: q [..., O] -> probs [..., O].
-
-    With probability epsilon a uniformly random option (the greedy one included), else the greedy
-    one (ties broken to the lowest index, as argmax does); inactive options get probability 0.
-    """
-    num_options = q.shape[-1]
-    greedy = jax.nn.one_hot(jnp.argmax(mask_options(q, active), axis=-1), num_options)
-    if active is None:
-        return (1.0 - epsilon) * greedy + epsilon / num_options
-    return ((1.0 - epsilon) * greedy + epsilon / active.sum()) * active
-
-
-def option_value(q: jax.Array, probs: jax.Array) -> jax.Array:
-    """V_Omega(s) = sum_w pi_Omega(w|s) Q_Omega(s, w): q, probs [..., O] -> [...]."""
-    return jnp.sum(probs * q, axis=-1)
-
-
-def select_option(rng: jax.Array, q: jax.Array, epsilon: jax.Array,
-                  active: jax.Array | None = None) -> jax.Array:
-    """Sample w ~ epsilon-greedy(Q_Omega(s, .)): q [..., O] -> int32 [...]. The uniform draw is
-    over the k active options (the same integers as the plain k-option program draws)."""
-    k_explore, k_random = jax.random.split(rng)
-    n = q.shape[-1] if active is None else active.sum().astype(jnp.int32)
-    random = jax.random.randint(k_random, q.shape[:-1], 0, n)
-    explore = jax.random.uniform(k_explore, q.shape[:-1]) < epsilon
-    return jnp.where(explore, random, jnp.argmax(mask_options(q, active), axis=-1)).astype(jnp.int32)
-
-
-def sample_option(rng: jax.Array, logits: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """Sample w ~ softmax(logits) (the learned policy over options): [..., O] -> int32 [...].
-
-    Padded: the draw of the plain k-option program (categorical over the first k logits, whose
-    Gumbel noise has shape [..., k]) for every k, the one with k = active.sum() kept."""
-    if active is None:
-        return jax.random.categorical(rng, logits, axis=-1).astype(jnp.int32)
-    width = logits.shape[-1]
-    draws = jnp.stack([jax.random.categorical(rng, logits[..., :k], axis=-1)
-                       for k in range(1, width + 1)])  # [O, ...]
-    idx = jnp.clip(active.sum().astype(jnp.int32) - 1, 0, width - 1)
-    return draws[idx].astype(jnp.int32)
-
-
-def option_probs(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
-                 epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """pi_Omega(.|s) of the active policy over options: obs [..., D], q [..., O] -> [..., O]."""
-    if nets.selector is None:
-        return epsilon_greedy_probs(q, epsilon, active)
-    return jax.nn.softmax(mask_options(nets.option_logits(params, obs), active), axis=-1)
-
-
+# --- bootstrap value of the targets ----------------------------------------------------------
 def bootstrap_value(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
                     active: jax.Array | None = None) -> jax.Array:
     """V*(s) of the Q_U bootstrap: max Q for epsilon-greedy (the paper), E_pi Q for softmax. [...]"""
@@ -98,11 +42,6 @@ def bootstrap_value(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax
         return jnp.max(mask_options(q, active), axis=-1)
     return option_value(q, jax.nn.softmax(mask_options(nets.option_logits(params, obs), active),
                                           axis=-1))
-
-
-def take(x: jax.Array, option: jax.Array) -> jax.Array:
-    """x [B, O] -> x[b, option[b]] [B]."""
-    return jnp.take_along_axis(x, option[..., None], axis=-1)[..., 0]
 
 
 # --- targets -------------------------------------------------------------------------------------

@@ -1,19 +1,21 @@
-"""Acting: the policy step shared by every env driver, and the on-device `lax.scan` rollout.
+"""Acting: the one rollout every env runs through, for training and evaluation alike.
 
-The agent's side of one env step is two pure functions, used unchanged by the MJX driver here and by
-any host-side driver:
+One env step of the agent is two pure functions:
 
 * `act`         -- a_t ~ pi_{w_t}(.|s_t) and its log-prob                 (Algorithm 1, line 6);
 * `arrive`      -- on arrival at s_{t+1}, from the env's raw outputs: the observation/reward
-                   normalisers (normalize.py), then `after_step`: beta_{w_t}(s_{t+1}),
+                   normalisers (normalize.py), then `selection.after_step`: beta_{w_t}(s_{t+1}),
                    Q_Omega(s_{t+1}, .), a sampled termination, and the next option -- drawn from
                    the policy over options (epsilon-greedy over Q_Omega, or the learned softmax) at
                    the new episode's first state if the episode ended, at s_{t+1} if w_t
                    terminated, else w_t                                    (lines 9-14, 4).
 
-`rollout` scans them with `jax.vmap(env.step)` for `rollout_length` steps and returns a `Transition`
-pytree [T, N, ...] holding everything the update needs, plus per-step logging (`StepLog`).
-Observations in a `Transition` are the agent's view (normalised when `normalize_obs` is on).
+`rollout` scans them with `env.step_batch` for `rollout_length` steps and returns a `Transition`
+pytree [T, N, ...] holding everything the update needs, plus per-step logging (`StepLog`). For
+MJX and the other JAX envs `step_batch` is `jax.vmap(env.step)`; for gymnasium and PyFlyt envs
+it is one ordered callback into the host env pool (oc_jax/envs/host_env.py), so the option
+bookkeeping here is the only copy. Observations in a `Transition` are the agent's view
+(normalised when `normalize_obs` is on).
 """
 
 from __future__ import annotations
@@ -25,9 +27,9 @@ import jax.numpy as jnp
 from flax import struct
 
 from oc_jax.core.config import HParams
-from oc_jax.core.losses import sample_option, select_option, take
 from oc_jax.core.networks import OptionCriticNets, gaussian_log_prob
 from oc_jax.core.normalize import NormState, init_norm, normalize_obs, scale_reward, update_obs
+from oc_jax.core.selection import after_step, choose_option
 from oc_jax.envs.base import Env, EnvState
 
 
@@ -56,6 +58,7 @@ class StepLog(NamedTuple):
     episode_length: jax.Array  # [N]
     option_ended: jax.Array  # [N] w_t ended (terminated or episode over)
     option_duration: jax.Array  # [N] its duration in steps (valid where option_ended)
+    info: dict = {}  # {key: [N]} the env's `log_info_keys` (host envs: crashes, episode info)
 
 
 @struct.dataclass
@@ -77,35 +80,6 @@ def act(nets: OptionCriticNets, params: dict, obs: jax.Array, option: jax.Array,
     log_std = log_std[option]
     action = mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape)
     return action, gaussian_log_prob(action, mean, log_std)
-
-
-def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
-                  epsilon: jax.Array, rng: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D];
-    only the `active` options [O] (`nets.active(hp)`; None: all) can be chosen."""
-    if nets.selector is None:
-        return select_option(rng, q, epsilon, active)
-    return sample_option(rng, nets.option_logits(params, obs), active)
-
-
-def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,
-               next_obs: jax.Array, reset_obs: jax.Array, done: jax.Array,
-               rng: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
-    """Termination and next option on arrival at s_{t+1} (observations as the agent sees them).
-
-    next_obs [N, D] is the true s_{t+1}; reset_obs [N, D] the observation the env continues from
-    (== next_obs unless done). Returns (option_terminated [N] bool, next_option [N], next_q [N, O],
-    next_beta [N, O]).
-    """
-    k_term, k_opt = jax.random.split(rng)
-    next_q = nets.q(params, next_obs)
-    next_beta = nets.beta(params, next_obs)
-    terminated = jax.random.uniform(k_term, option.shape) < take(next_beta, option)
-    choose_obs = jnp.where(done[:, None], reset_obs, next_obs)
-    q_choose = jnp.where(done[:, None], nets.q(params, reset_obs), next_q)
-    new_option = choose_option(nets, params, choose_obs, q_choose, hp.epsilon, k_opt, nets.active(hp))
-    next_option = jnp.where(done | terminated, new_option, option)
-    return terminated, next_option, next_q, next_beta
 
 
 class Arrival(NamedTuple):
@@ -160,7 +134,7 @@ def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: 
             ) -> tuple[ActorState, Transition, StepLog]:
     """Run `length` steps of all envs with fixed params: -> (actor, Transition [T, N], StepLog).
     learn_stats=False freezes the normaliser statistics (evaluation)."""
-    step_env = jax.vmap(env.step)
+    step_env = env.step_batch
 
     def one_step(actor: ActorState, key: jax.Array):
         k_act, k_after = jax.random.split(key)
@@ -177,10 +151,10 @@ def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: 
         steps = actor.option_steps + 1
         log = StepLog(done=done, episode_return=s2.info["episode_return"],
                       episode_length=s2.info["episode_length"], option_ended=ended,
-                      option_duration=steps)
+                      option_duration=steps, info={k: s2.info[k] for k in env.log_info_keys})
         new_actor = ActorState(s2, arr.obs, arr.next_option, jnp.where(ended, 0, steps), norm)
         return new_actor, (tr, log)
 
-    actor = actor.replace(env_state=jax.vmap(env.begin_rollout)(actor.env_state))  # reset_pool
+    actor = actor.replace(env_state=env.begin_rollout_batch(actor.env_state))  # reset_pool
     actor, (transitions, logs) = jax.lax.scan(one_step, actor, jax.random.split(rng, length))
     return actor, transitions, logs

@@ -24,9 +24,9 @@ from flax import struct
 from oc_jax.core.analysis import option_stats
 from oc_jax.core.config import Config, HParams
 from oc_jax.core.learner import init_opt_state, update
-from oc_jax.core.losses import option_probs
 from oc_jax.core.networks import OptionCriticNets, networks_for
 from oc_jax.core.rollout import ActorState, StepLog, Transition, init_actor, rollout
+from oc_jax.core.selection import option_probs
 from oc_jax.envs import Env, make_env
 
 
@@ -53,7 +53,7 @@ def rollout_metrics(tr: Transition, log: StepLog, num_options: int, probs: jax.A
     termination probability by option, switch rate, option-policy entropy, collapse).
 
     probs [T, N, O]: pi_Omega(.|s_{t+1}) of the acting policy over options
-    (`losses.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`). num_options is the
+    (`selection.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`). num_options is the
     width of the option axis; num_active (traced) the options in play when it is padded.
     """
     done = tr.terminated | tr.truncated
@@ -93,7 +93,7 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
     def init(rng: jax.Array, hp: HParams) -> TrainState:
         k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
         params = nets.init(k_params, env.observation_size, hp.num_active_options)
-        env_state = jax.vmap(env.reset)(jax.random.split(k_env, n_envs))
+        env_state = env.reset_batch(k_env, n_envs)
         actor = init_actor(nets, params, env_state, hp, k_opt)
         return TrainState(params=params, opt_state=init_opt_state(params, hp), actor=actor,
                           rng=rng, env_steps=jnp.zeros((), jnp.int32),
@@ -112,7 +112,7 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
                            iteration=state.iteration + 1)
         n_active = None if active is None else hp.num_active_options
         metrics = {**rollout_metrics(tr, log, config.option_width, probs, n_active), **upd_metrics,
-                   "env_steps": state.env_steps}
+                   **env.episode_metrics(log.info, log.done), "env_steps": state.env_steps}
         return state, metrics
 
     def run(state: TrainState, hp: HParams, n: int) -> tuple[TrainState, dict]:

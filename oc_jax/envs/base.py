@@ -12,7 +12,8 @@ ended and the state was auto-reset. The wrappers here own the episode bookkeepin
                       (`begin_rollout`) instead of computing a reset on every step;
 * `EpisodeStats`   -- running return/length, and the finished episode's values on its last step.
 
-Batching over envs and seeds is done by the caller with `jax.vmap`.
+Batching over envs is `Env.reset_batch` / `step_batch` (`jax.vmap` of the per-env functions, except
+for the host pool of oc_jax/envs/host_env.py); over seeds the caller vmaps.
 """
 
 from __future__ import annotations
@@ -84,6 +85,27 @@ class Env(abc.ABC):
         """Called once per env before each rollout (by `rollout.rollout`); identity unless a
         wrapper prepares something per rollout (`AutoReset(pooled=True)` draws its reset states)."""
         return state
+
+    # -- the batch of N envs the acting loop steps (leaves [N, ...]) ---------------------------
+    # `jax.vmap` of the per-env functions here; an env that is a batch itself (the host pool,
+    # oc_jax/envs/host_env.py) overrides these three.
+    def reset_batch(self, rng: jax.Array, n: int) -> EnvState:
+        """N envs reset from one key: `reset` vmapped over split(rng, n)."""
+        return jax.vmap(self.reset)(jax.random.split(rng, n))
+
+    def step_batch(self, state: EnvState, action: jax.Array) -> EnvState:
+        """state [N], action [N, A] -> state [N]."""
+        return jax.vmap(self.step)(state, action)
+
+    def begin_rollout_batch(self, state: EnvState) -> EnvState:
+        return jax.vmap(self.begin_rollout)(state)
+
+    # env-specific per-step values the rollout logs (`StepLog.info`) and their per-update metrics
+    log_info_keys: tuple[str, ...] = ()
+
+    def episode_metrics(self, info: dict[str, jax.Array], done: jax.Array) -> dict[str, jax.Array]:
+        """Scalars from one rollout's `StepLog.info` ({key: [T, N]}) and done [T, N]; none here."""
+        return {}
 
 
 class Wrapper(Env):

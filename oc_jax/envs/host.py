@@ -1,8 +1,9 @@
-"""Host-side environments: any gymnasium Box/Box env (and PyFlyt) as a numpy vector env.
+"""Host-side environments: any gymnasium Box/Box env (and PyFlyt) as a numpy vector env, the env pool.
 
 Envs that cannot live inside a jitted program (PyBullet, gymnasium's MuJoCo envs) are stepped on the
-host by `HostVecEnv`; `oc_jax.run.host_train` drives it with the *same* jitted policy step and update
-as the on-device path. This module is numpy-only (no JAX).
+host by `HostVecEnv`: the env pool and its crash guards. oc_jax/envs/host_env.py puts it behind the
+`Env` interface, so the compiled `rollout` steps it through a callback with the *same* policy step
+and update as every other env. This module is numpy-only (no JAX).
 
 Names (accepted by config validation, see `registry.is_host_env`):
 
@@ -226,6 +227,7 @@ class SeededEpisodes(gymnasium.Wrapper):
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         super().__init__(make())
         self.index, self.base, self.episode = index, 0, -1
+        self.start_targets = np.zeros((0, 3), np.float32)
         self.replay_args: tuple[int, int, np.ndarray] | None = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -233,7 +235,14 @@ class SeededEpisodes(gymnasium.Wrapper):
             self.base, self.episode = int(seed), 0
         else:
             self.episode += 1
-        return self.env.reset(seed=episode_seed(self.base, self.index, self.episode), options=options)
+        out = self.env.reset(seed=episode_seed(self.base, self.index, self.episode), options=options)
+        self._record_targets()
+        return out
+
+    def _record_targets(self) -> None:
+        targets = getattr(getattr(self.env.unwrapped, "waypoints", None), "targets", None)
+        if targets is not None:  # PyFlyt drops reached waypoints: keep the episode's start set
+            self.start_targets = np.array(targets, np.float32).reshape(-1, 3)
 
     def replay(self) -> tuple[Any, tuple[str, ...], int]:
         """-> (observation after the replayed actions, reset-info keys, steps replayed before an
@@ -242,12 +251,23 @@ class SeededEpisodes(gymnasium.Wrapper):
         self.replay_args = None
         self.base, self.episode = int(base), int(episode)
         obs, info = self.env.reset(seed=episode_seed(self.base, self.index, self.episode))
+        self._record_targets()
         keys = tuple(info)
         for t, a in enumerate(actions):
             obs, _, terminated, truncated, _ = self.env.step(a)
             if terminated or truncated:  # recorded actions never end an episode: diverged
                 return obs, keys, t
         return obs, keys, len(actions)
+
+    def probe(self) -> dict[str, np.ndarray]:
+        """What evaluation records of the current state besides the observation: for PyFlyt the
+        drone position [3] and the waypoints of the running episode as it started [K, 3]; {}
+        for other envs."""
+        u = self.env.unwrapped
+        if not (hasattr(u, "waypoints") and hasattr(getattr(u, "env", None), "state")):
+            return {}
+        return {"position": np.array(u.env.state(0)[-1], np.float32),
+                "targets": self.start_targets}
 
 
 class HostStep(NamedTuple):
@@ -284,12 +304,13 @@ class HostVecEnv:
         try:
             self.observation_size, self.action_low, self.action_high = check_spaces(probe, name)
             self.action_dtype = np.dtype(probe.action_space.dtype)
+            _, info = probe.reset(seed=0)
         finally:
             probe.close()
         self.action_size = self.action_low.shape[0]
         self._finite = np.isfinite(self.action_low) & np.isfinite(self.action_high)
-        self._wanted_info_keys = episode_info_keys
-        self.episode_info_keys: tuple[str, ...] = ()  # set by `reset`
+        # episode metrics: the wanted keys this env reports at reset (fixed from here on)
+        self.episode_info_keys = tuple(k for k in episode_info_keys if k in info)
         self.restarts = 0  # whole-vector rebuilds + per-env CrashGuard rebuilds
         self._vec = self._build()
         self._obs = np.zeros((num_envs, self.observation_size), np.float32)
@@ -343,9 +364,7 @@ class HostVecEnv:
         self._base = int(seed)
         self._episode[:] = 0
         self._actions = [[] for _ in range(self.num_envs)]
-        self._obs, info_keys = self._start()
-        # episode metrics: the wanted keys this env actually reports (fixed from here on)
-        self.episode_info_keys = tuple(k for k in self._wanted_info_keys if k in info_keys)
+        self._obs, _ = self._start()
         self._ret[:] = 0.0
         self._len[:] = 0
         return self._obs
@@ -421,6 +440,11 @@ class HostVecEnv:
         self._obs = obs
         return HostStep(obs, reward.astype(np.float32), term, trunc, final, ret, length, crashed,
                         ep_info)
+
+    def probe(self) -> dict[str, np.ndarray]:
+        """`SeededEpisodes.probe` of every env, stacked: {key: [N, ...]} ({} for non-PyFlyt envs)."""
+        out = self._vec.call("probe")
+        return {k: np.stack([o[k] for o in out]) for k in out[0]} if out and out[0] else {}
 
     # -- checkpointing ---------------------------------------------------------------------------
     def snapshot(self) -> tuple[dict[str, np.ndarray], dict[str, Any]]:

@@ -4,9 +4,10 @@
   (seeds, or seeds x hyper-parameter settings in a sweep) and compiled once on the (seed, env)
   mesh of oc_jax/run/sharding.py (`compile_program`). A loop step is one compiled chunk of
   `chunk_iterations` updates; checkpoints count chunks.
-* `HostDriver` -- oc_jax/run/host_train.py's `HostTrainer` stepping a gymnasium vector env through
-  the same learner, one seed. A loop step is one update (so a signal or a non-finite loss is acted
-  on after the update that saw it); checkpoints count updates and are written every
+* `HostDriver` -- the same training program for one seed, its env a gymnasium / PyFlyt pool on the
+  host stepped from inside the program (oc_jax/run/host_train.py, oc_jax/envs/host_env.py). A
+  loop step is one update (so a signal or a non-finite loss is acted on after the update that saw
+  it); checkpoints count updates and are written every
   `checkpoint_every * chunk_iterations` updates.
 
 Both implement `loop.Driver`: `check` (cheap, before any folder exists), `start` / `restore`
@@ -27,7 +28,8 @@ import numpy as np
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import is_host_env
-from oc_jax.run import checkpoint, sharding
+from oc_jax.run import checkpoint, host_train, sharding
+from oc_jax.run.host_train import check_host_config
 from oc_jax.run.loop import finite_by_seed
 
 
@@ -160,13 +162,12 @@ class DeviceDriver:
 
 
 class HostDriver:
-    """One seed on a host-stepped env (gym:, pyflyt:); `env` replaces the `HostVecEnv` (tests)."""
+    """One seed on a host-stepped env (gym:, pyflyt:): oc_jax/run/host_train.py's program over the
+    env pool; `env` replaces the config's `HostVecEnv` (tests)."""
 
     unit = "update"
 
     def __init__(self, config: Config, env: Any | None = None):
-        from oc_jax.run.host_train import check_host_config
-
         check_host_config(config)
         self.config, self._env = config, env
         self.seeds = [config.seed]
@@ -177,59 +178,79 @@ class HostDriver:
         self.desc = f"{config.env} {config.num_options}opt (host)"
         self.title = f"{config.env}, {config.num_options} option(s), 1 seed (host)"
         self.compile_seconds = 0.0
-        self.trainer = None
+        self.program: host_train.HostProgram | None = None
+        self.pool: Any = None
+        self.hp = config.hparams()
+        self.timings = {"acting": 0.0, "update": 0.0}  # seconds, split at the last env step
         self._params_finite = jax.jit(lambda p: jnp.all(jnp.stack(
             [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))[None])
 
     def check(self, out: Path | None) -> None:
-        from oc_jax.run.host_train import HostTrainer
-
         t0 = time.perf_counter()
         if out is not None:
             checkpoint.check_config(checkpoint.read_meta(out), self.config, out)
-        self.trainer = HostTrainer(self.config, env=self._env)  # builds the env
+        self.pool = self._env if self._env is not None else host_train.make_pool(self.config)
+        self.program = host_train.host_program(self.config, self.pool)  # traced at first call
         self._build_s = time.perf_counter() - t0
+
+    def _run(self, fn: Any, *args: Any) -> Any:
+        """fn(*args) of the program; an exception inside an env callback is re-raised as itself."""
+        try:
+            return jax.block_until_ready(fn(*args))
+        except Exception:
+            err = self.program.env.error
+            if err is not None:
+                raise err from None
+            raise
 
     def start(self) -> Any:
         t0 = time.perf_counter()
-        state = self.trainer.init(seed_keys(self.config.seed, 1)[0])
+        self.program.env.attach(self.pool)
+        state = self._run(self.program.init, seed_keys(self.config.seed, 1)[0], self.hp)
+        self._step = host_train.compile_iteration(self.program, state, self.hp)  # ahead, counted
         self.compile_seconds = self._build_s + time.perf_counter() - t0
-        self._iteration = state.iteration
+        self._iteration = int(state.iteration)
         return state
 
     def restore(self, out: Path) -> tuple[Any, dict[str, Any]]:
         t0 = time.perf_counter()
-        state, meta = self.trainer.restore(out)
+        self.program.env.attach(self.pool)
+        state, meta = host_train.restore(self.program, out, self.config)
+        self._step = host_train.compile_iteration(self.program, state, self.hp)
         self.compile_seconds = self._build_s + time.perf_counter() - t0
-        self._iteration = state.iteration
-        return state, {**meta, "step": state.iteration}
+        self._iteration = int(state.iteration)
+        return state, {**meta, "step": self._iteration}
 
     def chunk(self, state: Any) -> tuple[Any, dict[str, np.ndarray], dict[str, np.ndarray]]:
-        state, metrics, _ = self.trainer.iteration(state)
-        self._iteration = state.iteration
+        env = self.program.env
+        t0 = env.last_step_end = time.perf_counter()
+        state, metrics = self._run(self._step, state, self.hp)
+        metrics = jax.device_get(metrics)
+        t1 = time.perf_counter()
+        self.timings["acting"] += env.last_step_end - t0
+        self.timings["update"] += t1 - env.last_step_end
+        self._iteration = int(state.iteration)
         metrics = {k: np.asarray(v)[None, None] for k, v in metrics.items()}
         return state, metrics, finite_by_seed(metrics, np.asarray(self._params_finite(state.params)))
 
     def save(self, out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
-        assert step == state.iteration
-        self.trainer.save(out, state, meta)
+        assert step == int(state.iteration)
+        host_train.save(self.program, out, state, meta)
 
     def summary(self, start: int, resumed: bool) -> dict[str, Any]:
-        from oc_jax.run.host_train import env_versions
-
         c = self.config
         done_steps = (self._iteration - start) * c.horizon
-        act_s, upd_s = self.trainer.timings["acting"], self.trainer.timings["update"]
+        act_s, upd_s = self.timings["acting"], self.timings["update"]
         return {"resumed_from_update": start if resumed else None,
                 "host": {"vector": c.host_vector, "num_envs": c.num_envs,
                          "acting_seconds": round(act_s, 2), "update_seconds": round(upd_s, 2),
                          "acting_steps_per_second": round(done_steps / max(act_s, 1e-9), 1),
-                         "worker_restarts": self.trainer.env.restarts,
-                         "env_versions": env_versions(c.env)}}
+                         "worker_restarts": self.pool.restarts,
+                         "env_versions": host_train.env_versions(c.env)}}
 
     def close(self) -> None:
-        if self.trainer is not None:
-            self.trainer.close()
+        if self.pool is not None:
+            self.pool.close()
 
 
 def make_driver(config: Config) -> DeviceDriver | HostDriver:

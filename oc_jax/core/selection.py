@@ -1,0 +1,115 @@
+"""The policy over options at step time: which option runs, and when it ends.
+
+Owns pi_Omega (the paper's epsilon-greedy choice over Q_Omega, or PPOC's learned softmax) and the
+termination draw on arrival at s_{t+1} (Algorithm 1, lines 4 and 9-14): `choose_option` picks
+w ~ pi_Omega(.|s); `after_step` samples whether w_t terminates at s_{t+1} under beta_{w_t}(s_{t+1})
+and draws the next option where it did or where the episode ended. `option_probs` gives
+pi_Omega(.|s) itself (for V_Omega in the learner and the option statistics). The acting loop
+(rollout.py) calls only this module for options; the losses (losses.py) use its probabilities.
+
+Padded option axis (config `max_options`): the functions take `active`, an [O] bool mask of the
+options in play (None: all). Inactive options are excluded from the epsilon-greedy argmax and its
+uniform draw and from the softmax; random draws equal those of the plain k-option program.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from oc_jax.core.config import HParams
+from oc_jax.core.networks import OptionCriticNets
+
+
+# --- pi_Omega ------------------------------------------------------------------------------------
+def mask_options(x: jax.Array, active: jax.Array | None, fill: float = -jnp.inf) -> jax.Array:
+    """x [..., O] with inactive options set to `fill` (x itself when active is None)."""
+    return x if active is None else jnp.where(active, x, fill)
+
+
+def epsilon_greedy_probs(q: jax.Array, epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """pi_Omega(w|s) for epsilon-greedy over Q_Omega: q [..., O] -> probs [..., O].
+
+    With probability epsilon a uniformly random option (the greedy one included), else the greedy
+    one (ties broken to the lowest index, as argmax does); inactive options get probability 0.
+    """
+    num_options = q.shape[-1]
+    greedy = jax.nn.one_hot(jnp.argmax(mask_options(q, active), axis=-1), num_options)
+    if active is None:
+        return (1.0 - epsilon) * greedy + epsilon / num_options
+    return ((1.0 - epsilon) * greedy + epsilon / active.sum()) * active
+
+
+def option_value(q: jax.Array, probs: jax.Array) -> jax.Array:
+    """V_Omega(s) = sum_w pi_Omega(w|s) Q_Omega(s, w): q, probs [..., O] -> [...]."""
+    return jnp.sum(probs * q, axis=-1)
+
+
+def select_option(rng: jax.Array, q: jax.Array, epsilon: jax.Array,
+                  active: jax.Array | None = None) -> jax.Array:
+    """Sample w ~ epsilon-greedy(Q_Omega(s, .)): q [..., O] -> int32 [...]. The uniform draw is
+    over the k active options (the same integers as the plain k-option program draws)."""
+    k_explore, k_random = jax.random.split(rng)
+    n = q.shape[-1] if active is None else active.sum().astype(jnp.int32)
+    random = jax.random.randint(k_random, q.shape[:-1], 0, n)
+    explore = jax.random.uniform(k_explore, q.shape[:-1]) < epsilon
+    return jnp.where(explore, random, jnp.argmax(mask_options(q, active), axis=-1)).astype(jnp.int32)
+
+
+def sample_option(rng: jax.Array, logits: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """Sample w ~ softmax(logits) (the learned policy over options): [..., O] -> int32 [...].
+
+    Padded: the draw of the plain k-option program (categorical over the first k logits, whose
+    Gumbel noise has shape [..., k]) for every k, the one with k = active.sum() kept."""
+    if active is None:
+        return jax.random.categorical(rng, logits, axis=-1).astype(jnp.int32)
+    width = logits.shape[-1]
+    draws = jnp.stack([jax.random.categorical(rng, logits[..., :k], axis=-1)
+                       for k in range(1, width + 1)])  # [O, ...]
+    idx = jnp.clip(active.sum().astype(jnp.int32) - 1, 0, width - 1)
+    return draws[idx].astype(jnp.int32)
+
+
+def option_probs(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
+                 epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """pi_Omega(.|s) of the active policy over options: obs [..., D], q [..., O] -> [..., O]."""
+    if nets.selector is None:
+        return epsilon_greedy_probs(q, epsilon, active)
+    return jax.nn.softmax(mask_options(nets.option_logits(params, obs), active), axis=-1)
+
+
+def take(x: jax.Array, option: jax.Array) -> jax.Array:
+    """x [B, O] -> x[b, option[b]] [B]."""
+    return jnp.take_along_axis(x, option[..., None], axis=-1)[..., 0]
+
+
+
+
+# --- acting -------------------------------------------------------------------------------------
+def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
+                  epsilon: jax.Array, rng: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D];
+    only the `active` options [O] (`nets.active(hp)`; None: all) can be chosen."""
+    if nets.selector is None:
+        return select_option(rng, q, epsilon, active)
+    return sample_option(rng, nets.option_logits(params, obs), active)
+
+
+def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,
+               next_obs: jax.Array, reset_obs: jax.Array, done: jax.Array,
+               rng: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+    """Termination and next option on arrival at s_{t+1} (observations as the agent sees them).
+
+    next_obs [N, D] is the true s_{t+1}; reset_obs [N, D] the observation the env continues from
+    (== next_obs unless done). Returns (option_terminated [N] bool, next_option [N], next_q [N, O],
+    next_beta [N, O]).
+    """
+    k_term, k_opt = jax.random.split(rng)
+    next_q = nets.q(params, next_obs)
+    next_beta = nets.beta(params, next_obs)
+    terminated = jax.random.uniform(k_term, option.shape) < take(next_beta, option)
+    choose_obs = jnp.where(done[:, None], reset_obs, next_obs)
+    q_choose = jnp.where(done[:, None], nets.q(params, reset_obs), next_q)
+    new_option = choose_option(nets, params, choose_obs, q_choose, hp.epsilon, k_opt, nets.active(hp))
+    next_option = jnp.where(done | terminated, new_option, option)
+    return terminated, next_option, next_q, next_beta
