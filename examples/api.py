@@ -20,7 +20,8 @@ import jax.numpy as jnp
 
 from oc_jax.core.config import load
 from oc_jax.core.normalize import normalize_obs
-from oc_jax.report.evaluate import load_agent, run_eval
+from oc_jax.report.agent import load_agent
+from oc_jax.report.evaluate import run_eval
 from oc_jax.run.runner import run
 
 

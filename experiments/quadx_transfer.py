@@ -30,7 +30,7 @@ REACH_REWARD = 50.0
 
 
 def waypoints_per_episode(eval_dir: Path) -> np.ndarray:
-    from oc_jax.report.evaluate import read_trace
+    from oc_jax.report.eval_files import read_trace
 
     t = read_trace(eval_dir)
     ep = t["episode"].astype(int)

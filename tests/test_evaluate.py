@@ -11,7 +11,10 @@ import pytest
 from oc_jax.cli import main
 from oc_jax.core.config import load
 from oc_jax.core.rollout import act
-from oc_jax.report.evaluate import EvalError, load_agent, read_trace, run_eval, with_zero_std
+from oc_jax.report.agent import EvalError, load_agent
+from oc_jax.report.eval_files import read_trace
+from oc_jax.report.evaluate import run_eval
+from oc_jax.report.params import with_zero_std
 from oc_jax.report.plots import plot_timeline
 
 TINY = {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
@@ -142,7 +145,7 @@ def test_greedy_selector_picks_the_argmax_option():
     """--deterministic with the learned softmax policy over options: the argmax option."""
     from oc_jax.core.networks import networks_for
     from oc_jax.core.selection import choose_option
-    from oc_jax.report.evaluate import deterministic_params
+    from oc_jax.report.params import deterministic_params
 
     cfg = load(None, {"env": "probe_counter", "option_policy": "softmax", "num_options": 3,
                       "hidden_sizes": [8]})
@@ -167,7 +170,9 @@ def test_pyflyt_eval_is_reproducible_and_draws_the_trajectory(tmp_path):
     from oc_jax.core.config import to_dict
     from oc_jax.core.networks import networks_for
     from oc_jax.core.normalize import init_norm
-    from oc_jax.report.evaluate import Agent, evaluate_host, write_eval
+    from oc_jax.report.agent import Agent
+    from oc_jax.report.eval_files import write_eval
+    from oc_jax.report.evaluate import evaluate_host
     from oc_jax.report.render import render_episode
 
     cfg = load("configs/quadx_waypoints.yaml", {"hidden_sizes": [8]})

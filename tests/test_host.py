@@ -1,4 +1,5 @@
-"""Host adapter (oc_jax/envs/host.py, oc_jax/run/host_train.py): same learner, host-stepped envs."""
+"""Host envs (oc_jax/envs/host.py, host_env.py, oc_jax/run/host_train.py): the pool stepped from
+inside the one compiled rollout, same learner."""
 
 import importlib.util
 import json
@@ -12,13 +13,13 @@ from gymnasium import spaces
 
 import oc_jax  # noqa: F401  (XLA flag before jax)
 from oc_jax.core.config import Config, ConfigError
-from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.base import initial_state, wrap
 from oc_jax.envs.host import HostEnvError, HostVecEnv
 from oc_jax.envs.probe import ConstantRewardEnv
 from oc_jax.envs.registry import is_host_env, known_envs
-from oc_jax.run.host_train import HostTrainer
+from oc_jax.run import host_train
+from oc_jax.run.drivers import HostDriver
 
 SMALL = dict(num_options=2, num_envs=2, horizon=32, total_steps=64, update_epochs=2,
              num_minibatches=4, hidden_sizes=(16,), episode_length=7)
@@ -88,8 +89,27 @@ class CrashingGym(CounterGym):
         return super().step(action)
 
 
+class Host:
+    """A host program over a toy pool, stepped update by update, with each update's rollout."""
+
+    def __init__(self, config, env):
+        self.config, self.hp, self.env = config, config.hparams(), env
+        self.prog = host_train.host_program(config, env)
+        self.step = jax.jit(self.prog.trainer.iteration_rollout)
+
+    def init(self, key):
+        return self.prog.init(key, self.hp)
+
+    def iteration(self, state):
+        state, metrics, (tr, log) = self.step(state, self.hp)
+        return state, jax.device_get(metrics), jax.device_get((tr, log))
+
+    def close(self):
+        self.env.close()
+
+
 def host_trainer(config, make, name="toy"):
-    return HostTrainer(config, env=HostVecEnv(name, config.num_envs, make=make))
+    return Host(config, HostVecEnv(name, config.num_envs, make=make))
 
 
 # --- tests ---------------------------------------------------------------------------------------
@@ -99,7 +119,7 @@ def test_host_names_validate():
     assert "walker2d" in known_envs() and "gym:Walker2d-v5" not in known_envs()
     assert Config(env="gym:Walker2d-v5").env == "gym:Walker2d-v5"
     with pytest.raises(ConfigError, match="num_seeds"):
-        HostTrainer(Config(**SMALL, env="gym:InvertedPendulum-v5", num_seeds=2))
+        HostDriver(Config(**SMALL, env="gym:InvertedPendulum-v5", num_seeds=2))
 
 
 def test_unsupported_spaces_error():
@@ -110,8 +130,10 @@ def test_unsupported_spaces_error():
         HostVecEnv("toy", 1, make=lambda: DiscreteEnv(5))
 
 
-def test_host_and_device_give_identical_updates():
-    """Same seed, same observations -> same transitions, same update, same params (2 updates)."""
+def test_host_env_through_the_callback_equals_the_same_env_on_device_bit_for_bit():
+    """The constant-observation env as a JAX env and as a gymnasium env in the host pool: same
+    seed -> the same init, transitions, metrics and parameters, bit for bit (3 updates), because
+    both run the one compiled rollout and update."""
     config = Config(**SMALL, env="probe_constant")
     hp = config.hparams()
     dev = make_train(config, env=wrap(ConstObsDevice(), config.episode_length))
@@ -120,40 +142,19 @@ def test_host_and_device_give_identical_updates():
 
     d_state = jax.jit(dev.init)(key, hp)
     h_state = host.init(key)
-    np.testing.assert_array_equal(np.asarray(d_state.actor.option), h_state.option)
-    for leaf_d, leaf_h in zip(jax.tree.leaves(d_state.params), jax.tree.leaves(h_state.params)):
-        np.testing.assert_array_equal(leaf_d, leaf_h)
-
-    d_iter = jax.jit(dev.iteration)
-    for _ in range(2):
-        _, k_roll, k_upd = jax.random.split(d_state.rng, 3)
-        _, d_tr, d_log = rollout(dev.env, dev.nets, d_state.params, hp, d_state.actor,
-                                 k_roll, config.rollout_length)
-        d_state, d_metrics = d_iter(d_state, hp)
-        h_state, h_metrics, ro = host.iteration(h_state)
-        for name in ("option", "terminated", "truncated", "option_terminated"):
-            np.testing.assert_array_equal(getattr(d_tr, name), getattr(ro.transitions, name), name)
-        for name in ("obs", "action", "log_prob", "reward", "next_obs", "next_q", "next_beta"):
-            np.testing.assert_allclose(getattr(d_tr, name), getattr(ro.transitions, name),
-                                       rtol=1e-5, atol=1e-6, err_msg=name)
-        assert ro.transitions.truncated.any()  # episodes of 7 steps end inside the horizon
-        np.testing.assert_array_equal(d_log.done, ro.log.done)
-        np.testing.assert_allclose(d_metrics["episode_return"], h_metrics["episode_return"])
-        assert int(d_metrics["env_steps"]) == int(h_metrics["env_steps"])
-    for leaf_d, leaf_h in zip(jax.tree.leaves(d_state.params), jax.tree.leaves(h_state.params)):
-        np.testing.assert_allclose(leaf_d, leaf_h, rtol=1e-4, atol=1e-6)
-
-    # the very same batch through the host's compiled update and the device's `update` -> same
-    from oc_jax.core.learner import update
-
-    k = jax.random.PRNGKey(3)
-    p_dev, _, _ = jax.jit(lambda p, o, tr, k, lr: update(dev.nets, p, o, tr, hp, k, 2, 4, lr_scale=lr))(
-        d_state.params, d_state.opt_state, d_tr, k, np.float32(1.0))  # lr scale traced, as the host's
-    p_host, _, _ = host._update_compiled(d_state.params, d_state.opt_state,
-                                         jax.tree.map(np.asarray, d_tr),
-                                         jax.tree.map(np.asarray, d_log), hp, k, np.float32(1.0))
-    for a, b in zip(jax.tree.leaves(p_dev), jax.tree.leaves(p_host)):
-        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-8)  # two compiled programs: equal to rounding
+    d_step = jax.jit(dev.iteration_rollout)
+    for _ in range(3):
+        d_state, d_metrics, d_ro = jax.device_get(d_step(d_state, hp))
+        h_state, h_metrics, h_ro = host.iteration(h_state)
+        for x, y in zip(jax.tree.leaves(d_ro), jax.tree.leaves(h_ro)):
+            np.testing.assert_array_equal(x, y)
+        assert h_ro[0].truncated.any()  # episodes of 7 steps end inside the horizon
+        for k, v in d_metrics.items():
+            np.testing.assert_array_equal(v, h_metrics[k], err_msg=k)
+        assert {"crashed_episodes", "worker_restarts"} <= set(h_metrics) - set(d_metrics)
+    for x, y in zip(jax.tree.leaves((d_state.params, d_state.opt_state, d_state.actor.norm)),
+                    jax.tree.leaves((h_state.params, h_state.opt_state, h_state.actor.norm))):
+        np.testing.assert_array_equal(x, y)
     host.close()
 
 
@@ -161,8 +162,7 @@ def test_autoreset_and_bootstrap_boundaries():
     config = Config(**{**SMALL, "horizon": 40})
     host = host_trainer(config, CounterGym)
     state = host.init(seed_keys(0, 1)[0])
-    state, _, ro = host.iteration(state)
-    tr, log = ro.transitions, ro.log
+    state, _, (tr, log) = host.iteration(state)
     T, N = tr.reward.shape
     assert tr.terminated.any() and tr.truncated.any()
     for i in range(N):
@@ -186,7 +186,7 @@ def test_autoreset_and_bootstrap_boundaries():
                 else:
                     np.testing.assert_array_equal(nxt, s2)
     # next_q / next_beta are evaluated at the true final obs, not the reset obs
-    q = np.asarray(host.nets.q(state.params, jnp.asarray(tr.next_obs.reshape(-1, 2))))
+    q = np.asarray(host.prog.trainer.nets.q(state.params, jnp.asarray(tr.next_obs.reshape(-1, 2))))
     assert q.shape == (T * N, config.num_options)
     host.close()
 
@@ -205,17 +205,18 @@ def test_crashing_worker_is_restarted():
     state = host.init(seed_keys(0, 1)[0])
     crashed = 0
     for _ in range(config.num_iterations):
-        state, metrics, ro = host.iteration(state)
-        crashed += int(ro.crashed.sum())
-        t, i = np.argwhere(ro.crashed)[0] if ro.crashed.any() else (None, None)
+        state, metrics, (tr, log) = host.iteration(state)
+        crashed_at = log.info["crashed"]
+        crashed += int(crashed_at.sum())
+        t, i = np.argwhere(crashed_at)[0] if crashed_at.any() else (None, None)
         if t is not None:  # interrupted episode: truncated, zero reward, bootstraps from s_t
-            assert ro.transitions.truncated[t, i] and not ro.transitions.terminated[t, i]
-            assert ro.transitions.reward[t, i] == 0.0
-            np.testing.assert_array_equal(ro.transitions.next_obs[t, i], ro.transitions.obs[t, i])
-            if t + 1 < len(ro.crashed):
-                assert ro.transitions.obs[t + 1, i][0] == 0  # the rebuilt env's first obs
+            assert tr.truncated[t, i] and not tr.terminated[t, i]
+            assert tr.reward[t, i] == 0.0
+            np.testing.assert_array_equal(tr.next_obs[t, i], tr.obs[t, i])
+            if t + 1 < len(crashed_at):
+                assert tr.obs[t + 1, i][0] == 0  # the rebuilt env's first obs
     assert crashed == 1 and host.env.restarts == 1 and int(metrics["worker_restarts"]) == 1
-    assert state.iteration == config.num_iterations
+    assert int(state.iteration) == config.num_iterations
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.params))
     host.close()
 
@@ -280,16 +281,10 @@ PENDULUM = dict(env="gym:Pendulum-v1", num_options=2, num_envs=2, horizon=32, to
 
 
 def _final_host_state(run_dir, config):
-    from oc_jax.run import checkpoint
-
-    trainer = HostTrainer(config)
-    meta = checkpoint.read_meta(run_dir)
-    shapes = trainer.env.snapshot_shapes(meta["env"])
-    tree, meta = checkpoint.restore(run_dir, {
-        "learner": trainer._learner_abstract(),
-        "env": {k: jax.ShapeDtypeStruct(s, d) for k, (s, d) in shapes.items()}})
-    trainer.close()
-    return tree, meta
+    env = host_train.make_pool(config)
+    learner, env_arrays, meta = host_train.read(host_train.host_program(config, env), run_dir, config)
+    env.close()
+    return (learner, env_arrays), meta
 
 
 def test_host_resume_is_bit_identical(tmp_path):
@@ -349,15 +344,16 @@ def test_host_non_finite_loss_stops_and_keeps_the_last_good_checkpoint(tmp_path,
     from oc_jax.run.loop import NumericalError
     from oc_jax.run.runner import run
 
-    real = HostTrainer.iteration
+    real = HostDriver.chunk
 
     def poisoned(self, state):
-        state, metrics, ro = real(self, state)
-        if state.iteration >= 3:
-            metrics["loss/critic"] = np.asarray(np.nan, np.float32)
-        return state, metrics, ro
+        state, metrics, finite = real(self, state)
+        if int(state.iteration) >= 3:
+            metrics["loss/critic"] = np.full((1, 1), np.nan, np.float32)
+            finite = {**finite, "loss/critic": np.zeros(1, bool)}
+        return state, metrics, finite
 
-    monkeypatch.setattr(HostTrainer, "iteration", poisoned)
+    monkeypatch.setattr(HostDriver, "chunk", poisoned)
     config = Config(**{**PENDULUM, "checkpoint_every": 1})
     with pytest.raises(NumericalError,
                        match=r"non-finite loss/critic for seed\(s\) \[0\] .* env step 96.*update 2 in"):
@@ -379,24 +375,24 @@ def test_async_worker_that_dies_or_hangs_is_restarted(tmp_path):
     faults = (("die", str(tmp_path / "die"), 5), ("hang", str(tmp_path / "hang"), 12))
     config = Config(**{**SMALL, "horizon": 40, "total_steps": 80})
     env = HostVecEnv("toy", 2, vector="async", step_timeout=5.0, make=partial(FaultyWalk, faults))
-    host = HostTrainer(config, env=env)
+    host = Host(config, env)
     state = host.init(seed_keys(0, 1)[0])
     events = []
     for _ in range(config.num_iterations):
         params_before = state.params
-        state, metrics, ro = host.iteration(state)
+        state, metrics, (tr, log) = host.iteration(state)
         assert any(np.any(np.asarray(a) != np.asarray(b)) for a, b in
                    zip(jax.tree.leaves(params_before), jax.tree.leaves(state.params)))
-        for t in np.flatnonzero(ro.crashed.all(axis=1)):
+        crashed = log.info["crashed"]
+        for t in np.flatnonzero(crashed.all(axis=1)):
             events.append(t)
-            tr = ro.transitions
             assert tr.truncated[t].all() and not tr.terminated[t].any() and (tr.reward[t] == 0).all()
             np.testing.assert_array_equal(tr.next_obs[t], tr.obs[t])
-            if t + 1 < len(ro.crashed):
+            if t + 1 < len(crashed):
                 assert (tr.obs[t + 1, :, 1] == 0).all()  # rebuilt envs start new episodes
     assert len(events) == 2 and host.env.restarts == 2 and int(metrics["worker_restarts"]) == 2
     assert not (tmp_path / "die").exists() and not (tmp_path / "hang").exists()
-    assert state.iteration == config.num_iterations
+    assert int(state.iteration) == config.num_iterations
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(state.params))
     host.close()
 

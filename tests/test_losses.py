@@ -69,7 +69,8 @@ def test_termination_advantage_and_loss_match_numpy():
     eps, eta = 0.15, 0.01
     v = (np_eps_greedy_probs(next_q, eps) * next_q).sum(-1)
     ref_adv = next_q[np.arange(B), option] - v + eta
-    v_jax = selection.option_value(jnp.asarray(next_q), selection.epsilon_greedy_probs(jnp.asarray(next_q), eps))
+    q_j = jnp.asarray(next_q)
+    v_jax = selection.option_value(q_j, selection.epsilon_greedy_probs(q_j, eps))
     adv = losses.termination_advantage(jnp.asarray(next_q), jnp.asarray(option), v_jax, eta)
     np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-6)
     beta = rng.random(B).astype(np.float32)

@@ -45,9 +45,9 @@ from oc_jax.core.losses import (
     reward_hat,
     termination_advantage,
 )
-from oc_jax.core.selection import option_probs, option_value, take
 from oc_jax.core.networks import OptionCriticNets
 from oc_jax.core.rollout import Transition
+from oc_jax.core.selection import option_probs, option_value, take
 
 PER_OPTION = ("policy", "termination")  # param groups stacked over options (when present)
 

@@ -80,6 +80,7 @@ class Trainer(NamedTuple):
     nets: OptionCriticNets
     init: Callable[[jax.Array, HParams], TrainState]
     iteration: Callable[[TrainState, HParams], tuple[TrainState, dict]]
+    iteration_rollout: Callable[[TrainState, HParams], tuple[TrainState, dict, tuple]]
     train_chunk: Callable[[TrainState, HParams], tuple[TrainState, dict]]
     train: Callable[[jax.Array, HParams], tuple[TrainState, dict]]
 
@@ -100,6 +101,12 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
                           iteration=jnp.zeros((), jnp.int32))
 
     def iteration(state: TrainState, hp: HParams) -> tuple[TrainState, dict]:
+        state, metrics, _ = iteration_rollout(state, hp)
+        return state, metrics
+
+    def iteration_rollout(state: TrainState, hp: HParams
+                          ) -> tuple[TrainState, dict, tuple[Transition, StepLog]]:
+        """`iteration`, also returning its rollout (Transition [T, N], StepLog [T, N])."""
         rng, k_roll, k_upd = jax.random.split(state.rng, 3)
         actor, tr, log = rollout(env, nets, state.params, hp, state.actor, k_roll, t_len)
         active = nets.active(hp)  # [O] options in play (None: all)
@@ -113,7 +120,7 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
         n_active = None if active is None else hp.num_active_options
         metrics = {**rollout_metrics(tr, log, config.option_width, probs, n_active), **upd_metrics,
                    **env.episode_metrics(log.info, log.done), "env_steps": state.env_steps}
-        return state, metrics
+        return state, metrics, (tr, log)
 
     def run(state: TrainState, hp: HParams, n: int) -> tuple[TrainState, dict]:
         return jax.lax.scan(lambda s, _: iteration(s, hp), state, None, length=n)
@@ -124,7 +131,7 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
     def train(rng: jax.Array, hp: HParams) -> tuple[TrainState, dict]:
         return run(init(rng, hp), hp, config.num_iterations)
 
-    return Trainer(config, env, nets, init, iteration, train_chunk, train)
+    return Trainer(config, env, nets, init, iteration, iteration_rollout, train_chunk, train)
 
 
 def seed_keys(seed: int, num_seeds: int) -> jax.Array:

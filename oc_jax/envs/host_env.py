@@ -32,7 +32,6 @@ reused across runs of one static config in a process.
 from __future__ import annotations
 
 import time
-from typing import Any
 
 import jax
 import jax.numpy as jnp

@@ -32,7 +32,7 @@ from oc_jax.core.analysis import duration_bin_labels, option_segments
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
 
 PLOT_DIR = "plots"
-# State quantities plotted per env (columns of trace.csv, see oc_jax/report/evaluate.py STATE_QUANTITIES).
+# State quantities plotted per env (columns of trace.csv, see oc_jax/report/eval_files.py STATE_QUANTITIES).
 STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
                 "inverted_pendulum": ("pole_angle", "cart_position"),
                 "pyflyt:QuadX-Waypoints-v4": ("z",)}
@@ -293,7 +293,8 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
     """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
     import yaml
 
-    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.report.agent import EvalError
+    from oc_jax.report.eval_files import read_trace
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():

@@ -85,7 +85,7 @@ def gl_backend() -> str:
 def mj_model_of(env_name: str):
     """The MuJoCo model behind an MJX env (brax's `sys.mj_model`)."""
     from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
-    from oc_jax.report.evaluate import EvalError
+    from oc_jax.report.agent import EvalError
 
     if env_name not in BRAX_ENVS:
         raise EvalError(f"env '{env_name}' has no MuJoCo model to render (renderable: "
@@ -132,7 +132,8 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
     """`oc-jax render`: a video of evaluation episode `episode` -> the file written."""
     import yaml
 
-    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.report.agent import EvalError
+    from oc_jax.report.eval_files import read_trace
 
     run_dir, eval_dir = Path(run_dir), Path(eval_dir)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -163,7 +164,8 @@ def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: st
                     out: str | Path | None = None) -> Path:
     """PyFlyt (no MuJoCo model): the 3-D trajectory of an evaluation episode coloured by the active
     option, with the waypoints, as a PNG (`oc_jax.report.plots.plot_trajectory_3d`)."""
-    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.report.agent import EvalError
+    from oc_jax.report.eval_files import read_trace
     from oc_jax.report.plots import plot_trajectory_3d
 
     if not (eval_dir / "physics.npz").is_file():
