@@ -2,8 +2,9 @@
 
 For each vector mode (sync / async) and number of envs it measures, on this machine:
   * raw      -- `HostVecEnv.step` with uniform random actions in [-1, 1] (auto-resets included);
-  * acting   -- the adapter's rollout (policy step + env step + buffers), steps/s;
-  * training -- rollout + the shared learner update, steps/s (what a run gets);
+  * acting   -- the rollout of the training program (policy step + env step through the pool's
+                callback), steps/s: the time up to the update's last env step;
+  * training -- rollout + the shared learner update, steps/s (what a run gets: `HostDriver.chunk`);
 and prints one JSON row per setting (also written to --out).
 
     python experiments/bench_host.py --config configs/quadx_waypoints.yaml --num-envs 1 2 \\
@@ -25,9 +26,8 @@ from oc_jax.core.config import load, parse_overrides
 
 
 def bench(config, raw_steps: int, iterations: int) -> dict:
-    from oc_jax.core.train import seed_keys
     from oc_jax.envs.host import HostVecEnv
-    from oc_jax.run.host_train import HostTrainer
+    from oc_jax.run.drivers import HostDriver
 
     env = HostVecEnv(config.env, config.num_envs, config.episode_length, config.host_vector,
                      step_timeout=config.host_step_timeout or None)
@@ -44,24 +44,26 @@ def bench(config, raw_steps: int, iterations: int) -> dict:
     raw_s = time.perf_counter() - t
     env.close()
 
-    trainer = HostTrainer(config)
-    state = trainer.init(seed_keys(config.seed, 1)[0])
-    state, _, _ = trainer.iteration(state)  # warm-up (first dispatches)
-    trainer.timings = {"acting": 0.0, "update": 0.0}
+    driver = HostDriver(config)  # what `oc-jax train` runs: the one compiled rollout + update
+    driver.check(None)
+    state = driver.start()
+    state, _, _ = driver.chunk(state)  # warm-up (first dispatches)
+    driver.timings = {"acting": 0.0, "update": 0.0}
     t = time.perf_counter()
     for _ in range(iterations):
-        state, _, _ = trainer.iteration(state)
+        state, _, _ = driver.chunk(state)
     train_s = time.perf_counter() - t
-    trainer.close()
+    timings = driver.timings
+    driver.close()
     steps = iterations * config.horizon
     raw = (raw_steps // n) * n / raw_s
     return {"env": config.env, "vector": config.host_vector, "num_envs": n,
             "raw_steps_per_s": round(raw, 1),
             "raw_mean_episode_length": round((raw_steps // n) * n / max(episodes, 1), 1),
-            "acting_steps_per_s": round(steps / trainer.timings["acting"], 1),
+            "acting_steps_per_s": round(steps / timings["acting"], 1),
             "training_steps_per_s": round(steps / train_s, 1),
-            "update_seconds": round(trainer.timings["update"] / iterations, 2),
-            "acting_overhead": round(1 - steps / trainer.timings["acting"] / raw, 3),
+            "update_seconds": round(timings["update"] / iterations, 2),
+            "acting_overhead": round(1 - steps / timings["acting"] / raw, 3),
             "horizon": config.horizon, "platform": platform.platform()}
 
 

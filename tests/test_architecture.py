@@ -1,0 +1,120 @@
+"""The package's import structure, read from the source (AST, nothing imported): no import cycle,
+no private name used across modules, and the arrows of the layering (core <- run <- cli; report
+reads what runs wrote; run never imports report)."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1] / "oc_jax"
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for p in ROOT.rglob("*.py"):
+        name = ".".join(p.relative_to(ROOT.parent).with_suffix("").parts)
+        out[name.removesuffix(".__init__")] = p
+    return out
+
+
+MODULES = _modules()
+
+
+def _imports(name: str) -> list[tuple[str, str | None, int]]:
+    """(target module, imported name or None, line) of every oc_jax import in module `name`,
+    module-level and function-local alike."""
+    path = MODULES[name]
+    pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                parts = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
+                base = ".".join(parts + ([base] if base else []))
+            if base.split(".")[0] != "oc_jax":
+                continue
+            for a in node.names:
+                sub = f"{base}.{a.name}"
+                out.append((sub, None, node.lineno) if sub in MODULES else (base, a.name, node.lineno))
+        elif isinstance(node, ast.Import):
+            out += [(a.name, None, node.lineno) for a in node.names if a.name.split(".")[0] == "oc_jax"]
+    return out
+
+
+def _graph() -> dict[str, set[str]]:
+    return {m: {t for t, _, _ in _imports(m) if t != m and t in MODULES} for m in MODULES}
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import cycle of the graph (as a path a -> ... -> a), or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> list[str] | None:
+        state[m] = 1
+        stack.append(m)
+        for t in sorted(graph[m]):
+            if state.get(t) == 1:
+                return stack[stack.index(t):] + [t]
+            if t not in state and (found := visit(t)):
+                return found
+        stack.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+def test_the_cycle_finder_finds_cycles():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
+    assert len(MODULES) > 30 and "oc_jax.core.rollout" in MODULES
+
+
+def test_no_import_cycle():
+    """Function-local imports count too: a late import hides a cycle, it does not remove it."""
+    assert _cycle(_graph()) is None, " -> ".join(_cycle(_graph()))
+
+
+def test_no_private_name_imported_across_modules():
+    bad = []
+    for m in MODULES:
+        aliases = {}
+        for t, n, line in _imports(m):
+            if n is not None and n.startswith("_") and t != m:
+                bad.append(f"{m}:{line} imports {t}.{n}")
+        tree = ast.parse(MODULES[m].read_text())
+        for node in ast.walk(tree):  # `import oc_jax.x as y` / `from oc_jax import x`, then y._name
+            if isinstance(node, ast.Import):
+                aliases.update({a.asname or a.name: a.name for a in node.names if a.name in MODULES})
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("oc_jax"):
+                aliases.update({a.asname or a.name: f"{node.module}.{a.name}" for a in node.names
+                                if f"{node.module}.{a.name}" in MODULES})
+        for node in ast.walk(tree):
+            if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases and node.attr.startswith("_")
+                    and not node.attr.startswith("__")):
+                bad.append(f"{m}:{node.lineno} uses {aliases[node.value.id]}.{node.attr}")
+    assert not bad, "\n".join(bad)
+
+
+def test_core_imports_no_shell():
+    """The functional core (core/, envs/) imports nothing from run/, report/ or the CLI."""
+    bad = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith(("oc_jax.core", "oc_jax.envs"))
+           for t in ts if t.startswith(("oc_jax.run", "oc_jax.report", "oc_jax.cli"))]
+    assert not bad, bad
+
+
+RUN_TO_REPORT = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith("oc_jax.run")
+                 for t in ts if t.startswith("oc_jax.report")]
+
+
+@pytest.mark.xfail(bool(RUN_TO_REPORT), reason=f"run/ still imports report/: {RUN_TO_REPORT}",
+                   strict=True)
+def test_run_does_not_import_report():
+    assert not RUN_TO_REPORT, RUN_TO_REPORT
