@@ -99,7 +99,7 @@ def arrive(nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState, o
            rng: jax.Array, learn_stats: bool = True) -> tuple[NormState, Arrival]:
     """From the env's raw outputs of one step (final_obs: true s_{t+1} [N, D]; reset_obs: the
     observation the env continues from; reward, done [N]) to the agent's arrival: normalisers
-    updated (normalize.py), then `after_step`. Used by every env driver. learn_stats=False
+    updated (normalize.py), then `after_step`. Used by `rollout` (every env). learn_stats=False
     (evaluation) keeps the normaliser statistics frozen, like SB3's VecNormalize(training=False)."""
     if learn_stats:
         norm = update_obs(norm, reset_obs)
