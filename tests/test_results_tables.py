@@ -173,6 +173,6 @@ def test_the_check_fails_on_a_wrong_number():
     """The README's former QuadX row (the last bin's values, not the last-10 % finals) fails."""
     old = "| QuadX-Waypoints (twin) | 1 / 2 options (16 seeds) | 64.9 [46.6, 83.3] / 74.9 [55.0, 94.9] |"
     expected = [headline("quadx_waypoints", c) for c in ("1 option", "2 options")]
-    assert len(cell_errors(old, expected)) == 2
+    assert len(cell_errors(old, expected)) == 4  # both means and both intervals
     assert cell_errors(old.replace("64.9 [46.6, 83.3] / 74.9 [55.0, 94.9]",
                                    "58.0 [37.8, 73.0] / 67.6 [54.1, 82.5]"), expected) == []
