@@ -176,3 +176,28 @@ def test_the_check_fails_on_a_wrong_number():
     assert len(cell_errors(old, expected)) == 4  # both means and both intervals
     assert cell_errors(old.replace("64.9 [46.6, 83.3] / 74.9 [55.0, 94.9]",
                                    "58.0 [37.8, 73.0] / 67.6 [54.1, 82.5]"), expected) == []
+
+
+def _pendulum_row(curve: str) -> list[str]:
+    """Figure 2's pendulum seeds -> the cells of docs/options.md's late-dips table: median first
+    bin >= 950, seeds holding >= 950 from their first crossing, >= 950 over the second half, final
+    >= 950, final IQM, worst seed's final."""
+    y = _seeds_csv(RES / "figures/figure2_seeds.csv")[("inverted_pendulum", curve)]
+    steps = 5000 * np.arange(1, y.shape[1] + 1)
+    first, holds = [], 0
+    for row in y:
+        ok = np.flatnonzero(np.nan_to_num(row, nan=-1.0) >= 950)
+        first.append(steps[ok[0]] if len(ok) else np.inf)
+        holds += int(len(ok) > 0 and np.all(row[ok[0]:] >= 950))
+    late = int(np.all(y[:, y.shape[1] // 2:] >= 950, axis=1).sum())
+    fin = stats.final_returns(y)
+    n = len(y)
+    return [f"{np.median(first) / 1000:.0f}k", f"{holds}/{n}", f"{late}/{n}",
+            f"{int((fin >= 950).sum())}/{n}", f"{float(stats.iqm(fin)):.1f}", f"{fin.min():.1f}"]
+
+
+@pytest.mark.parametrize("key,curve", [("| Figure 2 (64 × 32", "ours: PPO"),
+                                       ("| SB3 PPO, InvertedPendulum-v5 (Figure 2)", "SB3 PPO")])
+def test_options_late_dips_rows_match_figure2s_seeds(key, curve):
+    cells = [c.strip().strip("*") for c in _line("docs/options.md", key).split("|")[2:-1]]
+    assert cells == _pendulum_row(curve)
