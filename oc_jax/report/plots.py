@@ -32,7 +32,7 @@ from oc_jax.core.analysis import duration_bin_labels, option_segments
 from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, atomic_file, open_folder
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
 
-# State quantities plotted per env (columns of trace.csv, see oc_jax/report/evaluate.py STATE_QUANTITIES).
+# State quantities plotted per env (columns of trace.csv, see oc_jax/report/eval_files.py STATE_QUANTITIES).
 STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
                 "inverted_pendulum": ("pole_angle", "cart_position"),
                 "pyflyt:QuadX-Waypoints-v4": ("z",)}
@@ -303,7 +303,7 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
     """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
     import yaml
 
-    from oc_jax.report.evaluate import EvalError
+    from oc_jax.report.agent import EvalError
 
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
@@ -319,7 +319,8 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
 
 def _plot_options(run_dir: Path, out: Path, cfg: dict[str, Any], eval_dir: str | Path | None,
                   episode: int) -> list[Path]:
-    from oc_jax.report.evaluate import EvalError, read_trace
+    from oc_jax.report.agent import EvalError
+    from oc_jax.report.eval_files import read_trace
 
     env, n_opt = cfg["env"], int(cfg["num_options"])
     written = []
