@@ -23,6 +23,21 @@ Selection (`select`), decided before the search ran:
     python experiments/option_search.py select DIR        # writes DIR/search.md and DIR/search.json
 
 Validation on fresh seeds is a separate `oc-jax train` / sweep with `--set seed=100` (docs/options.md).
+
+The remedy search (`run --search remedies`, `select --search remedies`; docs/options.md, "The
+remedy search"): per task, the collapse remedies on top of configs/oc_mujoco.yaml with the
+diagnostics on, in two programs (interest functions are a static switch):
+
+    softmax:   diversity_coef x option_ent_floor  (DEOC reward; entropy floor on pi_Omega)
+    interest:  interest functions on, nothing else changed
+
+Its rule, fixed before its runs: per task, each setting's final IQM over seeds (final = mean
+5000-step-binned return over the last 10 %), divided by the IQM of the unchanged setting (the first
+cell: diversity 0, floor 0, no interest); a setting is *eligible* if its options are distinct
+(`keeps_options`) in >= 3/4 of the seeds on every task; the eligible setting with the highest mean
+normalised IQM over tasks wins (ties: more distinct seeds). If none is eligible, the best
+normalised IQM is reported with its distinct counts and the rule says that no setting met the
+constraint.
 """
 
 from __future__ import annotations
@@ -46,6 +61,11 @@ GRIDS: dict[str, dict[str, list[Any]]] = {
     "softmax": {"deliberation_cost": [0.0, 0.01, 0.1], "eta": [0.01, 0.1],
                 "option_ent_coef": [0.01, 0.1]},
 }
+REMEDY_GRIDS: dict[str, tuple[dict[str, Any], dict[str, list[Any]]]] = {  # family -> (set, grid)
+    "softmax": ({}, {"diversity_coef": [0.0, 0.05], "option_ent_floor": [0.0, 0.4]}),
+    "interest": ({"interest": True}, {"diversity_coef": [0.0]}),
+}
+DISTINCT_SHARE = 0.75  # the remedy search's constraint: distinct options in >= 3/4 of the seeds
 BASE = ROOT / "configs" / "oc_mujoco.yaml"
 USAGE_MIN, DURATION_MIN = 0.10, 5.0
 
@@ -70,7 +90,67 @@ def setting_scores(rows: list[dict[str, Any]]) -> dict[str, Any]:
     auc = np.nanmean(curves, axis=1)
     keep = [keeps_options([r for r in rows if r["seed"] == s]) for s in seeds]
     return {"seeds": seeds, "final": float(np.mean(final)), "auc": float(np.mean(auc)),
-            "keeps": int(sum(keep)), "keeps_all": all(keep)}
+            "keeps": int(sum(keep)), "keeps_all": all(keep),
+            "final_iqm": float(stats.iqm(np.asarray(final, float))),
+            "finals": [float(x) for x in final], "distinct": [bool(k) for k in keep]}
+
+
+def select_remedies(dirs: list[Path]) -> dict[str, Any]:
+    """The remedy search's rule (module docstring) over its sweep folders (task x family)."""
+    from oc_jax.run import sweep as sw
+
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    for d in dirs:
+        spec = sw.read_spec(d)
+        task = spec.base["env"]
+        fam = "interest" if spec.base.get("interest") else "softmax"
+        for label, rows in sw.curves(d).items():
+            key = "interest" if fam == "interest" else label
+            table.setdefault(key, {})[task] = setting_scores(rows)
+    return remedy_rule(table)
+
+
+def remedy_rule(table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """The rule on {setting label: {task: setting_scores}}; the baseline is the label whose grid
+    values are all 0 (not "interest")."""
+    tasks = sorted({t for v in table.values() for t in v})
+    complete = {k: v for k, v in table.items() if all(t in v for t in tasks)}
+    base_key = next((k for k in complete if k != "interest"
+                     and all(float(x.split("=")[1]) == 0.0 for x in k.split(", "))), None)
+    norm: dict[str, float] = {}
+    for k, v in complete.items():
+        ratios = [v[t]["final_iqm"] / complete[base_key][t]["final_iqm"] if base_key else np.nan
+                  for t in tasks]
+        norm[k] = float(np.mean(ratios))
+    eligible = [k for k, v in complete.items()
+                if all(x["keeps"] >= DISTINCT_SHARE * len(x["seeds"]) for x in v.values())]
+    pool = eligible or list(complete)
+
+    def key(k):
+        return (-norm[k], -sum(x["keeps"] for x in complete[k].values()))
+
+    best = min(pool, key=key) if pool else None
+    return {"tasks": tasks, "settings": table, "normalised_iqm": norm, "baseline": base_key,
+            "eligible": eligible, "best": best, "rule_fallback": not eligible}
+
+
+def write_remedy_selection(out: Path, sel: dict[str, Any]) -> str:
+    head = " | ".join(f"{t}: final IQM / distinct seeds" for t in sel["tasks"])
+    lines = [f"| setting | IQM / baseline (mean over tasks) | {head} |",
+             "|---|---|" + "---|" * len(sel["tasks"])]
+    for k in sorted(sel["normalised_iqm"], key=lambda k: -sel["normalised_iqm"][k]):
+        cells = [f"{v['final_iqm']:.0f} / {v['keeps']}/{len(v['seeds'])}"
+                 for v in (sel["settings"][k][t] for t in sel["tasks"])]
+        mark = " **(selected)**" if k == sel["best"] else ""
+        mark += " (baseline)" if k == sel["baseline"] else ""
+        lines.append(f"| {k}{mark} | {sel['normalised_iqm'][k]:.3f} | " + " | ".join(cells) + " |")
+    if sel["rule_fallback"]:
+        lines.append(f"\nNo setting had distinct options in >= {DISTINCT_SHARE:.0%} of the seeds on "
+                     "every task; the best normalised IQM is marked.")
+    md = "\n".join(lines) + "\n"
+    (out / "remedies.md").write_text(md)
+    (out / "remedies.json").write_text(json.dumps(sel, indent=1, default=float) + "\n")
+    return md
 
 
 def select(dirs: list[Path]) -> dict[str, Any]:
@@ -119,23 +199,28 @@ def write_selection(out: Path, sel: dict[str, Any]) -> str:
 
 
 def run(tasks: list[str], out: Path, steps: int, seeds: int, options: int,
-        policies: list[str], extra: dict[str, Any]) -> int:
+        policies: list[str], extra: dict[str, Any], search: str = "policy") -> int:
     from oc_jax.run import sweep as sw
 
+    families = ({p: ({"option_policy": p}, GRIDS[p]) for p in policies} if search == "policy"
+                else REMEDY_GRIDS)
+    diag = {} if search == "policy" else {"diagnostics": True}
     for t in tasks:
-        for pol in policies:
-            d = out / f"{t}-{pol}"
+        for fam, (sets, grid) in families.items():
+            d = out / f"{t}-{fam}"
             if not (d / sw.SWEEP_FILE).is_file():
                 spec = sw.make_spec(config=str(BASE), overrides={"env": t, "total_steps": steps,
-                                                                 "num_options": options,
-                                                                 "option_policy": pol, **extra},
-                                    seeds=seeds, grid=GRIDS[pol])
+                                                                 "num_options": options, **diag,
+                                                                 **sets, **extra},
+                                    seeds=seeds, grid=grid)
                 d.mkdir(parents=True, exist_ok=True)
                 sw.write_spec(spec, d)
             s = sw.run_sweep(None, d, resume=True, progress=False)
             if s["interrupted"] is not None:
                 return 128 + s["interrupted"]
-    print(write_selection(out, select(sorted(p for p in out.iterdir() if (p / sw.SWEEP_FILE).is_file()))))
+    dirs = sorted(p for p in out.iterdir() if (p / sw.SWEEP_FILE).is_file())
+    print(write_selection(out, select(dirs)) if search == "policy"
+          else write_remedy_selection(out, select_remedies(dirs)))
     return 0
 
 
@@ -150,8 +235,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--options", type=int, default=2)
     r.add_argument("--policies", nargs="+", default=list(GRIDS), choices=list(GRIDS))
     r.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend")
+    r.add_argument("--search", choices=("policy", "remedies"), default="policy")
     s = sub.add_parser("select")
     s.add_argument("dirs", nargs="+", type=Path, help="search folder, or its sweep folders")
+    s.add_argument("--search", choices=("policy", "remedies"), default="policy")
     a = p.parse_args(argv)
     if a.cmd == "select":
         from oc_jax.run import sweep as sw
@@ -160,11 +247,13 @@ def main(argv: list[str] | None = None) -> int:
                                              else sorted(x for x in d.iterdir()
                                                          if (x / sw.SWEEP_FILE).is_file()))]
         out = a.dirs[0] if len(a.dirs) == 1 and not (a.dirs[0] / sw.SWEEP_FILE).is_file() else dirs[0]
-        print(write_selection(out, select(dirs)))
+        print(write_selection(out, select(dirs)) if a.search == "policy"
+              else write_remedy_selection(out, select_remedies(dirs)))
         return 0
     from oc_jax.core.config import parse_overrides
 
-    return run(a.tasks, a.out, a.steps, a.seeds, a.options, a.policies, parse_overrides(a.set))
+    return run(a.tasks, a.out, a.steps, a.seeds, a.options, a.policies, parse_overrides(a.set),
+               a.search)
 
 
 if __name__ == "__main__":

@@ -27,3 +27,29 @@ def test_setting_scores_area_and_final():
     s = search.setting_scores(_rows(0, [0.5, 0.5], 9.0) + _rows(1, [1.0, 0.0], 9.0, ret=2.0))
     assert s["keeps"] == 1 and not s["keeps_all"] and s["seeds"] == [0, 1]
     assert s["final"] > s["auc"] > 0  # rising curves: the end is above the average
+
+
+def _scores(iqm, keeps, n=4):
+    return {"final_iqm": iqm, "keeps": keeps, "seeds": list(range(n))}
+
+
+def test_remedy_rule_normalises_by_the_baseline_and_requires_distinct_options():
+    base = "diversity_coef=0.0, option_ent_floor=0.0"
+    table = {
+        base: {"hopper": _scores(1000, 4), "walker2d": _scores(2000, 1)},
+        "diversity_coef=0.05, option_ent_floor=0.0": {"hopper": _scores(1500, 4),
+                                                       "walker2d": _scores(3000, 2)},  # best, not distinct
+        "diversity_coef=0.0, option_ent_floor=0.4": {"hopper": _scores(1100, 3),
+                                                      "walker2d": _scores(2100, 3)},
+        "interest": {"hopper": _scores(900, 4), "walker2d": _scores(1800, 4)},
+    }
+    sel = search.remedy_rule(table)
+    assert sel["baseline"] == base
+    assert abs(sel["normalised_iqm"]["interest"] - 0.9) < 1e-9
+    assert sorted(sel["eligible"]) == ["diversity_coef=0.0, option_ent_floor=0.4", "interest"]
+    assert sel["best"] == "diversity_coef=0.0, option_ent_floor=0.4" and not sel["rule_fallback"]
+    for k in table:  # nobody distinct enough: the best normalised IQM, flagged
+        for t in table[k]:
+            table[k][t]["keeps"] = 0
+    sel = search.remedy_rule(table)
+    assert sel["rule_fallback"] and sel["best"] == "diversity_coef=0.05, option_ent_floor=0.0"

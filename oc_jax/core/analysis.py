@@ -24,6 +24,26 @@ evaluation trace on the host (`oc_jax.report.evaluate`). The statistics, per hor
                                         duration is <= 1.5 steps (options became primitive
                                         actions); always 0.0 with one option.
 
+With config `diagnostics` on, `option_diagnostics` adds the collapse diagnostics (keys ``diag/...``):
+
+* ``diag/beta_by_region`` [O, R]    -- mean beta_w(s_{t+1}) of *every* option w (active or not) at
+                                       non-final arrivals, split into R = `NUM_REGIONS` value regions;
+* ``diag/usage_by_region`` [O, R]   -- share of those arrivals made while w was active, per region;
+* ``diag/region_edges`` [R - 1]     -- the region boundaries: the terciles, within this horizon, of
+                                       V_Omega(s_{t+1}) = sum_w pi_Omega(w|s') Q_Omega(s', w) (low /
+                                       middle / high value; a cheap, task-agnostic partition of the
+                                       visited states that moves with the critic);
+* ``diag/nongreedy_rate``           -- share of within-episode re-choices (w_t terminated at a
+                                       non-final s_{t+1}) whose new option w_{t+1} is not
+                                       argmax_w Q_Omega(s_{t+1}, w) (epsilon-greedy: about
+                                       epsilon (k - 1) / k; softmax / interest: what they pick);
+* ``diag/q_gap``                    -- mean over non-final arrivals of the gap between the best and
+                                       the second-best active option's Q_Omega(s_{t+1}, .) (NaN with
+                                       one option);
+* ``diag/q_by_option`` [O]          -- mean Q_Omega(s_{t+1}, w) per option at those arrivals.
+
+The learner adds the per-option advantage scale (`oc_jax.core.learner.advantage_diagnostics`).
+
 Empty means are NaN (e.g. no option ended in the trace). With a padded option axis (config
 `max_options`) the [O] statistics are max_options wide, inactive options reading 0 (usage, histogram)
 or NaN (means); `cut_options` cuts them back to a run's own k (`PER_OPTION_KEYS`).
@@ -41,7 +61,11 @@ DURATION_BIN_EDGES = (1, 2, 3, 5, 9, 17, 33, 65, 129, 257, 513, 1025)
 NUM_DURATION_BINS = len(DURATION_BIN_EDGES)
 COLLAPSE_USAGE = 0.95  # one option on more than this share of steps
 COLLAPSE_DURATION = 1.5  # mean option duration at or below this many steps
-PER_OPTION_KEYS = ("option_usage", "option_duration_by_option", "option_duration_hist", "option_beta")
+NUM_REGIONS = 3  # value terciles of the diagnostics
+PER_OPTION_KEYS = ("option_usage", "option_duration_by_option", "option_duration_hist", "option_beta",
+                   "diag/beta_by_region", "diag/usage_by_region", "diag/q_by_option",
+                   "diag/adv_mean_by_option", "diag/adv_abs_by_option", "diag/adv_std_by_option",
+                   "diag/term_adv_by_option", "diag/sample_share_by_option")
 
 
 def cut_options(metrics: dict, k: int, axis: int = 0) -> dict:
@@ -127,6 +151,52 @@ def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: ja
         "switch_rate": masked_mean(switched.astype(jnp.float32), cont),
         "option_entropy": masked_mean(entropy(option_probs), live),
         "option_collapse": collapse.astype(jnp.float32),
+    }
+
+
+def option_diagnostics(option: jax.Array, next_option: jax.Array, option_terminated: jax.Array,
+                       done: jax.Array, next_q: jax.Array, next_beta: jax.Array,
+                       option_probs: jax.Array, num_options: int,
+                       active: jax.Array | None = None) -> dict[str, jax.Array]:
+    """The collapse diagnostics of one horizon (module docstring, ``diag/...``).
+
+    option [T, N]: w_t; next_option [T, N]: w_{t+1} (the option the actor carries into step t+1),
+    or [T - 1, N] (w_1 .. w_{T-1}: the re-choice after the last step is then not counted);
+    option_terminated [T, N] bool: w_t terminated at a non-final s_{t+1}; done [T, N] bool;
+    next_q, next_beta, option_probs [T, N, O]: Q_Omega, beta and pi_Omega at s_{t+1};
+    active [O] bool (padded option axis; None: all options).
+    """
+    on = jnp.ones((num_options,), bool) if active is None else active
+    if next_option.shape[0] == option.shape[0] - 1:
+        next_option = jnp.concatenate([next_option, option[-1:]])
+        option_terminated = jnp.asarray(option_terminated).at[-1].set(False)
+    live = ~done
+    v = jnp.sum(option_probs * next_q, axis=-1)  # V_Omega(s') [T, N]
+    vl = jnp.where(live, v, jnp.nan).ravel()
+    edges = jnp.nanquantile(vl, jnp.arange(1, NUM_REGIONS) / NUM_REGIONS)  # [R - 1]
+    region = jnp.searchsorted(edges, v, side="right")  # [T, N] in 0 .. R-1
+    in_region = (region[..., None] == jnp.arange(NUM_REGIONS)) & live[..., None]  # [T, N, R]
+    onehot = jax.nn.one_hot(option, num_options, dtype=jnp.float32)  # [T, N, O]
+    mask = jnp.broadcast_to(in_region[..., None, :], next_beta.shape + (NUM_REGIONS,))
+    beta_reg = masked_mean(next_beta[..., None], mask, axis=(0, 1))  # [O, R]
+    usage_reg = masked_mean(onehot[..., None], mask, axis=(0, 1))  # [O, R]
+    q_masked = jnp.where(on, next_q, -jnp.inf)
+    greedy = jnp.argmax(q_masked, axis=-1)
+    nongreedy = masked_mean((next_option != greedy).astype(jnp.float32), option_terminated)
+    top = jnp.max(q_masked, axis=-1)
+    second = jnp.max(jnp.where(jax.nn.one_hot(greedy, num_options, dtype=bool), -jnp.inf, q_masked),
+                     axis=-1)
+    gap = masked_mean(jnp.where(jnp.isfinite(second), top - second, 0.0), live)
+    gap = jnp.where(on.sum() > 1, gap, jnp.nan)
+    nan_off = lambda x: jnp.where(on.reshape(on.shape + (1,) * (x.ndim - 1)), x, jnp.nan)  # noqa: E731
+    return {
+        "diag/beta_by_region": nan_off(beta_reg),
+        "diag/usage_by_region": nan_off(usage_reg),
+        "diag/region_edges": edges,
+        "diag/nongreedy_rate": nongreedy,
+        "diag/q_gap": gap,
+        "diag/q_by_option": nan_off(masked_mean(next_q, jnp.broadcast_to(live[..., None], next_q.shape),
+                                                axis=(0, 1))),
     }
 
 

@@ -65,6 +65,8 @@ class Config:
     reset_pool: bool = False  # device envs: auto-reset states drawn once per rollout, not every step
     max_options: int | None = None  # network width; None: num_options (set: num_options is traced)
     physics: str = "auto"  # MuJoCo envs: auto | native (MuJoCo C, CPU) | mjx (envs/registry.py)
+    interest: bool = False  # interest functions I_w(s) over the policy over options (Khetarpal 2020)
+    diagnostics: bool = False  # log the collapse diagnostics (diag/* metrics) every update
     # --- traced: hyper-parameters (HParams) ---------------------------------------------------
     lr: float = 3e-4
     epsilon: float = 0.15  # epsilon-greedy policy over options
@@ -77,6 +79,9 @@ class Config:
     gae_lambda: float = 0.95  # lambda of the lambda-returns (advantage: gae); 0 gives one_step
     vf_coef: float = 1.0  # critic loss weight (matters with grad_clip: global; PPO uses 0.5)
     option_ent_coef: float = 0.01  # entropy bonus of the softmax policy over options
+    option_ent_floor: float = 0.0  # h_min (nats): hinge penalty below it on H(pi_Omega) (0: off)
+    option_ent_floor_coef: float = 1.0  # weight of the entropy-floor hinge
+    diversity_coef: float = 0.0  # tau of DEOC's reward r~ = (1 - tau) r + tau D(s) (0: off)
     normalize_obs: bool = False  # running mean/std observation normalisation (clipped to +-10)
     normalize_reward: bool = False  # scale rewards by the running std of the discounted return
     normalize_advantage: bool = False  # per-minibatch advantage standardisation
@@ -147,6 +152,9 @@ class HParams:
     gae_lambda: jnp.ndarray
     vf_coef: jnp.ndarray
     option_ent_coef: jnp.ndarray
+    option_ent_floor: jnp.ndarray
+    option_ent_floor_coef: jnp.ndarray
+    diversity_coef: jnp.ndarray
     normalize_obs: jnp.ndarray  # switches: 0.0 off / 1.0 on
     normalize_reward: jnp.ndarray
     normalize_advantage: jnp.ndarray
@@ -237,7 +245,7 @@ def _validate(c: Config) -> None:
         _check(c.max_options in (None, 1), "max_options", "unset or 1 with algo: ppo", c.max_options)
         _check(c.option_policy == "epsilon_greedy", "option_policy",
                "epsilon_greedy with algo: ppo (one option: nothing to choose)", c.option_policy)
-    for name in ("tensorboard", "reset_pool") + TRACED_SWITCHES:
+    for name in ("tensorboard", "reset_pool", "interest", "diagnostics") + TRACED_SWITCHES:
         _check(isinstance(getattr(c, name), bool), name, "true or false", getattr(c, name))
     for name in tuple(n for n in TRACED_FIELDS if n not in TRACED_SWITCHES) + ("init_log_std",):
         v = getattr(c, name)
@@ -259,6 +267,13 @@ def _validate(c: Config) -> None:
     _check(c.vf_coef >= 0 and math.isfinite(c.vf_coef), "vf_coef", "a finite number >= 0", c.vf_coef)
     _check(c.option_ent_coef >= 0 and math.isfinite(c.option_ent_coef), "option_ent_coef",
            "a finite number >= 0", c.option_ent_coef)
+    _check(c.option_ent_floor >= 0 and math.isfinite(c.option_ent_floor), "option_ent_floor",
+           "a finite number >= 0 (nats; 0: off)", c.option_ent_floor)
+    _check(c.option_ent_floor_coef >= 0 and math.isfinite(c.option_ent_floor_coef),
+           "option_ent_floor_coef", "a finite number >= 0", c.option_ent_floor_coef)
+    _check(0.0 <= c.diversity_coef <= 1.0, "diversity_coef", "in [0, 1]", c.diversity_coef)
+    _check(not c.interest or c.algo == "oc", "interest", "false with algo: ppo (one option: nothing "
+           "to choose)", c.interest)
     _check(c.devices == "all" or (isinstance(c.devices, int) and not isinstance(c.devices, bool)
                                   and c.devices >= 1), "devices", "'all' or an integer >= 1", c.devices)
     _check(c.host_vector in HOST_VECTORS, "host_vector", f"one of {', '.join(HOST_VECTORS)}",
@@ -459,6 +474,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "physics": ("MuJoCo envs: the physics engine; auto: native on a CPU device, mjx elsewhere; native: "
                 "MuJoCo's C engine through a callback (CPU only); mjx: MJX (brax ports: mjx only)",
                 " / ".join(("auto", "native", "mjx"))),
+    "interest": ("interest functions I_w(s) in (0, 1) that reweight the policy over options, "
+                 "pi_I(w|s) ~ I_w(s) pi_Omega(w|s), learned by the interest gradient (Khetarpal et al. "
+                 "2020; docs/options.md)", _BOOL),
+    "diagnostics": ("log the collapse diagnostics every update: per-option advantage scale, "
+                    "termination and usage by value region, non-greedy picks, Q_Omega gap "
+                    "(diag/* metrics; docs/options.md)", _BOOL),
     "lr": ("Adam learning rate", "number > 0"),
     "epsilon": ("epsilon of the epsilon-greedy policy over options", "number in [0, 1]"),
     "eta": ("termination margin, eq. (2)", _NUM),
@@ -471,6 +492,12 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "gae_lambda": ("lambda of the lambda-returns (advantage: gae); 0 gives one_step", "number in [0, 1]"),
     "vf_coef": ("critic loss weight (matters with global_grad_clip; PPO uses 0.5)", "number >= 0"),
     "option_ent_coef": ("entropy bonus of the softmax policy over options", "number >= 0"),
+    "option_ent_floor": ("h_min: hinge penalty coef * max(0, h_min - H(pi_Omega(.|s'))) on the policy "
+                         "over options' entropy (softmax or interest; 0: off)", "number >= 0 (nats)"),
+    "option_ent_floor_coef": ("weight of the option-entropy floor's hinge", "number >= 0"),
+    "diversity_coef": ("tau of the Diversity-Enriched Option-Critic reward (1 - tau) r + tau D(s), "
+                       "D = mean pairwise KL between the options' action distributions (0: off)",
+                       "number in [0, 1]"),
     "normalize_obs": ("running mean/std observation normalisation (clipped to +-10)", _BOOL),
     "normalize_reward": ("scale rewards by the running std of the discounted return", _BOOL),
     "normalize_advantage": ("per-minibatch advantage standardisation", _BOOL),

@@ -10,7 +10,8 @@ sum of the options' losses. The result equals a per-option loop for pi and beta 
 (tests/test_learner.py).
 
 Targets (`prepare`): the paper's one-step Q_U (`advantage: one_step`) or option-aware lambda-returns
-(`advantage: gae`, lambda = hp.gae_lambda), from the acting-time networks, fixed over the K epochs.
+(`advantage: gae`, lambda = hp.gae_lambda), from the acting-time networks, fixed over the K epochs;
+with `diversity_coef` > 0 their reward is DEOC's r~ = (1 - tau) r + tau D(s_t) (losses.py).
 Gradient clipping: each network (and each option) is clipped to max_grad_norm, or, with the traced
 switch `global_grad_clip`, the norm of all gradients together is, as PPO implementations do.
 `anneal_lr` scales lr linearly to 0 over the run (train.lr_schedule passes the scale).
@@ -40,10 +41,13 @@ from oc_jax.core.losses import (
     LossInputs,
     bootstrap_value,
     continuation,
+    diversity_reward,
     lambda_returns,
     option_critic_loss,
+    option_diversity,
     option_probs,
     option_value,
+    per_option_mean,
     reward_hat,
     take,
     termination_advantage,
@@ -160,9 +164,14 @@ def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams
             advantage: str = "one_step") -> LossInputs:
     """Fix this update's targets with the rollout-time networks, then flatten [T, N] -> [B]."""
     active = nets.active(hp)  # [O] options in play (None: all)
-    v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q, active)  # [T, N]
+    v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q, active, hp.epsilon)  # [T, N]
     cont = continuation(batch.next_q, batch.next_beta, batch.option, v_star)  # U(s', w)
-    r_hat = reward_hat(batch.reward, batch.option_terminated, hp.deliberation_cost)
+    # DEOC (diversity_coef > 0): r~ = (1 - tau) r + tau D(s_t), D from the acting-time policies
+    mean, log_std = nets.pi(params, batch.obs)  # [T, N, O, A], [O, A]
+    diversity = option_diversity(mean.reshape((-1,) + mean.shape[2:]), log_std, active
+                                 ).reshape(batch.reward.shape)
+    reward = diversity_reward(batch.reward, diversity, hp.diversity_coef)
+    r_hat = reward_hat(reward, batch.option_terminated, hp.deliberation_cost)
     if advantage == "gae":
         target = lambda_returns(r_hat, batch.terminated, batch.terminated | batch.truncated, cont,
                                 hp.gamma, hp.gae_lambda)
@@ -199,10 +208,30 @@ def sgd_step(nets: OptionCriticNets, params: dict, opt_state: dict, mb: LossInpu
     return fg.tree(p), fg.tree_state(s), m
 
 
+def advantage_diagnostics(data: LossInputs, num_options: int) -> dict[str, jax.Array]:
+    """Per-option scale of this update's fixed advantages and termination advantages ([O] each;
+    NaN for an option with no samples): mean A, mean |A| and std A over each option's own samples,
+    and mean (Q(s', w) - V(s') + eta) over its non-terminal arrivals (> 0 pushes beta_w down,
+    eq. 2), plus each option's share of the samples. data: the flat [B] `prepare` output."""
+    a = data.advantage
+    mean, n = per_option_mean(a, data.option, num_options)
+    mean_abs, _ = per_option_mean(jnp.abs(a), data.option, num_options)
+    mean_sq, _ = per_option_mean(jnp.square(a), data.option, num_options)
+    live = 1.0 - data.terminated.astype(a.dtype)
+    term, n_live = per_option_mean(data.termination_advantage, data.option, num_options, weight=live)
+    nan = lambda x, c: jnp.where(c > 0, x, jnp.nan)  # noqa: E731
+    return {"diag/adv_mean_by_option": nan(mean, n), "diag/adv_abs_by_option": nan(mean_abs, n),
+            "diag/adv_std_by_option": nan(jnp.sqrt(jnp.maximum(mean_sq - mean**2, 0.0)), n),
+            "diag/term_adv_by_option": nan(term, n_live),
+            "diag/sample_share_by_option": n / jnp.maximum(n.sum(), 1.0)}
+
+
 def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transition, hp: HParams,
            rng: jax.Array, epochs: int, num_minibatches: int, advantage: str = "one_step",
-           lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict, dict]:
-    """K epochs x M shuffled minibatches over one horizon of transitions -> (params, opt, metrics)."""
+           lr_scale: jax.Array | float = 1.0,
+           diagnostics: bool = False) -> tuple[dict, dict, dict]:
+    """K epochs x M shuffled minibatches over one horizon of transitions -> (params, opt, metrics).
+    `diagnostics` (static) adds `advantage_diagnostics` of the fixed targets."""
     data = prepare(nets, params, batch, hp, advantage)
     n = data.obs.shape[0]
     fg = FlatGroups.of(params)  # parameters and Adam moments stay flat through the K x M steps
@@ -229,6 +258,8 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
     metrics = jax.tree.map(lambda t: t / (epochs * num_minibatches), total)  # means over K x M steps
     metrics["adv/mean"], metrics["adv/std"] = data.advantage.mean(), data.advantage.std()
     metrics["q_u/mean"] = data.target.mean()
+    if diagnostics:
+        metrics.update(advantage_diagnostics(data, nets.num_options))
     return params, opt_state, metrics
 
 

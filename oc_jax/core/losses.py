@@ -18,6 +18,11 @@ bootstrapping (`advantage: gae`, PPOC), a learned softmax policy over options (`
 softmax`, PPOC), PPO's clipped value loss and per-minibatch advantage standardisation. With one option
 and no terminations the same functions are exactly PPO with GAE (`algo: ppo`).
 
+Collapse remedies (each off by default; docs/algorithm.md, "Collapse remedies"): DEOC's diversity
+reward (`option_diversity`, `diversity_reward`; Kamat & Precup 2020), interest functions over the
+policy over options (`policy_logits`; Khetarpal et al. 2020) and an entropy floor on a learned
+policy over options (`entropy_floor_loss`).
+
 Padded option axis (config `max_options`): the functions over options take `active`, an [O] bool
 mask of the options in play (None: all). Inactive options are excluded from the epsilon-greedy
 argmax and its uniform draw, from max Q, V_Omega and the softmax policy over options; their losses
@@ -83,21 +88,42 @@ def sample_option(rng: jax.Array, logits: jax.Array, active: jax.Array | None = 
     return draws[idx].astype(jnp.int32)
 
 
+def policy_logits(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
+                  epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array | None:
+    """Logits of pi_Omega(.|s) when it is a categorical over logits, None for the plain epsilon-greedy
+    policy over options: obs [..., D], q [..., O] -> [..., O] (unmasked; callers mask `active`).
+
+    * softmax (PPOC): the selector's logits;
+    * with interest functions (Khetarpal et al. 2020, eq. 3: pi_I(w|s) = I_w(s) pi_Omega(w|s) /
+      sum_w' I_w'(s) pi_Omega(w'|s)): log pi_Omega + log I_w(s), i.e. the selector's logits (softmax)
+      or log epsilon-greedy(Q) (no gradient reaches Q through the argmax) plus log sigmoid(z_w(s)).
+    """
+    if nets.interest is None:
+        return None if nets.selector is None else nets.option_logits(params, obs)
+    base = (nets.option_logits(params, obs) if nets.selector is not None
+            else jnp.log(jnp.maximum(epsilon_greedy_probs(q, epsilon, active), 1e-30)))
+    return base + jax.nn.log_sigmoid(nets.interest_logits(params, obs))
+
+
 def option_probs(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
                  epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """pi_Omega(.|s) of the active policy over options: obs [..., D], q [..., O] -> [..., O]."""
-    if nets.selector is None:
+    """pi_Omega(.|s) of the active policy over options (pi_I with interest functions):
+    obs [..., D], q [..., O] -> [..., O]."""
+    logits = policy_logits(nets, params, obs, q, epsilon, active)
+    if logits is None:
         return epsilon_greedy_probs(q, epsilon, active)
-    return jax.nn.softmax(mask_options(nets.option_logits(params, obs), active), axis=-1)
+    return jax.nn.softmax(mask_options(logits, active), axis=-1)
 
 
 def bootstrap_value(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
-                    active: jax.Array | None = None) -> jax.Array:
-    """V*(s) of the Q_U bootstrap: max Q for epsilon-greedy (the paper), E_pi Q for softmax. [...]"""
-    if nets.selector is None:
+                    active: jax.Array | None = None, epsilon: jax.Array | float = 0.0) -> jax.Array:
+    """V*(s) of the Q_U bootstrap: max Q for epsilon-greedy (the paper), E_pi Q for a categorical
+    policy over options (softmax, or pi_I with interest functions, whose epsilon-greedy base uses
+    `epsilon`). [...]"""
+    logits = policy_logits(nets, params, obs, q, epsilon, active)
+    if logits is None:
         return jnp.max(mask_options(q, active), axis=-1)
-    return option_value(q, jax.nn.softmax(mask_options(nets.option_logits(params, obs), active),
-                                          axis=-1))
+    return option_value(q, jax.nn.softmax(mask_options(logits, active), axis=-1))
 
 
 def take(x: jax.Array, option: jax.Array) -> jax.Array:
@@ -221,6 +247,46 @@ def option_policy_loss(logits: jax.Array, q: jax.Array, weight: jax.Array, ent_c
     return -jax.lax.stop_gradient(weight) * (value + ent_coef * entropy), entropy
 
 
+def gaussian_kl(mean_p: jax.Array, log_std_p: jax.Array, mean_q: jax.Array,
+                log_std_q: jax.Array) -> jax.Array:
+    """KL(N(mu_p, sigma_p) || N(mu_q, sigma_q)) of diagonal Gaussians, summed over the last axis:
+    sum_a log(sigma_q / sigma_p) + (sigma_p^2 + (mu_p - mu_q)^2) / (2 sigma_q^2) - 1/2."""
+    var_p, var_q = jnp.exp(2.0 * log_std_p), jnp.exp(2.0 * log_std_q)
+    return jnp.sum(log_std_q - log_std_p + (var_p + jnp.square(mean_p - mean_q)) / (2.0 * var_q) - 0.5,
+                   axis=-1)
+
+
+def option_diversity(mean: jax.Array, log_std: jax.Array, active: jax.Array | None = None) -> jax.Array:
+    """D(s): mean over ordered pairs w != w' of active options of KL(pi_w(.|s) || pi_w'(.|s)).
+
+    mean [B, O, A], log_std [O, A] -> [B]; 0 with fewer than two active options. This is the
+    diversity of Diversity-Enriched Option-Critic (Kamat & Precup 2020, eq. 6), which rewards
+    options whose action distributions differ at s; DEOC's cross-entropy -sum pi_w log pi_w' is
+    H(pi_w) + KL(pi_w || pi_w'), and we keep the KL part only (the entropy part is an ordinary
+    entropy bonus, `ent_coef`), so identical options score exactly 0 for any action dimension.
+    """
+    kl = gaussian_kl(mean[:, :, None], log_std[:, None], mean[:, None, :], log_std[None, :])  # [B, O, O]
+    width = mean.shape[1]
+    on = jnp.ones((width,), bool) if active is None else active
+    pair = (on[:, None] & on[None, :]) & ~jnp.eye(width, dtype=bool)  # [O, O]
+    n = pair.sum()
+    return jnp.where(n > 0, jnp.sum(jnp.where(pair, kl, 0.0), axis=(1, 2)) / jnp.maximum(n, 1), 0.0)
+
+
+def diversity_reward(reward: jax.Array, diversity: jax.Array, tau: jax.Array) -> jax.Array:
+    """DEOC's augmented reward (Kamat & Precup 2020, eq. 7): r~ = (1 - tau) r + tau D(s_t) [B].
+    tau = 0 returns `reward` itself (bit for bit: the switch is off)."""
+    return jnp.where(tau > 0, (1.0 - tau) * reward + tau * diversity, reward)
+
+
+def entropy_floor_loss(entropy: jax.Array, floor: jax.Array, coef: jax.Array) -> jax.Array:
+    """Hinge below an entropy floor on the policy over options: coef * max(0, h_min - H(pi(.|s')))
+    [B] (0 where H >= h_min, and everywhere when h_min = 0). Unlike PPOC's bonus ent_coef * H, it
+    leaves a policy over options above the floor untouched and pushes back only as it nears a
+    deterministic choice (the collapse of usage onto one option)."""
+    return jnp.where(floor > 0, coef * jnp.maximum(floor - entropy, 0.0), 0.0)
+
+
 def per_option_mean(values: jax.Array, option: jax.Array, num_options: int,
                     weight: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Mean of `values` [B] over each option's own samples -> (means [O], counts [O]).
@@ -296,11 +362,14 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
         "loss/approx_kl": jnp.mean((ratio - 1.0) - jnp.log(ratio)),
         "counts": counts, "term_counts": term_counts,
     }
-    if nets.selector is not None:
-        omega, omega_ent = option_policy_loss(nets.option_logits(params, mb.next_obs), mb.next_q,
-                                              mb.next_beta * live, hp.option_ent_coef,
-                                              nets.active(hp))
-        total = total + omega.mean()
+    if nets.selector is not None or nets.interest is not None:  # a learned policy over options
+        active = nets.active(hp)
+        logits = policy_logits(nets, params, mb.next_obs, mb.next_q, hp.epsilon, active)
+        omega, omega_ent = option_policy_loss(logits, mb.next_q, mb.next_beta * live,
+                                              hp.option_ent_coef, active)
+        floor = entropy_floor_loss(omega_ent, hp.option_ent_floor, hp.option_ent_floor_coef) * live
+        total = total + omega.mean() + floor.mean()
         metrics["loss/option_policy"] = omega.mean()
         metrics["loss/option_entropy"] = omega_ent.mean()
+        metrics["loss/option_entropy_floor"] = floor.mean()
     return total, metrics

@@ -10,6 +10,9 @@ against), orthogonally initialised as in SB3/CleanRL:
   `algo: ppo` this is the state-value critic V(s)).
 * `OptionSelector`   -- logits of a learned softmax policy over options pi_Omega(w|s) (PPOC;
   `option_policy: softmax`); absent for the paper's epsilon-greedy policy over options.
+* `Interest`         -- interest functions I_w(s) in (0, 1) (Khetarpal et al. 2020, "Options of
+  Interest"; config `interest`): one MLP with one sigmoid output per option; the policy over options
+  becomes pi_I(w|s) ~ I_w(s) pi_Omega(w|s) (losses.py). Absent unless switched on.
 
 `algo: ppo` has no terminations (beta = 0 everywhere, no parameters): PPO is the option agent with one
 option that never terminates, so both share every loss and update function.
@@ -147,11 +150,25 @@ class OptionSelector(nn.Module):
         return MLP(self.hidden_sizes, self.num_options, self.activation, 0.01, name="logits")(obs)
 
 
+class Interest(nn.Module):
+    """obs [..., D] -> logits z_w(s) [..., O] of the interest functions I_w(s) = sigmoid(z_w(s))
+    (small output init: I ~ 0.5 everywhere, so pi_I starts equal to pi_Omega)."""
+
+    num_options: int
+    hidden_sizes: Sequence[int]
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        return MLP(self.hidden_sizes, self.num_options, self.activation, 0.01, name="interest")(obs)
+
+
 class OptionCriticNets(NamedTuple):
-    """The modules; params are a dict {'policy', 'termination', 'critic'[, 'selector']}.
+    """The modules; params are a dict {'policy', 'termination', 'critic'[, 'selector'][, 'interest']}.
 
     `termination` is None for `algo: ppo` (beta = 0, no 'termination' params); `selector` is None
-    for the epsilon-greedy policy over options (no 'selector' params).
+    for the epsilon-greedy policy over options (no 'selector' params); `interest` is None unless
+    interest functions are switched on (no 'interest' params).
     """
 
     policy: OptionPolicies
@@ -159,6 +176,7 @@ class OptionCriticNets(NamedTuple):
     critic: Critic
     selector: OptionSelector | None = None
     padded: bool = False  # option axis max_options wide, the active count traced
+    interest: Interest | None = None
 
     @property
     def num_options(self) -> int:
@@ -173,8 +191,10 @@ class OptionCriticNets(NamedTuple):
 
     def with_width(self, num_options: int) -> OptionCriticNets:
         """The same networks, `num_options` wide and not padded."""
-        return OptionCriticNets(*(None if m is None else m.clone(num_options=num_options)
-                                  for m in (self.policy, self.termination, self.critic, self.selector)))
+        p, t, c, s, i = (None if m is None else m.clone(num_options=num_options)
+                         for m in (self.policy, self.termination, self.critic, self.selector,
+                                   self.interest))
+        return OptionCriticNets(p, t, c, s, interest=i)
 
     def init(self, rng: jax.Array, obs_size: int, num_active: jax.Array | None = None) -> dict:
         """Parameters; padded networks take the traced active count `num_active` (default: all)."""
@@ -188,6 +208,8 @@ class OptionCriticNets(NamedTuple):
             params["termination"] = self.termination.init(k2, x)
         if self.selector is not None:
             params["selector"] = self.selector.init(k4, x)
+        if self.interest is not None:
+            params["interest"] = self.interest.init(jax.random.fold_in(rng, 4), x)
         return params
 
     def _init_padded(self, rng: jax.Array, obs_size: int, num_active: jax.Array) -> dict:
@@ -216,6 +238,10 @@ class OptionCriticNets(NamedTuple):
         """Logits of the learned policy over options (only with a selector)."""
         return self.selector.apply(params["selector"], obs)
 
+    def interest_logits(self, params: dict, obs: jax.Array) -> jax.Array:
+        """z_w(s) [..., O], I_w(s) = sigmoid(z_w(s)) (only with interest functions)."""
+        return self.interest.apply(params["interest"], obs)
+
 
 def _pad_option_axis(plain: jax.Array, full: jax.Array) -> jax.Array:
     """`full` with `plain` in the first k entries of the one axis where their shapes differ (the
@@ -230,7 +256,8 @@ def _pad_option_axis(plain: jax.Array, full: jax.Array) -> jax.Array:
 
 def make_networks(num_options: int, action_size: int, hidden_sizes: Sequence[int] = (64, 64),
                   activation: str = "tanh", init_log_std: float = 0.0, terminations: bool = True,
-                  option_policy: str = "epsilon_greedy", padded: bool = False) -> OptionCriticNets:
+                  option_policy: str = "epsilon_greedy", padded: bool = False,
+                  interest: bool = False) -> OptionCriticNets:
     hs = tuple(hidden_sizes)
     return OptionCriticNets(
         policy=OptionPolicies(num_options, action_size, hs, activation, init_log_std),
@@ -238,15 +265,17 @@ def make_networks(num_options: int, action_size: int, hidden_sizes: Sequence[int
         critic=Critic(num_options, hs, activation),
         selector=OptionSelector(num_options, hs, activation) if option_policy == "softmax" else None,
         padded=padded,
+        interest=Interest(num_options, hs, activation) if interest else None,
     )
 
 
 def networks_for(config, action_size: int) -> OptionCriticNets:
-    """The networks a `Config` asks for (algo, option_policy, sizes; max_options wide and padded
-    when max_options is set)."""
+    """The networks a `Config` asks for (algo, option_policy, interest, sizes; max_options wide and
+    padded when max_options is set)."""
     return make_networks(config.option_width, action_size, config.hidden_sizes, config.activation,
                          config.init_log_std, terminations=config.algo != "ppo",
-                         option_policy=config.option_policy, padded=config.max_options is not None)
+                         option_policy=config.option_policy, padded=config.max_options is not None,
+                         interest=config.interest)
 
 
 def gaussian_log_prob(x: jax.Array, mean: jax.Array, log_std: jax.Array) -> jax.Array:

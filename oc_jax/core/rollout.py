@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from oc_jax.core.config import HParams
-from oc_jax.core.losses import sample_option, select_option, take
+from oc_jax.core.losses import policy_logits, sample_option, select_option, take
 from oc_jax.core.networks import OptionCriticNets, gaussian_log_prob
 from oc_jax.core.normalize import NormState, init_norm, normalize_obs, scale_reward, update_obs
 from oc_jax.envs.base import Env, EnvState
@@ -81,11 +81,13 @@ def act(nets: OptionCriticNets, params: dict, obs: jax.Array, option: jax.Array,
 
 def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
                   epsilon: jax.Array, rng: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D];
-    only the `active` options [O] (`nets.active(hp)`; None: all) can be chosen."""
-    if nets.selector is None:
+    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D], each
+    reweighted by the interest functions when they are on (`losses.policy_logits`); only the
+    `active` options [O] (`nets.active(hp)`; None: all) can be chosen."""
+    logits = policy_logits(nets, params, obs, q, epsilon, active)
+    if logits is None:
         return select_option(rng, q, epsilon, active)
-    return sample_option(rng, nets.option_logits(params, obs), active)
+    return sample_option(rng, logits, active)
 
 
 def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from oc_jax.core.analysis import option_stats
+from oc_jax.core.analysis import option_diagnostics, option_stats
 from oc_jax.core.config import Config, HParams
 from oc_jax.core.learner import init_opt_state, update
 from oc_jax.core.losses import option_probs
@@ -47,7 +47,8 @@ def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def rollout_metrics(tr: Transition, log: StepLog, num_options: int, probs: jax.Array,
-                    num_active: jax.Array | None = None) -> dict[str, jax.Array]:
+                    num_active: jax.Array | None = None, next_option: jax.Array | None = None,
+                    active: jax.Array | None = None) -> dict[str, jax.Array]:
     """Scalars, [O] and [O, B] arrays summarising one horizon of acting: episode statistics, and
     the option statistics of `oc_jax.core.analysis.option_stats` (usage, durations and their histogram,
     termination probability by option, switch rate, option-policy entropy, collapse).
@@ -55,10 +56,15 @@ def rollout_metrics(tr: Transition, log: StepLog, num_options: int, probs: jax.A
     probs [T, N, O]: pi_Omega(.|s_{t+1}) of the acting policy over options
     (`losses.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`). num_options is the
     width of the option axis; num_active (traced) the options in play when it is padded.
+    next_option [T, N] (w_{t+1}; config `diagnostics`): adds `analysis.option_diagnostics`, with
+    active [O] the padded option mask (None: all).
     """
     done = tr.terminated | tr.truncated
     stats = option_stats(tr.option, log.option_ended, log.option_duration, tr.option_terminated,
                          done, tr.next_beta, probs, num_options, num_active=num_active)
+    if next_option is not None:
+        stats.update(option_diagnostics(tr.option, next_option, tr.option_terminated, done,
+                                        tr.next_q, tr.next_beta, probs, num_options, active))
     return {
         "episode_return": _masked_mean(log.episode_return, log.done),
         "episode_length": _masked_mean(log.episode_length.astype(jnp.float32), log.done),
@@ -107,13 +113,16 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
         probs = option_probs(nets, state.params, tr.next_obs, tr.next_q, hp.epsilon, active)
         params, opt_state, upd_metrics = update(
             nets, state.params, state.opt_state, tr, hp, k_upd, config.update_epochs,
-            config.num_minibatches, config.advantage, lr_schedule(config, hp, state.iteration))
+            config.num_minibatches, config.advantage, lr_schedule(config, hp, state.iteration),
+            config.diagnostics)
         state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
                            env_steps=state.env_steps + config.horizon,
                            iteration=state.iteration + 1)
         n_active = None if active is None else hp.num_active_options
-        metrics = {**rollout_metrics(tr, log, config.option_width, probs, n_active), **upd_metrics,
-                   "env_steps": state.env_steps}
+        next_option = (jnp.concatenate([tr.option[1:], actor.option[None]])
+                       if config.diagnostics else None)  # w_{t+1}: the last one is the actor's
+        metrics = {**rollout_metrics(tr, log, config.option_width, probs, n_active, next_option,
+                                     active), **upd_metrics, "env_steps": state.env_steps}
         return state, metrics
 
     def run(state: TrainState, hp: HParams, n: int) -> tuple[TrainState, dict]:

@@ -112,8 +112,10 @@ def _programs(config: Config, action_size: int) -> dict[str, Any]:
         probs = option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon,
                              nets.active(hp))  # acting params
         params, opt_state, metrics = update(nets, params, opt_state, tr, hp, k_upd, epochs, mbs,
-                                            config.advantage, lr_scale)
-        return params, opt_state, {**rollout_metrics(tr, log, n_opt, probs), **metrics}
+                                            config.advantage, lr_scale, config.diagnostics)
+        next_option = tr.option[1:] if config.diagnostics else None  # w_{t+1}, t < T - 1
+        return params, opt_state, {**rollout_metrics(tr, log, n_opt, probs, None, next_option,
+                                                     nets.active(hp)), **metrics}
 
     return {"nets": nets, "split_init": jax.jit(init_fn),
             "params_init": jax.jit(nets.init, static_argnums=1), "opt_init": jax.jit(init_opt_state),
