@@ -4,8 +4,11 @@ Per task, two sweeps (oc_jax/run/sweep.py), each resumable and written cell by c
 
     OUT/<task>/ppo/   configs/ppo_<task>.yaml, `seeds` seeds (one program)
     OUT/<task>/oc/    the option config (configs/oc_<task>.yaml if present, else
-                      configs/oc_mujoco.yaml with env=<task>), num_options 1, 2, 4 x `seeds` seeds
-                      (one program per option count, or one for all where the sweep packs them)
+                      configs/oc_mujoco.yaml with env=<task>), num_options 1, 2, 4 (`--options`)
+                      x `seeds` seeds (one program per option count, or one for all where the
+                      sweep packs them)
+    OUT/<task>/remedy/  with `--remedy KEY=VALUE ...`: the option config plus those keys (a collapse
+                      remedy, docs/options.md), 2 options, `seeds` seeds; reported as "OC 2 + remedy"
 
 Both get the same total_steps and num_envs (horizon = num_envs x rollout length stays the configs'
 2048), and the option agent takes the task-specific keys of the PPO config (`TASK_KEYS`). As soon
@@ -162,8 +165,10 @@ def option_config(task: str) -> Path:
 
 
 def task_specs(task: str, steps: int, seeds: int, num_envs: int,
-               extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """{'ppo': SweepSpec, 'oc': SweepSpec} of one task (SystemExit naming a missing config)."""
+               extra: dict[str, Any] | None = None, options: list[int] | None = None,
+               remedy: dict[str, Any] | None = None) -> dict[str, Any]:
+    """{'ppo': SweepSpec, 'oc': SweepSpec[, 'remedy': SweepSpec]} of one task (SystemExit naming a
+    missing config)."""
     from oc_jax.run import sweep as sw
 
     ppo_cfg = ROOT / "configs" / f"ppo_{task}.yaml"
@@ -176,8 +181,13 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
     ppo = sw.make_spec(config=str(ppo_cfg), overrides=size, seeds=seeds)
     task_keys = {k: getattr(load(str(ppo_cfg)), k) for k in TASK_KEYS}
     oc = sw.make_spec(config=str(option_config(task)), overrides={"env": task, **task_keys, **size},
-                      options=list(OPTION_COUNTS), seeds=seeds)
-    return {"ppo": ppo, "oc": oc}
+                      options=list(options or OPTION_COUNTS), seeds=seeds)
+    out = {"ppo": ppo, "oc": oc}
+    if remedy:
+        out["remedy"] = sw.make_spec(config=str(option_config(task)),
+                                     overrides={"env": task, **task_keys, **size, **remedy},
+                                     options=[2], seeds=seeds)
+    return out
 
 
 def _prepare(spec, out: Path) -> None:
@@ -199,6 +209,10 @@ def task_groups(task_dir: Path) -> dict[str, list[dict[str, Any]]]:
     if (task_dir / "oc" / sw.SWEEP_FILE).is_file():
         for label, rows in sw.curves(task_dir / "oc", by=["num_options"]).items():
             out[f"OC {label.split('=')[1]}"] = rows
+    if (task_dir / "remedy" / sw.SWEEP_FILE).is_file():
+        rows = [r for v in sw.curves(task_dir / "remedy").values() for r in v]
+        if rows:
+            out["OC 2 + remedy"] = rows
     return out
 
 
@@ -244,17 +258,19 @@ def _run_parallel(tasks: list[str], out: Path, gpus: int, argv_rest: list[str]) 
 
 def run(tasks: list[str], out: Path, steps: int, seeds: int, num_envs: int,
         extra: dict[str, Any], progress: bool, gpus: int = 1, argv_rest: list[str] | None = None,
-        pack: bool = True) -> int:
+        pack: bool = True, options: list[int] | None = None,
+        remedy: dict[str, Any] | None = None) -> int:
     from oc_jax.run import sweep as sw
 
-    specs = {t: task_specs(t, steps, seeds, num_envs, extra) for t in tasks}  # all checked first
+    specs = {t: task_specs(t, steps, seeds, num_envs, extra, options, remedy)
+             for t in tasks}  # all checked first
     out.mkdir(parents=True, exist_ok=True)
     if gpus > 1 and len(tasks) > 1:
         return _run_parallel(tasks, out, gpus, argv_rest)
     timing_path = out / f"timing_{'_'.join(tasks)}.json" if len(tasks) == 1 else out / "timing.json"
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else {}
     for t in tasks:
-        for kind in ("ppo", "oc"):
+        for kind in specs[t]:
             d = out / t / kind
             _prepare(specs[t][kind], d)
             t0 = time.perf_counter()
@@ -323,7 +339,8 @@ def _figure(results: dict[str, Any], path: Path) -> None:
 
     n = len(results)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
-    colors = {"PPO": "k", "OC 1": "tab:blue", "OC 2": "tab:orange", "OC 4": "tab:green"}
+    colors = {"PPO": "k", "OC 1": "tab:blue", "OC 2": "tab:orange", "OC 4": "tab:green",
+              "OC 2 + remedy": "tab:red"}
     for ax, (t, res) in zip(axes[0], results.items()):
         for label, r in res["agents"].items():
             c = r["curve"]
@@ -361,6 +378,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--no-pack", action="store_true",
                    help="one program per option count instead of one padded program for 1, 2 and 4 "
                         "options (smaller programs: each finishes, and is kept, on its own)")
+    r.add_argument("--options", type=int, nargs="+", help="option counts of the option agent "
+                   f"(default {' '.join(map(str, OPTION_COUNTS))})")
+    r.add_argument("--remedy", nargs="+", default=[], metavar="KEY=VALUE",
+                   help="also run the option agent with these keys (2 options), as 'OC 2 + remedy'")
     r.add_argument("--no-progress", action="store_true")
     q = sub.add_parser("report", help="redraw the table and figure from finished tasks")
     q.add_argument("--out", type=Path, required=True)
@@ -381,8 +402,12 @@ def main(argv: list[str] | None = None) -> int:
             *(["--set", *a.set] if a.set else [])]
     if a.no_pack:
         rest.append("--no-pack")
+    if a.options:
+        rest += ["--options", *map(str, a.options)]
+    if a.remedy:
+        rest += ["--remedy", *a.remedy]
     return run(a.tasks, a.out, steps, seeds, num_envs, parse_overrides(a.set), not a.no_progress,
-               a.gpus, rest, pack=not a.no_pack)
+               a.gpus, rest, pack=not a.no_pack, options=a.options, remedy=parse_overrides(a.remedy))
 
 
 if __name__ == "__main__":

@@ -306,3 +306,25 @@ def test_new_fields_kinds_and_validation():
                 dict(algo="ppo", num_options=1, interest=True)):
         with pytest.raises(config.ConfigError):
             config.from_dict(bad)
+
+
+def test_ranked_diagnostics_puts_the_most_used_option_first_and_plots(tmp_path):
+    from oc_jax.report.plots import plot_diagnostics, ranked_diagnostics
+
+    rows = []
+    for seed, major in ((0, 1), (1, 0)):  # seed 0's most used option is option 1
+        for i in range(10):
+            share = [0.2, 0.8] if major == 1 else [0.7, 0.3]
+            rows.append({"seed": seed, "env_steps": 1000 * (i + 1),
+                         "diag/sample_share_by_option": share,
+                         "diag/adv_abs_by_option": [share[0] * 10, share[1] * 10],
+                         "diag/adv_std_by_option": [1.0, 2.0], "diag/term_adv_by_option": [0.1, -0.1],
+                         "diag/beta_by_region": [[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]],
+                         "diag/usage_by_region": [[0.5, 0.5, 0.5], [0.5, 0.5, 0.5]],
+                         "diag/q_by_option": [1.0, 2.0], "diag/nongreedy_rate": 0.1, "diag/q_gap": 0.5})
+    d = ranked_diagnostics(rows, 2)
+    np.testing.assert_array_equal(d["rank"], [[1, 0], [0, 1]])
+    np.testing.assert_allclose(d["diag/sample_share_by_option"][:, 0, 0], [0.8, 0.7])
+    np.testing.assert_allclose(d["diag/beta_by_region"][0, 0, 0], [0.4, 0.5, 0.6])  # option 1 first
+    np.testing.assert_allclose(d["diag/beta_by_region"][1, 0, 0], [0.1, 0.2, 0.3])
+    assert plot_diagnostics(rows, 2, tmp_path / "d.png").stat().st_size > 1000

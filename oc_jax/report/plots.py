@@ -12,7 +12,12 @@ each time; the data files are never touched):
                                switch rate, option durations (updates flagged as collapsed are
                                shaded); and each seed's share of its most used option;
 * ``option_durations.png``  -- histograms of option durations per option (fixed power-of-two
-                               bins): the last 20 % of training updates, and the evaluation.
+                               bins): the last 20 % of training updates, and the evaluation;
+* ``option_diagnostics.png`` -- with config `diagnostics` on (the ``diag/*`` metrics): per seed,
+                               options ranked by their share of the samples (rank 0: the most used),
+                               then averaged over seeds: that share, each rank's mean |advantage|
+                               and termination advantage, beta by value region over the last 20 %
+                               of updates, the non-greedy re-choice rate and the Q_Omega gap.
 
 Reward curves: `plot_curve` draws one run's seeds (the run folder's ``reward_curve.png``);
 `plot_curves` / `draw_curves` draw labelled groups of runs as 5000-step binned means with a 95 %
@@ -323,7 +328,77 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
         written.append(plot_usage(rows, n_opt, out / "option_usage.png", title, agent_seed))
     if (rows and "option_duration_hist" in rows[0]) or eval_hist is not None:
         written.append(plot_durations(rows, eval_hist, n_opt, out / "option_durations.png", title))
+    if rows and "diag/adv_abs_by_option" in rows[0] and n_opt > 1:
+        written.append(plot_diagnostics(rows, n_opt, out / "option_diagnostics.png", title))
     return written
+
+
+def ranked_diagnostics(rows: list[dict[str, Any]], num_options: int) -> dict[str, np.ndarray]:
+    """The diag/* series with each seed's options ranked by their mean share of the samples over
+    the run (rank 0 = the most used; labels are arbitrary per seed, ranks are comparable):
+    {"x": [U], key: [seeds, U, O(, R)] ranked}, plus "rank" [seeds, O] (the option of each rank)."""
+    x, share = _series(rows, "diag/sample_share_by_option")
+    share = share[..., :num_options]
+    order = np.argsort(-_nanmean(share, 1), axis=-1)  # [S, O]
+    out: dict[str, np.ndarray] = {"x": x, "rank": order}
+    for k in ("diag/sample_share_by_option", "diag/adv_abs_by_option", "diag/adv_std_by_option",
+              "diag/term_adv_by_option", "diag/beta_by_region", "diag/usage_by_region",
+              "diag/q_by_option"):
+        ser = _series(rows, k)
+        if ser is None:
+            continue
+        v = ser[1][:, :, :num_options]
+        idx = order[:, None, :].reshape(order.shape[0], 1, num_options, *([1] * (v.ndim - 3)))
+        out[k] = np.take_along_axis(v, np.broadcast_to(idx, v.shape[:2] + (num_options,) + v.shape[3:]),
+                                    axis=2)
+    for k in ("diag/nongreedy_rate", "diag/q_gap"):
+        ser = _series(rows, k)
+        if ser is not None:
+            out[k] = ser[1]
+    return out
+
+
+def plot_diagnostics(rows: list[dict[str, Any]], num_options: int, path: Path, title: str = "") -> Path:
+    """The collapse diagnostics over training, options ranked by use per seed (`ranked_diagnostics`)."""
+    plt = _plt()
+    d = ranked_diagnostics(rows, num_options)
+    x = d["x"]
+    colors = option_colors(num_options)
+    fig, axes = plt.subplots(5, 1, figsize=(8, 12))
+    lab = [f"rank {o} ({'most used' if o == 0 else 'less used'})" for o in range(num_options)]
+    for o in range(num_options):
+        axes[0].plot(x, _nanmean(d["diag/sample_share_by_option"][:, :, o], 0), color=colors[o], label=lab[o])
+        axes[1].plot(x, _nanmean(d["diag/adv_abs_by_option"][:, :, o], 0), color=colors[o], label=lab[o])
+        axes[2].plot(x, _nanmean(d["diag/term_adv_by_option"][:, :, o], 0), color=colors[o], label=lab[o])
+    axes[0].set_ylabel("share of samples")
+    axes[0].set_ylim(0, 1)
+    axes[0].set_title(title + f" (mean of {d['rank'].shape[0]} seed(s))")
+    axes[1].set_ylabel("mean |advantage|")
+    axes[2].axhline(0, color="k", lw=0.6)
+    axes[2].set_ylabel("Q(s',w) - V(s') + eta")
+    tail = slice(int(0.8 * len(x)), None)
+    beta = _nanmean(_nanmean(d["diag/beta_by_region"][:, tail], 1), 0)  # [O, R]
+    width = 0.8 / num_options
+    for o in range(num_options):
+        axes[3].bar(np.arange(beta.shape[1]) + o * width, beta[o], width, color=colors[o], label=lab[o])
+    axes[3].set_xticks(np.arange(beta.shape[1]) + 0.4 - width / 2,
+                       ["low V", "middle V", "high V"][:beta.shape[1]])
+    axes[3].set_ylabel("beta, last 20 %")
+    if "diag/nongreedy_rate" in d:
+        axes[4].plot(x, _nanmean(d["diag/nongreedy_rate"], 0), color="k", label="non-greedy re-choices")
+    ax2 = axes[4].twinx()
+    if "diag/q_gap" in d:
+        ax2.plot(x, _nanmean(d["diag/q_gap"], 0), color="tab:red", label="Q gap (right)")
+    ax2.set_ylabel("Q_Omega gap", color="tab:red")
+    axes[4].set_ylabel("share")
+    axes[4].set_xlabel("env steps (per seed)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 # --- reward curves -------------------------------------------------------------------------------
