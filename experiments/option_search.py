@@ -35,7 +35,7 @@ Its rule, fixed before its runs: per task, each setting's final IQM over seeds (
 5000-step-binned return over the last 10 %), divided by the IQM of the unchanged setting (the first
 cell: diversity 0, floor 0, no interest); a setting is *eligible* if its options are distinct
 (`keeps_options`) in >= 3/4 of the seeds on every task; the eligible setting with the highest mean
-normalised IQM over tasks wins (ties: more distinct seeds). If none is eligible, the best
+normalised IQM over tasks wins (ties: more distinct seeds, then the baseline). If none is eligible, the best
 normalised IQM is reported with its distinct counts and the rule says that no setting met the
 constraint.
 """
@@ -126,8 +126,8 @@ def remedy_rule(table: dict[str, dict[str, dict[str, Any]]]) -> dict[str, Any]:
                 if all(x["keeps"] >= DISTINCT_SHARE * len(x["seeds"]) for x in v.values())]
     pool = eligible or list(complete)
 
-    def key(k):
-        return (-norm[k], -sum(x["keeps"] for x in complete[k].values()))
+    def key(k):  # exact ties: more distinct seeds, then the baseline (no change without a gain)
+        return (-norm[k], -sum(x["keeps"] for x in complete[k].values()), k != base_key)
 
     best = min(pool, key=key) if pool else None
     return {"tasks": tasks, "settings": table, "normalised_iqm": norm, "baseline": base_key,
