@@ -1,6 +1,7 @@
 """The policy over options at step time: which option runs, and when it ends.
 
-Owns pi_Omega (the paper's epsilon-greedy choice over Q_Omega, or PPOC's learned softmax) and the
+Owns pi_Omega (the paper's epsilon-greedy choice over Q_Omega, or PPOC's learned softmax, either
+reweighted by interest functions when they are on) and the
 termination draw on arrival at s_{t+1} (Algorithm 1, lines 4 and 9-14): `choose_option` picks
 w ~ pi_Omega(.|s); `after_step` samples whether w_t terminates at s_{t+1} under beta_{w_t}(s_{t+1})
 and draws the next option where it did or where the episode ended. `option_probs` gives
@@ -70,12 +71,31 @@ def sample_option(rng: jax.Array, logits: jax.Array, active: jax.Array | None = 
     return draws[idx].astype(jnp.int32)
 
 
+def policy_logits(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
+                  epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array | None:
+    """Logits of pi_Omega(.|s) when it is a categorical over logits, None for the plain epsilon-greedy
+    policy over options: obs [..., D], q [..., O] -> [..., O] (unmasked; callers mask `active`).
+
+    * softmax (PPOC): the selector's logits;
+    * with interest functions (Khetarpal et al. 2020, eq. 3: pi_I(w|s) = I_w(s) pi_Omega(w|s) /
+      sum_w' I_w'(s) pi_Omega(w'|s)): log pi_Omega + log I_w(s), i.e. the selector's logits (softmax)
+      or log epsilon-greedy(Q) (no gradient reaches Q through the argmax) plus log sigmoid(z_w(s)).
+    """
+    if nets.interest is None:
+        return None if nets.selector is None else nets.option_logits(params, obs)
+    base = (nets.option_logits(params, obs) if nets.selector is not None
+            else jnp.log(jnp.maximum(epsilon_greedy_probs(q, epsilon, active), 1e-30)))
+    return base + jax.nn.log_sigmoid(nets.interest_logits(params, obs))
+
+
 def option_probs(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
                  epsilon: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """pi_Omega(.|s) of the active policy over options: obs [..., D], q [..., O] -> [..., O]."""
-    if nets.selector is None:
+    """pi_Omega(.|s) of the active policy over options (pi_I with interest functions):
+    obs [..., D], q [..., O] -> [..., O]."""
+    logits = policy_logits(nets, params, obs, q, epsilon, active)
+    if logits is None:
         return epsilon_greedy_probs(q, epsilon, active)
-    return jax.nn.softmax(mask_options(nets.option_logits(params, obs), active), axis=-1)
+    return jax.nn.softmax(mask_options(logits, active), axis=-1)
 
 
 def take(x: jax.Array, option: jax.Array) -> jax.Array:
@@ -83,16 +103,16 @@ def take(x: jax.Array, option: jax.Array) -> jax.Array:
     return jnp.take_along_axis(x, option[..., None], axis=-1)[..., 0]
 
 
-
-
 # --- acting -------------------------------------------------------------------------------------
 def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Array,
                   epsilon: jax.Array, rng: jax.Array, active: jax.Array | None = None) -> jax.Array:
-    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D];
-    only the `active` options [O] (`nets.active(hp)`; None: all) can be chosen."""
-    if nets.selector is None:
+    """w ~ pi_Omega(.|s): epsilon-greedy over q [N, O], or the learned softmax at obs [N, D], each
+    reweighted by the interest functions when they are on (`policy_logits`); only the `active`
+    options [O] (`nets.active(hp)`; None: all) can be chosen."""
+    logits = policy_logits(nets, params, obs, q, epsilon, active)
+    if logits is None:
         return select_option(rng, q, epsilon, active)
-    return sample_option(rng, nets.option_logits(params, obs), active)
+    return sample_option(rng, logits, active)
 
 
 def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,
