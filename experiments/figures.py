@@ -12,10 +12,10 @@ final-return table (mean and IQM over seeds, each with a 95 % bootstrap CI) uses
 binned return over the last 10 % of training. A task with no finished run is drawn as a marked
 empty panel saying how to produce it. The MuJoCo panels run Gymnasium's InvertedPendulum-v5 and
 Walker2d-v5 (configs/inverted_pendulum.yaml, walker2d.yaml, ppo_*.yaml: `physics: auto`, MuJoCo's C
-engine on a CPU and MJX on a GPU), the same tasks SB3 runs through gymnasium. QuadX-Waypoints runs on the JAX twin of PyFlyt's env
-(`quadx_waypoints`, oc_jax/envs/quadx.py, docs/quadx.md), vmapped like the MuJoCo tasks; single-seed
-host PyFlyt runs given with --runs quadx_waypoints=DIR are drawn beside the twin's curves, labelled
-"(PyFlyt)".
+engine on a CPU and MJX on a GPU), the same tasks SB3 runs through gymnasium. QuadX-Waypoints runs
+on the JAX twin of PyFlyt's env (`quadx_waypoints`, oc_jax/envs/quadx.py, docs/quadx.md), vmapped
+like the MuJoCo tasks; single-seed host PyFlyt runs given with --runs quadx_waypoints=DIR are drawn
+beside the twin's curves, labelled "(PyFlyt)".
 
 --small: the whole figure on a 2-core CPU in <= 30 min: fewer seeds, fewer steps (stamped on the
 figure). Default: the full figure for a GPU, 16 seeds per curve, the paper's step budgets.
