@@ -57,30 +57,98 @@ def write(out: Path, row: dict, note: str) -> None:
     print(json.dumps(row), flush=True)
 
 
-def raw(out: Path, envs: int, seeds: int, steps: int, note: str) -> None:
+def raw_seeds(env, seeds: int, batch: int, rollout: int, steps: int) -> tuple[float, float]:
+    """`raw_steps_per_second` with the envs vmapped twice, [seeds, batch], as training vmaps seeds:
+    (env steps/s over all seeds, compile s). On the C engine the whole [seeds, batch] reaches one
+    callback (`vmap_method="broadcast_all"`)."""
+    import time
+
+    import jax
+
+    keys = jax.random.split(jax.random.PRNGKey(0), seeds * batch).reshape(seeds, batch, -1)
+    state = jax.block_until_ready(jax.jit(jax.vmap(jax.vmap(env.reset)))(keys))
+    n_rollouts = max(1, steps // rollout)
+
+    def run(s, key):
+        def f(s, k):
+            a = jax.random.uniform(k, (seeds, batch, env.action_size), minval=-1.0, maxval=1.0)
+            return jax.vmap(jax.vmap(env.step))(s, a), None
+
+        def one_rollout(s, k):
+            s = jax.vmap(jax.vmap(env.begin_rollout))(s)
+            return jax.lax.scan(f, s, jax.random.split(k, rollout))[0], None
+
+        return jax.lax.scan(one_rollout, s, jax.random.split(key, n_rollouts))[0]
+
+    t0 = time.perf_counter()
+    run = jax.jit(run).lower(state, jax.random.PRNGKey(1)).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(run(state, jax.random.PRNGKey(1)))  # warm-up
+    t = time.perf_counter()
+    jax.block_until_ready(run(state, jax.random.PRNGKey(2)))
+    return n_rollouts * rollout * batch * seeds / (time.perf_counter() - t), compile_s
+
+
+def raw(out: Path, task: str, envs: int, seeds: int, steps: int, mjx_steps: int, note: str) -> None:
     from bench import raw_steps_per_second
 
     from oc_jax.envs import make_env
 
+    cores = os.cpu_count() or 1
     rows = {}
-    for name, physics, threads_from, batch in (
-            ("native", "native", 10**9, envs), ("native_threads", "native", 1, envs),
-            ("native_seeds", "native", 10**9, envs * seeds), ("mjx", "mjx", None, envs)):
-        env = make_env("Walker2d-v5", physics=physics)
-        threads = None
+    # (row name, physics, threads, seeds): the C engine on one thread and on a thread pool of one
+    # thread per core (every batch split), the C engine with seeds x envs vmapped, and MJX
+    for name, physics, threads, n_seeds in (
+            ("native_1thread", "native", 1, 1), ("native_threads", "native", cores, 1),
+            ("native_seeds_threads", "native", cores, seeds), ("mjx", "mjx", None, 1)):
+        env = make_env(task, physics=physics)
         if physics == "native":  # the process's one engine: set its thread use for this row
             e = env.unwrapped.engine
-            e.threads_from, e.threads = threads_from, (os.cpu_count() or 1) if threads_from == 1 else 1
-            threads = e.threads
-        sps, compile_s = raw_steps_per_second(env, batch, 128, steps=steps if physics == "native"
-                                              else max(128, steps // 8))
+            e.threads, e.threads_from = threads, 1
+        rollout = 128
+        n = steps if physics == "native" else mjx_steps
+        if n_seeds > 1:
+            sps, compile_s = raw_seeds(env, n_seeds, envs, rollout, n)
+        else:
+            sps, compile_s = raw_steps_per_second(env, envs, rollout, steps=n)
         rows[name] = sps
-        write(out, {"part": "raw", "env": "Walker2d-v5", "engine": name, "batch": batch,
-                    "threads": threads,
+        write(out, {"part": "raw", "env": task, "engine": physics, "row": name, "seeds": n_seeds,
+                    "envs": envs, "threads": threads, "steps_per_env": max(1, n // rollout) * rollout,
                     "env_steps_per_s": round(sps, 1), "compile_s": round(compile_s, 2)}, note)
-    write(out, {"part": "raw", "ratio": "native/mjx", "value": round(rows["native"] / rows["mjx"], 2),
-                "best_native_over_mjx": round(max(rows["native"], rows["native_threads"])
-                                              / rows["mjx"], 2)}, note)
+    write(out, {"part": "raw", "env": task, "ratio": "native/mjx",
+                "native_1thread_over_mjx": round(rows["native_1thread"] / rows["mjx"], 2),
+                "native_threads_over_mjx": round(rows["native_threads"] / rows["mjx"], 2),
+                "native_seeds_threads_over_mjx": round(rows["native_seeds_threads"] / rows["mjx"], 2)},
+          note)
+
+
+def threads(out: Path, task: str, batches: list[int], steps: int, note: str) -> None:
+    """The C engine's callback alone (no JAX): env steps/s on one thread and on the pool, per batch
+    size -- where the thread pool starts to pay (`OC_JAX_NATIVE_THREADS_FROM`)."""
+    import time
+
+    import numpy as np
+
+    from oc_jax.envs.native import NativeEngine
+    from oc_jax.envs.tasks import TASKS
+
+    cores = os.cpu_count() or 1
+    for batch in batches:
+        got = {}
+        for k in (1, cores):
+            e = NativeEngine(TASKS[task], threads=k, threads_from=1)
+            st, _ = e.reset(np.zeros((batch, e.m.nq), np.float32), np.zeros((batch, e.m.nv), np.float32))
+            u = np.random.default_rng(0).uniform(-1, 1, (batch, e.m.nu)).astype(np.float32)
+            st = e.step(st, u)[0]
+            reps = max(4, steps // batch)
+            t = time.perf_counter()
+            for _ in range(reps):
+                st = e.step(st, u)[0]
+            got[k] = reps * batch / (time.perf_counter() - t)
+        write(out, {"part": "threads", "env": task, "envs": batch,
+                    "callback_env_steps_per_s_1thread": round(got[1], 1),
+                    f"callback_env_steps_per_s_{cores}threads": round(got[cores], 1),
+                    "threads_over_1": round(got[cores] / got[1], 2)}, note)
 
 
 def _train(args: list[str]) -> dict:
@@ -92,20 +160,29 @@ def _train(args: list[str]) -> dict:
         return json.loads(Path(f"{d}/run/summary.json").read_text())
 
 
-def train(out: Path, steps: int, note: str) -> None:
+def train(out: Path, steps: int, paths: list[str], note: str) -> None:
     got = {}
-    for name, sets in (("native", ["env=Walker2d-v5", "physics=native"]),
-                       ("mjx", ["env=Walker2d-v5", "physics=mjx"]),
-                       ("host", ["env=gym:Walker2d-v5", "physics=auto"])):
-        s = _train(["--config", "walker2d", "--set", *sets, f"total_steps={steps}",
+    sets_of = {"native": ["env=Walker2d-v5", "physics=native"], "mjx": ["env=Walker2d-v5", "physics=mjx"],
+               "host": ["env=gym:Walker2d-v5", "physics=auto"]}
+    for name in paths:
+        sets = sets_of[name]
+        # one update per compiled chunk, so `steps` / horizon updates all count (compile is separate)
+        s = _train(["--config", "walker2d", "--set", *sets, f"total_steps={steps}", "iters_per_chunk=1",
                     "checkpoint_every=0"])
         got[name] = s
-        write(out, {"part": "train", "path": name, "config": "walker2d", "set": sets,
-                    "env_steps": s["env_steps_per_seed"], "compile_s": s["compile_seconds"],
-                    "train_s": s["train_seconds"], "env_steps_per_s": s["steps_per_second"]}, note)
-    n = got["native"]["steps_per_second"]
-    write(out, {"part": "train", "ratio": "native/mjx", "value": round(n / got["mjx"]["steps_per_second"], 2),
-                "native_over_host": round(n / got["host"]["steps_per_second"], 2)}, note)
+        row = {"part": "train", "path": name, "config": "walker2d", "set": sets,
+               "num_options": s.get("num_options"), "env_steps": s["env_steps_per_seed"],
+               "compile_s": s["compile_seconds"], "train_s": s["train_seconds"],
+               "env_steps_per_s": s["steps_per_second"]}
+        if "host" in s:
+            row["host_acting_s"] = s["host"]["acting_seconds"]
+            row["host_update_s"] = s["host"]["update_seconds"]
+        write(out, row, note)
+    if "native" in got:
+        n = got["native"]["steps_per_second"]
+        write(out, {"part": "train", "ratio": "native/mjx, native/host",
+                    **{f"native_over_{k}": round(n / got[k]["steps_per_second"], 2)
+                       for k in got if k != "native"}}, note)
 
 
 def default(out: Path, note: str) -> None:
@@ -118,20 +195,27 @@ def default(out: Path, note: str) -> None:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/engines/engines_cpu.jsonl")
-    ap.add_argument("--parts", nargs="+", default=["raw", "train", "default"],
-                    choices=["raw", "train", "default"])
+    ap.add_argument("--parts", nargs="+", default=["raw", "threads", "train", "default"],
+                    choices=["raw", "threads", "train", "default"])
+    ap.add_argument("--task", default="Walker2d-v5", help="the raw and threads parts' task")
     ap.add_argument("--envs", type=int, default=64)
     ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--raw-steps", type=int, default=1024)
-    ap.add_argument("--train-steps", type=int, default=30_000)
+    ap.add_argument("--raw-steps", type=int, default=512, help="steps per env, C engine")
+    ap.add_argument("--mjx-steps", type=int, default=128, help="steps per env, MJX")
+    ap.add_argument("--thread-batches", type=int, nargs="+", default=[1, 2, 4, 8, 16, 64])
+    ap.add_argument("--train-steps", type=int, default=15_000, help="3 updates of horizon 5000")
+    ap.add_argument("--paths", nargs="+", default=["native", "mjx", "host"],
+                    choices=["native", "mjx", "host"])
     ap.add_argument("--note", default="")
     a = ap.parse_args()
     import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 
     if "raw" in a.parts:
-        raw(a.out, a.envs, a.seeds, a.raw_steps, a.note)
+        raw(a.out, a.task, a.envs, a.seeds, a.raw_steps, a.mjx_steps, a.note)
+    if "threads" in a.parts:
+        threads(a.out, a.task, a.thread_batches, 2048, a.note)
     if "train" in a.parts:
-        train(a.out, a.train_steps, a.note)
+        train(a.out, a.train_steps, a.paths, a.note)
     if "default" in a.parts:
         default(a.out, a.note)
     return 0

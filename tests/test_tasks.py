@@ -7,6 +7,8 @@ both, and every step's observation (float32), reward (to float32 rounding) and t
 must agree, over calm, random and aggressive action sequences, several episodes each, every task.
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -305,3 +307,92 @@ def test_mjx_engine_traces_every_task_it_has():
 def test_mjx_engine_agrees_with_the_native_engine(task_id):
     err, flags = mjx_vs_native(task_id, 5)
     assert flags and err.max() < MJX_TOL[task_id], err
+
+
+# --- bad input, generated: the engine rules on every device, unreadable model files ---------------------
+def _engine_oracle(env: str, physics: str, backend: str) -> bool:
+    """Whether `env` can run with `physics` on a `backend` device, from the rules as stated (not from
+    the registry's code): a Gymnasium task runs natively on a CPU only and on MJX unless MJX lacks it,
+    auto picking native on a CPU and MJX elsewhere; a brax port runs on MJX only; other envs take
+    auto only."""
+    if env in TASKS:
+        native_ok, mjx_ok = backend == "cpu", env not in MJX_LACKS
+        return {"native": native_ok, "mjx": mjx_ok,
+                "auto": native_ok if backend == "cpu" else mjx_ok}[physics]
+    if env in registry.BRAX_ENVS:
+        return physics in ("auto", "mjx")
+    return physics == "auto"
+
+
+_ENV_NAMES = [n for n in registry.known_envs() if n not in registry.BRAX_ENVS] + ["walker2d", "hopper"]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(env=st.sampled_from(_ENV_NAMES), physics=st.sampled_from(registry.PHYSICS),
+       backend=st.sampled_from(["cpu", "gpu", "tpu"]))
+def test_engine_rules_on_every_device_exit_2_one_line_no_folder(env, physics, backend, tmp_path,
+                                                                monkeypatch, capsys):
+    """The device is simulated by replacing JAX's backend query; a combination the rules refuse is
+    exit 2 with one line naming the physics field and no run folder; one they allow passes the
+    pre-flight env check (the run itself is not started)."""
+    from oc_jax.cli import main
+    from oc_jax.run import preflight
+
+    monkeypatch.setattr(jax, "default_backend", lambda: backend)
+    ok = _engine_oracle(env, physics, backend)
+    if ok:
+        preflight.check_env(Config(env=env, physics=physics))
+        return
+    out = tmp_path / f"run_{env}_{physics}_{backend}"
+    assert main(["train", "--no-progress", "--out", str(out), "--set", f"env={env}",
+                 f"physics={physics}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "'physics'" in err and not out.exists(), err
+
+
+_REAL_XML: dict[str, str] = {}
+
+
+def _real_xml(task_id: str) -> str:
+    """Gymnasium's model file of the task, read before any test replaces the assets folder."""
+    from oc_jax.envs import tasks
+
+    if not _REAL_XML:
+        _REAL_XML.update({t: Path(tasks.model_path(TASKS[t])).read_text() for t in TASKS})
+    return _REAL_XML[task_id]
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(task_id=st.sampled_from(list(TASKS)), physics=st.sampled_from(["auto", "native"]),
+       damage=st.one_of(
+           st.tuples(st.just("truncated"), st.floats(0.0, 0.95)),
+           st.tuples(st.just("bytes"), st.binary(min_size=0, max_size=200)),
+           st.tuples(st.just("missing"), st.none()),
+           st.tuples(st.just("folder"), st.none())))
+def test_an_unreadable_model_is_exit_2_one_line_no_folder(task_id, physics, damage, tmp_path,
+                                                          monkeypatch, capfd):
+    """Gymnasium's model file of the task replaced by a truncated copy, random bytes, nothing, or a
+    folder: exit 2, one line naming the env and its model (MuJoCo's own C-level output included,
+    hence capfd), no run folder."""
+    import tempfile
+
+    from oc_jax.cli import main
+    from oc_jax.envs import tasks
+
+    kind, arg = damage
+    xml = _real_xml(task_id)
+    assets = Path(tempfile.mkdtemp(dir=tmp_path))
+    target = assets / TASKS[task_id].xml
+    if kind == "truncated":
+        target.write_text(xml[:int(arg * (len(xml) - len("</mujoco>") - 2))])
+    elif kind == "bytes":
+        target.write_bytes(arg)
+    elif kind == "folder":
+        target.mkdir()
+    monkeypatch.setattr(tasks, "assets_dir", lambda: str(assets))
+    out = assets / "run"
+    assert main(["train", "--no-progress", "--out", str(out), "--set", f"env={task_id}",
+                 f"physics={physics}"]) == 2
+    err = capfd.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "cannot load its model" in err and task_id in err, err
+    assert not out.exists()

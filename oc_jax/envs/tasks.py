@@ -81,6 +81,9 @@ def load_model(task: Task):
     import mujoco
 
     path = model_path(task)
+    if not os.path.isfile(path):  # (MuJoCo itself prints a stray warning for a folder)
+        why = "no such file" if not os.path.exists(path) else "not a regular file"
+        raise ModelError(f"env '{task.id}': cannot load its model '{path}': {why}")
     try:
         return mujoco.MjModel.from_xml_path(path)
     except (ValueError, OSError) as e:  # mujoco raises ValueError for unreadable / invalid XML
