@@ -105,7 +105,7 @@ def select_remedies(dirs: list[Path]) -> dict[str, Any]:
         spec = sw.read_spec(d)
         task = spec.base["env"]
         fam = "interest" if spec.base.get("interest") else "softmax"
-        for label, rows in sw.curves(d).items():
+        for label, rows in sweep_report.curves(d).items():
             key = "interest" if fam == "interest" else label
             table.setdefault(key, {})[task] = setting_scores(rows)
     return remedy_rule(table)

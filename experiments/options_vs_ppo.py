@@ -9,9 +9,17 @@ Per task, two sweeps (oc_jax/run/sweep.py), each resumable and written cell by c
                       sweep packs them)
     OUT/<task>/remedy/  with `--remedy KEY=VALUE ...`: the option config plus those keys (a collapse
                       remedy, docs/options.md), 2 options, `seeds` seeds; reported as "OC 2 + remedy"
+    OUT/<task>/paper/   with `--agents ... paper`: the paper's agent, configs/<task>.yaml as it is
+                      (epsilon-greedy over Q_Omega, horizon 5000, no normalisers), 2 options, `seeds`
+                      seeds; reported as "paper OC 2". It keeps its horizon and minibatch size, so
+                      its num_envs is the largest divisor of its horizon <= num_envs (5000: 8 -> 8,
+                      128 -> 125)
+
+`--agents` picks which of ppo, oc, paper, remedy run (default: ppo oc, and remedy with `--remedy`).
 
 Both get the same total_steps and num_envs (horizon = num_envs x rollout length stays the configs'
-2048), and the option agent takes the task-specific keys of the PPO config (`TASK_KEYS`). As soon
+2048), and the option agent takes the task-specific keys of the PPO config (`TASK_KEYS`: the env,
+e.g. Hopper-v5, its physics engine, episode length and initial action std). As soon
 as a task's sweeps are done, OUT/<task>/result.json is written and the report
 (OUT/options_vs_ppo.{md,json,png}) is redrawn from every finished task, so a cut-off run keeps what
 it measured; rerunning the same command resumes (finished cells are skipped).
@@ -58,10 +66,12 @@ from oc_jax.report import sweeps as sweep_report  # noqa: E402
 
 TASKS = ("walker2d", "hopper", "halfcheetah", "ant", "inverted_pendulum")
 OPTION_COUNTS = (1, 2, 4)
+AGENTS = ("ppo", "oc", "paper", "remedy")
 FINAL_FRACTION = 0.1
 DISTINCT_USAGE = 0.10  # an option counts as used above this share of the steps
 DISTINCT_DURATION = 5.0  # and the options' mean duration must exceed this many steps
-TASK_KEYS = ("episode_length", "init_log_std")  # taken from the task's PPO config by the option agent
+# taken from the task's PPO config by the option agent (the env: Hopper-v5, not the brax port hopper)
+TASK_KEYS = ("env", "physics", "episode_length", "init_log_std")
 SIZES = {  # total_steps, seeds, num_envs
     "full": (1_000_000, 16, 128),
     "small": (8192, 2, 8),
@@ -167,9 +177,10 @@ def option_config(task: str) -> Path:
 
 def task_specs(task: str, steps: int, seeds: int, num_envs: int,
                extra: dict[str, Any] | None = None, options: list[int] | None = None,
-               remedy: dict[str, Any] | None = None) -> dict[str, Any]:
-    """{'ppo': SweepSpec, 'oc': SweepSpec[, 'remedy': SweepSpec]} of one task (SystemExit naming a
-    missing config)."""
+               remedy: dict[str, Any] | None = None,
+               agents: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """{'ppo': SweepSpec[, 'oc', 'paper', 'remedy': SweepSpec]} of one task (`agents`; default ppo,
+    oc and remedy where `remedy` is given; SystemExit naming a missing config)."""
     from oc_jax.run import sweep as sw
 
     ppo_cfg = ROOT / "configs" / f"ppo_{task}.yaml"
@@ -181,14 +192,35 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
     size = {"total_steps": steps, "num_envs": num_envs, **(extra or {})}
     ppo = sw.make_spec(config=str(ppo_cfg), overrides=size, seeds=seeds)
     task_keys = {k: getattr(load(str(ppo_cfg)), k) for k in TASK_KEYS}
-    oc = sw.make_spec(config=str(option_config(task)), overrides={"env": task, **task_keys, **size},
-                      options=list(options or OPTION_COUNTS), seeds=seeds)
-    out = {"ppo": ppo, "oc": oc}
-    if remedy:
+    agents = agents or (("ppo", "oc", "remedy") if remedy else ("ppo", "oc"))
+    out = {"ppo": ppo}
+    if "oc" in agents:
+        out["oc"] = sw.make_spec(config=str(option_config(task)), overrides={**task_keys, **size},
+                                 options=list(options or OPTION_COUNTS), seeds=seeds)
+    if "paper" in agents:
+        paper_cfg = ROOT / "configs" / f"{task}.yaml"
+        if not paper_cfg.is_file():
+            raise SystemExit(f"options_vs_ppo: task '{task}': config {paper_cfg.relative_to(ROOT)} "
+                             "not found")
+        horizon = load(str(paper_cfg)).horizon
+        out["paper"] = sw.make_spec(config=str(paper_cfg),
+                                    overrides={**size, "num_envs": paper_envs(horizon, num_envs),
+                                               "num_options": 2, **{k: v for k, v in (extra or {}).items()
+                                                                   if k != "num_envs"}},
+                                    seeds=seeds)
+    if "remedy" in agents:
+        if not remedy:
+            raise SystemExit("options_vs_ppo: --agents remedy needs --remedy KEY=VALUE ...")
         out["remedy"] = sw.make_spec(config=str(option_config(task)),
-                                     overrides={"env": task, **task_keys, **size, **remedy},
+                                     overrides={**task_keys, **size, **remedy},
                                      options=[2], seeds=seeds)
     return out
+
+
+def paper_envs(horizon: int, num_envs: int) -> int:
+    """The largest divisor of the paper agent's horizon that is <= num_envs (its layout keeps the
+    horizon T and the minibatch size; 5000 -> 8 at 8 envs, 125 at 128)."""
+    return max(d for d in range(1, max(1, min(num_envs, horizon)) + 1) if horizon % d == 0)
 
 
 def _prepare(spec, out: Path) -> None:
@@ -210,10 +242,11 @@ def task_groups(task_dir: Path) -> dict[str, list[dict[str, Any]]]:
     if (task_dir / "oc" / sw.SWEEP_FILE).is_file():
         for label, rows in sweep_report.curves(task_dir / "oc", by=["num_options"]).items():
             out[f"OC {label.split('=')[1]}"] = rows
-    if (task_dir / "remedy" / sw.SWEEP_FILE).is_file():
-        rows = [r for v in sw.curves(task_dir / "remedy").values() for r in v]
-        if rows:
-            out["OC 2 + remedy"] = rows
+    for kind, label in (("remedy", "OC 2 + remedy"), ("paper", "paper OC 2")):
+        if (task_dir / kind / sw.SWEEP_FILE).is_file():
+            rows = [r for v in sweep_report.curves(task_dir / kind).values() for r in v]
+            if rows:
+                out[label] = rows
     return out
 
 
@@ -260,10 +293,10 @@ def _run_parallel(tasks: list[str], out: Path, gpus: int, argv_rest: list[str]) 
 def run(tasks: list[str], out: Path, steps: int, seeds: int, num_envs: int,
         extra: dict[str, Any], progress: bool, gpus: int = 1, argv_rest: list[str] | None = None,
         pack: bool = True, options: list[int] | None = None,
-        remedy: dict[str, Any] | None = None) -> int:
+        remedy: dict[str, Any] | None = None, agents: tuple[str, ...] | None = None) -> int:
     from oc_jax.run import sweep as sw
 
-    specs = {t: task_specs(t, steps, seeds, num_envs, extra, options, remedy)
+    specs = {t: task_specs(t, steps, seeds, num_envs, extra, options, remedy, agents)
              for t in tasks}  # all checked first
     out.mkdir(parents=True, exist_ok=True)
     if gpus > 1 and len(tasks) > 1:
@@ -313,7 +346,7 @@ def report(out: Path) -> dict[str, Any]:
         ppo_iqm = res["agents"]["PPO"]["iqm"]
         for label, r in res["agents"].items():
             o = r.get("options") or {}
-            multi = label != "PPO" and label != "OC 1"
+            multi = label not in ("PPO", "OC 1")
             usage = " / ".join(f"{u:.2f}" for u in o.get("usage", [])) if multi else "–"
             ratio = "–" if label == "PPO" or not ppo_iqm else f"{r['iqm'] / ppo_iqm:.2f}"
             poi = _fmt_ci(r, "poi", 2) if "poi" in r else "–"
@@ -341,7 +374,7 @@ def _figure(results: dict[str, Any], path: Path) -> None:
     n = len(results)
     fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.6), squeeze=False)
     colors = {"PPO": "k", "OC 1": "tab:blue", "OC 2": "tab:orange", "OC 4": "tab:green",
-              "OC 2 + remedy": "tab:red"}
+              "OC 2 + remedy": "tab:red", "paper OC 2": "tab:purple"}
     for ax, (t, res) in zip(axes[0], results.items()):
         for label, r in res["agents"].items():
             c = r["curve"]
@@ -383,6 +416,8 @@ def main(argv: list[str] | None = None) -> int:
                    f"(default {' '.join(map(str, OPTION_COUNTS))})")
     r.add_argument("--remedy", nargs="+", default=[], metavar="KEY=VALUE",
                    help="also run the option agent with these keys (2 options), as 'OC 2 + remedy'")
+    r.add_argument("--agents", nargs="+", choices=AGENTS, help="which agents run (default: ppo oc, "
+                   "and remedy with --remedy); paper: configs/<task>.yaml, 2 options")
     r.add_argument("--no-progress", action="store_true")
     q = sub.add_parser("report", help="redraw the table and figure from finished tasks")
     q.add_argument("--out", type=Path, required=True)
@@ -407,8 +442,12 @@ def main(argv: list[str] | None = None) -> int:
         rest += ["--options", *map(str, a.options)]
     if a.remedy:
         rest += ["--remedy", *a.remedy]
+    if a.agents:
+        rest += ["--agents", *a.agents]
+    agents = tuple(dict.fromkeys(["ppo", *a.agents])) if a.agents else None
     return run(a.tasks, a.out, steps, seeds, num_envs, parse_overrides(a.set), not a.no_progress,
-               a.gpus, rest, pack=not a.no_pack, options=a.options, remedy=parse_overrides(a.remedy))
+               a.gpus, rest, pack=not a.no_pack, options=a.options, remedy=parse_overrides(a.remedy),
+               agents=agents)
 
 
 if __name__ == "__main__":

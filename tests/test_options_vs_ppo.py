@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("options_vs_ppo", ROOT / "experiments" / "options_vs_ppo.py")
@@ -95,3 +97,28 @@ def test_parallel_tasks_get_one_gpu_each_and_the_same_size(tmp_path, monkeypatch
     assert {g for _, g in calls} <= {"0", "1"}
     assert all(c[-4:] == ["--steps", "10", "--seeds", "2"] for c, _ in calls)
     assert (tmp_path / "options_vs_ppo.md").is_file()  # the report is redrawn at the end
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 20_000), st.integers(1, 512))
+def test_paper_envs_is_the_largest_divisor_of_the_horizon_within_num_envs(horizon, num_envs):
+    n = ovp.paper_envs(horizon, num_envs)
+    assert horizon % n == 0 and 1 <= n <= num_envs
+    assert not any(horizon % d == 0 for d in range(n + 1, min(num_envs, horizon) + 1))
+
+
+def test_task_specs_agents_take_the_ppo_env_and_keep_the_paper_config():
+    specs = ovp.task_specs("hopper", 50_000, 4, 8, {}, remedy={"diversity_coef": 0.05},
+                           agents=("ppo", "paper", "remedy"))
+    assert sorted(specs) == ["paper", "ppo", "remedy"]
+    ppo, paper, rem = specs["ppo"].base, specs["paper"].base, specs["remedy"].base
+    assert ppo["env"] == paper["env"] == rem["env"] == "Hopper-v5"  # the v5 task, not the brax port
+    assert rem["physics"] == ppo["physics"] and rem["diversity_coef"] == 0.05
+    assert rem["option_policy"] == "softmax" and specs["remedy"].grid["num_options"] == [2]
+    # the paper's agent: its own config (epsilon-greedy, T = 5000, lr 1e-4), 2 options
+    assert (paper["option_policy"], paper["horizon"], paper["lr"]) == ("epsilon_greedy", 5000, 1e-4)
+    assert paper["num_options"] == 2 and paper["num_envs"] == 8 and not paper["normalize_obs"]
+    assert ovp.task_specs("hopper", 50_000, 4, 128, {}, agents=("ppo", "paper"))["paper"].base[
+        "num_envs"] == 125
+    with pytest.raises(SystemExit, match="--remedy"):
+        ovp.task_specs("hopper", 50_000, 4, 8, {}, agents=("ppo", "remedy"))

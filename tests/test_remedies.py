@@ -13,7 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from oc_jax.core import analysis, config, learner, losses
+from oc_jax.core import analysis, config, learner, losses, selection
 from oc_jax.core.networks import make_networks
 
 rng = np.random.default_rng(3)
@@ -133,7 +133,7 @@ def test_interest_reweights_the_policy_over_options(policy, padded):
     active = np.array([True, True, False]) if padded else np.ones(o, bool)
     act = jnp.asarray(active) if padded else None
     eps = 0.2
-    got = np.asarray(losses.option_probs(nets, params, obs, q, jnp.float32(eps), act))
+    got = np.asarray(selection.option_probs(nets, params, obs, q, jnp.float32(eps), act))
     interest = 1 / (1 + np.exp(-np.asarray(nets.interest_logits(params, obs), np.float64)))
     assert interest.min() < 0.2 and interest.max() > 0.8
     base = (np_eps_greedy(np.asarray(q, np.float64), eps, active) if policy == "epsilon_greedy"
