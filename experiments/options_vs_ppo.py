@@ -178,9 +178,10 @@ def option_config(task: str) -> Path:
 def task_specs(task: str, steps: int, seeds: int, num_envs: int,
                extra: dict[str, Any] | None = None, options: list[int] | None = None,
                remedy: dict[str, Any] | None = None,
-               agents: tuple[str, ...] | None = None) -> dict[str, Any]:
+               agents: tuple[str, ...] | None = None, diagnostics: bool = False) -> dict[str, Any]:
     """{'ppo': SweepSpec[, 'oc', 'paper', 'remedy': SweepSpec]} of one task (`agents`; default ppo,
-    oc and remedy where `remedy` is given; SystemExit naming a missing config)."""
+    oc and remedy where `remedy` is given; `diagnostics`: the option agents log diag/*; SystemExit
+    naming a missing config)."""
     from oc_jax.run import sweep as sw
 
     ppo_cfg = ROOT / "configs" / f"ppo_{task}.yaml"
@@ -192,6 +193,8 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
     size = {"total_steps": steps, "num_envs": num_envs, **(extra or {})}
     ppo = sw.make_spec(config=str(ppo_cfg), overrides=size, seeds=seeds)
     task_keys = {k: getattr(load(str(ppo_cfg)), k) for k in TASK_KEYS}
+    if diagnostics:
+        task_keys["diagnostics"] = True
     agents = agents or (("ppo", "oc", "remedy") if remedy else ("ppo", "oc"))
     out = {"ppo": ppo}
     if "oc" in agents:
@@ -203,11 +206,9 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
             raise SystemExit(f"options_vs_ppo: task '{task}': config {paper_cfg.relative_to(ROOT)} "
                              "not found")
         horizon = load(str(paper_cfg)).horizon
-        out["paper"] = sw.make_spec(config=str(paper_cfg),
-                                    overrides={**size, "num_envs": paper_envs(horizon, num_envs),
-                                               "num_options": 2, **{k: v for k, v in (extra or {}).items()
-                                                                   if k != "num_envs"}},
-                                    seeds=seeds)
+        paper = {**size, "num_envs": paper_envs(horizon, size["num_envs"]), "num_options": 2,
+                 "diagnostics": diagnostics}
+        out["paper"] = sw.make_spec(config=str(paper_cfg), overrides=paper, seeds=seeds)
     if "remedy" in agents:
         if not remedy:
             raise SystemExit("options_vs_ppo: --agents remedy needs --remedy KEY=VALUE ...")
@@ -293,10 +294,11 @@ def _run_parallel(tasks: list[str], out: Path, gpus: int, argv_rest: list[str]) 
 def run(tasks: list[str], out: Path, steps: int, seeds: int, num_envs: int,
         extra: dict[str, Any], progress: bool, gpus: int = 1, argv_rest: list[str] | None = None,
         pack: bool = True, options: list[int] | None = None,
-        remedy: dict[str, Any] | None = None, agents: tuple[str, ...] | None = None) -> int:
+        remedy: dict[str, Any] | None = None, agents: tuple[str, ...] | None = None,
+        diagnostics: bool = False) -> int:
     from oc_jax.run import sweep as sw
 
-    specs = {t: task_specs(t, steps, seeds, num_envs, extra, options, remedy, agents)
+    specs = {t: task_specs(t, steps, seeds, num_envs, extra, options, remedy, agents, diagnostics)
              for t in tasks}  # all checked first
     out.mkdir(parents=True, exist_ok=True)
     if gpus > 1 and len(tasks) > 1:
@@ -418,6 +420,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="also run the option agent with these keys (2 options), as 'OC 2 + remedy'")
     r.add_argument("--agents", nargs="+", choices=AGENTS, help="which agents run (default: ppo oc, "
                    "and remedy with --remedy); paper: configs/<task>.yaml, 2 options")
+    r.add_argument("--diagnostics", action="store_true",
+                   help="the option agents log the collapse diagnostics (diag/*) every update")
     r.add_argument("--no-progress", action="store_true")
     q = sub.add_parser("report", help="redraw the table and figure from finished tasks")
     q.add_argument("--out", type=Path, required=True)
@@ -444,10 +448,12 @@ def main(argv: list[str] | None = None) -> int:
         rest += ["--remedy", *a.remedy]
     if a.agents:
         rest += ["--agents", *a.agents]
+    if a.diagnostics:
+        rest.append("--diagnostics")
     agents = tuple(dict.fromkeys(["ppo", *a.agents])) if a.agents else None
     return run(a.tasks, a.out, steps, seeds, num_envs, parse_overrides(a.set), not a.no_progress,
                a.gpus, rest, pack=not a.no_pack, options=a.options, remedy=parse_overrides(a.remedy),
-               agents=agents)
+               agents=agents, diagnostics=a.diagnostics)
 
 
 if __name__ == "__main__":

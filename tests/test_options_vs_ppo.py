@@ -118,7 +118,10 @@ def test_task_specs_agents_take_the_ppo_env_and_keep_the_paper_config():
     # the paper's agent: its own config (epsilon-greedy, T = 5000, lr 1e-4), 2 options
     assert (paper["option_policy"], paper["horizon"], paper["lr"]) == ("epsilon_greedy", 5000, 1e-4)
     assert paper["num_options"] == 2 and paper["num_envs"] == 8 and not paper["normalize_obs"]
-    assert ovp.task_specs("hopper", 50_000, 4, 128, {}, agents=("ppo", "paper"))["paper"].base[
-        "num_envs"] == 125
+    assert not (paper["diagnostics"] or rem["diagnostics"] or ppo["diagnostics"])
+    diag = ovp.task_specs("hopper", 50_000, 4, 128, {}, agents=("ppo", "paper", "oc"), diagnostics=True)
+    assert diag["paper"].base["num_envs"] == 125 and diag["paper"].base["horizon"] == 5000
+    assert diag["paper"].base["diagnostics"] and diag["oc"].base["diagnostics"]
+    assert not diag["ppo"].base["diagnostics"]
     with pytest.raises(SystemExit, match="--remedy"):
         ovp.task_specs("hopper", 50_000, 4, 8, {}, agents=("ppo", "remedy"))
