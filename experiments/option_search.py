@@ -38,6 +38,14 @@ cell: diversity 0, floor 0, no interest); a setting is *eligible* if its options
 normalised IQM over tasks wins (ties: more distinct seeds, then the baseline). If none is eligible, the best
 normalised IQM is reported with its distinct counts and the rule says that no setting met the
 constraint.
+
+The diagnosis (`diagnose DIR ...`; docs/options.md, "Why the options collapse"): per sweep folder and
+setting (or per `--by` group), the diag/* metrics with each seed's options ranked by their share of
+the samples (rank 0 = the most used; `report.plots.ranked_diagnostics`), averaged over seeds, early
+(first 20 % of updates) and late (last 20 %), written to OUT.md / OUT.json, and one
+option_diagnostics figure per group (`report.plots.plot_diagnostics`).
+
+    python experiments/option_search.py diagnose runs/remedies/*/ --out DIR/diagnosis
 """
 
 from __future__ import annotations
@@ -199,6 +207,97 @@ def write_selection(out: Path, sel: dict[str, Any]) -> str:
     return md
 
 
+# ------------------------------------------------------------------------------------------------
+# the diagnosis
+
+
+def _phase_mean(v: np.ndarray, phase: str, frac: float = 0.2) -> np.ndarray:
+    """Mean over seeds and over the first / last `frac` of the updates of v [seeds, U, ...]."""
+    u = v.shape[1]
+    n = max(1, int(round(frac * u)))
+    part = v[:, :n] if phase == "early" else v[:, u - n:]
+    with np.errstate(all="ignore"):
+        return np.nanmean(part.reshape(-1, *part.shape[2:]), axis=0)
+
+
+def diagnosis(rows: list[dict[str, Any]], num_options: int = 2) -> dict[str, Any]:
+    """The collapse diagnostics of one group of seeds: ranked diag/* (rank 0 = most used option),
+    early and late means over seeds; plus the policy over options' entropy, option duration and the
+    distinct-seed count of the remedy rule (`keeps_options`)."""
+    from oc_jax.report.plots import ranked_diagnostics
+
+    d = ranked_diagnostics(rows, num_options)
+    seeds = sorted({r["seed"] for r in rows})
+    out: dict[str, Any] = {"seeds": len(seeds),
+                           "distinct": int(sum(keeps_options([r for r in rows if r["seed"] == s])
+                                               for s in seeds))}
+    for phase in ("early", "late"):
+        ph: dict[str, Any] = {}
+        for k, v in d.items():
+            if k.startswith("diag/"):
+                ph[k[5:]] = np.asarray(_phase_mean(v, phase)).tolist()
+        for k in ("option_duration", "loss/option_entropy", "episode_return"):
+            vals = np.array([[np.nan if r.get(k) is None else r[k] for r in
+                              sorted((x for x in rows if x["seed"] == s), key=lambda x: x["env_steps"])]
+                             for s in seeds], float) if k in rows[0] else None
+            if vals is not None:
+                ph[k.split("/")[-1]] = float(_phase_mean(vals, phase))
+        out[phase] = ph
+    return out
+
+
+def _f(v: Any, digits: int = 2) -> str:
+    return "–" if v is None or not np.isfinite(v) else f"{v:.{digits}f}"
+
+
+def write_diagnosis(groups: dict[str, dict[str, Any]], out: Path) -> str:
+    """OUT.md (one row per group and phase) and OUT.json."""
+    lines = ["| group | phase | sample share (rank 0 / 1) | mean abs A (0 / 1) | "
+             "Q(s',w) - V(s') + eta (0 / 1) | beta (0 / 1) | rank-0 usage by V tercile (low / mid / "
+             "high) | duration | pi_Omega entropy | non-greedy re-choices | Q gap | return |",
+             "|" + "---|" * 12]
+    for g, dg in groups.items():
+        for phase in ("early", "late"):
+            p = dg[phase]
+            pair = lambda k: " / ".join(_f(x) for x in p.get(k, [])) or "–"  # noqa: E731
+            beta = [float(np.mean(b)) for b in p.get("beta_by_region", [])]
+            reg = " / ".join(_f(x) for x in (p.get("usage_by_region") or [[]])[0]) or "–"
+            lines.append(
+                f"| {g} ({dg['distinct']}/{dg['seeds']} distinct) | {phase} | "
+                f"{pair('sample_share_by_option')} | {pair('adv_abs_by_option')} | "
+                f"{pair('term_adv_by_option')} | {' / '.join(_f(b) for b in beta)} | {reg} | "
+                f"{_f(p.get('option_duration'), 1)} | {_f(p.get('option_entropy'))} | "
+                f"{_f(p.get('nongreedy_rate'))} | {_f(p.get('q_gap'), 3)} | "
+                f"{_f(p.get('episode_return'), 0)} |")
+    md = "\n".join(lines) + "\n"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.with_suffix(".md").write_text(md)
+    out.with_suffix(".json").write_text(json.dumps(groups, indent=1, default=float) + "\n")
+    return md
+
+
+def diagnose(dirs: list[Path], out: Path, by: list[str] | None = None) -> str:
+    """`diagnosis` of every setting (or `by` group) of each sweep folder, with one figure each."""
+    from oc_jax.report.plots import plot_diagnostics
+    from oc_jax.run import sweep as sw
+
+    groups: dict[str, dict[str, Any]] = {}
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for d in dirs:
+        spec = sw.read_spec(d)
+        for label, rows in sweep_report.curves(d, by=by).items():
+            rows = [r for r in rows if "diag/sample_share_by_option" in r]
+            if not rows:
+                continue
+            n = int(spec.base.get("num_options", 2))
+            name = f"{d.name}: {label}" if label else d.name
+            groups[name] = diagnosis(rows, n)
+            fig = out.parent / f"{out.name}_{len(groups)}.png"
+            plot_diagnostics(rows, n, fig, name)
+            groups[name]["figure"] = fig.name
+    return write_diagnosis(groups, out)
+
+
 def run(tasks: list[str], out: Path, steps: int, seeds: int, options: int,
         policies: list[str], extra: dict[str, Any], search: str = "policy") -> int:
     from oc_jax.run import sweep as sw
@@ -240,7 +339,14 @@ def main(argv: list[str] | None = None) -> int:
     s = sub.add_parser("select")
     s.add_argument("dirs", nargs="+", type=Path, help="search folder, or its sweep folders")
     s.add_argument("--search", choices=("policy", "remedies"), default="policy")
+    g = sub.add_parser("diagnose", help="the collapse diagnostics (diag/*) of sweep folders")
+    g.add_argument("dirs", nargs="+", type=Path, help="sweep folders")
+    g.add_argument("--out", type=Path, required=True, help="OUT.md, OUT.json, OUT_<i>.png")
+    g.add_argument("--by", nargs="+", help="group the cells by these keys (default: the setting)")
     a = p.parse_args(argv)
+    if a.cmd == "diagnose":
+        print(diagnose(a.dirs, a.out, a.by))
+        return 0
     if a.cmd == "select":
         from oc_jax.run import sweep as sw
 

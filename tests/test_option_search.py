@@ -3,6 +3,8 @@
 import importlib.util
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("option_search", ROOT / "experiments" / "option_search.py")
 search = importlib.util.module_from_spec(spec)
@@ -53,3 +55,20 @@ def test_remedy_rule_normalises_by_the_baseline_and_requires_distinct_options():
             table[k][t]["keeps"] = 0
     sel = search.remedy_rule(table)
     assert sel["rule_fallback"] and sel["best"] == "diversity_coef=0.05, option_ent_floor=0.0"
+
+
+def _diag_rows(seed, share, adv, n=10):
+    return [{"seed": seed, "env_steps": 1000 * (i + 1), "episode_return": float(i), "episodes": 1,
+             "option_usage": share, "option_duration": 9.0, "diag/sample_share_by_option": share,
+             "diag/adv_abs_by_option": adv, "diag/nongreedy_rate": 0.1 * seed} for i in range(n)]
+
+
+def test_diagnosis_ranks_each_seeds_options_by_use_before_averaging():
+    # seed 0 uses option 1 most, seed 1 option 0: rank 0 must pair 0.8 with 0.9 (and their |A|)
+    rows = _diag_rows(0, [0.2, 0.8], [5.0, 1.0]) + _diag_rows(1, [0.9, 0.1], [2.0, 7.0])
+    d = search.diagnosis(rows, 2)
+    late = d["late"]
+    np.testing.assert_allclose(late["sample_share_by_option"], [0.85, 0.15])
+    np.testing.assert_allclose(late["adv_abs_by_option"], [1.5, 6.0])
+    assert abs(late["nongreedy_rate"] - 0.05) < 1e-12 and d["distinct"] == 1 and d["seeds"] == 2
+    assert abs(d["early"]["episode_return"] - 0.5) < 1e-12  # first 20 % of 10 updates: 0, 1
