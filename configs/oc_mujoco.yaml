@@ -3,9 +3,9 @@
 # reward normalisation, advantage standardisation, clipped value loss, one global grad-norm clip,
 # lr annealed from 3e-4) at PPO's update shape (horizon 2048, 10 epochs x 32 minibatches of 64),
 # with the option-specific keys chosen by the search in docs/options.md ("The option-agent search",
-# experiments/option_search.py). Task-specific keys that the PPO config of a task sets
+# experiments/studies/option_search.py). Task-specific keys that the PPO config of a task sets
 # (init_log_std on inverted_pendulum) are copied from configs/ppo_<task>.yaml by
-# experiments/options_vs_ppo.py.
+# experiments/studies/options_vs_ppo.py.
 #   oc-jax train --config configs/oc_mujoco.yaml --set env=hopper --seeds 4
 env: walker2d
 algo: oc

@@ -1,17 +1,14 @@
-"""experiments/ablation.py: the ladder is one compiled program (traced differences only), cumulative,
+"""experiments/studies/ablation.py: the ladder is one compiled program (traced differences only), cumulative,
 and its statistics come from oc_jax.report.stats."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
+from experiments.studies import ablation as ablation
 from oc_jax.core.config import FIELD_KINDS, load, to_dict
 
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("ablation", ROOT / "experiments" / "ablation.py")
-ablation = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(ablation)
 
 
 def test_ladder_rows_share_one_program_and_add_one_technique_each():

@@ -1,15 +1,15 @@
-"""experiments/bench.py smoke test (CPU): the table and JSON are well formed; no speed is asserted."""
+"""experiments/bench/step.py smoke test (CPU): the table and JSON are well formed; no speed is asserted."""
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from experiments.bench import profile as prof
+from experiments.bench import step as bench
+from experiments.bench import sweep
+
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("bench", ROOT / "experiments" / "bench.py")
-bench = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(bench)
 
 
 def test_bench_writes_a_row_with_ratios(tmp_path, capsys):
@@ -38,11 +38,7 @@ def test_bench_sb3_peer_rejects_envs_without_a_gymnasium_version(capsys):
 
 
 def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
-    """profile_update.py --baseline: the current update against a learner.py file, one row per config."""
-    path = ROOT / "experiments" / "profile_update.py"
-    spec = importlib.util.spec_from_file_location("profile_update", path)
-    prof = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(prof)
+    """bench profile --baseline: the current update against a learner.py file, one row per config."""
     out = tmp_path / "ab.jsonl"
     prof.main(["--baseline", str(ROOT / "oc_jax" / "core" / "learner.py"), "--reps", "1", "--out", str(out),
                "--config", "default", "--set", "env=probe_counter", "total_steps=64", "horizon=32",
@@ -58,12 +54,8 @@ def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
 
 
 def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
-    """profile_update.py (no --baseline): one row per config with the rollout / targets / minibatch
+    """bench profile (no --baseline): one row per config with the rollout / targets / minibatch
     loop times and each part's compile seconds."""
-    spec = importlib.util.spec_from_file_location("profile_update",
-                                                  ROOT / "experiments" / "profile_update.py")
-    prof = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(prof)
     out = tmp_path / "parts.jsonl"
     prof.main(["--reps", "1", "--out", str(out), "--config", "default", "--set", "env=probe_counter",
                "total_steps=64", "horizon=32", "num_envs=4", "num_minibatches=2", "update_epochs=2"])
@@ -76,11 +68,8 @@ def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
 
 
 def test_bench_sweep_rows_under_a_shared_gpu_lock(tmp_path):
-    """bench_sweep.py writes one row per agent count as it goes; with --gpu-lock the device-executing
+    """bench sweep writes one row per agent count as it goes; with --gpu-lock the device-executing
     sections take that file lock (the lock file exists afterwards)."""
-    spec = importlib.util.spec_from_file_location("bench_sweep", ROOT / "experiments" / "bench_sweep.py")
-    sweep = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(sweep)
     out, lock = tmp_path / "rows", tmp_path / "gpu.lock"
     sweep.main(["--env", "inverted_pendulum", "--seeds", "1", "2", "--no-ceilings", "--chunks", "1",
                 "--gpu-lock", str(lock), "--out", str(out), "--set", "env=probe_counter", "total_steps=64",

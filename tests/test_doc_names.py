@@ -123,3 +123,38 @@ def test_every_code_name_in_the_docs_exists():
         elif (why := resolve(ref)) is not None:
             missing.append(f"{where}: {ref} ({why})")
     assert not missing, "\n".join(missing)
+
+
+def _experiment_commands():
+    """`python -m experiments...` commands in the docs, results READMEs and the scripts themselves."""
+    files = DOCS + sorted((REPO / "experiments").rglob("*.md")) + sorted(
+        p for p in (REPO / "experiments").rglob("*") if p.suffix in (".py", ".sh"))
+    for f in files:
+        for i, line in enumerate(f.read_text().splitlines(), 1):
+            for m in re.finditer(r"python3? -m (experiments(?:\.\w+)*)(\.<)?(?: (\w+))?", line):
+                if not m.group(2):  # `experiments.studies.<name>`: a placeholder
+                    yield f"{f.relative_to(REPO)}:{i}", m.group(1), m.group(3)
+
+
+def test_every_experiments_command_names_a_module_or_benchmark():
+    from experiments.bench.__main__ import BENCHMARKS
+
+    seen, missing = 0, []
+    for where, module, word in _experiment_commands():
+        seen += 1
+        path = REPO / module.replace(".", "/")
+        if not (path.with_suffix(".py").is_file() or (path / "__main__.py").is_file()):
+            missing.append(f"{where}: python -m {module} (no such module)")
+        elif module == "experiments.bench" and word is not None and word not in BENCHMARKS:
+            missing.append(f"{where}: python -m experiments.bench {word} (no such benchmark)")
+    assert seen > 20 and not missing, "\n".join(missing)
+    top = [p.name for p in (REPO / "experiments").glob("*.py")]
+    assert top == ["__init__.py"], f"scripts live in experiments/<kind>/, not at the top: {top}"
+
+
+def test_experiments_bench_lists_every_benchmark_module():
+    from experiments.bench.__main__ import BENCHMARKS, main
+
+    mods = {p.stem for p in (REPO / "experiments" / "bench").glob("*.py")} - {"__init__", "__main__"}
+    assert set(BENCHMARKS) == mods
+    assert main(["no_such_bench"]) == 2

@@ -10,7 +10,7 @@ Default suite: device envs (MJX, the QuadX twin) are swapped for the `probe_coun
 compiling an MJX env takes minutes on a 2-core CPU (a tiny ppo_hopper run: 216 s compile), and the
 `render` commands (which need an MJX model and OpenGL) are left out. The slow test
 (`pytest -m slow`) runs every command with its real env, render included. Lines that only set up a
-venv, and `python experiments/...` scripts (hours long; their own tests run them small), are not
+venv, and `python -m experiments...` scripts (hours long; their own tests run them small), are not
 commands of the program and are not run.
 """
 

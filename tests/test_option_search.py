@@ -1,14 +1,12 @@
-"""experiments/option_search.py: the rule that decides whether a setting keeps its options."""
+"""experiments/studies/option_search.py: the rule that decides whether a setting keeps its options."""
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
+from experiments.studies import option_search as search
+
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("option_search", ROOT / "experiments" / "option_search.py")
-search = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(search)
 
 
 def _rows(seed, usage, duration, n=20, ret=1.0):

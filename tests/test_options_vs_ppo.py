@@ -1,6 +1,6 @@
-"""experiments/options_vs_ppo.py: the report step's math against direct numpy references (no training)."""
+"""experiments/studies/options_vs_ppo.py: the report step's math against direct numpy references (no
+training)."""
 
-import importlib.util
 import itertools
 import json
 from pathlib import Path
@@ -10,10 +10,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from experiments.studies import options_vs_ppo as ovp
+
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("options_vs_ppo", ROOT / "experiments" / "options_vs_ppo.py")
-ovp = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(ovp)
 
 
 def _poi_loop(x, y):

@@ -1,11 +1,10 @@
 """The QuadX-Waypoints twin (oc_jax/envs/quadx.py) step by step against PyFlyt 0.29.0 itself.
 
 One PyFlyt recording per action sequence and one twin compile (a 310-step replay scan) are shared by
-the module. The tolerances are the errors measured with experiments/quadx_validate.py (5 episodes
+the module. The tolerances are the errors measured with experiments/validate/quadx_validate.py (5 episodes
 per sequence, float32 twin vs float64 PyBullet) times ~5-10; see docs/quadx.md for the numbers.
 """
 
-import importlib.util
 from pathlib import Path
 
 import jax
@@ -15,12 +14,10 @@ import pytest
 
 pytest.importorskip("PyFlyt")
 
+from experiments.validate import quadx_validate as qv  # noqa: E402
 from oc_jax.envs import make_env, quadx  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("quadx_validate", ROOT / "experiments" / "quadx_validate.py")
-qv = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(qv)
 
 
 @pytest.fixture(scope="module")

@@ -133,20 +133,13 @@ def test_existing_sweep_folder_is_not_overwritten(swept, capsys):
 
 
 # ------------------------------------------------------------------------------------------------
-# experiments/figures.py, drawn from synthetic finished runs (no training)
+# experiments/paper/figures.py, drawn from synthetic finished runs (no training)
 
 
 def _load(name):
-    import importlib.util
-    import sys
-    from pathlib import Path
+    import importlib
 
-    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"experiments_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
+    return importlib.import_module(f"experiments.paper.{name}")
 
 
 def _figures():

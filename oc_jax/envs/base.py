@@ -176,7 +176,7 @@ class AutoReset(Wrapper):
 
     pooled=True: the per-step reset is replaced by one fresh reset state per env drawn in
     `begin_rollout` (so once per rollout instead of once per step; on MJX Walker2d the per-step reset
-    costs ~21 % of raw stepping throughput on a CPU, `experiments/bench_autoreset.py`). Every episode still
+    costs ~21 % of raw stepping throughput on a CPU, `experiments/bench/autoreset.py`). Every episode still
     starts from a fresh random state, except that two episodes of one env that both *start* inside
     the same rollout share their initial state (rollouts shorter than the episodes: never).
     """

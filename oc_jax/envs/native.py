@@ -23,7 +23,7 @@ The callback depends on nothing but its inputs (each call takes scratch `MjData`
 concurrent calls never share one), which is what makes it sound under jit, vmap and sharding.
 Batches of at least `threads_from` envs are split over a thread pool (`mj_step` runs without the
 GIL); the threshold and thread count are `OC_JAX_NATIVE_THREADS` / `..._FROM` (defaults from
-experiments/bench_engines.py). Under sharding over several CPU devices XLA runs a host callback on
+experiments/bench/engines.py). Under sharding over several CPU devices XLA runs a host callback on
 one device, so the stepping is not split over the mesh (results are unchanged).
 """
 

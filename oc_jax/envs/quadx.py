@@ -85,7 +85,7 @@ PID_LIM = 1.0
 BOX_HALF = (0.045, 0.045, 0.01)  # collision box 0.09 x 0.09 x 0.02 m
 # contact when the lowest box corner is at or below this height on the pre-step pose: pybullet 3.2.7
 # reports a plane contact for corner heights <= 0 and none from +0.0005 m up, upright or tilted
-# (experiments/quadx_validate.py --contact)
+# (experiments/validate/quadx_validate.py --contact)
 CONTACT_Z = 0.0
 
 # --- timing and task (QuadXBaseEnv / QuadXWaypointsEnv / WaypointHandler defaults) ----------------

@@ -1,6 +1,6 @@
 """A short learning check on one env: train a built-in config for a small budget and keep its curve.
 
-    python experiments/learning_check.py --config ppo_hopper --steps 100000 --seeds 2 \\
+    python -m experiments.studies.learning_check --config ppo_hopper --steps 100000 --seeds 2 \\
         --out experiments/results/learning_check_hopper
 
 Trains with `oc_jax.run.runner.run` into OUT/run (checkpoints stay there, untracked), then copies
@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
               "steps_per_second": summary["steps_per_second"], "compile_seconds": summary["compile_seconds"],
               "train_seconds": summary["train_seconds"], "device": summary["device"],
               "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
-              "command": "python experiments/learning_check.py " + " ".join(argv or sys.argv[1:])}
+              "command": "python -m experiments.studies.learning_check " + " ".join(argv or sys.argv[1:])}
     (out / "result.json").write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
     return 0 if all(v is not None and v[1] > v[0] for v in fl.values()) else 1

@@ -19,8 +19,8 @@ compiled program, vmapped over (row x seed); the softmax row and PPO are one pro
 one-step rows run as `advantage: gae` with gae_lambda = 0, which is exactly the one-step Q_U
 (tests/test_algorithms.py).
 
-    python experiments/ablation.py --env walker2d --steps 1000000 --seeds 5 --num-envs 256 --out DIR
-    python experiments/ablation.py --small --out /tmp/abl          # CPU smoke size
+    python -m experiments.studies.ablation --env walker2d --steps 1000000 --seeds 5 --num-envs 256 --out DIR
+    python -m experiments.studies.ablation --small --out /tmp/abl          # CPU smoke size
 
 Writes DIR/ablation.json (per-update and 5000-step-binned curves, per-seed final returns, mean and
 IQM with 95% bootstrap CIs from oc_jax.report.stats), DIR/ablation.md (table) and DIR/ablation.png (curves),
@@ -43,7 +43,7 @@ from oc_jax.core.train import make_train, seed_keys
 from oc_jax.quiet import configure_runtime
 from oc_jax.report import stats
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 LADDER = [  # (label, overrides), cumulative
     ("paper OC", dict(lr=1e-4, gae_lambda=0.0)),
@@ -106,7 +106,7 @@ def _check_same_program(rows):
 def row_stats(curves: np.ndarray, horizon: int, total: int) -> dict:
     """Per-update returns [S, iters] -> 5000-step binned curves and the final-return summary
     (oc_jax.report.stats: each seed's mean binned return over the last 10 % of training; mean and IQM
-    with 95 % bootstrap CIs over seeds), as in experiments/figures.py."""
+    with 95 % bootstrap CIs over seeds), as in experiments/paper/figures.py."""
     steps = np.arange(1, curves.shape[1] + 1) * horizon
     binned = np.stack([stats.bin_curve(steps, c, None, total)[1] for c in curves])
     finals = stats.final_returns(binned)

@@ -2,7 +2,7 @@
 
 Reads run folders (`oc-jax train --seeds N`: one metrics.jsonl with a `seed` column), sweep folders
 (`oc-jax sweep`: one group per grid setting) and Stable-Baselines3 folders written by
-experiments/sb3_ppo.py (`<dir>/seed=S/metrics.jsonl`), bins every seed's curve at 5000 env steps
+experiments/paper/sb3_ppo.py (`<dir>/seed=S/metrics.jsonl`), bins every seed's curve at 5000 env steps
 (`oc_jax.report.stats.bin_curve`, the figures' binning) and reports per group:
 
 * first >= 950: the first bin (right edge, env steps per seed) whose binned return is >= 950, per
@@ -14,7 +14,7 @@ experiments/sb3_ppo.py (`<dir>/seed=S/metrics.jsonl`), bins every seed's curve a
 * final >= 950: seeds whose mean binned return over the last 10 % of training is >= 950;
 * final IQM over seeds.
 
-    python experiments/ppo_pendulum.py DIR [DIR ...] [--threshold 950] [--out table.md] [--export D]
+    python -m experiments.studies.ppo_pendulum DIR [DIR ...] [--threshold 950] [--out table.md] [--export D]
 
 The measurements behind docs/options.md ("The PPO baseline") are the sweeps listed there.
 """
@@ -31,11 +31,9 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from oc_jax.report.stats import binned_seeds, final_returns, iqm
 
-from oc_jax.report.stats import binned_seeds, final_returns, iqm  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 THRESHOLD = 950.0
 

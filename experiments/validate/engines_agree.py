@@ -12,7 +12,7 @@ For each task MJX has (all but Humanoid-v5):
                wraps them, `--episode-length` steps): mean return and length with their standard
                errors, and the difference in standard errors.
 
-    python experiments/engines_agree.py --out experiments/results/engines/agree_cpu.json
+    python -m experiments.validate.engines_agree --out experiments/results/engines/agree_cpu.json
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def per_step(task_id: str, steps: int, seed: int) -> dict:

@@ -9,14 +9,14 @@ For each (env, num_envs, seeds, num_options) it measures, on the same device:
   * peer    -- (with --brax-ppo) `brax.training.agents.ppo.train` on the same brax env, backend
                "mjx", same num_envs: its steady-state `training/sps` (mean over the epochs after the
                second; the first two compile) and its wall time (compilation included);
-  * SB3     -- (with --sb3-steps N) Stable-Baselines3 PPO (experiments/sb3_ppo.py: SB3 defaults, one
+  * SB3     -- (with --sb3-steps N) Stable-Baselines3 PPO (experiments/paper/sb3_ppo.py: SB3 defaults, one
                gymnasium env, CPU torch, one thread) on the gymnasium version of the env, N steps:
                its training steps/s, so the CPU comparison (ours vs brax vs SB3) is one run;
   * peak device memory of the process so far (`memory_stats()["peak_bytes_in_use"]`; None on CPU).
 and prints a table with the ratios ours/ceiling and ours/brax, writing the rows as JSON (and a
 markdown table with --md) after every row, so a cut-off run keeps what it measured.
 
-    python experiments/bench.py --env inverted_pendulum --num-envs 8 128 --seeds 1 --out bench.json
+    python -m experiments.bench step --env inverted_pendulum --num-envs 8 128 --seeds 1 --out bench.json
 
 --gpu-lock PATH serialises the GPU-executing (timed) sections of several bench processes that share
 one device through an exclusive file lock, so their compilations (host CPU) overlap but no timed
@@ -37,12 +37,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from experiments.paper import sb3_ppo as sb3
 from oc_jax.core.config import Config, load
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
 from oc_jax.quiet import configure_runtime
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,16 +101,6 @@ def device_lock():
             fcntl.flock(f, fcntl.LOCK_UN)
 
 
-def experiment_module(name: str):
-    """Another script of experiments/ as a module (they are scripts, not a package)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(f"experiments_{name}", ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def peak_bytes() -> int | None:
     try:
         stats = jax.devices()[0].memory_stats()
@@ -125,7 +116,7 @@ def raw_steps_per_second(env, batch: int, rollout: int, steps: int = 200,
     `Env.begin_rollout` as training opens them (so `reset_pool` envs draw their pool per rollout).
 
     Returns (best env steps/s over `reps` timed runs after a warm-up, compile s). Shared with
-    experiments/bench_autoreset.py.
+    experiments/bench/autoreset.py.
     """
     with device_lock():
         state = jax.block_until_ready(
@@ -252,11 +243,11 @@ SB3_ENVS = {"inverted_pendulum": "gym:InvertedPendulum-v5", "walker2d": "gym:Wal
 
 
 def sb3_ppo(env_name: str, steps: int) -> dict:
-    """SB3 PPO steps/s on the gymnasium version of `env_name` (experiments/sb3_ppo.py, its defaults)."""
+    """SB3 PPO steps/s on the gymnasium version of `env_name` (experiments/paper/sb3_ppo.py, its defaults)."""
     import tempfile
 
     with tempfile.TemporaryDirectory() as d:
-        s = experiment_module("sb3_ppo").run_sb3(SB3_ENVS[env_name], steps, 0, d)
+        s = sb3.run_sb3(SB3_ENVS[env_name], steps, 0, d)
     return dict(sb3_sps=s["steps_per_second"], sb3_steps=s["env_steps_per_seed"],
                 sb3_env=SB3_ENVS[env_name])
 

@@ -2,7 +2,7 @@
 # GPU measurements of packed sweep programs, one part per call (each part < 10 min on one H100/H200),
 # every row written under $OUT as soon as it is measured (a cut-off part keeps its rows).
 #
-#   OUT=/tmp/out bash experiments/gpu_sweep_bench.sh PART [SIZE]
+#   OUT=/tmp/out bash experiments/gpu/sweep_bench.sh PART [SIZE]
 #
 # PART:
 #   figure1   Figure 1's MJX part as packed programs: per task ONE program of 3 option counts x 32
@@ -30,7 +30,7 @@
 # Needs brax / mujoco / mujoco-mjx: wheels in ./.whl are installed to /tmp/site when present
 # (see /work/shared/device/README.md).
 set -euo pipefail
-PART=${1:?usage: OUT=DIR bash experiments/gpu_sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|sweeps|ratios|cache|profile [tiny]}
+PART=${1:?usage: OUT=DIR bash experiments/gpu/sweep_bench.sh figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|sweeps|ratios|cache|profile [tiny]}
 SIZE=${2:-full}
 OUT=${OUT:?set OUT to an output folder}
 case "$PART" in figure1|figure1_overlap|agents256|sweep_walker2d|sweep_inverted_pendulum|sweeps|ratios|cache|profile) ;;
@@ -119,12 +119,12 @@ EOF
   ;;
 sweep_walker2d|sweep_inverted_pendulum)
   task=${PART#sweep_}
-  python3 experiments/bench_sweep.py --env "$task" --seeds "${SWEEP_SEEDS[@]}" \
+  python3 -m experiments.bench sweep --env "$task" --seeds "${SWEEP_SEEDS[@]}" \
     --set num_envs=250 "${TINY[@]}" --chunks 1 --out "$OUT/bench_sweep_$task" ;;
 sweeps)
   pids=()
   for task in inverted_pendulum walker2d; do
-    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 experiments/bench_sweep.py --env "$task" \
+    XLA_PYTHON_CLIENT_MEM_FRACTION=0.45 python3 -m experiments.bench sweep --env "$task" \
       --seeds "${SWEEP_SEEDS[@]}" --set num_envs=250 "${TINY[@]}" --chunks 1 --gpu-lock "$OUT/gpu.lock" \
       --out "$OUT/bench_sweep_$task" &
     pids+=($!)
@@ -132,7 +132,7 @@ sweeps)
   for p in "${pids[@]}"; do wait "$p"; done ;;
 ratios)
   extra=(); [ "$SIZE" = tiny ] && extra=(--brax-timesteps 4096 --iters-per-chunk 1)
-  python3 experiments/bench.py --env walker2d --num-envs "${RATIO_ENVS[@]}" --options 2 ppo \
+  python3 -m experiments.bench step --env walker2d --num-envs "${RATIO_ENVS[@]}" --options 2 ppo \
     --rollout-length 16 --brax-ppo "${extra[@]}" --out "$OUT/bench_walker.json" --md "$OUT/bench_walker.md" ;;
 cache)
   for run in cold warm; do
@@ -146,12 +146,12 @@ cache)
 profile)
   tset=(); [ ${#TINY[@]} -gt 0 ] && tset=(--set "${TINY[@]}")
   if [ -n "${BASELINE:-}" ]; then
-    python3 experiments/profile_update.py --baseline "$BASELINE" --reps 5 --out "$OUT/profile_ab.jsonl" \
+    python3 -m experiments.bench profile --baseline "$BASELINE" --reps 5 --out "$OUT/profile_ab.jsonl" \
       --config default configs/inverted_pendulum.yaml configs/walker2d.yaml "${tset[@]}"
-    python3 experiments/profile_update.py --baseline "$BASELINE" --reps 5 --out "$OUT/profile_ab.jsonl" \
+    python3 -m experiments.bench profile --baseline "$BASELINE" --reps 5 --out "$OUT/profile_ab.jsonl" \
       --config configs/oc_mujoco.yaml --set num_envs=128 "${TINY[@]}"
   fi
-  python3 experiments/profile_update.py --reps 3 --out "$OUT/profile.jsonl" \
+  python3 -m experiments.bench profile --reps 3 --out "$OUT/profile.jsonl" \
     --config configs/inverted_pendulum.yaml configs/walker2d.yaml "${tset[@]}" ;;
 *) echo "unknown part '$PART': one of figure1, figure1_overlap, agents256, sweep_walker2d, sweep_inverted_pendulum, sweeps, ratios, cache, profile" >&2
    exit 2 ;;

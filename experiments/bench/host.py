@@ -7,7 +7,7 @@ For each vector mode (sync / async) and number of envs it measures, on this mach
   * training -- rollout + the shared learner update, steps/s (what a run gets: `HostDriver.chunk`);
 and prints one JSON row per setting (also written to --out).
 
-    python experiments/bench_host.py --config configs/quadx_waypoints.yaml --num-envs 1 2 \\
+    python -m experiments.bench host --config configs/quadx_waypoints.yaml --num-envs 1 2 \\
         --vector sync async --raw-steps 3000 --iterations 1
 """
 
@@ -67,7 +67,7 @@ def bench(config, raw_steps: int, iterations: int) -> dict:
             "horizon": config.horizon, "platform": platform.platform()}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", default="configs/quadx_waypoints.yaml")
     p.add_argument("--set", nargs="+", default=[], action="extend", metavar="KEY=VALUE")
@@ -76,7 +76,7 @@ def main() -> None:
     p.add_argument("--raw-steps", type=int, default=3000)
     p.add_argument("--iterations", type=int, default=1, help="timed training updates per setting")
     p.add_argument("--out", help="append JSON rows here")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     rows = []
     for vector in a.vector:
         for n in a.num_envs:

@@ -1,9 +1,9 @@
 """Reproduce the paper's Figure 1 (Option-Critic with intra-option PPO, 1/2/4 options) and Figure 2
 (PPO: ours beside Stable-Baselines3) as PNG + PDF + CSV, with honest across-seed statistics.
 
-    python experiments/figures.py figure1 [--small] [--out DIR] [--tasks T ...] [--seeds N] [--gpus N]
-    python experiments/figures.py figure2 [--small] [--out DIR] [--tasks T ...] [--no-sb3] [--no-ours]
-    python experiments/figures.py figure1 --draw-only --out DIR        # redraw from what finished
+    python -m experiments.paper.figures figure1 [--small] [--out DIR] [--tasks T ...] [--seeds N] [--gpus N]
+    python -m experiments.paper.figures figure2 [--small] [--out DIR] [--tasks T ...] [--no-sb3] [--no-ours]
+    python -m experiments.paper.figures figure1 --draw-only --out DIR        # redraw from what finished
 
 Each task's runs are one `oc-jax sweep` folder (configs/sweeps/figure*_<task>[_small].yaml), so a
 rerun with the same --out resumes: finished cells are skipped. Curves are binned over 5000 env steps
@@ -53,14 +53,13 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from oc_jax.core.config import ConfigError, parse_overrides
+from oc_jax.report import stats
+from oc_jax.report import sweeps as sweep_report
+from oc_jax.run import sweep as sw
+from oc_jax.run.metrics import has_metrics
 
-from oc_jax.core.config import ConfigError, parse_overrides  # noqa: E402
-from oc_jax.report import stats  # noqa: E402
-from oc_jax.report import sweeps as sweep_report  # noqa: E402
-from oc_jax.run import sweep as sw  # noqa: E402
-from oc_jax.run.metrics import has_metrics  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @dataclass(frozen=True)
@@ -130,8 +129,7 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
             try:
                 cmd = [sys.executable, "-m", "oc_jax", "sweep", "--resume", str(out), "--no-progress",
                        *(["--only", *[f"{k}={v}" for k, v in job]] if job else [])]
-                env = {**os.environ, **mem, "CUDA_VISIBLE_DEVICES": str(gpu),
-                       "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))}
+                env = {**os.environ, **mem, "CUDA_VISIBLE_DEVICES": str(gpu)}
                 return subprocess.run(cmd, env=env, cwd=ROOT).returncode
             finally:
                 free.put(gpu)
@@ -193,7 +191,7 @@ def sweep_curves(d: Path, label_fn) -> tuple[dict[str, list[dict]], dict[str, An
 
 
 def sb3_curves(d: Path) -> tuple[list[dict], dict[str, Any]]:
-    """Finished seeds' rows of an SB3 task folder (seed=*/ run folders of experiments/sb3_ppo.py);
+    """Finished seeds' rows of an SB3 task folder (seed=*/ run folders of experiments/paper/sb3_ppo.py);
     plus a status summary. Seeds without a finished summary (cut off, resumable) are counted as
     pending and not drawn."""
     from oc_jax.run.metrics import read_metrics
@@ -399,7 +397,8 @@ def figure1(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
             missing = (f"not run: {t.title} ({t.steps / 1e6:g}M steps, {'/'.join(map(str, t.options))} "
                        "options)\n" + ("host-stepped (PyBullet): ~2.4 h per seed on a 2-core CPU;\n"
                                        if t.host else "") +
-                       f"run: experiments/figures.py figure1 --tasks {t.name}{' --small' if small else ''}")
+                       "run: python -m experiments.paper.figures figure1\n"
+                       f"--tasks {t.name}{' --small' if small else ''}")
         panels.append(Panel(t, _stats(groups, st.get("total_steps", t.steps)), _status_note(st), missing))
     title = ("Figure 1 (reproduction): Option-Critic with intra-option PPO, lr 1e-4, eps 0.15, T = 5000\n"
              "mean over seeds (n per curve) and 95% bootstrap CI; 5000-step bins")
@@ -424,9 +423,9 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
             missing.append(f"ours (algo: ppo) not run: oc-jax train --config configs/ppo_{t.name}.yaml "
                            f"--out DIR, then figure2 --runs {t.name}=DIR")
         elif st.get("missing"):
-            missing.append(f"ours (algo: ppo) not run: experiments/figures.py figure2 --tasks {t.name}"
+            missing.append(f"ours (algo: ppo) not run: experiments/paper/figures.py figure2 --tasks {t.name}"
                            f"{' --small' if small else ''}")
-        sb3_cmd = (f"experiments/figures.py figure2 --no-ours --tasks {t.name}"
+        sb3_cmd = (f"experiments/paper/figures.py figure2 --no-ours --tasks {t.name}"
                    f"{' --small' if small else ''} (sb3 extra)")
         if st_sb3["missing"] and st_sb3["pending"]:
             missing.append(f"SB3 PPO ({t.sb3_env}): {st_sb3['pending']} seeds unfinished; {sb3_cmd} "

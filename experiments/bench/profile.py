@@ -2,7 +2,7 @@
 (`learner.prepare`) and the K x M minibatch loop (`learner.update` less `prepare`), each jitted and
 timed on its own (best of --reps after a warm-up), plus one minibatch step alone.
 
-    python experiments/profile_update.py --config configs/walker2d.yaml configs/inverted_pendulum.yaml \\
+    python -m experiments.bench profile --config configs/walker2d.yaml configs/inverted_pendulum.yaml \\
         --out experiments/results/profile/cpu.jsonl
 
 Each row (one per config; `default` is the built-in config of a bare `oc-jax train`) is appended to
@@ -13,7 +13,7 @@ Before/after an update change (`--baseline FILE`, a learner.py of an earlier com
 process and timed alternately (best of --reps), so both see the same machine state; the row holds
 each one's per-minibatch-step time (the update less `prepare`, over K x M steps) and their ratio.
 
-    python experiments/profile_update.py --baseline /tmp/learner_before.py --config default \
+    python -m experiments.bench profile --baseline /tmp/learner_before.py --config default \
         configs/inverted_pendulum.yaml --out experiments/results/profile/cpu_ab.jsonl
 """
 

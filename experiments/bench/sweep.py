@@ -13,7 +13,7 @@ For each env and agent count (seeds x option counts; several option counts are p
                       `lax.scan` (the stepping ceiling);
   * peak_bytes     -- the process's peak device memory so far (None on CPU).
 
-    python experiments/bench_sweep.py --env walker2d inverted_pendulum --seeds 1 8 32 128 256 \\
+    python -m experiments.bench sweep --env walker2d inverted_pendulum --seeds 1 8 32 128 256 \\
         --set num_envs=250 --out experiments/results/bench_sweep/gpu
 
 writes OUT.jsonl (one JSON row per line, appended) and OUT.md (the table so far) after every row.
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import functools
 import json
 import platform
 import time
@@ -32,29 +31,20 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
+from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
 from oc_jax.quiet import configure_runtime
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 AGENT_STEPS = 500_000  # the paper's steps per agent
 
 
-@functools.cache
-def _bench():
-    """experiments/bench.py as a module, loaded once (so its lock setting is shared)."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("experiments_bench", ROOT / "experiments" / "bench.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def lock():
-    """experiments/bench.py's device lock (--gpu-lock): held while this process executes on the device."""
-    return _bench().device_lock()
+    """experiments/bench/step.py's device lock (--gpu-lock): held while this process executes on the
+    device."""
+    return bench.device_lock()
 
 
 def brax_raw_steps_per_second(name: str, batch: int, steps: int = 100) -> tuple[float, float]:
@@ -110,7 +100,7 @@ def train_row(cfg, options: list[int], seeds: int, chunks: int) -> dict:
     t0 = time.perf_counter()
     chunk = jax.jit(jax.vmap(tr.train_chunk)).lower(state, hp).compile()
     compile_s += time.perf_counter() - t0
-    dt = _bench().timed_chunks(chunk, state, hp, chunks)
+    dt = bench.timed_chunks(chunk, state, hp, chunks)
     steps = chunks * cfg.chunk_iterations * cfg.horizon * agents
     sps = steps / dt
     per_agent = AGENT_STEPS / sps  # the program's 500k-step run divided by its agents
@@ -156,7 +146,6 @@ def main(argv: list[str] | None = None) -> int:
                         "that execute on the device are serialised, so compilations overlap")
     p.add_argument("--out", required=True, help="output path stem: writes OUT.jsonl and OUT.md")
     a = p.parse_args(argv)
-    bench = _bench()
     bench.use_gpu_lock(a.gpu_lock)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -164,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = dict(date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"), device=str(dev),
                 device_kind=getattr(dev, "device_kind", "?"), jax=jax.__version__,
                 python=platform.python_version(), host_cpus=__import__("os").cpu_count(),
-                command="python experiments/bench_sweep.py " + " ".join(argv or __import__("sys").argv[1:]))
+                command="python -m experiments.bench sweep " + " ".join(argv or __import__("sys").argv[1:]))
     overrides = parse_overrides(a.set)
     rows: list[dict] = []
     for env in a.env:

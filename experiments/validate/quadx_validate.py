@@ -12,10 +12,10 @@ Three checks, each row written to the JSON as soon as it is measured:
 * contact (`--contact`): the box-plane contact threshold of pybullet (corner height on the pre-step
   pose at which `getContactPoints` first reports the plane).
 
-    python experiments/quadx_validate.py --seeds 5 \
+    python -m experiments.validate.quadx_validate --seeds 5 \
         --out experiments/results/quadx_validation/quadx_validation.json
-    python experiments/quadx_validate.py --distribution 300 --out ...   # ~3 min on a 2-core CPU
-    python experiments/quadx_validate.py --contact
+    python -m experiments.validate.quadx_validate --distribution 300 --out ...   # ~3 min on a 2-core CPU
+    python -m experiments.validate.quadx_validate --contact
 
 tests/test_quadx.py loads this file by path and uses `record_pyflyt` / `replay_twin` / `compare`.
 """
@@ -32,9 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 SEQUENCES = ("hover", "aggressive", "random", "waypoints")
 # `waypoints` flies these targets (set in PyFlyt after its reset) with a position controller, so

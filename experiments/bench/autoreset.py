@@ -8,7 +8,7 @@ AutoReset, in one process: steps/s and compile time of each.
 selected with `jnp.where`. brax's own wrapper instead restores a cached first state (no per-step
 reset, but every episode of an env starts from the same state). This measures the price of ours.
 
-    python experiments/bench_autoreset.py --env walker2d inverted_pendulum --num-envs 64 --rollout 20
+    python -m experiments.bench autoreset --env walker2d inverted_pendulum --num-envs 64 --rollout 20
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ import argparse
 import json
 
 import jax
-from bench import raw_steps_per_second  # experiments/ is on sys.path when run as a script
 
+from experiments.bench.step import raw_steps_per_second
 from oc_jax.envs import make_env
 from oc_jax.envs.base import AutoReset
 from oc_jax.quiet import configure_runtime

@@ -5,8 +5,9 @@ switch) plays N episodes in the env it was trained on and in the other one; per 
 return and the waypoints reached (steps whose reward is >= 50: a reach sets the step's reward to
 +100, every other step's reward is below 10). Rows are written to --out as soon as measured.
 
-    python experiments/quadx_transfer.py --runs experiments/results/quadx_waypoints_ppo RUN_ON_TWIN \\
-        --episodes 100 --out experiments/results/quadx_transfer/quadx_transfer.json
+    python -m experiments.validate.quadx_transfer \\
+        --runs experiments/results/quadx_waypoints_ppo RUN_ON_TWIN --episodes 100 \\
+        --out experiments/results/quadx_transfer/quadx_transfer.json
 """
 
 from __future__ import annotations
@@ -21,9 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+ROOT = Path(__file__).resolve().parents[2]
 
 TWIN, PYFLYT = "quadx_waypoints", "pyflyt:QuadX-Waypoints-v4"
 REACH_REWARD = 50.0

@@ -3,7 +3,7 @@
 The paper's Figure 2 is SB3's PPO (Raffin et al. 2021) on the same tasks. This runs it with SB3's
 default PPO hyper-parameters (what "PPO from stable baselines 3" means without further detail:
 n_steps 2048, batch 64, 10 epochs, lr 3e-4, GAE 0.95, clip 0.2, 64x64 tanh MLPs), one env, on the CPU
-(torch, one thread per run), and writes a run folder that `oc-jax plot` and experiments/figures.py
+(torch, one thread per run), and writes a run folder that `oc-jax plot` and experiments/paper/figures.py
 read like ours:
 
     OUT/config.yaml    env id, steps, seed, SB3 hyper-parameters, package versions
@@ -13,7 +13,7 @@ read like ours:
     OUT/checkpoint.zip SB3's own model file (policy, value net, Adam state, step count), saved every
                        `save_every` rollouts; a rerun with the same OUT resumes from it
 
-    python experiments/sb3_ppo.py --env gym:InvertedPendulum-v5 --steps 500000 --seed 0 --out DIR
+    python -m experiments.paper.sb3_ppo --env gym:InvertedPendulum-v5 --steps 500000 --seed 0 --out DIR
 
 Resume (a rerun on an unfinished OUT) is at rollout granularity and not bit-exact: SB3 has no RNG or
 env-state checkpoint, so the env is reset and the torch RNG reseeded (seed + resumed step) at the

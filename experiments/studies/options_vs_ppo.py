@@ -36,10 +36,10 @@ of training, as in oc_jax.report.stats):
   stay distinct (>= 2 options each on > 10 % of the steps and mean duration > 5 steps);
 * the mean curve with its 95 % bootstrap band (figure).
 
-    python experiments/options_vs_ppo.py run --out experiments/results/options_vs_ppo      # GPU size
-    python experiments/options_vs_ppo.py run --small --tasks inverted_pendulum --out /tmp/ovp
-    python experiments/options_vs_ppo.py run --gpus 4 --out DIR       # one task per GPU at a time
-    python experiments/options_vs_ppo.py report --out DIR                                    # redraw
+    python -m experiments.studies.options_vs_ppo run --out experiments/results/options_vs_ppo      # GPU size
+    python -m experiments.studies.options_vs_ppo run --small --tasks inverted_pendulum --out /tmp/ovp
+    python -m experiments.studies.options_vs_ppo run --gpus 4 --out DIR       # one task per GPU at a time
+    python -m experiments.studies.options_vs_ppo report --out DIR                                    # redraw
 """
 
 from __future__ import annotations
@@ -57,12 +57,10 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from oc_jax.report import stats
+from oc_jax.report import sweeps as sweep_report
 
-from oc_jax.report import stats  # noqa: E402
-from oc_jax.report import sweeps as sweep_report  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 TASKS = ("walker2d", "hopper", "halfcheetah", "ant", "inverted_pendulum")
 OPTION_COUNTS = (1, 2, 4)
@@ -274,7 +272,7 @@ def _run_parallel(tasks: list[str], out: Path, gpus: int, argv_rest: list[str]) 
         with lock:
             gpu = free.pop(0)
         try:
-            cmd = [sys.executable, str(Path(__file__).resolve()), "run", "--out", str(out),
+            cmd = [sys.executable, "-m", "experiments.studies.options_vs_ppo", "run", "--out", str(out),
                    "--tasks", task, *argv_rest]
             env = {**os.environ, "CUDA_VISIBLE_DEVICES": str(gpu)}
             return subprocess.run(cmd, env=env, cwd=ROOT).returncode

@@ -19,8 +19,9 @@ Selection (`select`), decided before the search ran:
    wins; a tie goes to the higher mean final return. If no setting keeps its options, the
    best-ranked setting is reported with its collapse, and the rule says so.
 
-    python experiments/option_search.py run --tasks inverted_pendulum --steps 100000 --seeds 3 --out DIR
-    python experiments/option_search.py select DIR        # writes DIR/search.md and DIR/search.json
+    python -m experiments.studies.option_search run --tasks inverted_pendulum --steps 100000 \
+        --seeds 3 --out DIR
+    python -m experiments.studies.option_search select DIR        # writes DIR/search.md and DIR/search.json
 
 Validation on fresh seeds is a separate `oc-jax train` / sweep with `--set seed=100` (docs/options.md).
 
@@ -45,7 +46,7 @@ the samples (rank 0 = the most used; `report.plots.ranked_diagnostics`), average
 (first 20 % of updates) and late (last 20 %), written to OUT.md / OUT.json, and one
 option_diagnostics figure per group (`report.plots.plot_diagnostics`).
 
-    python experiments/option_search.py diagnose runs/remedies/*/ --out DIR/diagnosis
+    python -m experiments.studies.option_search diagnose runs/remedies/*/ --out DIR/diagnosis
 """
 
 from __future__ import annotations
@@ -58,12 +59,10 @@ from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from oc_jax.report import stats
+from oc_jax.report import sweeps as sweep_report
 
-from oc_jax.report import stats  # noqa: E402
-from oc_jax.report import sweeps as sweep_report  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 
 GRIDS: dict[str, dict[str, list[Any]]] = {
     "epsilon_greedy": {"deliberation_cost": [0.0, 0.01, 0.1], "eta": [0.01, 0.1]},

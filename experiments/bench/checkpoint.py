@@ -8,8 +8,8 @@ of wall time spent checkpointing at `checkpoint_every` (save / (checkpoint_every
 A host env (gym:/pyflyt:) is measured the same way with one host update per "chunk" and
 `HostTrainer.save` (learner state + the envs' replay record).
 
-    python experiments/bench_checkpoint.py                               # tiny CPU default
-    python experiments/bench_checkpoint.py --config configs/inverted_pendulum.yaml --seeds 16 \\
+    python -m experiments.bench checkpoint                               # tiny CPU default
+    python -m experiments.bench checkpoint --config configs/inverted_pendulum.yaml --seeds 16 \\
         --out experiments/results/bench_checkpoint/bench_checkpoint_gpu.json
 """
 
@@ -95,14 +95,14 @@ def bench_host(config, chunks: int, tmp: Path) -> dict:
             "updates_per_chunk": 1}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--config", help="YAML config (default: a tiny probe_counter config)")
     p.add_argument("--set", nargs="+", default=[], action="extend", metavar="KEY=VALUE")
     p.add_argument("--seeds", type=int, help="num_seeds (vmapped)")
     p.add_argument("--chunks", type=int, default=5, help="timed chunks (one checkpoint after each)")
     p.add_argument("--out", help="write the result row as JSON here")
-    a = p.parse_args()
+    a = p.parse_args(argv)
     overrides = parse_overrides(([] if a.config else TINY) + a.set)
     if a.seeds is not None:
         overrides["num_seeds"] = a.seeds

@@ -18,10 +18,10 @@ chunks, every chunk `block_until_ready`), rows written as JSON (and markdown wit
 CPU: `--cpu-devices N` forces N host devices (XLA_FLAGS=--xla_force_host_platform_device_count=N,
 set before jax starts). Examples:
 
-    python experiments/bench_sharding.py --modes overhead --env walker2d --num-envs 1024   # 1 GPU
-    python experiments/bench_sharding.py --modes seeds envs --devices 1 2 4 8 --env walker2d \\
+    python -m experiments.bench sharding --modes overhead --env walker2d --num-envs 1024   # 1 GPU
+    python -m experiments.bench sharding --modes seeds envs --devices 1 2 4 8 --env walker2d \\
         --seeds-per-device 4 --envs-per-device 1024 --check                               # N GPUs
-    python experiments/bench_sharding.py --cpu-devices 2 --modes seeds envs --devices 1 2 \\
+    python -m experiments.bench sharding --cpu-devices 2 --modes seeds envs --devices 1 2 \\
         --env inverted_pendulum --seeds-per-device 2 --envs-per-device 32                  # CPU
 """
 
@@ -37,8 +37,18 @@ import statistics
 import sys
 import time
 
+import jax
+import numpy as np
 
-def _args() -> argparse.Namespace:
+from oc_jax.core.config import Config
+from oc_jax.core.train import make_train, seed_keys
+from oc_jax.quiet import configure_runtime
+from oc_jax.run import sharding
+
+A = argparse.Namespace()  # the parsed arguments, set by `main`
+
+
+def _args(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--modes", nargs="+", default=["overhead", "seeds", "envs"],
                    choices=["overhead", "seeds", "envs"])
@@ -61,22 +71,15 @@ def _args() -> argparse.Namespace:
     p.add_argument("--out", default=None,
                    help="JSON path (default experiments/results/sharding/sharding_<dev>.json)")
     p.add_argument("--md", default=None, help="also write a markdown table here")
-    return p.parse_args()
+    return p.parse_args(argv)
 
 
-A = _args()
-if A.cpu_devices:  # before jax initialises its backend
+
+def _force_cpu_devices(n: int) -> None:
+    """N host (CPU) devices; acts only before jax initialises its backend (the first jax.devices())."""
     os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               f" --xla_force_host_platform_device_count={A.cpu_devices}").strip()
-    os.environ["JAX_PLATFORMS"] = "cpu"
-
-from oc_jax.quiet import configure_runtime  # noqa: E402,I001  (called first in __main__)
-import jax  # noqa: E402
-import numpy as np  # noqa: E402
-
-from oc_jax.run import sharding  # noqa: E402
-from oc_jax.core.config import Config  # noqa: E402
-from oc_jax.core.train import make_train, seed_keys  # noqa: E402
+                               f" --xla_force_host_platform_device_count={n}").strip()
+    jax.config.update("jax_platforms", "cpu")
 
 
 def make_config(num_envs: int, num_seeds: int) -> Config:
@@ -145,13 +148,18 @@ def timed(*progs: Program) -> None:
             p.step()
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
+    global A
+    A = _args(argv)
+    if A.cpu_devices:
+        _force_cpu_devices(A.cpu_devices)
     dev = jax.devices()[0]
     meta = dict(date=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
                 device=str(dev), device_kind=getattr(dev, "device_kind", "?"), platform=dev.platform,
                 device_count=jax.device_count(), cpu_devices_forced=A.cpu_devices,
                 host_cpus=os.cpu_count(), jax=jax.__version__, python=platform.python_version(),
-                command="python " + " ".join(sys.argv), env=A.env, num_options=A.num_options,
+                command="python -m experiments.bench sharding "
+                + " ".join(sys.argv[1:] if argv is None else argv), env=A.env, num_options=A.num_options,
                 rollout_length=A.rollout_length, num_minibatches=A.num_minibatches,
                 update_epochs=A.update_epochs, iters_per_chunk=A.iters_per_chunk, reps=A.reps)
     tag = f"{dev.platform}{A.cpu_devices or ''}_{datetime.date.today().isoformat()}"

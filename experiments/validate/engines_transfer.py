@@ -12,7 +12,7 @@ parallel, one per env, each to its end or the 1000-step limit) on
 and the mean return (with its standard error) and mean episode length go to one JSON file and a
 markdown table.
 
-    python experiments/engines_transfer.py --out experiments/results/engines/transfer_cpu
+    python -m experiments.validate.engines_transfer --out experiments/results/engines/transfer_cpu
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = {"InvertedPendulum-v5": "inverted_pendulum", "Walker2d-v5": "walker2d"}
 
 

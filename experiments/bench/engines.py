@@ -4,7 +4,7 @@ Parts (`--parts`, default all):
 
 * ``raw``      -- Walker2d-v5 raw stepping inside the compiled rollout: the wrapped env vmapped over
                   `--envs` envs (and `--seeds` seeds for the native engine), random actions, inside
-                  one jitted `lax.scan` (experiments/bench.py's `raw_steps_per_second`), on
+                  one jitted `lax.scan` (experiments/bench/step.py's `raw_steps_per_second`), on
                   physics: native (plain loop and thread pool) and physics: mjx. Env steps/s and
                   compile seconds; ratio native / mjx.
 * ``train``    -- 2-option Walker2d training at paper settings (configs/walker2d.yaml: 8 envs,
@@ -13,7 +13,7 @@ Parts (`--parts`, default all):
                   gym:Walker2d-v5: compile s and env steps/s from each run's summary.json; ratios.
 * ``default``  -- `oc-jax train` with no arguments: its compile seconds and env steps/s.
 
-    python experiments/bench_engines.py --out experiments/results/engines/engines_cpu.jsonl
+    python -m experiments.bench engines --out experiments/results/engines/engines_cpu.jsonl
 
 Each row names the host (CPU model, cores) and the date; run it on a quiet machine, or say what ran
 beside it (`--note`).
@@ -31,8 +31,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "experiments"))
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _cpu() -> str:
@@ -90,8 +89,7 @@ def raw_seeds(env, seeds: int, batch: int, rollout: int, steps: int) -> tuple[fl
 
 
 def raw(out: Path, task: str, envs: int, seeds: int, steps: int, mjx_steps: int, note: str) -> None:
-    from bench import raw_steps_per_second
-
+    from experiments.bench.step import raw_steps_per_second
     from oc_jax.envs import make_env
 
     cores = os.cpu_count() or 1
@@ -192,7 +190,7 @@ def default(out: Path, note: str) -> None:
                 "final_return": s["final_return"]}, note)
 
 
-def main() -> int:
+def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/engines/engines_cpu.jsonl")
     ap.add_argument("--parts", nargs="+", default=["raw", "threads", "train", "default"],
@@ -207,7 +205,7 @@ def main() -> int:
     ap.add_argument("--paths", nargs="+", default=["native", "mjx", "host"],
                     choices=["native", "mjx", "host"])
     ap.add_argument("--note", default="")
-    a = ap.parse_args()
+    a = ap.parse_args(argv)
     import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 
     if "raw" in a.parts:

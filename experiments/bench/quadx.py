@@ -2,18 +2,18 @@
 
 Rows (each written to --out as soon as it is measured, so a cut-off run keeps its rows):
 
-* ``host``  -- `pyflyt:QuadX-Waypoints-v4` through the host adapter (experiments/bench_host.py's
+* ``host``  -- `pyflyt:QuadX-Waypoints-v4` through the host adapter (experiments/bench/host.py's
                `bench`): raw random-action steps/s and training steps/s of configs/quadx_waypoints.yaml
                (1 env, 2 options, horizon 5000);
 * ``twin-raw`` -- the wrapped twin, vmapped over seeds x envs, random actions in a jitted scan
-               (experiments/bench.py's ceiling);
+               (experiments/bench/step.py's ceiling);
 * ``twin-train`` -- full training (rollout + update) steps/s of a twin config, vmapped seeds, after
                compilation (compile time reported separately).
 
 Every twin row carries `x_host_train`: its steps/s over the host training steps/s of the same run.
 
-    python experiments/bench_quadx.py --out experiments/results/bench_quadx_twin_cpu/cpu_bench_quadx_twin.json
-    python experiments/bench_quadx.py --skip-host --seeds 16 --num-envs 8 ...      # GPU: twin only
+    python -m experiments.bench quadx --out experiments/results/bench_quadx_twin_cpu/cpu_bench_quadx_twin.json
+    python -m experiments.bench quadx --skip-host --seeds 16 --num-envs 8 ...      # GPU: twin only
 """
 
 from __future__ import annotations
@@ -26,19 +26,12 @@ from pathlib import Path
 
 import jax
 
+from experiments.bench import host
+from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.quiet import configure_runtime
 
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def _module(name: str):
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location(f"experiments_{name}", ROOT / "experiments" / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,7 +48,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--paper", action="store_true",
                    help="also the figure configs as they are (quadx_twin 16 x 8 envs, ppo_quadx_twin)")
     args = p.parse_args(argv)
-    bench = _module("bench")
     rows: list[dict] = []
     meta = {"platform": platform.platform(), "device": str(jax.devices()[0]), "jax": jax.__version__,
             "started": time.strftime("%Y-%m-%d %H:%M:%S")}
@@ -72,7 +64,6 @@ def main(argv: list[str] | None = None) -> int:
             Path(args.out).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
 
     if not args.skip_host:
-        host = _module("bench_host")
         r = host.bench(load(str(ROOT / "configs/quadx_waypoints.yaml")), args.host_raw_steps,
                        args.host_iterations)
         host_train = r["training_steps_per_s"]

@@ -1,0 +1,1 @@
+"""Studies: the ablation ladder, options vs PPO, the option-config search, learning checks."""

@@ -1,0 +1,1 @@
+"""Validation: our env ports against their references (QuadX twin vs PyFlyt, native vs MJX physics)."""
