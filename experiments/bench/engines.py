@@ -88,7 +88,11 @@ def raw_seeds(env, seeds: int, batch: int, rollout: int, steps: int) -> tuple[fl
     return n_rollouts * rollout * batch * seeds / (time.perf_counter() - t), compile_s
 
 
-def raw(out: Path, task: str, envs: int, seeds: int, steps: int, mjx_steps: int, note: str) -> None:
+RAW_ROWS = ("native_1thread", "native_threads", "native_seeds_threads", "mjx")
+
+
+def raw(out: Path, task: str, envs: int, seeds: int, steps: int, mjx_steps: int, note: str,
+        which: tuple[str, ...] = RAW_ROWS) -> None:
     from experiments.bench.step import raw_steps_per_second
     from oc_jax.envs import make_env
 
@@ -99,6 +103,8 @@ def raw(out: Path, task: str, envs: int, seeds: int, steps: int, mjx_steps: int,
     for name, physics, threads, n_seeds in (
             ("native_1thread", "native", 1, 1), ("native_threads", "native", cores, 1),
             ("native_seeds_threads", "native", cores, seeds), ("mjx", "mjx", None, 1)):
+        if name not in which:
+            continue
         env = make_env(task, physics=physics)
         if physics == "native":  # the process's one engine: set its thread use for this row
             e = env.unwrapped.engine
@@ -113,11 +119,12 @@ def raw(out: Path, task: str, envs: int, seeds: int, steps: int, mjx_steps: int,
         write(out, {"part": "raw", "env": task, "engine": physics, "row": name, "seeds": n_seeds,
                     "envs": envs, "threads": threads, "steps_per_env": max(1, n // rollout) * rollout,
                     "env_steps_per_s": round(sps, 1), "compile_s": round(compile_s, 2)}, note)
+    if not {"native_1thread", "mjx"} <= set(rows):
+        return
     write(out, {"part": "raw", "env": task, "ratio": "native/mjx",
                 "native_1thread_over_mjx": round(rows["native_1thread"] / rows["mjx"], 2),
-                "native_threads_over_mjx": round(rows["native_threads"] / rows["mjx"], 2),
-                "native_seeds_threads_over_mjx": round(rows["native_seeds_threads"] / rows["mjx"], 2)},
-          note)
+                **{f"{k}_over_mjx": round(rows[k] / rows["mjx"], 2)
+                   for k in ("native_threads", "native_seeds_threads") if k in rows}}, note)
 
 
 def threads(out: Path, task: str, batches: list[int], steps: int, note: str) -> None:
@@ -158,18 +165,18 @@ def _train(args: list[str]) -> dict:
         return json.loads(Path(f"{d}/run/summary.json").read_text())
 
 
-def train(out: Path, steps: int, paths: list[str], note: str) -> None:
+def train(out: Path, steps: int, paths: list[str], note: str, seeds: int = 1) -> None:
     got = {}
     sets_of = {"native": ["env=Walker2d-v5", "physics=native"], "mjx": ["env=Walker2d-v5", "physics=mjx"],
                "host": ["env=gym:Walker2d-v5", "physics=auto"]}
     for name in paths:
         sets = sets_of[name]
         # one update per compiled chunk, so `steps` / horizon updates all count (compile is separate)
-        s = _train(["--config", "walker2d", "--set", *sets, f"total_steps={steps}", "iters_per_chunk=1",
-                    "checkpoint_every=0"])
+        s = _train(["--config", "walker2d", "--seeds", str(seeds), "--set", *sets,
+                    f"total_steps={steps}", "iters_per_chunk=1", "checkpoint_every=0"])
         got[name] = s
         row = {"part": "train", "path": name, "config": "walker2d", "set": sets,
-               "num_options": s.get("num_options"), "env_steps": s["env_steps_per_seed"],
+               "num_options": s.get("num_options"), "seeds": seeds, "env_steps": s["env_steps_per_seed"],
                "compile_s": s["compile_seconds"], "train_s": s["train_seconds"],
                "env_steps_per_s": s["steps_per_second"]}
         if "host" in s:
@@ -197,11 +204,14 @@ def main(argv: list[str] | None = None) -> int:
                     choices=["raw", "threads", "train", "default"])
     ap.add_argument("--task", default="Walker2d-v5", help="the raw and threads parts' task")
     ap.add_argument("--envs", type=int, default=64)
+    ap.add_argument("--rows", nargs="+", default=list(RAW_ROWS), choices=RAW_ROWS,
+                    help="the raw part's rows (a GPU machine: mjx)")
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--raw-steps", type=int, default=512, help="steps per env, C engine")
     ap.add_argument("--mjx-steps", type=int, default=128, help="steps per env, MJX")
     ap.add_argument("--thread-batches", type=int, nargs="+", default=[1, 2, 4, 8, 16, 64])
     ap.add_argument("--train-steps", type=int, default=15_000, help="3 updates of horizon 5000")
+    ap.add_argument("--train-seeds", type=int, default=1, help="vmapped seeds of the train part")
     ap.add_argument("--paths", nargs="+", default=["native", "mjx", "host"],
                     choices=["native", "mjx", "host"])
     ap.add_argument("--note", default="")
@@ -209,11 +219,11 @@ def main(argv: list[str] | None = None) -> int:
     import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
 
     if "raw" in a.parts:
-        raw(a.out, a.task, a.envs, a.seeds, a.raw_steps, a.mjx_steps, a.note)
+        raw(a.out, a.task, a.envs, a.seeds, a.raw_steps, a.mjx_steps, a.note, tuple(a.rows))
     if "threads" in a.parts:
         threads(a.out, a.task, a.thread_batches, 2048, a.note)
     if "train" in a.parts:
-        train(a.out, a.train_steps, a.paths, a.note)
+        train(a.out, a.train_steps, a.paths, a.note, a.train_seeds)
     if "default" in a.parts:
         default(a.out, a.note)
     return 0
