@@ -194,7 +194,7 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
     if diagnostics:
         task_keys["diagnostics"] = True
     agents = agents or (("ppo", "oc", "remedy") if remedy else ("ppo", "oc"))
-    out = {"ppo": ppo}
+    out = {"ppo": ppo} if "ppo" in agents else {}
     if "oc" in agents:
         out["oc"] = sw.make_spec(config=str(option_config(task)), overrides={**task_keys, **size},
                                  options=list(options or OPTION_COUNTS), seeds=seeds)
@@ -448,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         rest += ["--agents", *a.agents]
     if a.diagnostics:
         rest.append("--diagnostics")
-    agents = tuple(dict.fromkeys(["ppo", *a.agents])) if a.agents else None
+    agents = tuple(a.agents) if a.agents else None  # without ppo: the task's PPO sweep runs elsewhere
     return run(a.tasks, a.out, steps, seeds, num_envs, parse_overrides(a.set), not a.no_progress,
                a.gpus, rest, pack=not a.no_pack, options=a.options, remedy=parse_overrides(a.remedy),
                agents=agents, diagnostics=a.diagnostics)
