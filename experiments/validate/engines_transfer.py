@@ -21,32 +21,40 @@ import argparse
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-CONFIGS = {"InvertedPendulum-v5": "inverted_pendulum", "Walker2d-v5": "walker2d"}
+# the built-in configs trained: the default run (2 options, lr 3e-4, horizon 2048: InvertedPendulum-v5
+# reaches 1000 in 150k steps) and the paper setting on Walker2d-v5
+CONFIGS = {"InvertedPendulum-v5": "default", "Walker2d-v5": "walker2d"}
 
 
 def evaluate_on(run_dir: Path, episodes: int, seed: int) -> dict:
     from oc_jax.envs import make_env
-    from oc_jax.report.evaluate import evaluate, evaluate_host, load_agent, with_env
+    from oc_jax.report.agent import load_agent, with_env
+    from oc_jax.report.evaluate import evaluate, evaluate_host
 
     agent = load_agent(run_dir)
     cfg = agent.config
-    out = {}
+    out, secs = {}, {}
     for physics in ("native", "mjx"):
+        t0 = time.perf_counter()
         a = agent._replace(config=cfg.replace(physics=physics),
                            env=make_env(cfg.env, cfg.episode_length, cfg.reset_pool, physics))
-        tr = evaluate(a, episodes, seed=seed)
-        out[physics] = tr
+        out[physics] = evaluate(a, episodes, seed=seed)
+        secs[physics] = time.perf_counter() - t0
+    t0 = time.perf_counter()
     out["gymnasium"] = evaluate_host(with_env(agent, f"gym:{cfg.env}"), episodes, seed=seed)
+    secs["gymnasium"] = time.perf_counter() - t0
     rows = {}
     for k, tr in out.items():
         ret, ln = np.asarray(tr.episode_return, float), np.asarray(tr.episode_length, float)
         rows[k] = {"return_mean": float(ret.mean()), "return_se": float(ret.std() / np.sqrt(len(ret))),
-                   "length_mean": float(ln.mean()), "episodes": int(len(ret))}
+                   "length_mean": float(ln.mean()), "episodes": int(len(ret)),
+                   "eval_seconds": round(secs[k], 1)}
     return rows
 
 
@@ -54,7 +62,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/engines/transfer_cpu")
     ap.add_argument("--tasks", nargs="+", default=list(CONFIGS))
-    ap.add_argument("--steps", nargs="+", type=int, default=[100_000, 50_000],
+    ap.add_argument("--steps", nargs="+", type=int, default=[150_000, 30_000],
                     help="training steps per task (in --tasks order)")
     ap.add_argument("--runs", type=Path, default=Path("/tmp/oc_jax_transfer_runs"),
                     help="where the training run folders go (not committed)")
