@@ -48,7 +48,7 @@ def synthetic_trace():
 
 
 def test_option_stats_match_hand_computed_values():
-    s = jax.tree.map(np.asarray, option_stats(**synthetic_trace(), num_options=O))
+    s = jax.tree.map(np.asarray, option_stats(**synthetic_trace(), option_width=O))
     np.testing.assert_allclose(s["option_usage"], [6 / 16, 10 / 16])
     # ended instances: (opt 0, 3 steps), (opt 1, 2), (opt 1, 1), (opt 1, 3); env 0's last one censored
     np.testing.assert_allclose(s["option_duration"], (3 + 2 + 1 + 3) / 4)
@@ -71,18 +71,18 @@ def test_option_stats_match_hand_computed_values():
 def test_collapse_indicator():
     tr = synthetic_trace()
     one_option = {**tr, "option": np.zeros((T, N), int)}
-    assert option_stats(**one_option, num_options=O)["option_collapse"] == 1.0  # 100 % on option 0
+    assert option_stats(**one_option, option_width=O)["option_collapse"] == 1.0  # 100 % on option 0
     primitive = {**tr, "option_ended": np.ones((T, N), bool), "option_duration": np.ones((T, N), int)}
-    assert option_stats(**primitive, num_options=O)["option_collapse"] == 1.0  # every option 1 step
-    assert option_stats(**one_option, num_options=1)["option_collapse"] == 0.0  # undefined for 1
+    assert option_stats(**primitive, option_width=O)["option_collapse"] == 1.0  # every option 1 step
+    assert option_stats(**one_option, option_width=1)["option_collapse"] == 0.0  # undefined for 1
 
 
 def test_valid_mask_equals_the_unpadded_trace():
     tr = synthetic_trace()
     padded = {k: np.concatenate([v, v[:3]], axis=0) for k, v in tr.items()}
     valid = np.arange(T + 3)[:, None].repeat(N, 1) < T
-    a = option_stats(**tr, num_options=O)
-    b = option_stats(**padded, num_options=O, valid=valid)
+    a = option_stats(**tr, option_width=O)
+    b = option_stats(**padded, option_width=O, valid=valid)
     for k in a:
         np.testing.assert_allclose(np.asarray(a[k]), np.asarray(b[k]), rtol=1e-6, err_msg=k)
 
@@ -90,7 +90,7 @@ def test_valid_mask_equals_the_unpadded_trace():
 def test_empty_means_are_nan_and_shapes_fixed_under_jit():
     tr = synthetic_trace()
     none_ended = {**tr, "option_ended": np.zeros((T, N), bool)}
-    s = jax.jit(lambda d: option_stats(**d, num_options=O))(none_ended)
+    s = jax.jit(lambda d: option_stats(**d, option_width=O))(none_ended)
     assert np.isnan(s["option_duration"]) and np.all(np.isnan(s["option_duration_by_option"]))
     assert s["option_duration_hist"].shape == (O, NUM_DURATION_BINS) and s["option_duration_hist"].sum() == 0
 
@@ -125,7 +125,7 @@ def test_rollout_metrics_logs_option_stats_and_rows_hold_vectors():
                   option_duration=jnp.asarray(tr["option_duration"], jnp.int32))
     probs = jnp.asarray(tr["option_probs"])
     m = jax.jit(rollout_metrics, static_argnums=2)(transition, log, O, probs)
-    ref = option_stats(**tr, num_options=O)
+    ref = option_stats(**tr, option_width=O)
     for k, v in ref.items():
         np.testing.assert_allclose(np.asarray(m[k]), np.asarray(v), rtol=1e-6, err_msg=k)
     assert float(m["episode_return"]) == 5.0
@@ -142,6 +142,6 @@ def test_usage_sums_to_one(num_options):
     tr["option"] = rng.integers(0, num_options, (T, N))
     tr["next_beta"] = rng.uniform(size=(T, N, num_options)).astype(np.float32)
     tr["option_probs"] = np.full((T, N, num_options), 1.0 / num_options, np.float32)
-    s = option_stats(**tr, num_options=num_options)
+    s = option_stats(**tr, option_width=num_options)
     np.testing.assert_allclose(float(np.sum(s["option_usage"])), 1.0, rtol=1e-6)
     np.testing.assert_allclose(s["option_entropy"], math.log(num_options), atol=1e-6)

@@ -102,9 +102,9 @@ def entropy(probs: jax.Array) -> jax.Array:
 
 def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: jax.Array,
                  option_terminated: jax.Array, done: jax.Array, next_beta: jax.Array,
-                 option_probs: jax.Array, num_options: int,
+                 option_probs: jax.Array, option_width: int,
                  valid: jax.Array | None = None,
-                 num_active: jax.Array | None = None) -> dict[str, jax.Array]:
+                 num_options: jax.Array | None = None) -> dict[str, jax.Array]:
     """The option statistics of one trace (see the module docstring for each key).
 
     option [T, N] int: w_t, active at s_t.
@@ -114,11 +114,11 @@ def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: ja
     done [T, N] bool: the episode ended at s_{t+1} (terminated or truncated).
     next_beta [T, N, O]: beta_.(s_{t+1});  option_probs [T, N, O]: pi_Omega(.|s_{t+1}).
     valid [T, N] bool (default all): steps that belong to the trace (evaluation episodes padded
-    after their end). num_active (traced, padded option axis): how many options are in play
-    (default num_options). Returns a dict of scalars, [O] and [O, B] arrays.
+    after their end). num_options (traced, padded option axis): how many options are in play
+    (default option_width). Returns a dict of scalars, [O] and [O, B] arrays.
     """
     valid = jnp.ones(option.shape, bool) if valid is None else jnp.asarray(valid, bool)
-    onehot = jax.nn.one_hot(option, num_options, dtype=jnp.float32)  # [T, N, O]
+    onehot = jax.nn.one_hot(option, option_width, dtype=jnp.float32)  # [T, N, O]
     vf = valid.astype(jnp.float32)
     n_valid = jnp.maximum(vf.sum(), 1.0)
     usage = (onehot * vf[..., None]).sum((0, 1)) / n_valid
@@ -138,7 +138,7 @@ def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: ja
     cont = live[:-1] & valid[1:]
     switched = option[1:] != option[:-1]
     mean_dur = masked_mean(dur, ended)
-    n_opt = num_options if num_active is None else num_active
+    n_opt = option_width if num_options is None else num_options
     collapse = (n_opt > 1) & ((jnp.max(usage) > COLLAPSE_USAGE)
                                     | (mean_dur <= COLLAPSE_DURATION))
     return {
@@ -156,7 +156,7 @@ def option_stats(option: jax.Array, option_ended: jax.Array, option_duration: ja
 
 def option_diagnostics(option: jax.Array, next_option: jax.Array, option_terminated: jax.Array,
                        done: jax.Array, next_q: jax.Array, next_beta: jax.Array,
-                       option_probs: jax.Array, num_options: int,
+                       option_probs: jax.Array, option_width: int,
                        active: jax.Array | None = None) -> dict[str, jax.Array]:
     """The collapse diagnostics of one horizon (module docstring, ``diag/...``).
 
@@ -166,7 +166,7 @@ def option_diagnostics(option: jax.Array, next_option: jax.Array, option_termina
     next_q, next_beta, option_probs [T, N, O]: Q_Omega, beta and pi_Omega at s_{t+1};
     active [O] bool (padded option axis; None: all options).
     """
-    on = jnp.ones((num_options,), bool) if active is None else active
+    on = jnp.ones((option_width,), bool) if active is None else active
     if next_option.shape[0] == option.shape[0] - 1:
         next_option = jnp.concatenate([next_option, option[-1:]])
         option_terminated = jnp.asarray(option_terminated).at[-1].set(False)
@@ -176,7 +176,7 @@ def option_diagnostics(option: jax.Array, next_option: jax.Array, option_termina
     edges = jnp.nanquantile(vl, jnp.arange(1, NUM_REGIONS) / NUM_REGIONS)  # [R - 1]
     region = jnp.searchsorted(edges, v, side="right")  # [T, N] in 0 .. R-1
     in_region = (region[..., None] == jnp.arange(NUM_REGIONS)) & live[..., None]  # [T, N, R]
-    onehot = jax.nn.one_hot(option, num_options, dtype=jnp.float32)  # [T, N, O]
+    onehot = jax.nn.one_hot(option, option_width, dtype=jnp.float32)  # [T, N, O]
     mask = jnp.broadcast_to(in_region[..., None, :], next_beta.shape + (NUM_REGIONS,))
     beta_reg = masked_mean(next_beta[..., None], mask, axis=(0, 1))  # [O, R]
     usage_reg = masked_mean(onehot[..., None], mask, axis=(0, 1))  # [O, R]
@@ -184,7 +184,7 @@ def option_diagnostics(option: jax.Array, next_option: jax.Array, option_termina
     greedy = jnp.argmax(q_masked, axis=-1)
     nongreedy = masked_mean((next_option != greedy).astype(jnp.float32), option_terminated)
     top = jnp.max(q_masked, axis=-1)
-    second = jnp.max(jnp.where(jax.nn.one_hot(greedy, num_options, dtype=bool), -jnp.inf, q_masked),
+    second = jnp.max(jnp.where(jax.nn.one_hot(greedy, option_width, dtype=bool), -jnp.inf, q_masked),
                      axis=-1)
     gap = masked_mean(jnp.where(jnp.isfinite(second), top - second, 0.0), live)
     gap = jnp.where(on.sum() > 1, gap, jnp.nan)

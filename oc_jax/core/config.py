@@ -1,23 +1,29 @@
 """Run configuration as data: one frozen, validated `Config`, split into two parts for JAX.
 
 `Config` holds every setting a run reads, loaded from YAML and `--set KEY=VALUE` overrides. Each field
-is one of three kinds (see `FIELD_KINDS`):
+declares its kind once, next to it (`_static(default)`, `_traced(default)`, `_host(default)`), and
+`FIELD_KINDS`, `TRACED_FIELDS`, `TRACED_SWITCHES`, `HOST_FIELDS`, `HParams` and the field tables
+(`field_reference`, docs/config.md) are derived from those declarations:
 
 * ``static``  -- sets array shapes or program structure (num_options, num_envs, horizon, network sizes,
   epochs, algo, option_policy, ...). Changing one recompiles. They are read from the hashable `Config`
   that `make_train` closes over.
 * ``traced``  -- hyper-parameters that enter the compiled program as arrays (`HParams`: lr, epsilon, eta,
   clip, gamma, deliberation cost, GAE lambda, ...). One compiled program can `jax.vmap` over seeds *and*
-  over these. The PPO techniques' on/off switches (`TRACED_SWITCHES`: observation / reward / advantage
-  normalisation, value clipping, global gradient clipping, lr annealing) are traced too, as 0/1
-  floats, so an ablation of them is one compiled program vmapped over the switch settings.
+  over these. The PPO techniques' on/off switches (`TRACED_SWITCHES`, the bool traced fields:
+  observation / reward / advantage normalisation, value clipping, global gradient clipping, lr
+  annealing) are bool arrays inside the program, so an ablation of them is one compiled program
+  vmapped over the switch settings.
 * ``host``    -- read only by the host shell (seed, number of seeds, logging).
 
-Option count as data: ``max_options`` (static) is the network width; unset, it equals
-``num_options`` and the program is the plain k-option one. Set (>= num_options), the networks are
-``max_options`` wide and ``num_options`` enters the program as the traced leaf
-``HParams.num_active_options``: options >= num_options are inactive (never chosen, no gradient,
-parameters and Adam states fixed), so cells with 1, 2 and 4 options vmap through one program.
+Two names for the option axis, used the same way everywhere: ``option_width`` is its width (of the
+networks and of the [O] metrics; `Config.option_width`, `OptionCriticNets.option_width`), and
+``num_options`` the number of active options (`Config.num_options`, `HParams.num_options`). Unset
+``max_options`` (static), the width is num_options and the program is the plain k-option one. Set
+(>= num_options), the program is padded: the width is ``max_options`` and ``num_options`` enters it
+as the traced int32 leaf ``HParams.num_options``; options >= num_options are inactive (never chosen,
+no gradient, parameters and Adam states fixed), so cells with 1, 2 and 4 options vmap through one
+program.
 
 Every invalid value raises `ConfigError` with one line naming the field and the allowed values.
 Sizes are bounded so that no on-device counter overflows: the step counters and seed indices are int32,
@@ -45,58 +51,76 @@ class ConfigError(ValueError):
     """A config value (or key) is invalid; the message is one line naming the field."""
 
 
+STATIC, TRACED, HOST = "static", "traced", "host"  # the three kinds of a Config field
+
+
+def _static(default: Any) -> Any:
+    """A static field: shapes or program structure, read from the hashable Config (recompiles)."""
+    return dataclasses.field(default=default, metadata={"kind": STATIC})
+
+
+def _traced(default: Any) -> Any:
+    """A traced field: a leaf of `HParams`, an array inside the program (float32; bool switches)."""
+    return dataclasses.field(default=default, metadata={"kind": TRACED})
+
+
+def _host(default: Any) -> Any:
+    """A host field: read only by the host shell."""
+    return dataclasses.field(default=default, metadata={"kind": HOST})
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     # --- static: shapes and program structure -------------------------------------------------
-    env: str = "InvertedPendulum-v5"
-    num_options: int = 2
-    total_steps: int = 150_000  # env steps per seed; rounded down to a multiple of horizon
-    num_envs: int = 8  # parallel envs per seed
-    horizon: int = 2048  # env steps per update per seed, across its envs (paper: T)
-    update_epochs: int = 10  # K
-    num_minibatches: int = 32  # M minibatches per epoch
-    hidden_sizes: tuple[int, ...] = (64, 64)
-    activation: str = "tanh"
-    episode_length: int = 1000
-    init_log_std: float = 0.0
-    iters_per_chunk: int = 5  # updates per compiled host-loop chunk (largest divisor <= this is used)
-    algo: str = "oc"  # oc: option-critic; ppo: PPO = one option that never terminates (no beta net)
-    option_policy: str = "epsilon_greedy"  # policy over options: epsilon_greedy (paper) | softmax (PPOC)
-    advantage: str = "one_step"  # one_step: Q_U - Q (paper) | gae: lambda-returns (PPOC / PPO)
-    reset_pool: bool = False  # device envs: auto-reset states drawn once per rollout, not every step
-    max_options: int | None = None  # network width; None: num_options (set: num_options is traced)
-    physics: str = "auto"  # MuJoCo envs: auto | native (MuJoCo C, CPU) | mjx (envs/registry.py)
-    interest: bool = False  # interest functions I_w(s) over the policy over options (Khetarpal 2020)
-    diagnostics: bool = False  # log the collapse diagnostics (diag/* metrics) every update
+    env: str = _static("InvertedPendulum-v5")
+    num_options: int = _static(2)
+    total_steps: int = _static(150_000)  # env steps per seed; rounded down to a multiple of horizon
+    num_envs: int = _static(8)  # parallel envs per seed
+    horizon: int = _static(2048)  # env steps per update per seed, across its envs (paper: T)
+    update_epochs: int = _static(10)  # K
+    num_minibatches: int = _static(32)  # M minibatches per epoch
+    hidden_sizes: tuple[int, ...] = _static((64, 64))
+    activation: str = _static("tanh")
+    episode_length: int = _static(1000)
+    init_log_std: float = _static(0.0)
+    iters_per_chunk: int = _static(5)  # updates per compiled chunk (the largest divisor <= this)
+    algo: str = _static("oc")  # oc: option-critic; ppo: PPO = one option that never terminates (no beta net)
+    option_policy: str = _static("epsilon_greedy")  # over options: epsilon_greedy (paper) | softmax
+    advantage: str = _static("one_step")  # one_step: Q_U - Q (paper) | gae: lambda-returns (PPOC / PPO)
+    reset_pool: bool = _static(False)  # device envs: auto-reset states drawn once per rollout, not every step
+    max_options: int | None = _static(None)  # network width; None: num_options (set: num_options is traced)
+    physics: str = _static("auto")  # MuJoCo envs: auto | native (MuJoCo C, CPU) | mjx (envs/registry.py)
+    interest: bool = _static(False)  # interest functions I_w(s) over the policy over options (Khetarpal 2020)
+    diagnostics: bool = _static(False)  # log the collapse diagnostics (diag/* metrics) every update
     # --- traced: hyper-parameters (HParams) ---------------------------------------------------
-    lr: float = 3e-4
-    epsilon: float = 0.15  # epsilon-greedy policy over options
-    eta: float = 0.01  # termination margin, eq. (2)
-    deliberation_cost: float = 0.0  # c, charged on option termination (r_hat = r - c)
-    clip_eps: float = 0.2  # PPO clip range, eq. (3)
-    gamma: float = 0.99
-    ent_coef: float = 0.0  # intra-option entropy bonus
-    max_grad_norm: float = 0.5  # per network and option (or global_grad_clip); inf disables
-    gae_lambda: float = 0.95  # lambda of the lambda-returns (advantage: gae); 0 gives one_step
-    vf_coef: float = 1.0  # critic loss weight (matters with grad_clip: global; PPO uses 0.5)
-    option_ent_coef: float = 0.01  # entropy bonus of the softmax policy over options
-    option_ent_floor: float = 0.0  # h_min (nats): hinge penalty below it on H(pi_Omega) (0: off)
-    option_ent_floor_coef: float = 1.0  # weight of the entropy-floor hinge
-    diversity_coef: float = 0.0  # tau of DEOC's reward r~ = (1 - tau) r + tau D(s) (0: off)
-    normalize_obs: bool = False  # running mean/std observation normalisation (clipped to +-10)
-    normalize_reward: bool = False  # scale rewards by the running std of the discounted return
-    normalize_advantage: bool = False  # per-minibatch advantage standardisation
-    clip_value_loss: bool = False  # PPO's clipped value loss (clip range clip_eps)
-    global_grad_clip: bool = False  # one gradient norm over all networks and options (PPO)
-    anneal_lr: bool = False  # linear decay of lr to 0 over the run (CleanRL)
+    lr: float = _traced(3e-4)
+    epsilon: float = _traced(0.15)  # epsilon-greedy policy over options
+    eta: float = _traced(0.01)  # termination margin, eq. (2)
+    deliberation_cost: float = _traced(0.0)  # c, charged on option termination (r_hat = r - c)
+    clip_eps: float = _traced(0.2)  # PPO clip range, eq. (3)
+    gamma: float = _traced(0.99)
+    ent_coef: float = _traced(0.0)  # intra-option entropy bonus
+    max_grad_norm: float = _traced(0.5)  # per network and option (or global_grad_clip); inf disables
+    gae_lambda: float = _traced(0.95)  # lambda of the lambda-returns (advantage: gae); 0 gives one_step
+    vf_coef: float = _traced(1.0)  # critic loss weight (matters with grad_clip: global; PPO uses 0.5)
+    option_ent_coef: float = _traced(0.01)  # entropy bonus of the softmax policy over options
+    option_ent_floor: float = _traced(0.0)  # h_min (nats): hinge penalty below it on H(pi_Omega) (0: off)
+    option_ent_floor_coef: float = _traced(1.0)  # weight of the entropy-floor hinge
+    diversity_coef: float = _traced(0.0)  # tau of DEOC's reward r~ = (1 - tau) r + tau D(s) (0: off)
+    normalize_obs: bool = _traced(False)  # running mean/std observation normalisation (clipped to +-10)
+    normalize_reward: bool = _traced(False)  # scale rewards by the running std of the discounted return
+    normalize_advantage: bool = _traced(False)  # per-minibatch advantage standardisation
+    clip_value_loss: bool = _traced(False)  # PPO's clipped value loss (clip range clip_eps)
+    global_grad_clip: bool = _traced(False)  # one gradient norm over all networks and options (PPO)
+    anneal_lr: bool = _traced(False)  # linear decay of lr to 0 over the run (CleanRL)
     # --- host ------------------------------------------------------------------------------------
-    seed: int = 0
-    num_seeds: int = 1
-    tensorboard: bool = False
-    checkpoint_every: int = 10  # chunks between checkpoints (0: only at the end)
-    devices: int | str = "all"  # devices to shard seeds/envs over: "all" or a count (oc_jax/run/sharding.py)
-    host_vector: str = "sync"  # host envs (gym:/pyflyt:): gymnasium "sync" or "async" (worker processes)
-    host_step_timeout: float = 60.0  # host envs, async: seconds before a step counts as hung (0: never)
+    seed: int = _host(0)
+    num_seeds: int = _host(1)
+    tensorboard: bool = _host(False)
+    checkpoint_every: int = _host(10)  # chunks between checkpoints (0: only at the end)
+    devices: int | str = _host("all")  # devices to shard seeds/envs over: "all" or a count
+    host_vector: str = _host("sync")  # host envs (gym:/pyflyt:): gymnasium "sync" or "async"
+    host_step_timeout: float = _host(60.0)  # host envs, async: seconds until a step is hung (0: never)
 
     # ----------------------------------------------------------------------------------------------
     def __post_init__(self) -> None:
@@ -131,49 +155,45 @@ class Config:
         return self.num_options if self.max_options is None else self.max_options
 
     def hparams(self) -> HParams:
-        return HParams(**{k: jnp.float32(getattr(self, k)) for k in TRACED_FIELDS},
-                       num_active_options=jnp.float32(self.num_options))
+        """The traced fields as arrays: float32 numbers, bool switches, and the int32 active option
+        count `num_options` (read only when the option axis is padded, `max_options` set)."""
+        return HParams(**{k: (jnp.bool_ if k in TRACED_SWITCHES else jnp.float32)(getattr(self, k))
+                          for k in TRACED_FIELDS}, num_options=jnp.int32(self.num_options))
 
     def replace(self, **kw: Any) -> Config:
         return from_dict({**to_dict(self), **kw})
 
 
-@struct.dataclass
-class HParams:
-    """Traced hyper-parameters: every leaf is a float32 array (scalar, or [n] when vmapped)."""
-
-    lr: jnp.ndarray
-    epsilon: jnp.ndarray
-    eta: jnp.ndarray
-    deliberation_cost: jnp.ndarray
-    clip_eps: jnp.ndarray
-    gamma: jnp.ndarray
-    ent_coef: jnp.ndarray
-    max_grad_norm: jnp.ndarray
-    gae_lambda: jnp.ndarray
-    vf_coef: jnp.ndarray
-    option_ent_coef: jnp.ndarray
-    option_ent_floor: jnp.ndarray
-    option_ent_floor_coef: jnp.ndarray
-    diversity_coef: jnp.ndarray
-    normalize_obs: jnp.ndarray  # switches: 0.0 off / 1.0 on
-    normalize_reward: jnp.ndarray
-    normalize_advantage: jnp.ndarray
-    clip_value_loss: jnp.ndarray
-    global_grad_clip: jnp.ndarray
-    anneal_lr: jnp.ndarray
-    num_active_options: jnp.ndarray  # config.num_options; read only when max_options is set
+_FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}
 
 
-TRACED_FIELDS = tuple(f.name for f in dataclasses.fields(HParams) if f.name != "num_active_options")
-TRACED_SWITCHES = ("normalize_obs", "normalize_reward", "normalize_advantage", "clip_value_loss",
-                   "global_grad_clip", "anneal_lr")
-HOST_FIELDS = ("seed", "num_seeds", "tensorboard", "checkpoint_every", "devices", "host_vector",
-               "host_step_timeout")
-FIELD_KINDS = {
-    f.name: "traced" if f.name in TRACED_FIELDS else "host" if f.name in HOST_FIELDS else "static"
-    for f in dataclasses.fields(Config)
-}
+def _kinds() -> dict[str, str]:
+    kinds = {}
+    for f in dataclasses.fields(Config):
+        if f.metadata.get("kind") not in (STATIC, TRACED, HOST):
+            raise TypeError(f"Config field '{f.name}' declares no kind: write "
+                            f"`{f.name}: {f.type} = _static(...)`, `_traced(...)` or `_host(...)`")
+        kinds[f.name] = f.metadata["kind"]
+    return kinds
+
+
+FIELD_KINDS = _kinds()  # key -> static / traced / host, as each field declares it
+TRACED_FIELDS = tuple(k for k, kind in FIELD_KINDS.items() if kind == TRACED)
+TRACED_SWITCHES = tuple(k for k in TRACED_FIELDS if _FIELD_TYPES[k] == "bool")  # bool leaves
+HOST_FIELDS = tuple(k for k, kind in FIELD_KINDS.items() if kind == HOST)
+
+
+def _hparams_class() -> type:
+    fields = {k: "jax.Array" for k in (*TRACED_FIELDS, "num_options")}
+    doc = ("Traced hyper-parameters, one leaf per traced Config field (in Config order: "
+           f"{', '.join(TRACED_FIELDS)}), then `num_options`, the active option count (int32; read "
+           "only when the option axis is padded). Numbers are float32, the switches "
+           f"({', '.join(TRACED_SWITCHES)}) bool; each leaf is a scalar, or [n] when vmapped.")
+    return struct.dataclass(type("HParams", (), {"__annotations__": fields, "__doc__": doc,
+                                                 "__module__": __name__, "__qualname__": "HParams"}))
+
+
+HParams = _hparams_class()  # derived from the field kinds, so a traced field is declared once
 ACTIVATIONS = ("tanh", "relu", "elu", "gelu")
 ALGOS = ("oc", "ppo")
 OPTION_POLICIES = ("epsilon_greedy", "softmax")
@@ -308,9 +328,6 @@ def _validate(c: Config) -> None:
            "host_step_timeout", "a finite number of seconds >= 0 (0: no timeout)", c.host_step_timeout)
     for f in dataclasses.fields(c):  # last: each field's own range (narrower) speaks first
         _type_range(f.name, getattr(c, f.name))
-
-
-_FIELD_TYPES = {f.name: f.type for f in dataclasses.fields(Config)}
 
 
 def _as_int(v: Any) -> int | None:

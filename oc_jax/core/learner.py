@@ -60,7 +60,7 @@ def make_optimizer(hp: HParams, lr_scale: jax.Array | float = 1.0) -> optax.Grad
     """Adam(lr * lr_scale) after clipping each network's (and option's) gradient norm to
     max_grad_norm (to inf, a no-op, under global_grad_clip); built from traced hyper-parameters
     inside jit (the state depends on neither, so lr and the clip may change per step)."""
-    per_network = jnp.where(hp.global_grad_clip > 0.5, jnp.inf, hp.max_grad_norm)
+    per_network = jnp.where(hp.global_grad_clip, jnp.inf, hp.max_grad_norm)
     return optax.chain(optax.clip_by_global_norm(per_network), optax.adam(hp.lr * lr_scale, eps=1e-5))
 
 
@@ -131,7 +131,7 @@ def apply_flat_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams
     `make_optimizer`. `counts[group]` [O] gates each option's step for per-option groups.
     """
     norm = jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in grads.values()))
-    scale = jnp.where(hp.global_grad_clip > 0.5,
+    scale = jnp.where(hp.global_grad_clip,
                       jnp.minimum(1.0, hp.max_grad_norm / jnp.maximum(norm, 1e-12)), 1.0)
     tx = make_optimizer(hp, lr_scale)
     new_params, new_state = {}, {}
@@ -206,17 +206,17 @@ def sgd_step(nets: OptionCriticNets, params: dict, opt_state: dict, mb: LossInpu
     return fg.tree(p), fg.tree_state(s), m
 
 
-def advantage_diagnostics(data: LossInputs, num_options: int) -> dict[str, jax.Array]:
+def advantage_diagnostics(data: LossInputs, option_width: int) -> dict[str, jax.Array]:
     """Per-option scale of this update's fixed advantages and termination advantages ([O] each;
     NaN for an option with no samples): mean A, mean |A| and std A over each option's own samples,
     and mean (Q(s', w) - V(s') + eta) over its non-terminal arrivals (> 0 pushes beta_w down,
     eq. 2), plus each option's share of the samples. data: the flat [B] `prepare` output."""
     a = data.advantage
-    mean, n = per_option_mean(a, data.option, num_options)
-    mean_abs, _ = per_option_mean(jnp.abs(a), data.option, num_options)
-    mean_sq, _ = per_option_mean(jnp.square(a), data.option, num_options)
+    mean, n = per_option_mean(a, data.option, option_width)
+    mean_abs, _ = per_option_mean(jnp.abs(a), data.option, option_width)
+    mean_sq, _ = per_option_mean(jnp.square(a), data.option, option_width)
     live = 1.0 - data.terminated.astype(a.dtype)
-    term, n_live = per_option_mean(data.termination_advantage, data.option, num_options, weight=live)
+    term, n_live = per_option_mean(data.termination_advantage, data.option, option_width, weight=live)
     nan = lambda x, c: jnp.where(c > 0, x, jnp.nan)  # noqa: E731
     return {"diag/adv_mean_by_option": nan(mean, n), "diag/adv_abs_by_option": nan(mean_abs, n),
             "diag/adv_std_by_option": nan(jnp.sqrt(jnp.maximum(mean_sq - mean**2, 0.0)), n),
@@ -257,7 +257,7 @@ def update(nets: OptionCriticNets, params: dict, opt_state: dict, batch: Transit
     metrics["adv/mean"], metrics["adv/std"] = data.advantage.mean(), data.advantage.std()
     metrics["q_u/mean"] = data.target.mean()
     if diagnostics:
-        metrics.update(advantage_diagnostics(data, nets.num_options))
+        metrics.update(advantage_diagnostics(data, nets.option_width))
     return params, opt_state, metrics
 
 

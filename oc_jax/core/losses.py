@@ -135,10 +135,10 @@ def termination_loss(beta: jax.Array, advantage: jax.Array) -> jax.Array:
 
 
 def critic_loss(q: jax.Array, target: jax.Array, q_old: jax.Array | None = None,
-                clip_eps: jax.Array = 0.0, clip: jax.Array = 0.0) -> jax.Array:
+                clip_eps: jax.Array = 0.0, clip: jax.Array | bool = False) -> jax.Array:
     """(Q_U - Q_Omega(s_t, w_t))^2 with Q_U held fixed (Algorithm 1, line 22). [B]
 
-    With `clip` on (a traced 0/1 switch), PPO's clipped value loss:
+    With `clip` on (a traced bool switch), PPO's clipped value loss:
     max((Q - G)^2, (Q_old + clip(Q - Q_old, -eps, eps) - G)^2).
     """
     target = jax.lax.stop_gradient(target)
@@ -146,7 +146,7 @@ def critic_loss(q: jax.Array, target: jax.Array, q_old: jax.Array | None = None,
     if q_old is None:
         return loss
     q_clipped = q_old + jnp.clip(q - q_old, -clip_eps, clip_eps)
-    return jnp.where(clip > 0.5, jnp.maximum(loss, jnp.square(target - q_clipped)), loss)
+    return jnp.where(clip, jnp.maximum(loss, jnp.square(target - q_clipped)), loss)
 
 
 def option_policy_loss(logits: jax.Array, q: jax.Array, weight: jax.Array, ent_coef: jax.Array,
@@ -207,13 +207,13 @@ def entropy_floor_loss(entropy: jax.Array, floor: jax.Array, coef: jax.Array) ->
     return jnp.where(floor > 0, coef * jnp.maximum(floor - entropy, 0.0), 0.0)
 
 
-def per_option_mean(values: jax.Array, option: jax.Array, num_options: int,
+def per_option_mean(values: jax.Array, option: jax.Array, option_width: int,
                     weight: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Mean of `values` [B] over each option's own samples -> (means [O], counts [O]).
 
     An option with no (weighted) samples gets mean 0 and count 0, so it adds no gradient.
     """
-    mask = jax.nn.one_hot(option, num_options, dtype=values.dtype)  # [B, O]
+    mask = jax.nn.one_hot(option, option_width, dtype=values.dtype)  # [B, O]
     if weight is not None:
         mask = mask * weight[:, None]
     counts = mask.sum(0)
@@ -221,10 +221,10 @@ def per_option_mean(values: jax.Array, option: jax.Array, num_options: int,
     return means, counts
 
 
-def standardize(x: jax.Array, on: jax.Array) -> jax.Array:
-    """(x - mean) / (std + 1e-8) over the minibatch when the traced switch `on` is 1, else x."""
+def standardize(x: jax.Array, on: jax.Array | bool) -> jax.Array:
+    """(x - mean) / (std + 1e-8) over the minibatch when the traced bool switch `on` is set, else x."""
     z = (x - x.mean()) / (x.std() + 1e-8)
-    return jnp.where(on > 0.5, z, x)
+    return jnp.where(on, z, x)
 
 
 # --- the option-critic objective on one minibatch -------------------------------------------------
@@ -249,7 +249,7 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
                        hp) -> tuple[jax.Array, dict]:
     """Sum over options of each option's mean PPO, termination and critic loss on its samples
     (+ the softmax policy-over-options loss when there is one)."""
-    num_options = nets.num_options
+    width = nets.option_width
     mean, log_std = nets.pi(params, mb.obs)  # [B, O, A], [O, A]
     opt_mean = jnp.take_along_axis(mean, mb.option[:, None, None], axis=1)[:, 0]  # [B, A]
     opt_log_std = log_std[mb.option]  # [B, A]
@@ -269,10 +269,10 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
     q = take(nets.q(params, mb.obs), mb.option)
     vf = critic_loss(q, mb.target, mb.q_old, hp.clip_eps, hp.clip_value_loss)
 
-    pg_o, counts = per_option_mean(pg, mb.option, num_options)
-    ent_o, _ = per_option_mean(entropy, mb.option, num_options)
-    term_o, term_counts = per_option_mean(term, mb.option, num_options, weight=live)
-    vf_o, _ = per_option_mean(vf, mb.option, num_options)
+    pg_o, counts = per_option_mean(pg, mb.option, width)
+    ent_o, _ = per_option_mean(entropy, mb.option, width)
+    term_o, term_counts = per_option_mean(term, mb.option, width, weight=live)
+    vf_o, _ = per_option_mean(vf, mb.option, width)
     total = jnp.sum(pg_o - hp.ent_coef * ent_o + term_o + hp.vf_coef * vf_o)
     ratio = jnp.exp(log_prob - mb.log_prob)
     metrics = {

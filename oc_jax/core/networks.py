@@ -4,7 +4,7 @@ Three separate networks, each a small MLP (default 64x64 tanh, the SB3 defaults 
 against), orthogonally initialised as in SB3/CleanRL:
 
 * `OptionPolicies`   -- pi_w(a|s): one Gaussian MLP per option, stacked over the option axis with
-  `nn.vmap` (every parameter leaf has a leading [num_options] axis); state-independent log-std.
+  `nn.vmap` (every parameter leaf has a leading [option_width] axis); state-independent log-std.
 * `Terminations`     -- beta_w(s): one sigmoid MLP per option, stacked the same way.
 * `Critic`           -- Q_Omega(s, .): one MLP with one output per option (with one option and
   `algo: ppo` this is the state-value critic V(s)).
@@ -21,8 +21,8 @@ Stacking over options makes "update option w" a slice of the option axis, so the
 each option its own optimizer state with `jax.vmap` (see learner.py).
 
 Padded networks (`padded=True`, config `max_options`): the option axis is `max_options` wide and the
-number of active options k is traced (`HParams.num_active_options`; `active` gives the [O] mask).
-`init(rng, obs_size, num_active=k)` gives the active slots exactly the parameters the plain
+number of active options k is traced (`HParams.num_options`; `active` gives the [O] mask).
+`init(rng, obs_size, num_options=k)` gives the active slots exactly the parameters the plain
 k-option networks get from the same key (every k's init is computed and the right one selected,
 so no key or orthogonal init depends on the width); inactive slots hold the full-width init.
 
@@ -89,15 +89,15 @@ class MLP(nn.Module):
         return nn.Dense(self.out_dim, kernel_init=orthogonal(self.out_scale))(x)
 
 
-def _stacked_mlp(num_options: int) -> type[nn.Module]:
+def _stacked_mlp(option_width: int) -> type[nn.Module]:
     return nn.vmap(MLP, variable_axes={"params": 0}, split_rngs={"params": True}, in_axes=None,
-                   out_axes=-2, axis_size=num_options)
+                   out_axes=-2, axis_size=option_width)
 
 
 class OptionPolicies(nn.Module):
     """obs [..., D] -> (mean [..., O, A], log_std [O, A])."""
 
-    num_options: int
+    option_width: int
     action_size: int
     hidden_sizes: Sequence[int]
     activation: str = "tanh"
@@ -105,23 +105,23 @@ class OptionPolicies(nn.Module):
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
-        mean = _stacked_mlp(self.num_options)(self.hidden_sizes, self.action_size, self.activation,
+        mean = _stacked_mlp(self.option_width)(self.hidden_sizes, self.action_size, self.activation,
                                               0.01, name="mean")(obs)
         log_std = self.param("log_std", nn.initializers.constant(self.init_log_std),
-                             (self.num_options, self.action_size))
+                             (self.option_width, self.action_size))
         return mean, log_std
 
 
 class Terminations(nn.Module):
     """obs [..., D] -> beta [..., O] in (0, 1)."""
 
-    num_options: int
+    option_width: int
     hidden_sizes: Sequence[int]
     activation: str = "tanh"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        logits = _stacked_mlp(self.num_options)(self.hidden_sizes, 1, self.activation, 0.01,
+        logits = _stacked_mlp(self.option_width)(self.hidden_sizes, 1, self.activation, 0.01,
                                                 name="logit")(obs)
         return nn.sigmoid(logits[..., 0])
 
@@ -129,38 +129,38 @@ class Terminations(nn.Module):
 class Critic(nn.Module):
     """obs [..., D] -> Q_Omega(s, .) [..., O]."""
 
-    num_options: int
+    option_width: int
     hidden_sizes: Sequence[int]
     activation: str = "tanh"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return MLP(self.hidden_sizes, self.num_options, self.activation, 1.0, name="q")(obs)
+        return MLP(self.hidden_sizes, self.option_width, self.activation, 1.0, name="q")(obs)
 
 
 class OptionSelector(nn.Module):
     """obs [..., D] -> logits of pi_Omega(.|s) [..., O] (small output init: near-uniform start)."""
 
-    num_options: int
+    option_width: int
     hidden_sizes: Sequence[int]
     activation: str = "tanh"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return MLP(self.hidden_sizes, self.num_options, self.activation, 0.01, name="logits")(obs)
+        return MLP(self.hidden_sizes, self.option_width, self.activation, 0.01, name="logits")(obs)
 
 
 class Interest(nn.Module):
     """obs [..., D] -> logits z_w(s) [..., O] of the interest functions I_w(s) = sigmoid(z_w(s))
     (small output init: I ~ 0.5 everywhere, so pi_I starts equal to pi_Omega)."""
 
-    num_options: int
+    option_width: int
     hidden_sizes: Sequence[int]
     activation: str = "tanh"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return MLP(self.hidden_sizes, self.num_options, self.activation, 0.01, name="interest")(obs)
+        return MLP(self.hidden_sizes, self.option_width, self.activation, 0.01, name="interest")(obs)
 
 
 class OptionCriticNets(NamedTuple):
@@ -179,27 +179,27 @@ class OptionCriticNets(NamedTuple):
     interest: Interest | None = None
 
     @property
-    def num_options(self) -> int:
+    def option_width(self) -> int:
         """Width of the option axis (max_options when padded)."""
-        return self.critic.num_options
+        return self.critic.option_width
 
     def active(self, hp) -> jax.Array | None:
-        """[O] bool mask of the active options (hp.num_active_options), or None when not padded."""
+        """[O] bool mask of the active options (hp.num_options), or None when not padded."""
         if not self.padded:
             return None
-        return jnp.arange(self.num_options) < hp.num_active_options
+        return jnp.arange(self.option_width) < hp.num_options
 
-    def with_width(self, num_options: int) -> OptionCriticNets:
-        """The same networks, `num_options` wide and not padded."""
-        p, t, c, s, i = (None if m is None else m.clone(num_options=num_options)
+    def with_width(self, option_width: int) -> OptionCriticNets:
+        """The same networks, `option_width` wide and not padded."""
+        p, t, c, s, i = (None if m is None else m.clone(option_width=option_width)
                          for m in (self.policy, self.termination, self.critic, self.selector,
                                    self.interest))
         return OptionCriticNets(p, t, c, s, interest=i)
 
-    def init(self, rng: jax.Array, obs_size: int, num_active: jax.Array | None = None) -> dict:
-        """Parameters; padded networks take the traced active count `num_active` (default: all)."""
-        if self.padded and num_active is not None:
-            return self._init_padded(rng, obs_size, num_active)
+    def init(self, rng: jax.Array, obs_size: int, num_options: jax.Array | None = None) -> dict:
+        """Parameters; padded networks take the traced active count `num_options` (default: all)."""
+        if self.padded and num_options is not None:
+            return self._init_padded(rng, obs_size, num_options)
         k1, k2, k3 = jax.random.split(rng, 3)
         k4 = jax.random.fold_in(rng, 3)  # selector key apart: the other keys match earlier versions
         x = jnp.zeros((obs_size,), jnp.float32)
@@ -212,15 +212,15 @@ class OptionCriticNets(NamedTuple):
             params["interest"] = self.interest.init(jax.random.fold_in(rng, 4), x)
         return params
 
-    def _init_padded(self, rng: jax.Array, obs_size: int, num_active: jax.Array) -> dict:
-        """The plain k-option init in the first k slots of the full-width init, k = num_active."""
-        width = self.num_options
+    def _init_padded(self, rng: jax.Array, obs_size: int, num_options: jax.Array) -> dict:
+        """The plain k-option init in the first k slots of the full-width init, k = num_options."""
+        width = self.option_width
         full = self.with_width(width).init(rng, obs_size)
         candidates = []
         for k in range(1, width + 1):
             plain = self.with_width(k).init(rng, obs_size)
             candidates.append(jax.tree.map(_pad_option_axis, plain, full))
-        idx = jnp.clip(jnp.asarray(num_active).astype(jnp.int32) - 1, 0, width - 1)
+        idx = jnp.clip(jnp.asarray(num_options).astype(jnp.int32) - 1, 0, width - 1)
         return jax.tree.map(lambda *xs: jnp.stack(xs)[idx], *candidates)
 
     def pi(self, params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -228,7 +228,7 @@ class OptionCriticNets(NamedTuple):
 
     def beta(self, params: dict, obs: jax.Array) -> jax.Array:
         if self.termination is None:
-            return jnp.zeros(obs.shape[:-1] + (self.num_options,), jnp.float32)
+            return jnp.zeros(obs.shape[:-1] + (self.option_width,), jnp.float32)
         return self.termination.apply(params["termination"], obs)
 
     def q(self, params: dict, obs: jax.Array) -> jax.Array:
@@ -254,18 +254,18 @@ def _pad_option_axis(plain: jax.Array, full: jax.Array) -> jax.Array:
     return jnp.concatenate([plain, rest], axis=diff[0])
 
 
-def make_networks(num_options: int, action_size: int, hidden_sizes: Sequence[int] = (64, 64),
+def make_networks(option_width: int, action_size: int, hidden_sizes: Sequence[int] = (64, 64),
                   activation: str = "tanh", init_log_std: float = 0.0, terminations: bool = True,
                   option_policy: str = "epsilon_greedy", padded: bool = False,
                   interest: bool = False) -> OptionCriticNets:
     hs = tuple(hidden_sizes)
     return OptionCriticNets(
-        policy=OptionPolicies(num_options, action_size, hs, activation, init_log_std),
-        termination=Terminations(num_options, hs, activation) if terminations else None,
-        critic=Critic(num_options, hs, activation),
-        selector=OptionSelector(num_options, hs, activation) if option_policy == "softmax" else None,
+        policy=OptionPolicies(option_width, action_size, hs, activation, init_log_std),
+        termination=Terminations(option_width, hs, activation) if terminations else None,
+        critic=Critic(option_width, hs, activation),
+        selector=OptionSelector(option_width, hs, activation) if option_policy == "softmax" else None,
         padded=padded,
-        interest=Interest(num_options, hs, activation) if interest else None,
+        interest=Interest(option_width, hs, activation) if interest else None,
     )
 
 

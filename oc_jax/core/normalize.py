@@ -12,7 +12,7 @@ module only decides *when* they are updated and how they are applied, identicall
 * rewards: a per-env discounted return R <- gamma R + r is tracked (reset at episode ends); rewards are
   divided by the running std of R and clipped to +-`REWARD_CLIP` (no mean subtraction).
 
-Both are switched by traced 0/1 hyper-parameters (`hp.normalize_obs`, `hp.normalize_reward`), so the
+Both are switched by traced bool hyper-parameters (`hp.normalize_obs`, `hp.normalize_reward`), so the
 statistics are always kept (cheap) and a switched-off run sees raw values exactly.
 """
 
@@ -54,7 +54,7 @@ def update_obs(norm: NormState, raw_obs: jax.Array) -> NormState:
 def normalize_obs(norm: NormState, raw_obs: jax.Array, hp: HParams) -> jax.Array:
     """The agent's view of raw observations [..., D]: normalised and clipped when switched on."""
     z = running_statistics.normalize(raw_obs, norm.obs, max_abs_value=OBS_CLIP)
-    return jnp.where(hp.normalize_obs > 0.5, z, raw_obs)
+    return jnp.where(hp.normalize_obs, z, raw_obs)
 
 
 def scale_reward(norm: NormState, reward: jax.Array, done: jax.Array,
@@ -64,4 +64,4 @@ def scale_reward(norm: NormState, reward: jax.Array, done: jax.Array,
     stats = running_statistics.update(norm.ret, ret)
     scaled = jnp.clip(reward / jnp.sqrt(jnp.square(stats.std) + RETURN_EPS), -REWARD_CLIP, REWARD_CLIP)
     norm = norm.replace(ret=stats, discounted_return=jnp.where(done, 0.0, ret))
-    return norm, jnp.where(hp.normalize_reward > 0.5, scaled, reward)
+    return norm, jnp.where(hp.normalize_reward, scaled, reward)

@@ -46,25 +46,25 @@ def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.where(m.sum() > 0, (x * m).sum() / jnp.maximum(m.sum(), 1.0), jnp.nan)
 
 
-def rollout_metrics(tr: Transition, log: StepLog, num_options: int, probs: jax.Array,
-                    num_active: jax.Array | None = None, next_option: jax.Array | None = None,
+def rollout_metrics(tr: Transition, log: StepLog, option_width: int, probs: jax.Array,
+                    num_options: jax.Array | None = None, next_option: jax.Array | None = None,
                     active: jax.Array | None = None) -> dict[str, jax.Array]:
     """Scalars, [O] and [O, B] arrays summarising one horizon of acting: episode statistics, and
     the option statistics of `oc_jax.core.analysis.option_stats` (usage, durations and their histogram,
     termination probability by option, switch rate, option-policy entropy, collapse).
 
     probs [T, N, O]: pi_Omega(.|s_{t+1}) of the acting policy over options
-    (`selection.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`). num_options is the
-    width of the option axis; num_active (traced) the options in play when it is padded.
+    (`selection.option_probs(nets, params, tr.next_obs, tr.next_q, hp.epsilon)`). option_width is the
+    width of the option axis; num_options (traced) the options in play when it is padded.
     next_option [T, N] (w_{t+1}; config `diagnostics`): adds `analysis.option_diagnostics`, with
     active [O] the padded option mask (None: all).
     """
     done = tr.terminated | tr.truncated
     stats = option_stats(tr.option, log.option_ended, log.option_duration, tr.option_terminated,
-                         done, tr.next_beta, probs, num_options, num_active=num_active)
+                         done, tr.next_beta, probs, option_width, num_options=num_options)
     if next_option is not None:
         stats.update(option_diagnostics(tr.option, next_option, tr.option_terminated, done,
-                                        tr.next_q, tr.next_beta, probs, num_options, active))
+                                        tr.next_q, tr.next_beta, probs, option_width, active))
     return {
         "episode_return": _masked_mean(log.episode_return, log.done),
         "episode_length": _masked_mean(log.episode_length.astype(jnp.float32), log.done),
@@ -77,7 +77,7 @@ def rollout_metrics(tr: Transition, log: StepLog, num_options: int, probs: jax.A
 def lr_schedule(config: Config, hp: HParams, iteration: jax.Array) -> jax.Array:
     """lr multiplier of update `iteration` (0-based): 1, or linear to 0 with `anneal_lr` (CleanRL)."""
     frac = 1.0 - jnp.asarray(iteration, jnp.float32) / config.num_iterations
-    return jnp.where(hp.anneal_lr > 0.5, frac, 1.0)
+    return jnp.where(hp.anneal_lr, frac, 1.0)
 
 
 class Trainer(NamedTuple):
@@ -100,7 +100,7 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
 
     def init(rng: jax.Array, hp: HParams) -> TrainState:
         k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
-        params = nets.init(k_params, env.observation_size, hp.num_active_options)
+        params = nets.init(k_params, env.observation_size, hp.num_options)
         env_state = env.reset_batch(k_env, n_envs)
         actor = init_actor(nets, params, env_state, hp, k_opt)
         return TrainState(params=params, opt_state=init_opt_state(params, hp), actor=actor,
@@ -125,10 +125,10 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
         state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
                            env_steps=state.env_steps + config.horizon,
                            iteration=state.iteration + 1)
-        n_active = None if active is None else hp.num_active_options
+        num_options = None if active is None else hp.num_options
         next_option = (jnp.concatenate([tr.option[1:], actor.option[None]])
                        if config.diagnostics else None)  # w_{t+1}: the last one is the actor's
-        metrics = {**rollout_metrics(tr, log, config.option_width, probs, n_active, next_option,
+        metrics = {**rollout_metrics(tr, log, config.option_width, probs, num_options, next_option,
                                      active), **upd_metrics,
                    **env.episode_metrics(log.info, log.done), "env_steps": state.env_steps}
         return state, metrics, (tr, log)

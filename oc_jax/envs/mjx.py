@@ -55,7 +55,7 @@ class BraxMJXEnv(Env):
         s = self.brax_env.step(state.inner, action)
         return state.replace(inner=s, obs=s.obs, final_obs=s.obs,
                              reward=jnp.asarray(s.reward, jnp.float32),
-                             terminated=jax.lax.convert_element_type(s.done > 0.5, bool),
+                             terminated=jnp.asarray(s.done).astype(bool),  # brax: done is 0.0 / 1.0
                              truncated=jnp.zeros((), bool))
 
     @property

@@ -201,7 +201,7 @@ def plot_usage(rows: list[dict[str, Any]], num_options: int, path: Path, title: 
     col = _series(rows, "option_collapse")
     if col is not None:
         step = x[1] - x[0] if len(x) > 1 else 1.0
-        for j in np.flatnonzero(col[1][i] > 0.5):
+        for j in np.flatnonzero(np.nan_to_num(col[1][i]).astype(bool)):  # 0 / 1 per update
             axes[2].axvspan(x[j] - step, x[j], color="red", alpha=0.12, lw=0)
         axes[2].plot([], [], color="red", alpha=0.3, lw=6, label="collapsed")
     _log_axis(axes[2])

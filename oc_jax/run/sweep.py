@@ -86,7 +86,7 @@ def _batch(cs: list[Cell]):
 
 def _driver(cs: list[Cell]):
     """One group's device driver: the cells' keys and hyper-parameters stacked (B = len(cs))."""
-    keys, hp = _batch(cs)  # hp.num_active_options: each cell's own option count
+    keys, hp = _batch(cs)  # hp.num_options: each cell's own option count
     driver = DeviceDriver(program_config(cs), keys, hp, hp_batched=True, seeds=list(range(len(cs))))
     ks = sorted({c.config.num_options for c in cs})
     driver.desc = f"{cs[0].config.env} {'/'.join(map(str, ks))}opt x{len(cs)}"
