@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(argv)
         # The one function-local import of the CLI: jax, orbax and matplotlib load only after the
         # signal handling above is in place (a Ctrl-C during these imports exits 130, no traceback).
-        from oc_jax import commands
+        from oc_jax import commands  # start-up: jax and the commands load after the arguments parse
 
         return commands.dispatch(args)
     finally:

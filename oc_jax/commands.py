@@ -46,7 +46,7 @@ def enable_compile_cache(path: str | None) -> None:
     compiled); None: off. An unusable folder is a ConfigError naming the flag."""
     if not path:
         return
-    import jax
+    import jax  # start-up: jax loads only for the commands that compute
 
     p = os.path.abspath(path)
     if (os.path.exists(p) and not os.path.isdir(p)) or not os.access(
@@ -70,9 +70,9 @@ def reference(args: argparse.Namespace) -> int:
 
 
 def sweep(args: argparse.Namespace) -> int:
-    from oc_jax.report import sweeps as sweep_report  # start-up (matplotlib)
-    from oc_jax.run import sweep as sw  # start-up (the trainer)
-    from oc_jax.run.loop import Interrupted
+    from oc_jax.report import sweeps as sweep_report  # start-up: matplotlib
+    from oc_jax.run import sweep as sw  # start-up: the trainer
+    from oc_jax.run.loop import Interrupted  # start-up: the trainer
 
     if args.compile_workers is not None:
         preflight.check_count(args.compile_workers, "--compile-workers", 0, 64)
@@ -119,9 +119,9 @@ def sweep(args: argparse.Namespace) -> int:
 
 
 def plot(args: argparse.Namespace) -> int:
-    from oc_jax.report.plots import plot_curves  # start-up (matplotlib)
-    from oc_jax.report.sweeps import curves
-    from oc_jax.run.metrics import read_metrics
+    from oc_jax.report.plots import plot_curves  # start-up: matplotlib
+    from oc_jax.report.sweeps import curves  # start-up: scipy
+    from oc_jax.run.metrics import read_metrics  # start-up: with plot_curves
 
     preflight.check_count(args.bin, "--bin")
     for d in args.dirs:
@@ -153,8 +153,8 @@ def plot(args: argparse.Namespace) -> int:
 
 def analysis(args: argparse.Namespace) -> int:
     """eval / plot-options / render."""
-    from oc_jax.report.evaluate import EvalError, run_eval  # start-up (the evaluator)
-    from oc_jax.run.checkpoint import CheckpointError
+    from oc_jax.report.evaluate import EvalError, run_eval  # start-up: the evaluator
+    from oc_jax.run.checkpoint import CheckpointError  # start-up: with the evaluator
 
     preflight.check_analysis(args)
     if args.command == "eval":
@@ -181,12 +181,12 @@ def analysis(args: argparse.Namespace) -> int:
                   file=sys.stderr)
             eval_dir = None
     if args.command == "plot-options":
-        from oc_jax.report.plots import plot_options
+        from oc_jax.report.plots import plot_options  # start-up: matplotlib
 
         for path in plot_options(args.run_dir, eval_dir, args.episode):
             print(path)
         return 0
-    from oc_jax.report.render import render_episode
+    from oc_jax.report.render import render_episode  # start-up: mujoco
 
     print(render_episode(args.run_dir, eval_dir, args.episode, args.out, args.fps,
                          tuple(args.size), args.max_frames))
@@ -194,8 +194,8 @@ def analysis(args: argparse.Namespace) -> int:
 
 
 def train(args: argparse.Namespace) -> dict:
-    from oc_jax.report.plots import plot_curve  # start-up (matplotlib, the trainer)
-    from oc_jax.run.runner import run
+    from oc_jax.report.plots import plot_curve  # start-up: matplotlib
+    from oc_jax.run.runner import run  # start-up: the trainer
 
     note = None
     if args.resume:
@@ -252,7 +252,7 @@ def _dispatch(args: argparse.Namespace) -> int:
         if args.command in ("eval", "plot-options", "render"):
             return analysis(args)
         if getattr(args, "distributed", False):  # before anything touches a device
-            from oc_jax.run.sharding import initialize_distributed
+            from oc_jax.run.sharding import initialize_distributed  # start-up: jax, multi-process runs only
 
             initialize_distributed()
         enable_compile_cache(getattr(args, "compile_cache", None))

@@ -1,11 +1,9 @@
 """The package's import structure, read from the source (AST, nothing imported): no import cycle,
-no private name used across modules, and the arrows of the layering (core <- run <- cli; report
-reads what runs wrote; run never imports report)."""
+no private name used across modules, the arrows of the layering (core <- run <- cli; report
+reads what runs wrote; run never imports report), and a reason at every function-local import."""
 
 import ast
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1] / "oc_jax"
 
@@ -110,11 +108,33 @@ def test_core_imports_no_shell():
     assert not bad, bad
 
 
-RUN_TO_REPORT = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith("oc_jax.run")
-                 for t in ts if t.startswith("oc_jax.report")]
-
-
-@pytest.mark.xfail(bool(RUN_TO_REPORT), reason=f"run/ still imports report/: {RUN_TO_REPORT}",
-                   strict=True)
 def test_run_does_not_import_report():
-    assert not RUN_TO_REPORT, RUN_TO_REPORT
+    """Nothing in run/ (the shell) imports report/ (reading results), module-level or local."""
+    bad = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith("oc_jax.run")
+           for t in ts if t.startswith("oc_jax.report")]
+    assert not bad, bad
+
+
+WHY_LOCAL = ("# start-up:", "# optional:")
+
+
+def _local_imports() -> list[tuple[str, int, str]]:
+    """(module, line, source line) of every import inside a function of the package."""
+    out = []
+    for m, path in MODULES.items():
+        text = path.read_text()
+        lines = text.splitlines()
+        for fn in ast.walk(ast.parse(text)):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out += [(m, n.lineno, lines[n.lineno - 1]) for n in ast.walk(fn)
+                        if isinstance(n, (ast.Import, ast.ImportFrom))]
+    return sorted(set(out))
+
+
+def test_every_function_local_import_says_why_it_is_local():
+    """An import inside a function is there for start-up time (a heavy module that only some
+    commands need: jax before the arguments parse, matplotlib, orbax, MuJoCo, brax, gymnasium) or
+    because the dependency is optional (PyFlyt, tensorboardX, imageio); its line says which."""
+    local = _local_imports()
+    bad = [f"{m}:{line}: {src.strip()}" for m, line, src in local if not any(w in src for w in WHY_LOCAL)]
+    assert local and not bad, "\n".join(bad)

@@ -46,6 +46,9 @@ import numpy as np
 import yaml
 from flax import struct
 
+from oc_jax.envs import registry
+from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs
+
 
 class ConfigError(ValueError):
     """A config value (or key) is invalid; the message is one line naming the field."""
@@ -237,9 +240,6 @@ def _type_range(name: str, v: Any) -> None:
 
 
 def _validate(c: Config) -> None:
-    from oc_jax.envs import registry  # late: no cycle
-    from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs
-
     PHYSICS, UnknownEnvError, check_physics = (registry.PHYSICS, registry.UnknownEnvError,
                                                registry.check_physics)
 
@@ -484,8 +484,6 @@ def load_dict(path: str | Path | None = None, overrides: dict[str, Any] | None =
 # --- reference: what each key means and which values it takes (data for `oc-jax config` and
 # docs/config.md, generated from here; tests/test_config.py checks every field has an entry) -----
 def _env_allowed() -> str:
-    from oc_jax.envs.registry import HOST_PREFIXES, known_envs  # late: no cycle
-
     return f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}"
 
 

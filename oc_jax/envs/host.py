@@ -46,12 +46,15 @@ from __future__ import annotations
 
 import logging
 import multiprocessing
+import signal
 from collections.abc import Callable
 from functools import partial
 from typing import Any, NamedTuple
 
 import gymnasium
+import gymnasium.vector as gv
 import numpy as np
+from gymnasium.spaces import Box
 
 from oc_jax.quiet import silenced
 
@@ -80,7 +83,7 @@ def pyflyt_ids() -> tuple[str, ...]:
 def _import_pyflyt(name: str) -> None:
     try:
         with silenced():  # pybullet prints its build time on import
-            import PyFlyt.gym_envs  # noqa: F401  (registers the PyFlyt/ ids)
+            import PyFlyt.gym_envs  # noqa: F401  # optional: PyFlyt (registers the PyFlyt ids)
     except ImportError as e:
         raise HostEnvError(f"env '{name}' needs the optional dependency PyFlyt ({e}): "
                            f"{EXTRA_HINT['pyflyt']}") from None
@@ -127,7 +130,7 @@ def env_factory(name: str, episode_length: int = 1000) -> Callable[[], Any]:
 
         def make_pyflyt() -> Any:
             _import_pyflyt(name)
-            from PyFlyt.gym_envs import FlattenWaypointEnv
+            from PyFlyt.gym_envs import FlattenWaypointEnv  # optional: PyFlyt, pyflyt: envs only
 
             if f"PyFlyt/{env_id}" not in gym.registry:
                 raise HostEnvError(f"env '{name}': unknown PyFlyt id; known: "
@@ -162,8 +165,6 @@ def check_env(name: str, episode_length: int = 1000) -> int:
 
 def check_spaces(env: Any, name: str) -> tuple[int, np.ndarray, np.ndarray]:
     """Box observation and Box action spaces only -> (obs_dim, action_low, action_high)."""
-    from gymnasium.spaces import Box
-
     obs_sp, act_sp = env.observation_space, env.action_space
     if not (isinstance(obs_sp, Box) and isinstance(act_sp, Box)):
         raise HostEnvError(f"env '{name}': only Box observation and Box action spaces are supported "
@@ -222,7 +223,6 @@ class SeededEpisodes(gymnasium.Wrapper):
 
     def __init__(self, make: Callable[[], Any], index: int):
         if multiprocessing.parent_process() is not None:  # an async worker: Ctrl-C is the trainer's
-            import signal
 
             signal.signal(signal.SIGINT, signal.SIG_IGN)
         super().__init__(make())
@@ -323,8 +323,6 @@ class HostVecEnv:
 
     # -- construction ------------------------------------------------------------------------
     def _build(self):
-        import gymnasium.vector as gv
-
         fns = [partial(SeededEpisodes, partial(CrashGuard, self._make_one), i)
                for i in range(self.num_envs)]
         if self.vector == "sync":

@@ -23,7 +23,7 @@ import numpy as np
 
 from oc_jax.envs.base import Env, EnvState, initial_state
 from oc_jax.envs.native import reset_noise
-from oc_jax.envs.tasks import Task, bound, load_model
+from oc_jax.envs.tasks import TASK_SIZES, Task, bound, load_model
 
 
 class EngineUnsupported(ValueError):
@@ -34,7 +34,7 @@ def put_model(task: Task) -> tuple[Any, Any]:
     """(mujoco.MjModel, mjx.Model) of `task`; EngineUnsupported if MJX lacks a feature it uses."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        from mujoco import mjx
+        from mujoco import mjx  # start-up: MJX, mjx physics only
     m = load_model(task)
     try:
         return m, mjx.put_model(m)
@@ -47,7 +47,7 @@ class MJXTaskEnv(Env):
     """A Gymnasium v5 task on MJX; actions in [-1, 1] map to the ctrl range (mid + half_range * a)."""
 
     def __init__(self, task: Task):
-        from mujoco import mjx
+        from mujoco import mjx  # start-up: MJX, mjx physics only
 
         self.mjx = mjx
         self.task = task
@@ -91,8 +91,6 @@ class MJXTaskEnv(Env):
 
     @property
     def observation_size(self) -> int:
-        from oc_jax.envs.tasks import TASK_SIZES
-
         return TASK_SIZES[self.task.id][0]
 
     @property

@@ -59,7 +59,7 @@ class NativeEngine:
     """Host side of `NativeEnv`: the model, a pool of scratch `MjData`, and the batched step/reset."""
 
     def __init__(self, task: Task, threads: int | None = None, threads_from: int | None = None):
-        import mujoco
+        import mujoco  # start-up: MuJoCo, MuJoCo tasks only
 
         self.mujoco = mujoco
         self.task = task

@@ -18,8 +18,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import jax
+
 from oc_jax.envs.base import Env, wrap
-from oc_jax.envs.mjx import BRAX_ENVS
+from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
+from oc_jax.envs.mjx_task import MJXTaskEnv
+from oc_jax.envs.native import NativeEnv
+from oc_jax.envs.probe import ConstantRewardEnv, CounterEnv
+from oc_jax.envs.quadx import QuadXWaypoints
 from oc_jax.envs.tasks import TASK_SIZES, TASKS
 
 
@@ -35,37 +41,27 @@ MJX_LACKS: dict[str, str] = {"Humanoid-v5": "the PGS solver of its model"}
 
 def _brax(name: str) -> Callable[[], Env]:
     def make() -> Env:
-        from oc_jax.envs.mjx import BraxMJXEnv
-
         return BraxMJXEnv(name)
 
     return make
 
 
 def _quadx_waypoints() -> Env:
-    from oc_jax.envs.quadx import QuadXWaypoints
-
     return QuadXWaypoints()
 
 
 def _probe_constant() -> Env:
-    from oc_jax.envs.probe import ConstantRewardEnv
-
     return ConstantRewardEnv()
 
 
 def _probe_counter() -> Env:
-    from oc_jax.envs.probe import CounterEnv
-
     return CounterEnv()
 
 
 def _task(name: str, engine: str) -> Env:
     if engine == "native":
-        from oc_jax.envs.native import NativeEnv
 
         return NativeEnv(TASKS[name])
-    from oc_jax.envs.mjx_task import MJXTaskEnv
 
     return MJXTaskEnv(TASKS[name])
 
@@ -125,7 +121,6 @@ def resolve_physics(name: str, physics: str = "auto", backend: str | None = None
     if not engines:
         return None
     if backend is None:
-        import jax
 
         backend = jax.default_backend()
     engine = physics

@@ -24,6 +24,7 @@ Gymnasium's v5 episodes are 1000 steps (`TimeLimit`); no task here truncates by 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 from collections.abc import Callable
 from typing import Any
@@ -60,8 +61,6 @@ class Task:
 
 def assets_dir() -> str:
     """Gymnasium's MuJoCo model folder (`gymnasium/envs/mujoco/assets`) of the installed gymnasium."""
-    import importlib.util
-
     spec = importlib.util.find_spec("gymnasium")
     if spec is None or spec.origin is None:
         return ""
@@ -78,7 +77,7 @@ class ModelError(ValueError):
 
 def load_model(task: Task):
     """The compiled `mujoco.MjModel` of `task` from gymnasium's XML (ModelError if unreadable)."""
-    import mujoco
+    import mujoco  # start-up: MuJoCo, when a model loads
 
     path = model_path(task)
     if not os.path.isfile(path):  # (MuJoCo itself prints a stray warning for a folder)

@@ -19,7 +19,10 @@ from oc_jax.core.config import Config
 from oc_jax.core.config import load as load_config
 from oc_jax.core.networks import OptionCriticNets
 from oc_jax.core.normalize import NormState
+from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.base import Env
+from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs, make_env
+from oc_jax.run import checkpoint
 
 
 class EvalError(ValueError):
@@ -43,10 +46,6 @@ def key_name(k: Any) -> str:
 
 def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
     """Config and parameters of one trained seed (default: the run's first) from RUN_DIR."""
-    from oc_jax.core.train import make_train, seed_keys
-    from oc_jax.envs.registry import is_host_env
-    from oc_jax.run import checkpoint
-
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
         raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
@@ -71,7 +70,7 @@ def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
 def load_host_agent(run_dir: Path, config: Config) -> Agent:
     """A host run's agent from its checkpoint (`host_train.read`: the learner state only; the
     pool is built for the shapes and closed, its envs are not replayed)."""
-    from oc_jax.run import host_train
+    from oc_jax.run import host_train  # start-up: gymnasium, host agents only
 
     pool = host_train.make_pool(config)
     try:
@@ -87,8 +86,7 @@ def with_env(agent: Agent, env: str) -> Agent:
     """The same agent acting in another env with the same observation and action sizes (`oc-jax eval
     --env`): e.g. a policy trained on the `quadx_waypoints` twin evaluated in the real
     `pyflyt:QuadX-Waypoints-v4` through the host pool, or the reverse."""
-    from oc_jax.envs.host import HostEnvError, HostVecEnv
-    from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs, make_env
+    from oc_jax.envs.host import HostEnvError, HostVecEnv  # start-up: gymnasium, host envs only
 
     if not (env in known_envs() or is_host_env(env)):
         raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "

@@ -165,7 +165,7 @@ def _host_programs(agent: Agent, pool: Any):
     """(HostEnv, jitted start, jitted steps) for host evaluation, cached per static config and
     pool sizes (the HostEnv re-attached to each evaluation's pool): repeated evaluations compile
     once per process."""
-    from oc_jax.envs.host_env import HostEnv
+    from oc_jax.envs.host_env import HostEnv  # start-up: gymnasium, host envs only
 
     key = (_static_key(agent), pool.observation_size, pool.action_size,
            tuple(pool.episode_info_keys))
@@ -184,7 +184,7 @@ def evaluate_host(agent: Agent, episodes: int = 10, deterministic: bool = False,
     (`env`: a 1-env `HostVecEnv` to use instead of a new one), `HOST_CHUNK` steps of the training
     rollout per compiled call. PyFlyt: physics holds the drone position of s_t [T, E, 3] and each
     episode's waypoints `targets` [E, K, 3] as it started."""
-    from oc_jax.envs.host import HostVecEnv
+    from oc_jax.envs.host import HostVecEnv  # start-up: gymnasium, host envs only
 
     _check_episodes(episodes)
     cfg = agent.config

@@ -32,8 +32,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 
-from oc_jax.core.analysis import duration_bin_labels, option_segments
+from oc_jax.core.analysis import COLLAPSE_USAGE, duration_bin_labels, option_segments
+from oc_jax.report.agent import EvalError
+from oc_jax.report.eval_files import read_trace
 from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, atomic_file, open_folder
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
 
@@ -44,10 +47,10 @@ STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
 
 
 def _plt():
-    import matplotlib
+    import matplotlib  # start-up: matplotlib loads at the first plot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up: matplotlib
 
     return plt
 
@@ -79,7 +82,7 @@ def _episode(trace: dict[str, np.ndarray], episode: int) -> dict[str, np.ndarray
 
 
 def _coloured_line(ax, x: np.ndarray, y: np.ndarray, option: np.ndarray, colors: list) -> None:
-    from matplotlib.collections import LineCollection
+    from matplotlib.collections import LineCollection  # start-up: matplotlib
 
     pts = np.stack([x, y], axis=1)
     segs = np.stack([pts[:-1], pts[1:]], axis=1)
@@ -94,7 +97,7 @@ def plot_timeline(trace: dict[str, np.ndarray], episode: int, num_options: int, 
                   path: Path, title: str = "") -> Path:
     """Active option (band), beta and reward over one episode; state quantities coloured by option."""
     plt = _plt()
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Patch  # start-up: matplotlib
 
     ep = _episode(trace, episode)
     t, opt = ep["step"], ep["option"]
@@ -152,7 +155,7 @@ def _nanmean(a: np.ndarray, axis: int) -> np.ndarray:
 
 
 def _log_axis(ax) -> None:
-    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter  # start-up: matplotlib
 
     ax.set_yscale("log")
     ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
@@ -165,7 +168,6 @@ def plot_usage(rows: list[dict[str, Any]], num_options: int, path: Path, title: 
     """Over training, for one seed (option labels are arbitrary per seed, so they are not averaged):
     usage share per option, beta by option and switch rate, option durations (collapsed updates
     shaded); and for every seed the share of its most used option (collapse above 0.95)."""
-    from oc_jax.core.analysis import COLLAPSE_USAGE
 
     plt = _plt()
     colors = option_colors(num_options)
@@ -269,8 +271,8 @@ def plot_trajectory_3d(position: np.ndarray, option: np.ndarray, targets: np.nda
     """PyFlyt: the drone's 3-D path [T, 3] coloured by the active option, and the waypoints [K, 3]
     (numbered in the order they must be reached)."""
     plt = _plt()
-    from matplotlib.patches import Patch
-    from mpl_toolkits.mplot3d.art3d import Line3DCollection
+    from matplotlib.patches import Patch  # start-up: matplotlib
+    from mpl_toolkits.mplot3d.art3d import Line3DCollection  # start-up: matplotlib
 
     colors = option_colors(num_options)
     fig = plt.figure(figsize=(7, 6))
@@ -306,10 +308,6 @@ def plot_trajectory_3d(position: np.ndarray, option: np.ndarray, targets: np.nda
 
 def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int = 0) -> list[Path]:
     """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
-    import yaml
-
-    from oc_jax.report.agent import EvalError
-
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
         raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
@@ -324,8 +322,6 @@ def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int 
 
 def _plot_options(run_dir: Path, out: Path, cfg: dict[str, Any], eval_dir: str | Path | None,
                   episode: int) -> list[Path]:
-    from oc_jax.report.agent import EvalError
-    from oc_jax.report.eval_files import read_trace
 
     env, n_opt = cfg["env"], int(cfg["num_options"])
     written = []
@@ -424,10 +420,10 @@ def plot_diagnostics(rows: list[dict[str, Any]], num_options: int, path: Path, t
 
 # --- reward curves -------------------------------------------------------------------------------
 def plot_curve(rows: list[dict[str, Any]], path: Path, title: str) -> None:
-    import matplotlib
+    import matplotlib  # start-up: matplotlib loads at the first plot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up: matplotlib
 
     fig, ax = plt.subplots(figsize=(6, 4))
     curves = []
@@ -470,12 +466,12 @@ def plot_curves(curves: dict[str, list[dict[str, Any]]], path: str | Path, title
     """Labelled groups of metric rows (several seeds each) -> one PNG (and PDF if path ends .pdf):
     curves binned over `bin_steps` env steps (the paper's 5000), mean and 95 % bootstrap band over
     seeds. Returns {label: stats.CurveStats}."""
-    import matplotlib
+    import matplotlib  # start-up: matplotlib loads at the first plot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up: matplotlib
 
-    from oc_jax.report import stats
+    from oc_jax.report import stats  # start-up: scipy
 
     bin_steps = bin_steps or stats.BIN_STEPS
     cs = {k: stats.curve_stats(v, total_steps, bin_steps) for k, v in curves.items() if v}

@@ -9,6 +9,7 @@ subsampled to at most 25 per second of simulated time, played in real time.
 Headless OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when it is first imported, so frames
 are rendered in a short child process (`python -m oc_jax.report.render ...`, numpy + mujoco + pillow only)
 whose `MUJOCO_GL` is the first backend that works: `$MUJOCO_GL` if set, else EGL, then OSMesa.
+So the imports of the parent's work (jax, the agent, the trace files, yaml) sit inside its functions.
 A machine with neither gets a one-line `RenderError` naming the fix; eval and plots do not need GL.
 
 PyFlyt envs have no MuJoCo model: `render_episode` draws the episode's 3-D trajectory coloured by the
@@ -86,8 +87,8 @@ def gl_backend() -> str:
 
 def mj_model_of(env_name: str):
     """The MuJoCo model behind an MJX env (brax's `sys.mj_model`)."""
-    from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
-    from oc_jax.report.agent import EvalError
+    from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv  # start-up: kept out of the frame child
+    from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
 
     if env_name not in BRAX_ENVS:
         raise EvalError(f"env '{env_name}' has no MuJoCo model to render (renderable: "
@@ -96,7 +97,7 @@ def mj_model_of(env_name: str):
 
 
 def env_dt(env_name: str) -> float:
-    from oc_jax.envs.mjx import BraxMJXEnv
+    from oc_jax.envs.mjx import BraxMJXEnv  # start-up: kept out of the frame child
 
     return float(BraxMJXEnv(env_name).brax_env.dt)
 
@@ -105,7 +106,7 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
                 env_name: str = "", dt: float = 0.04, fps: float | None = None,
                 size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
     """Render qpos [T, nq] with the option overlay into `out` (.gif / .mp4), in a child process."""
-    import mujoco
+    import mujoco  # start-up: MUJOCO_GL is read at the first import
 
     out = Path(out)
     if out.suffix.lower() not in (".gif", ".mp4"):
@@ -132,10 +133,10 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
                    out: str | Path | None = None, fps: float | None = None,
                    size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
     """`oc-jax render`: a video of evaluation episode `episode` -> the file written."""
-    import yaml
+    import yaml  # start-up: kept out of the frame child
 
-    from oc_jax.report.agent import EvalError
-    from oc_jax.report.eval_files import read_trace
+    from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
+    from oc_jax.report.eval_files import read_trace  # start-up: kept out of the frame child
 
     run_dir, eval_dir = Path(run_dir), Path(eval_dir)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
@@ -166,9 +167,9 @@ def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: st
                     out: str | Path | None = None) -> Path:
     """PyFlyt (no MuJoCo model): the 3-D trajectory of an evaluation episode coloured by the active
     option, with the waypoints, as a PNG (`oc_jax.report.plots.plot_trajectory_3d`)."""
-    from oc_jax.report.agent import EvalError
-    from oc_jax.report.eval_files import read_trace
-    from oc_jax.report.plots import plot_trajectory_3d
+    from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
+    from oc_jax.report.eval_files import read_trace  # start-up: kept out of the frame child
+    from oc_jax.report.plots import plot_trajectory_3d  # start-up: kept out of the frame child
 
     if not (eval_dir / "physics.npz").is_file():
         raise EvalError(f"'{eval_dir}' has no physics.npz (re-run oc-jax eval)")
@@ -193,7 +194,7 @@ def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: st
 
 # -- the child process: numpy + mujoco + pillow only ----------------------------------------------
 def _draw_overlay(frame: np.ndarray, option: int, beta: float, step: int) -> np.ndarray:
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw, ImageFont  # start-up: PIL, for frames
 
     img = Image.fromarray(frame)
     d = ImageDraw.Draw(img)
@@ -214,7 +215,7 @@ def _draw_overlay(frame: np.ndarray, option: int, beta: float, step: int) -> np.
 
 
 def _worker(spec: dict) -> None:
-    import mujoco
+    import mujoco  # start-up: MUJOCO_GL is read at the first import
 
     model = mujoco.MjModel.from_binary_path(spec["model"])
     w, h = spec["size"]
@@ -242,7 +243,7 @@ def _worker(spec: dict) -> None:
             frames.append(_draw_overlay(r.render(), int(o), float(b), int(t)))
     out = Path(spec["out"])
     if out.suffix.lower() == ".gif":
-        from PIL import Image
+        from PIL import Image  # start-up: PIL, for frames
 
         imgs = [Image.fromarray(x) for x in frames]
         imgs[0].save(out, format="GIF", save_all=True, append_images=imgs[1:], loop=0,
@@ -250,8 +251,8 @@ def _worker(spec: dict) -> None:
                      duration=int(round(1000.0 / spec["fps"])), optimize=False)
     else:
         try:
-            import imageio.v2 as imageio
-            import imageio_ffmpeg  # noqa: F401
+            import imageio.v2 as imageio  # optional: imageio, mp4 only
+            import imageio_ffmpeg  # noqa: F401  # optional: mp4 only
         except ImportError:
             raise SystemExit("MP4 needs imageio-ffmpeg: pip install imageio imageio-ffmpeg "
                              "(or write a .gif)") from None

@@ -55,7 +55,7 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
     """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards).
 
     With several processes every process must call it (orbax coordinates the write)."""
-    import orbax.checkpoint as ocp
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
     host = jax.tree.map(_host_or_global, state)
     meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
@@ -94,7 +94,7 @@ def verify(run_dir: Path) -> dict[str, Any]:
 
     CheckpointError (one line) if there is none or it cannot be read: partial, corrupt, or its
     number of arrays disagrees with its meta. Costs one read of the checkpoint, no compile."""
-    import orbax.checkpoint as ocp
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     try:
@@ -114,7 +114,7 @@ def verify(run_dir: Path) -> dict[str, Any]:
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
     """The `meta` of the latest checkpoint (to build the restore target of variable-size states)."""
-    import orbax.checkpoint as ocp
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     try:
@@ -130,7 +130,7 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
 
     Leaves given as `jax.ShapeDtypeStruct(..., sharding=s)` are restored as jax.Arrays placed on `s`
     (a checkpoint does not depend on the device layout that wrote it); others come back as numpy."""
-    import orbax.checkpoint as ocp
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     leaves, treedef = jax.tree.flatten(abstract_state)

@@ -19,6 +19,7 @@ the pool's reset); each update splits rng, k_roll, k_upd; step t uses split(k_ro
 
 from __future__ import annotations
 
+from importlib import metadata
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -127,8 +128,6 @@ def restore(prog: HostProgram, run_dir: Path, config: Config) -> tuple[TrainStat
 
 def env_versions(name: str) -> dict[str, str]:
     """Package versions behind a host env (recorded in summary.json)."""
-    from importlib import metadata
-
     out = {}
     for pkg in ("gymnasium", "pyflyt", "pybullet", "mujoco") if name.startswith("pyflyt:") else (
             "gymnasium", "mujoco"):

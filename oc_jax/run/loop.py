@@ -41,6 +41,7 @@ from typing import Any, NamedTuple, Protocol
 import jax
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 from oc_jax.core.config import Config, to_dict
 from oc_jax.run import checkpoint, sharding
@@ -157,19 +158,16 @@ class Driver(Protocol):
 
     def start(self) -> Any:
         """Compile and initialise -> state."""
-
     def restore(self, out: Path) -> tuple[Any, dict[str, Any]]:
         """Compile and restore the latest checkpoint of `out` -> (state, meta)."""
 
     def chunk(self, state: Any) -> tuple[Any, dict[str, np.ndarray], dict[str, np.ndarray]]:
         """One loop step -> (state, metrics {name: [B, iters]}, finite {name: [B] bool})."""
-
     def save(self, out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
         """Checkpoint `step` (loop steps done) with `meta` (+ the driver's own fields)."""
 
     def summary(self, start: int, resumed: bool) -> dict[str, Any]:
         """Driver fields of summary.json (device, mesh, host timings, resumed_from_...)."""
-
     def close(self) -> None: ...
 
 
@@ -195,7 +193,6 @@ def drive(driver: Driver, state: Any, stop: StopSignal, *,
     batch = len(driver.seeds)
     bar = None
     if progress and sharding.is_main_process():
-        from tqdm import tqdm
 
         bar = tqdm(total=n_chunks * steps, initial=start * steps, unit="step", unit_scale=True,
                    desc=driver.desc)
@@ -362,7 +359,7 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
     log.write(f"compiled in {driver.compile_seconds:.1f} s")
     writer = None
     if config.tensorboard and main_process:
-        from tensorboardX import SummaryWriter  # optional dependency: imported only when asked for
+        from tensorboardX import SummaryWriter  # optional: tensorboardX, only when asked for
 
         writer = SummaryWriter(str(out / "tb"))
     seeds, steps = driver.seeds, driver.steps_per_chunk

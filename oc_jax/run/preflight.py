@@ -23,7 +23,9 @@ import jax
 
 from oc_jax.core.config import INT32_MAX, Config, ConfigError
 from oc_jax.core.config import load as load_config
-from oc_jax.envs.registry import is_host_env
+from oc_jax.envs.mjx_task import EngineUnsupported, put_model
+from oc_jax.envs.registry import UnknownEnvError, is_host_env, resolve_physics
+from oc_jax.envs.tasks import TASKS, ModelError, load_model
 from oc_jax.run import checkpoint
 from oc_jax.run.folders import (
     CONFIG_FILE,
@@ -132,8 +134,6 @@ def check_env(config: Config) -> None:
     engine the task lacks) and whose model file loads (`tasks.check_model`); a host env is built
     once, its spaces checked, and closed (`oc_jax.envs.host.check_env`)."""
     if not is_host_env(config.env):
-        from oc_jax.envs.registry import UnknownEnvError, resolve_physics
-        from oc_jax.envs.tasks import TASKS, ModelError, load_model
 
         try:
             engine = resolve_physics(config.env, config.physics)
@@ -142,7 +142,6 @@ def check_env(config: Config) -> None:
         except (UnknownEnvError, ModelError) as e:
             raise ConfigError(str(e)) from None
         if engine == "mjx" and config.env in TASKS:
-            from oc_jax.envs.mjx_task import EngineUnsupported, put_model
 
             try:
                 put_model(TASKS[config.env])
@@ -150,8 +149,8 @@ def check_env(config: Config) -> None:
                 raise ConfigError(str(e)) from None
         return
     # start-up: gymnasium and the host trainer load only for host envs
-    from oc_jax.envs.host import check_env as check_host_env
-    from oc_jax.run.host_train import check_host_config
+    from oc_jax.envs.host import check_env as check_host_env  # start-up: gymnasium, host envs only
+    from oc_jax.run.host_train import check_host_config  # start-up: gymnasium, host envs only
 
     check_host_config(config)
     check_host_env(config.env, config.episode_length)

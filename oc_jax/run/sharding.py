@@ -42,6 +42,7 @@ from typing import Any, NamedTuple
 
 import jax
 import numpy as np
+from jax.experimental import multihost_utils
 from jax.sharding import AxisType, Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
@@ -80,7 +81,6 @@ def any_process(flag: bool) -> bool:
     """True on every process if `flag` is true on any (a collective with several processes)."""
     if jax.process_count() == 1:
         return bool(flag)
-    from jax.experimental import multihost_utils
 
     return bool(np.any(multihost_utils.process_allgather(np.asarray([bool(flag)]))))
 
@@ -164,7 +164,6 @@ def state_shardings(mesh: Mesh, state: Any, num_envs: int) -> Any:
 
 def to_global(x: Any, sharding: Any) -> Any:
     """Host values (numpy / single-device arrays, identical on every process) -> global arrays."""
-
     def put(v, s):
         if isinstance(v, jax.Array) and v.sharding.is_equivalent_to(s, v.ndim):
             return v  # already placed (e.g. restored by orbax onto these shardings)
@@ -264,12 +263,10 @@ def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> Sharded
 
 def fetch(tree: Any) -> Any:
     """Device -> host numpy for replicated or fully addressable arrays (any process count)."""
-
     def get(x):
         if isinstance(x, jax.Array) and not x.is_fully_addressable:
             if x.is_fully_replicated:
                 return np.asarray(x.addressable_data(0))
-            from jax.experimental import multihost_utils
 
             return np.asarray(multihost_utils.process_allgather(x, tiled=True))
         return np.asarray(x)
