@@ -491,7 +491,7 @@ _POS, _NONNEG, _NUM, _BOOL = "integer >= 1", "integer >= 0", "number", "true / f
 FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "env": ("environment: a device (MJX) env name, or a host env gym:<gymnasium id> / pyflyt:<PyFlyt id>",
             "{env}"),
-    "num_options": ("number of options (1 with algo: ppo)", _POS),
+    "num_options": ("number of active options (1 with algo: ppo)", _POS),
     "total_steps": ("env steps per seed", f"{_POS}, >= horizon"),
     "num_envs": ("parallel envs per seed", _POS),
     "horizon": ("env steps per update per seed, across its envs (the paper's T)",
@@ -511,8 +511,9 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "advantage": ("one_step: Q_U - Q (the paper); gae: lambda-returns (PPOC / PPO)",
                   " / ".join(ADVANTAGES)),
     "reset_pool": ("device envs: auto-reset states drawn once per rollout, not every step", _BOOL),
-    "max_options": ("width of the option axis of the networks; set (>= num_options), num_options is "
-                    "traced so 1-, 2- and 4-option agents share one program (docs/sweeps.md)",
+    "max_options": ("pads the option axis: its width (option_width) when set (>= num_options), and "
+                    "num_options is traced, so 1-, 2- and 4-option agents share one program "
+                    "(docs/sweeps.md)",
                     "null (= num_options) or an integer >= num_options"),
     "physics": ("MuJoCo envs: the physics engine; auto: native on a CPU device, mjx elsewhere; native: "
                 "MuJoCo's C engine through a callback (CPU only); mjx: MJX (brax ports: mjx only)",
