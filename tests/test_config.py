@@ -104,3 +104,20 @@ def test_total_steps_is_rounded_to_whole_updates_and_the_notice_says_so():
 def test_sizes_that_would_overflow_int32_counters_are_rejected(d, field):
     with pytest.raises(cfg.ConfigError, match=f"'{field}'"):
         cfg.from_dict(d)
+
+
+def test_each_field_declares_its_kind_and_hparams_follow_from_the_declarations():
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    kinds = {f.name: f.metadata.get("kind") for f in dataclasses.fields(cfg.Config)}
+    assert kinds == cfg.FIELD_KINDS and set(kinds.values()) == {"static", "traced", "host"}
+    assert [f.name for f in dataclasses.fields(cfg.HParams)] == [*cfg.TRACED_FIELDS, "num_options"]
+    c = cfg.Config()
+    assert set(cfg.TRACED_SWITCHES) == {k for k in cfg.TRACED_FIELDS if isinstance(getattr(c, k), bool)}
+    hp = c.replace(normalize_obs=True, num_options=3, max_options=4).hparams()
+    assert all(getattr(hp, k).dtype == jnp.bool_ for k in cfg.TRACED_SWITCHES)  # switches: bool
+    assert bool(hp.normalize_obs) and not bool(hp.anneal_lr)
+    assert hp.num_options.dtype == jnp.int32 and int(hp.num_options) == 3 and hp.lr.dtype == jnp.float32
+    assert c.replace(max_options=4).option_width == 4 and c.option_width == c.num_options
