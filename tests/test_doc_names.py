@@ -10,7 +10,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = sorted((REPO / "docs").glob("*.md")) + [REPO / "README.md"]
-FILE_EXT = {"yaml", "json", "csv", "md", "png", "py", "npz", "txt", "jsonl", "gif", "pdf", "sh",
+FILE_EXT = {"yaml", "json", "csv", "md", "png", "py", "npz", "txt", "jsonl", "gif", "pdf", "sh", "gz",
             "toml", "mp4", "zip", "log", "html"}
 # objects the docs name by variable: `agent.params` is an Agent's field, `config.x` a Config field
 INSTANCES = {"agent": ("oc_jax.report.agent", "Agent"), "config": ("oc_jax.core.config", "Config"),
