@@ -164,7 +164,8 @@ def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams
     active = nets.active(hp)  # [O] options in play (None: all)
     v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q, active, hp.epsilon)  # [T, N]
     cont = continuation(batch.next_q, batch.next_beta, batch.option, v_star)  # U(s', w)
-    # DEOC (diversity_coef > 0): r~ = (1 - tau) r + tau D(s_t), D from the acting-time policies
+    # DEOC (diversity_coef > 0; Kamat & Precup 2020, eq. 7): r~ = (1 - tau) r + tau D(s_t), D from
+    # the acting-time policies
     mean, log_std = nets.pi(params, batch.obs)  # [T, N, O, A], [O, A]
     diversity = option_diversity(mean.reshape((-1,) + mean.shape[2:]), log_std, active
                                  ).reshape(batch.reward.shape)

@@ -201,7 +201,9 @@ def diversity_reward(reward: jax.Array, diversity: jax.Array, tau: jax.Array) ->
 
 def entropy_floor_loss(entropy: jax.Array, floor: jax.Array, coef: jax.Array) -> jax.Array:
     """Hinge below an entropy floor on the policy over options: coef * max(0, h_min - H(pi(.|s')))
-    [B] (0 where H >= h_min, and everywhere when h_min = 0). Unlike PPOC's bonus ent_coef * H, it
+    [B] (0 where H >= h_min, and everywhere when h_min = 0). Unlike PPOC's bonus ent_coef * H
+    (Klissarov et al. 2017, "Learnings Options End-to-End for Continuous Action Tasks", its
+    entropy regulariser on the policy over options), it
     leaves a policy over options above the floor untouched and pushes back only as it nears a
     deterministic choice (the collapse of usage onto one option)."""
     return jnp.where(floor > 0, coef * jnp.maximum(floor - entropy, 0.0), 0.0)
@@ -287,6 +289,8 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
         logits = policy_logits(nets, params, mb.next_obs, mb.next_q, hp.epsilon, active)
         omega, omega_ent = option_policy_loss(logits, mb.next_q, mb.next_beta * live,
                                               hp.option_ent_coef, active)
+        # entropy floor on pi_Omega: the hinge of `entropy_floor_loss` beside PPOC's entropy bonus
+        # (Klissarov et al. 2017), on every live sample
         floor = entropy_floor_loss(omega_ent, hp.option_ent_floor, hp.option_ent_floor_coef) * live
         total = total + omega.mean() + floor.mean()
         metrics["loss/option_policy"] = omega.mean()
