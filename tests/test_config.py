@@ -38,11 +38,11 @@ def test_unknown_key_is_rejected():
 def test_paper_configs_load_with_overrides():
     c = cfg.load(ROOT / "configs/walker2d.yaml", cfg.parse_overrides(["num_options=4"]))
     assert (c.env, c.num_options, c.lr, c.epsilon, c.horizon, c.total_steps) == (
-        "walker2d", 4, 1e-4, 0.15, 5000, 500_000)
+        "Walker2d-v5", 4, 1e-4, 0.15, 5000, 500_000)
     assert c.rollout_length * c.num_envs == c.horizon
     assert c.num_iterations % c.chunk_iterations == 0
     c = cfg.load(ROOT / "configs/inverted_pendulum.yaml")
-    assert c.env == "inverted_pendulum"
+    assert c.env == "InvertedPendulum-v5"
     assert cfg.load(ROOT / "configs/default.yaml") == cfg.Config()
 
 

@@ -70,8 +70,8 @@ def _sized(argv: list[str], real_envs: bool) -> list[str]:
 
             spec = argv[1] if len(argv) > 1 and not argv[1].startswith("-") else None
             env = make_spec(spec).base["env"] if spec else cfg.Config.env
-        if not is_host_env(env):
-            sets.append("env=probe_counter")
+        if not is_host_env(env):  # the probe env has one engine: a doc's `physics=` goes too
+            sets += ["env=probe_counter", "physics=auto"]
     return [*argv, "--no-progress", "--set", *sets]
 
 

@@ -44,7 +44,7 @@ def test_config_by_builtin_name_from_an_empty_directory(tmp_path, monkeypatch, c
     assert cli.main(["config", "--config", "ppo_hopper", "--set", "lr=1e-3"]) == 0
     out = capsys.readouterr().out.splitlines()
     row = {line.split()[0]: line for line in out[2:] if line.strip() and not line.startswith("*")}
-    assert row["env"].split()[1] == "*hopper" and row["algo"].split()[1] == "*ppo"
+    assert row["env"].split()[1] == "*Hopper-v5" and row["algo"].split()[1] == "*ppo"
     assert row["lr"].split()[1:3] == ["*0.001", "traced"] and row["seed"].split()[1:3] == ["0", "host"]
     assert cfg.load("hopper.yaml") == cfg.load(ROOT / "configs" / "hopper.yaml")
     assert list(tmp_path.iterdir()) == []  # nothing written
@@ -62,7 +62,7 @@ def test_unknown_config_name_exits_2_naming_the_builtin_ones(tmp_path, monkeypat
 def test_sweep_spec_by_name_and_config_relative_to_the_spec(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     spec = sweep.make_spec("figure1_walker2d_small")  # a built-in spec; its config: a built-in name
-    assert spec.base["env"] == "walker2d" and spec.grid["num_options"] == [1, 2, 4]
+    assert spec.base["env"] == "Walker2d-v5" and spec.grid["num_options"] == [1, 2, 4]
     d = tmp_path / "specs"
     d.mkdir()
     (d / "base.yaml").write_text("env: hopper\ntotal_steps: 4096\n")
@@ -104,4 +104,4 @@ def test_wheel_carries_the_configs_and_finds_them_from_an_empty_directory(tmp_pa
     env = {**os.environ, "PYTHONPATH": str(tmp_path / "site")}
     out = subprocess.run([sys.executable, "-m", "oc_jax", "config", "--config", "ppo_hopper"], cwd=empty,
                          env=env, capture_output=True, text=True, check=True).stdout
-    assert "*hopper" in out and list(empty.iterdir()) == []
+    assert "*Hopper-v5" in out and list(empty.iterdir()) == []

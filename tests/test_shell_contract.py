@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -224,6 +225,117 @@ def test_a_signal_in_the_first_seconds_exits_cleanly(delay, sig, tmp_path):
         assert checkpoint.latest(out) is not None, sorted(os.listdir(out))
 
 
+# --- a full disk ----------------------------------------------------------------------------------
+FULL_DISK = textwrap.dedent("""
+    import contextlib, io, json, resource, signal, sys, traceback
+    from oc_jax.cli import main
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails: EFBIG, an OSError
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    out = []
+    for limit, argv in json.loads(sys.argv[1]):
+        err = io.StringIO()
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                try:
+                    rc = main(argv)
+                except BaseException:
+                    rc, _ = 1, err.write(traceback.format_exc())
+        finally:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+        out.append([rc, err.getvalue()])
+    print(json.dumps(out))
+""")
+
+
+def _full_disk(tmp_path: Path, limits: tuple[int, ...], more: bool) -> None:
+    sets = [*TINY, "total_steps=256", "checkpoint_every=1"]
+    cmds = [[lim, ["train", "--out", str(tmp_path / f"r{lim}"), "--no-progress", "--set", *sets]]
+            for lim in limits]
+    ok = str(tmp_path / "ok")
+    cmds += [[2**40, ["train", "--out", ok, "--no-progress", "--set", *sets]],
+             [10000, ["plot", ok, "--out", str(tmp_path / "c.png")]]]
+    if more:
+        cmds += [[2000, ["eval", ok, "--out", str(tmp_path / "e")]],
+                 [3000, ["sweep", "--out", str(tmp_path / "sw"), "--options", "1", "--no-progress",
+                         "--set", *sets]]]
+    r = subprocess.run([sys.executable, "-c", FULL_DISK, json.dumps(cmds)], capture_output=True,
+                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=900)
+    assert r.returncode == 0, r.stderr[-3000:]
+    for (limit, argv), (rc, err) in zip(cmds, json.loads(r.stdout)):
+        if limit == 2**40:
+            assert rc == 0, err
+            continue
+        lines = [ln for ln in err.splitlines() if ln.strip()]
+        assert rc == 2 and len(lines) == 1 and "Traceback" not in err, (argv, rc, err[-3000:])
+        assert lines[0].startswith("oc-jax: error:") and f"'{tmp_path}/" in lines[0], lines
+        assert "too large" in lines[0], lines
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert set(left) <= {"ok", "sw", *(f"r{lim}" for lim in limits)}, left  # no temporaries, no c.png
+    for d in (tmp_path / f"r{lim}" for lim in limits):
+        if d.exists():  # a later write failed: the run resumes (or is finished but for its figure)
+            assert checkpoint.latest(d) is not None, sorted(os.listdir(d))
+            assert main(["train", "--resume", str(d), "--no-progress"]) == 0
+
+
+def test_a_full_disk_is_one_line_naming_the_path_and_loses_nothing(tmp_path):
+    """A checkpoint write and a figure fail: exit 2 with one line naming the path, and what is
+    left is no folder or a resumable one (a file-size limit stands in for a full disk: the same
+    OSError, EFBIG for ENOSPC, through the same code)."""
+    _full_disk(tmp_path, (1500,), more=False)
+
+
+@pytest.mark.slow
+def test_a_full_disk_at_every_stage(tmp_path):
+    """As above at every stage: config.yaml, a checkpoint, metrics/log, the curve, an evaluation
+    folder, a sweep."""
+    _full_disk(tmp_path, (300, 1500, 6000, 10000), more=True)
+
+
+# --- host runs ------------------------------------------------------------------------------------
+HOST_SET = ["env=gym:InvertedPendulum-v5", "host_vector=async", "num_envs=2", "horizon=32",
+            "num_minibatches=2", "update_epochs=1", "hidden_sizes=[8]", "iters_per_chunk=1",
+            "total_steps=384", "num_options=2"]
+
+
+def _ctrl_c(out: Path, when) -> tuple[int, str]:
+    """`oc-jax train` of a host env (async worker processes) in its own session; Ctrl-C (SIGINT to
+    the whole process group, workers included) once `when()` holds."""
+    p = subprocess.Popen([sys.executable, "-m", "oc_jax", "train", "--out", str(out), "--no-progress",
+                          "--set", *HOST_SET], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, "PYTHONPATH": str(ROOT)}, start_new_session=True)
+    deadline = time.time() + 300
+    while not when() and time.time() < deadline and p.poll() is None:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    _, err = p.communicate(timeout=300)
+    return p.returncode, err
+
+
+@pytest.mark.skipif(importlib.util.find_spec("mujoco") is None, reason="needs gymnasium[mujoco]")
+def test_ctrl_c_of_a_host_run_during_the_compile_and_the_training(tmp_path):
+    """Host envs step inside the compiled rollout (an ordered callback into worker processes): a
+    Ctrl-C while the program compiles rolls the folder back; one while it trains finishes the update,
+    writes a checkpoint and exits 130, and the run resumes to its end with no row twice."""
+    out = tmp_path / "compiling"
+    rc, err = _ctrl_c(out, lambda: (out / "config.yaml").exists())
+    assert rc == 130 and "Traceback" not in err and len(err.strip().splitlines()) <= 2, (rc, err)
+    assert not out.exists() or checkpoint.latest(out) is not None
+    out = tmp_path / "training"
+    metrics = out / "metrics.jsonl"
+    rc, err = _ctrl_c(out, lambda: metrics.exists() and metrics.stat().st_size > 0)
+    assert rc == 130 and "Traceback" not in err and "Resume with" in err, (rc, err)
+    assert len(err.strip().splitlines()) <= 2, err
+    done = checkpoint.latest(out)
+    assert done is not None and len(metrics.read_text().splitlines()) == done
+    r = subprocess.run([sys.executable, "-m", "oc_jax", "train", "--resume", str(out), "--no-progress",
+                        ], capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)},
+                       timeout=600, input=None)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [json.loads(x)["env_steps"] for x in metrics.read_text().splitlines()]
+    assert rows == [32 * (i + 1) for i in range(12)]
+
+
 # --- consistency ----------------------------------------------------------------------------------
 def test_resume_refuses_a_metrics_file_that_lost_rows(tmp_path, capsys):
     run = stand_in_run(tmp_path / "run", rows=0)
@@ -255,7 +367,8 @@ KEYS = st.sampled_from(sorted(f for f in to_dict(Config())) + ["nope", "LR", ""]
 VALUES = st.one_of(NUMBERS.map(repr), st.sampled_from(["[1,2]", "{a: 1}", "abc", "", "null", "true",
                                                        "'3e-4'", "1e400", "-0.0"]))
 PATHS = st.sampled_from(["afile", "afile/sub", "mine", "mine/deep/er", "x" * 300, "ok/" + "y" * 256,
-                         "newdir", "ro/new"])
+                         "newdir", "ro/new", "run", "with space", "ünï/kód", "-dash", "new\nline",
+                         "ok/./../newdir", "", ".", "/proc", "/proc/x"])
 SPEC_FIELDS = st.dictionaries(st.sampled_from(["config", "set", "options", "seeds", "grid", "what"]),
                               st.one_of(NUMBERS, st.text(max_size=5), st.lists(st.integers(-2, 3),
                                                                                max_size=3),
@@ -281,7 +394,8 @@ def command_lines(draw):
     # the generated --set values come last: each train/sweep has at least one bad input below
     bad = draw(st.sampled_from(["path", "value"]))
     if bad == "path":
-        out = draw(st.sampled_from(["afile", "afile/sub", "mine", "x" * 300, "ok/" + "y" * 256]))
+        out = draw(st.sampled_from(["afile", "afile/sub", "mine", "x" * 300, "ok/" + "y" * 256,
+                                    "new\nline", "/proc/x", "."]))
     else:
         sets.append(f"{draw(st.sampled_from(['lr', 'eta', 'gamma', 'seed', 'num_envs']))}="
                     f"{draw(st.sampled_from(['1e39', '1e-46', '-1e39', '99999999999', 'abc', '[1]']))}")
@@ -297,6 +411,8 @@ def grammar_world(tmp_path_factory):
     root = tmp_path_factory.mktemp("grammar")
     stand_in_run(root / "run")
     (root / "afile").write_text("a file of mine\n")
+    for name in ("afile.png", "afile.svg", "mine.png"):  # foreign files where a figure would go
+        (root / name).write_text("a figure of mine\n")
     (root / "mine").mkdir()
     (root / "mine" / "config.yaml").write_text("env: probe_counter\n")
     (root / "mine" / "metrics.jsonl").write_text("{}\n")
@@ -307,7 +423,7 @@ def grammar_world(tmp_path_factory):
     os.chmod(root / "ro", 0o755)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                  HealthCheck.too_slow])
 @given(case=command_lines())
 def test_any_command_line_exits_0_or_2_with_one_line_and_the_tree_unchanged(case, grammar_world,

@@ -327,8 +327,12 @@ class HostVecEnv:
                for i in range(self.num_envs)]
         if self.vector == "sync":
             return gv.SyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP)
-        # spawn: no fork of a process running XLA threads; CrashGuard runs inside each worker
-        return gv.AsyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP, context="spawn")
+        # spawn: no fork of a process running XLA threads; CrashGuard runs inside each worker.
+        # No shared memory: observations come back through the workers' pipes, so the pool holds no
+        # semaphore that a process stopped at once (os._exit after a signal, kill -9) would leak
+        # (multiprocessing's resource tracker then warns on the terminal)
+        return gv.AsyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP, context="spawn",
+                                 shared_memory=False)
 
     def _start(self) -> tuple[np.ndarray, tuple[str, ...]]:
         """Put env i at episode self._episode[i] after self._actions[i] (reset + replay, in the

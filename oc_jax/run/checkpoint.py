@@ -13,6 +13,10 @@ compile needed): the pre-flight check of `--resume`.
 from __future__ import annotations
 
 import json
+import os
+import re
+import shutil
+import time
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +28,7 @@ from oc_jax.quiet import silenced
 from oc_jax.run.metrics import METRICS_FILE
 
 CKPT_DIR = "checkpoints"
+WRITE_SETTLE_S = 1.0  # after a failed checkpoint write (see `save`)
 
 
 class CheckpointError(ValueError):
@@ -59,10 +64,37 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
 
     host = jax.tree.map(_host_or_global, state)
     meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
-    with _manager(run_dir, create=True) as mngr:
-        mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
-                                                 meta=ocp.args.JsonSave(meta)))
-        mngr.wait_until_finished()
+    failure = None
+    with silenced(drop_all=True):  # the library's output of a failed write stays off the terminal
+        try:
+            with _manager(run_dir, create=True) as mngr:
+                mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
+                                                         meta=ocp.args.JsonSave(meta)))
+                mngr.wait_until_finished()
+        except Exception as e:  # noqa: BLE001 - turned into one OSError line below
+            failure = e
+            # the writes still pending when the first one failed end in the library's threads a
+            # moment later, each printing a traceback ("Event loop is closed"): wait for them here
+            time.sleep(WRITE_SETTLE_S)
+    if failure is not None:
+        raise _write_error(failure, Path(run_dir) / CKPT_DIR, chunk) from None
+
+
+def _write_error(e: Exception, ckpt_dir: Path, chunk: int) -> Exception:
+    """A failed checkpoint write -> an OSError naming the checkpoint (disk full, file too large,
+    permission: the checkpoint library reports the OS error inside a ValueError), its temporary
+    folder removed; anything else unchanged. The previous checkpoint is untouched (atomic writes)."""
+    for tmp in ckpt_dir.glob(f"{chunk}.orbax-checkpoint-tmp*"):
+        shutil.rmtree(tmp, ignore_errors=True)
+    m = re.search(r"os_error_code='?(\d+)", str(e))
+    if isinstance(e, OSError) and e.errno:
+        code = e.errno
+    elif m is not None:
+        code = int(m.group(1))
+    else:
+        return e
+    return OSError(code, f"checkpoint {chunk} cannot be written ({os.strerror(code)})",
+                   str(ckpt_dir / str(chunk)))
 
 
 def latest(run_dir: Path) -> int | None:

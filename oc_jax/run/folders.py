@@ -250,9 +250,18 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
             yield tmp
             with signals.deferred():
                 os.replace(tmp, p)
+        except OSError as e:
+            _remove(tmp)
+            raise _naming(e, p) from None
         except BaseException:
             _remove(tmp)
             raise
+
+
+def _naming(e: OSError, path: Path) -> OSError:
+    """`e`, naming `path` where it names no file (a library writing through a file object, e.g. a
+    full disk under matplotlib's savefig)."""
+    return e if e.filename else OSError(e.errno, e.strerror or str(e), str(path))
 
 
 def write_text(path: str | Path, text: str) -> None:
@@ -325,6 +334,9 @@ def staged_folder(out: str | Path, kind: str, overwrite: bool, what: str = "eval
                     if p.is_dir():
                         p.rmdir()
                     os.rename(tmp, p)
+        except OSError as e:  # e.g. a full disk while the block wrote into the temporary
+            _remove(tmp)
+            raise _naming(e, p) from None
         except BaseException:
             _remove(tmp)
             raise

@@ -49,8 +49,12 @@ def _nearest_existing(p: Path) -> Path:
 
 
 def _check_creatable(p: Path, flag: str) -> None:
-    """`p` (absent) can be created: its names fit the filesystem, and its nearest existing ancestor
-    is a writable folder."""
+    """`p` (absent) can be created: its names are printable (no control character, which would
+    split every line that names it) and fit the filesystem, and its nearest existing ancestor is a
+    writable folder."""
+    if any(ord(c) < 32 or ord(c) == 127 for c in str(p)):
+        raise InputError(f"{flag} {str(p)!r}: cannot be created: the name holds a control character "
+                         "(a newline, a tab, ...); choose a printable name")
     a = _nearest_existing(p)
     try:
         name_max = os.pathconf(a if a.is_dir() else a.parent, "PC_NAME_MAX")
