@@ -397,8 +397,10 @@ def command_lines(draw):
         out = draw(st.sampled_from(["afile", "afile/sub", "mine", "x" * 300, "ok/" + "y" * 256,
                                     "new\nline", "/proc/x", "."]))
     else:
-        sets.append(f"{draw(st.sampled_from(['lr', 'eta', 'gamma', 'seed', 'num_envs']))}="
-                    f"{draw(st.sampled_from(['1e39', '1e-46', '-1e39', '99999999999', 'abc', '[1]']))}")
+        sets.append(draw(st.sampled_from(  # each refused: past float32 / int32, or not a number
+            ["lr=1e39", "lr=1e-46", "lr=-1e39", "lr=abc", "lr=[1]", "eta=1e-46", "eta=-1e39",
+             "gamma=1e39", "gamma=abc", "seed=99999999999", "seed=abc", "num_envs=99999999999",
+             "num_envs=[1]"])))
     head = ["train"] if cmd == "train" else ["sweep"]
     spec = draw(SPEC_FIELDS) if cmd == "sweep-spec" else None
     if spec is not None:
@@ -444,9 +446,13 @@ def test_any_command_line_exits_0_or_2_with_one_line_and_the_tree_unchanged(case
     spec_file.unlink(missing_ok=True)
     if code == 0:
         assert argv[0] in ("config", "plot"), (argv, err)
-        if argv[0] == "plot":  # its one output, nothing else
+        if argv[0] == "plot":  # its one output (and the folders to it), nothing else
             new = set(snapshot(grammar_world)) - set(before)
-            assert new <= {argv[3]} | {str(Path(argv[3]).parent)}, new
+            target = Path(os.path.normpath(argv[3]))
+            assert new <= {str(target), *map(str, target.parents)}, new
+            for n in sorted(new, key=len, reverse=True):  # the next example sees the same world
+                q = grammar_world / n
+                q.rmdir() if q.is_dir() else q.unlink()
         return
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and "Traceback" not in err, (argv, code, err)
