@@ -209,13 +209,20 @@ def test_a_replace_cut_by_a_signal_leaves_the_old_evaluation(how, tmp_path):
 
 
 # --- signals from the first instruction -----------------------------------------------------------
+# `oc-jax ARGS`, once the interpreter has started: the console script's import of oc_jax.cli, then main
+STARTED = "import sys; print('started', flush=True); from oc_jax.cli import main; sys.exit(main())"
+
+
 @pytest.mark.parametrize("delay, sig", [(0.3, signal.SIGINT), (1.0, signal.SIGTERM),
                                         (2.5, signal.SIGINT), (5.0, signal.SIGTERM)])
 def test_a_signal_in_the_first_seconds_exits_cleanly(delay, sig, tmp_path):
+    """`delay` counts from the end of the interpreter's own start-up (the one moment before `main`
+    that oc-jax cannot cover, docs/reliability.md), which on a loaded machine takes seconds."""
     out = tmp_path / "run"
-    p = subprocess.Popen([sys.executable, "-m", "oc_jax", "train", "--out", str(out), "--no-progress",
+    p = subprocess.Popen([sys.executable, "-c", STARTED, "train", "--out", str(out), "--no-progress",
                           "--set", *TINY, "total_steps=64000"], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert p.stdout.readline() == "started\n"
     time.sleep(delay)
     p.send_signal(sig)
     _, err = p.communicate(timeout=300)
