@@ -161,6 +161,42 @@ def test_threaded_batches_equal_the_plain_loop():
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("task_id", ["Walker2d-v5", "InvertedPendulum-v5"])
+def test_fused_step_and_reset_equals_the_two_calls(task_id, monkeypatch):
+    """The auto-reset's per-step pair in one callback (`NativeEnv.step_and_reset`) gives the same
+    bits as `step` and `reset` called apart (`Env.step_and_reset`), wrapped as training wraps it
+    (episodes end and reset inside the 120 steps; a 30-step time limit truncates too), and each
+    step of the wrapped env is one callback."""
+    from oc_jax.envs.base import Env, wrap
+
+    def run(env):
+        def go(key, acts):
+            s = jax.vmap(env.reset)(jax.random.split(key, 4))
+
+            def f(s, a):
+                s = jax.vmap(env.step)(s, a)
+                return s, (s.obs, s.reward, s.terminated, s.truncated, s.inner, s.final_obs)
+
+            return jax.lax.scan(f, s, acts)[1]
+
+        acts = jnp.asarray(np.random.default_rng(1).uniform(-1, 1, (120, 4, env.action_size)),
+                           jnp.float32)
+        return jax.device_get(jax.jit(go)(jax.random.PRNGKey(3), acts))
+
+    calls = []
+    engine = NativeEnv(TASKS[task_id]).engine
+    real_pair = engine.step_reset
+    monkeypatch.setattr(engine, "step_reset", lambda *a: calls.append("pair") or real_pair(*a))
+    fused = run(wrap(NativeEnv(TASKS[task_id]), 30))
+    assert calls.count("pair") == 120  # one callback per step
+    monkeypatch.setattr(NativeEnv, "step_and_reset", Env.step_and_reset)
+    apart = run(wrap(NativeEnv(TASKS[task_id]), 30))
+    assert calls.count("pair") == 120  # the two-call path never used the pair
+    assert fused[2].any() or fused[3].any()  # episodes ended inside the window
+    for a, b in zip(fused, apart):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_vmapped_seeds_reach_one_batched_callback(monkeypatch):
     """Under vmap over seeds and envs the callback gets the whole [S, N] batch in one call."""
     env = NativeEnv(TASKS["InvertedPendulum-v5"])

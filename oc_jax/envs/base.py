@@ -86,6 +86,13 @@ class Env(abc.ABC):
         wrapper prepares something per rollout (`AutoReset(pooled=True)` draws its reset states)."""
         return state
 
+    def step_and_reset(self, state: EnvState, action: jax.Array,
+                       rng: jax.Array) -> tuple[EnvState, EnvState]:
+        """(step(state, action), reset(rng)): the pair the per-step auto-reset computes. An env may
+        compute both at once (the C engine: one host callback, one exit from the compiled loop,
+        instead of two); the result must equal the two calls."""
+        return self.step(state, action), self.reset(rng)
+
     # -- the batch of N envs the acting loop steps (leaves [N, ...]) ---------------------------
     # `jax.vmap` of the per-env functions here; an env that is a batch itself (the host pool,
     # oc_jax/envs/host_env.py) overrides these three.
@@ -141,6 +148,9 @@ class Wrapper(Env):
     def begin_rollout(self, state: EnvState) -> EnvState:
         return self.env.begin_rollout(state)
 
+    # step_and_reset: `Env`'s two calls (right for any wrapper); a wrapper whose step and reset
+    # are its inner env's plus its own bookkeeping passes the pair through (TimeLimit).
+
 
 def initial_state(inner: Any, obs: jax.Array) -> EnvState:
     """EnvState right after a backend reset: zero reward, not done, final_obs = obs."""
@@ -156,15 +166,24 @@ class TimeLimit(Wrapper):
         super().__init__(env)
         self.episode_length = episode_length
 
-    def reset(self, rng: jax.Array) -> EnvState:
-        s = self.env.reset(rng)
+    def _after_reset(self, s: EnvState) -> EnvState:
         return s.replace(info={**s.info, "steps": jnp.zeros((), jnp.int32)})
 
-    def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        s = self.env.step(state, action)
+    def _after_step(self, state: EnvState, s: EnvState) -> EnvState:
         steps = state.info["steps"] + 1
         truncated = (s.truncated | (steps >= self.episode_length)) & ~s.terminated
         return s.replace(truncated=truncated, info={**s.info, "steps": steps})
+
+    def reset(self, rng: jax.Array) -> EnvState:
+        return self._after_reset(self.env.reset(rng))
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        return self._after_step(state, self.env.step(state, action))
+
+    def step_and_reset(self, state: EnvState, action: jax.Array,
+                       rng: jax.Array) -> tuple[EnvState, EnvState]:
+        s, fresh = self.env.step_and_reset(state, action, rng)
+        return self._after_step(state, s), self._after_reset(fresh)
 
 
 class AutoReset(Wrapper):
@@ -209,12 +228,13 @@ class AutoReset(Wrapper):
         info = dict(state.info)
         pool = info.pop("reset_pool", None)
         rng = info.pop("reset_rng")
-        s = self.env.step(state.replace(info=info), action)
         if self.pooled:
+            s = self.env.step(state.replace(info=info), action)
             fresh = pool
-        else:
+        else:  # the step and the fresh reset as one pair (one host callback on the C engine)
             rng, key = jax.random.split(rng)
-            fresh = self._fresh(key)
+            s, f = self.env.step_and_reset(state.replace(info=info), action, key)
+            fresh = {"inner": f.inner, "obs": f.obs, "info": f.info}
         done = s.done
 
         def pick(a, b):

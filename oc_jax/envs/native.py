@@ -17,7 +17,10 @@ through one `jax.pure_callback` per batch.
   float64 -- Gymnasium's own arithmetic -- and handed back in float32;
 * `reset` draws the reset noise with JAX (from the key) and a callback builds the state as
   Gymnasium's `reset` does: `mj_resetData`, qpos = init_qpos + noise, qvel = init_qvel + noise,
-  `mj_forward`.
+  `mj_forward`;
+* `step_and_reset` (the auto-reset's per-step pair, `base.Env.step_and_reset`) does both in one
+  callback, so a training step leaves the compiled loop once, not twice (each exit costs about a
+  millisecond on a loaded 2-core CPU; docs/benchmarks.md).
 
 The callback depends on nothing but its inputs (each call takes scratch `MjData` from a pool, so
 concurrent calls never share one), which is what makes it sound under jit, vmap and sharding.
@@ -128,6 +131,7 @@ class NativeEngine:
         """state [..., 2W] uint32, ctrl [..., nu] float32 -> (state [..., 2W] uint32, obs [..., D]
         float32, reward [...] float32, terminated [...] bool)."""
         mj, m, spec, ns = self.mujoco, self.m, self.spec, self.nstate
+        state = np.asarray(state)  # jax hands the callback jax Arrays: numpy before any reshape
         batch = state.shape[:-1]
         x = _u32_to_f64(state.reshape(-1, state.shape[-1]))
         u = np.asarray(ctrl, np.float64).reshape(-1, ctrl.shape[-1])
@@ -182,6 +186,12 @@ class NativeEngine:
         obs = self.observe(q)
         return (_f64_to_u32(out).reshape(batch + (2 * self.width,)),
                 obs.astype(np.float32).reshape(batch + (self.obs_size,)))
+
+    def step_reset(self, state: np.ndarray, ctrl: np.ndarray, qpos_noise: np.ndarray,
+                   qvel_noise: np.ndarray) -> tuple[np.ndarray, ...]:
+        """`step` and `reset` in one callback (the auto-reset's per-step pair): their outputs,
+        step's four then reset's two."""
+        return self.step(state, ctrl) + self.reset(qpos_noise, qvel_noise)
 
     # --- views of a carried state (host side; tests, transfer) --------------------------------------------
     def qpos_qvel(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -242,13 +252,29 @@ class NativeEnv(Env):
                                        qpos_noise, qvel_noise, vmap_method="broadcast_all")
         return initial_state(inner, obs)
 
-    def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        shapes = (self._state_shape, self._obs_shape, jax.ShapeDtypeStruct((), jnp.float32),
-                  jax.ShapeDtypeStruct((), jnp.bool_))
-        inner, obs, reward, terminated = jax.pure_callback(
-            self.engine.step, shapes, state.inner, self.ctrl(action), vmap_method="broadcast_all")
+    def _step_shapes(self) -> tuple[jax.ShapeDtypeStruct, ...]:
+        return (self._state_shape, self._obs_shape, jax.ShapeDtypeStruct((), jnp.float32),
+                jax.ShapeDtypeStruct((), jnp.bool_))
+
+    def _stepped(self, state: EnvState, inner: jax.Array, obs: jax.Array, reward: jax.Array,
+                 terminated: jax.Array) -> EnvState:
         return state.replace(inner=inner, obs=obs, final_obs=obs, reward=reward,
                              terminated=terminated, truncated=jnp.zeros((), bool))
+
+    def step(self, state: EnvState, action: jax.Array) -> EnvState:
+        out = jax.pure_callback(self.engine.step, self._step_shapes(), state.inner, self.ctrl(action),
+                                vmap_method="broadcast_all")
+        return self._stepped(state, *out)
+
+    def step_and_reset(self, state: EnvState, action: jax.Array,
+                       rng: jax.Array) -> tuple[EnvState, EnvState]:
+        """The step and a fresh reset from `rng` in one callback (equal to `step` and `reset`)."""
+        m = self.engine.m
+        qpos_noise, qvel_noise = reset_noise(self.task, m.nq, m.nv, rng)
+        *out, inner, obs = jax.pure_callback(
+            self.engine.step_reset, self._step_shapes() + (self._state_shape, self._obs_shape),
+            state.inner, self.ctrl(action), qpos_noise, qvel_noise, vmap_method="broadcast_all")
+        return self._stepped(state, *out), initial_state(inner, obs)
 
     @property
     def observation_size(self) -> int:
