@@ -11,6 +11,10 @@ Parts (`--parts`, default all):
                   horizon 5000) for `--train-steps` steps through `oc-jax train`, on
                   Walker2d-v5 physics: native, Walker2d-v5 physics: mjx and the host path
                   gym:Walker2d-v5: compile s and env steps/s from each run's summary.json; ratios.
+* ``threads``  -- the C engine's callback alone (no JAX) on one thread and on the pool, per batch size.
+* ``rollout``  -- one paper-setting Walker2d-v5 training rollout on the C engine: the time inside the
+                  step and reset callbacks and outside them, the same rollout on a probe env, and
+                  the price of one trivial host callback from a compiled loop.
 * ``default``  -- `oc-jax train` with no arguments: its compile seconds and env steps/s.
 
     python -m experiments.bench engines --out experiments/results/engines/engines_cpu.jsonl
@@ -156,6 +160,76 @@ def threads(out: Path, task: str, batches: list[int], steps: int, note: str) -> 
                     "threads_over_1": round(got[cores] / got[1], 2)}, note)
 
 
+def rollout_split(out: Path, config: str, note: str) -> None:
+    """Where one training rollout's time goes on the C engine: the rollout of `config` (e.g. the
+    paper's walker2d: 625 steps x 8 envs) jitted alone, with the time spent inside the step and reset
+    callbacks' Python functions counted; the same rollout on a probe env (no physics, no callback);
+    and a trivial `pure_callback` (identity on a [8, 60] uint32 array) in a jitted scan of 625 steps,
+    the price of one host callback from a compiled loop on this machine."""
+    import time
+
+    import jax
+    import jax.numpy as jnp
+
+    from oc_jax.core.config import load, parse_overrides
+    from oc_jax.core.rollout import rollout
+    from oc_jax.core.train import make_train
+
+    def timed(cfg):
+        tr = make_train(cfg)
+        nets, hp = tr.nets, cfg.hparams()
+        eng = getattr(tr.env.unwrapped, "engine", None)
+        spent = {"step": [0, 0.0], "reset": [0, 0.0]}
+        if eng is not None:
+            for name in spent:
+                real = getattr(eng, name)
+
+                def spy(*a, real=real, name=name):
+                    t = time.perf_counter()
+                    o = real(*a)
+                    spent[name][0] += 1
+                    spent[name][1] += time.perf_counter() - t
+                    return o
+
+                setattr(eng, name, spy)
+        state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
+        roll = jax.jit(lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k, cfg.rollout_length))
+        jax.block_until_ready(roll(state, jax.random.PRNGKey(1)))
+        for v in spent.values():
+            v[:] = [0, 0.0]
+        t = time.perf_counter()
+        jax.block_until_ready(roll(state, jax.random.PRNGKey(2)))
+        dt = time.perf_counter() - t
+        if eng is not None:  # the engine is the process's one: put its methods back
+            del eng.step, eng.reset
+        return dt, spent, cfg
+
+    dt, spent, cfg = timed(load(config))
+    dt_probe, _, _ = timed(load(config, parse_overrides(["env=probe_counter"])))
+
+    def f(x):
+        return x
+
+    def body(c, _):
+        return jax.pure_callback(f, jax.ShapeDtypeStruct(c.shape, c.dtype), c,
+                                 vmap_method="broadcast_all") + 1, None
+
+    g = jax.jit(lambda c: jax.lax.scan(body, c, None, length=625)[0])
+    x = jnp.zeros((8, 60), jnp.uint32)
+    jax.block_until_ready(g(x))
+    t = time.perf_counter()
+    jax.block_until_ready(g(x))
+    trivial_ms = 1e3 * (time.perf_counter() - t) / 625
+    n = cfg.rollout_length
+    write(out, {"part": "rollout", "config": config, "env": cfg.env, "envs": cfg.num_envs, "steps": n,
+                "rollout_s": round(dt, 2), "ms_per_step": round(1e3 * dt / n, 2),
+                "step_callbacks_s": round(spent["step"][1], 2),
+                "reset_callbacks_s": round(spent["reset"][1], 2),
+                "outside_callbacks_s": round(dt - spent["step"][1] - spent["reset"][1], 2),
+                "probe_env_rollout_s": round(dt_probe, 3), "trivial_callback_ms": round(trivial_ms, 3),
+                "load_average": os.getloadavg()[0]}, note)
+
+
 def _train(args: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as d:
         cmd = [sys.executable, "-m", "oc_jax", "train", *args, "--out", f"{d}/run", "--no-progress"]
@@ -200,8 +274,8 @@ def default(out: Path, note: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/engines/engines_cpu.jsonl")
-    ap.add_argument("--parts", nargs="+", default=["raw", "threads", "train", "default"],
-                    choices=["raw", "threads", "train", "default"])
+    ap.add_argument("--parts", nargs="+", default=["raw", "threads", "rollout", "train", "default"],
+                    choices=["raw", "threads", "rollout", "train", "default"])
     ap.add_argument("--task", default="Walker2d-v5", help="the raw and threads parts' task")
     ap.add_argument("--envs", type=int, default=64)
     ap.add_argument("--rows", nargs="+", default=list(RAW_ROWS), choices=RAW_ROWS,
@@ -222,6 +296,8 @@ def main(argv: list[str] | None = None) -> int:
         raw(a.out, a.task, a.envs, a.seeds, a.raw_steps, a.mjx_steps, a.note, tuple(a.rows))
     if "threads" in a.parts:
         threads(a.out, a.task, a.thread_batches, 2048, a.note)
+    if "rollout" in a.parts:
+        rollout_split(a.out, "walker2d", a.note)
     if "train" in a.parts:
         train(a.out, a.train_steps, a.paths, a.note, a.train_seeds)
     if "default" in a.parts:

@@ -32,12 +32,17 @@ ROOT = Path(__file__).resolve().parents[2]
 CONFIGS = {"InvertedPendulum-v5": "default", "Walker2d-v5": "walker2d"}
 
 
-def evaluate_on(run_dir: Path, episodes: int, seed: int) -> dict:
+def evaluate_on(run_dir: Path, episodes: int, seed: int, limit: int | None = None) -> dict:
+    """The run's agent on the native engine, MJX and gymnasium; `limit`: evaluate episodes to
+    their end or `limit` steps instead of the trained episode length (each row then counts the
+    episodes that reached it)."""
     from oc_jax.envs import make_env
     from oc_jax.report.agent import load_agent, with_env
     from oc_jax.report.evaluate import evaluate, evaluate_host
 
     agent = load_agent(run_dir)
+    if limit is not None:
+        agent = agent._replace(config=agent.config.replace(episode_length=limit))
     cfg = agent.config
     out, secs = {}, {}
     for physics in ("native", "mjx"):
@@ -54,7 +59,8 @@ def evaluate_on(run_dir: Path, episodes: int, seed: int) -> dict:
         ret, ln = np.asarray(tr.episode_return, float), np.asarray(tr.episode_length, float)
         rows[k] = {"return_mean": float(ret.mean()), "return_se": float(ret.std() / np.sqrt(len(ret))),
                    "length_mean": float(ln.mean()), "episodes": int(len(ret)),
-                   "eval_seconds": round(secs[k], 1)}
+                   "eval_seconds": round(secs[k], 1), "episode_limit": cfg.episode_length,
+                   "episodes_at_limit": int((ln >= cfg.episode_length).sum())}
     return rows
 
 
@@ -68,11 +74,14 @@ def main() -> int:
                     help="where the training run folders go (not committed)")
     ap.add_argument("--episodes", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--eval-limits", nargs="+", type=int,
+                    help="evaluation episode limit per task (in --tasks order; default: as trained, 1000)")
     a = ap.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     result_file = a.out / "transfer.json"
     result = json.loads(result_file.read_text()) if result_file.is_file() else {}
-    for task, steps in zip(a.tasks, a.steps):
+    limits = a.eval_limits or [None] * len(a.tasks)
+    for task, steps, limit in zip(a.tasks, a.steps, limits):
         for trained in ("native", "mjx"):
             run = a.runs / f"{task}_{trained}"
             if not (run / "summary.json").is_file():
@@ -83,8 +92,8 @@ def main() -> int:
             summary = json.loads((run / "summary.json").read_text())
             result[f"{task} trained on {trained}"] = {
                 "task": task, "trained_on": trained, "train_steps": summary["env_steps_per_seed"],
-                "train_final_return": summary["final_return"], "eval": evaluate_on(run, a.episodes,
-                                                                                   a.seed)}
+                "train_final_return": summary["final_return"], "eval": evaluate_on(run, a.episodes, a.seed,
+                                                                                   limit)}
             result_file.write_text(json.dumps(result, indent=1) + "\n")
             print(json.dumps(result[f"{task} trained on {trained}"]), flush=True)
     lines = ["| task | trained on | steps | eval: native | eval: mjx | eval: gymnasium (host) |",

@@ -7,9 +7,9 @@
 whose derived quantities are, as in Gymnasium, those of the previous step's last substep. A reset
 follows Gymnasium's: qpos = init_qpos + noise, qvel = init_qvel + noise, `mjx.forward`. MJX computes
 in float32 (JAX's default), so it agrees with the C engine to float32 accuracy per step, and chaotic
-tasks drift apart over longer horizons (docs/guide.md states the tolerances measured in
-tests/test_tasks.py). A model MJX cannot run (e.g. Humanoid-v5's PGS solver) raises
-`EngineUnsupported` when the env is built.
+tasks drift apart over longer horizons (docs/benchmarks.md, "Physics engines", gives the agreement
+measured by experiments/validate/engines_agree.py; tests/test_tasks.py checks it). A model MJX
+cannot run (e.g. Humanoid-v5's PGS solver) raises `EngineUnsupported` when the env is built.
 """
 
 from __future__ import annotations

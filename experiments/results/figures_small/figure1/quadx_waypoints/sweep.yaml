@@ -1,7 +1,7 @@
 base:
   env: quadx_waypoints
   num_options: 2
-  total_steps: 300000
+  total_steps: 200000
   num_envs: 8
   horizon: 5000
   update_epochs: 10
@@ -18,6 +18,9 @@ base:
   advantage: one_step
   reset_pool: false
   max_options: null
+  physics: auto
+  interest: false
+  diagnostics: false
   lr: 0.0001
   epsilon: 0.15
   eta: 0.01
@@ -29,6 +32,9 @@ base:
   gae_lambda: 0.95
   vf_coef: 1.0
   option_ent_coef: 0.01
+  option_ent_floor: 0.0
+  option_ent_floor_coef: 1.0
+  diversity_coef: 0.0
   normalize_obs: false
   normalize_reward: false
   normalize_advantage: false
@@ -49,4 +55,3 @@ grid:
 seeds:
 - 0
 - 1
-- 2

@@ -1,6 +1,6 @@
-env: inverted_pendulum
+env: InvertedPendulum-v5
 num_options: 2
-total_steps: 300000
+total_steps: 150000
 num_envs: 8
 horizon: 5000
 update_epochs: 10
@@ -17,6 +17,9 @@ option_policy: epsilon_greedy
 advantage: one_step
 reset_pool: false
 max_options: null
+physics: auto
+interest: false
+diagnostics: false
 lr: 0.0001
 epsilon: 0.15
 eta: 0.01
@@ -28,6 +31,9 @@ max_grad_norm: 0.5
 gae_lambda: 0.95
 vf_coef: 1.0
 option_ent_coef: 0.01
+option_ent_floor: 0.0
+option_ent_floor_coef: 1.0
+diversity_coef: 0.0
 normalize_obs: false
 normalize_reward: false
 normalize_advantage: false
