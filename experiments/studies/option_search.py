@@ -44,7 +44,7 @@ The diagnosis (`diagnose DIR ...`; docs/options.md, "Why the options collapse"):
 setting (or per `--by` group), the diag/* metrics with each seed's options ranked by their share of
 the samples (rank 0 = the most used; `report.plots.ranked_diagnostics`), averaged over seeds, early
 (first 20 % of updates) and late (last 20 %), written to OUT.md / OUT.json, and one
-option_diagnostics figure per group (`report.plots.plot_diagnostics`).
+option_diagnostics figure per group (OUT_<group>.png, `report.plots.plot_diagnostics`).
 
     python -m experiments.studies.option_search diagnose runs/remedies/*/ --out DIR/diagnosis
 """
@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -291,7 +292,7 @@ def diagnose(dirs: list[Path], out: Path, by: list[str] | None = None) -> str:
             n = int(spec.base.get("num_options", 2))
             name = f"{d.name}: {label}" if label else d.name
             groups[name] = diagnosis(rows, n)
-            fig = out.parent / f"{out.name}_{len(groups)}.png"
+            fig = out.parent / f"{out.name}_{re.sub(r'[^A-Za-z0-9.-]+', '_', name).strip('_')}.png"
             plot_diagnostics(rows, n, fig, name)
             groups[name]["figure"] = fig.name
     return write_diagnosis(groups, out)
@@ -340,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--search", choices=("policy", "remedies"), default="policy")
     g = sub.add_parser("diagnose", help="the collapse diagnostics (diag/*) of sweep folders")
     g.add_argument("dirs", nargs="+", type=Path, help="sweep folders")
-    g.add_argument("--out", type=Path, required=True, help="OUT.md, OUT.json, OUT_<i>.png")
+    g.add_argument("--out", type=Path, required=True, help="OUT.md, OUT.json, OUT_<group>.png")
     g.add_argument("--by", nargs="+", help="group the cells by these keys (default: the setting)")
     a = p.parse_args(argv)
     if a.cmd == "diagnose":
