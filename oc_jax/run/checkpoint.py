@@ -16,6 +16,7 @@ import json
 import os
 import re
 import shutil
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from oc_jax.quiet import silenced
 from oc_jax.run.metrics import METRICS_FILE
 
 CKPT_DIR = "checkpoints"
-WRITE_SETTLE_S = 1.0  # after a failed checkpoint write (see `save`)
+WRITE_SETTLE_S = 30.0  # at most, after a failed checkpoint write (`_settle`)
 
 
 class CheckpointError(ValueError):
@@ -73,11 +74,21 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
                 mngr.wait_until_finished()
         except Exception as e:  # noqa: BLE001 - turned into one OSError line below
             failure = e
-            # the writes still pending when the first one failed end in the library's threads a
-            # moment later, each printing a traceback ("Event loop is closed"): wait for them here
-            time.sleep(WRITE_SETTLE_S)
+            _settle()
     if failure is not None:
         raise _write_error(failure, Path(run_dir) / CKPT_DIR, chunk) from None
+
+
+def _settle() -> None:
+    """After a failed write: the writes still pending end in the library's threads a moment later,
+    each logging or printing a traceback ("Event loop is closed", "_SignalingThread.run() raised"):
+    wait, still silenced, until its threads are gone (at most WRITE_SETTLE_S) and a moment more."""
+    deadline = time.monotonic() + WRITE_SETTLE_S
+    while time.monotonic() < deadline and any(
+            type(t).__module__.startswith("orbax.") for t in threading.enumerate()
+            if t is not threading.current_thread()):
+        time.sleep(0.05)
+    time.sleep(min(1.0, max(0.0, deadline - time.monotonic())))
 
 
 def _write_error(e: Exception, ckpt_dir: Path, chunk: int) -> Exception:
