@@ -1,10 +1,10 @@
 """Refactors keep metrics bit-identical: a few small runs hash to what they hashed before.
 
 The hashes in tests/golden/metrics_sha256.json were recorded with `python tests/golden/record.py
---write`, one set per jax version, on x86_64 CPUs; a jax version with no recorded set, or another
-machine, is skipped (the numbers may legitimately differ in the last bits there)."""
+--write`, one set per machine (CPU model and vector extensions, `record.machine()`) and jax version,
+each from a commit before the refactors they guard; where this machine or jax version has no set,
+the test skips and says so (XLA's CPU code, hence the last bits, may differ there)."""
 
-import platform
 import sys
 from importlib.metadata import version
 from pathlib import Path
@@ -14,14 +14,13 @@ import pytest
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
 import record  # noqa: E402
 
-GOLDEN = record.load()["jax"]
-JAX = version("jax")
+GOLDEN = record.recorded()
+WHERE = f"jax {version('jax')} on '{record.machine()}'"
 
 
-@pytest.mark.skipif(JAX not in GOLDEN or platform.machine() != "x86_64",
-                    reason=f"hashes recorded for jax {', '.join(GOLDEN)} on x86_64, not jax {JAX}")
+@pytest.mark.skipif(not GOLDEN, reason=f"no hashes recorded for {WHERE}")
 @pytest.mark.parametrize("name", ["pendulum_2opt", "default_v5_2opt", "host_pendulum_v1"])
 def test_metrics_hash_unchanged(name, tmp_path):
-    if name not in GOLDEN[JAX]:
-        pytest.skip(f"{name}: no hash recorded for jax {JAX}")
-    assert record.run(name, tmp_path) == GOLDEN[JAX][name], f"{name}: metrics.jsonl changed"
+    if name not in GOLDEN:
+        pytest.skip(f"{name}: no hash recorded for {WHERE}")
+    assert record.run(name, tmp_path) == GOLDEN[name], f"{name}: metrics.jsonl changed"

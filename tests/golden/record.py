@@ -3,11 +3,15 @@
     python tests/golden/record.py --write   # record this jax version's hashes
     python tests/golden/record.py           # rerun and compare (exit 1 on a mismatch)
 
-tests/golden/metrics_sha256.json holds one set of hashes per jax version ({"jax": {version: {run:
-sha256}}}): each jax release may legitimately change the last bits, so `--write` records (or
-replaces) only the running version's entry and a check compares against that entry. The same runs
-are checked by tests/test_golden.py, which skips a jax version with no entry. Hashes hold for one
-device kind (x86_64 CPU); on another device the numbers may differ too.
+tests/golden/metrics_sha256.json holds one set of hashes per machine and jax version
+({"machines": {machine: {jax version: {run: sha256}}}}). XLA's CPU code generation depends on the
+CPU it compiles for (its model and vector extensions), and each jax release may change the last
+bits, so the same run can hash differently on another CPU or jax: `machine()` names the CPU
+(architecture, model name, AVX-512 or not), `--write` records (or replaces) only the running
+machine's and jax version's entry, and a check compares against that entry. A new machine's entry
+must be recorded from a commit known to be good (the commit before a refactor), never from the
+refactor itself. tests/test_golden.py checks the same runs and skips, naming the machine, where no
+entry exists.
 """
 
 from __future__ import annotations
@@ -45,7 +49,21 @@ RUNS: dict[str, list[str]] = {
 }
 
 
-MACHINE = f"{platform.machine()} cpu"
+def machine() -> str:
+    """The CPU that XLA compiles for, e.g. 'x86_64 AMD EPYC avx512' (from /proc/cpuinfo)."""
+    model, flags = platform.processor() or "cpu", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name":
+                model = " ".join(value.split())
+            elif key.strip() == "flags":
+                flags = set(value.split())
+            if model != "cpu" and flags:
+                break
+    except OSError:
+        pass
+    return f"{platform.machine()} {model}" + (" avx512" if "avx512f" in flags else "")
 
 
 def version() -> str:
@@ -55,14 +73,24 @@ def version() -> str:
 
 
 def load() -> dict:
-    """The golden file: {"machine": ..., "jax": {jax version: {run name: sha256}}}."""
+    """The golden file: {"machines": {machine: {jax version: {run name: sha256}}}}."""
     if not GOLDEN.is_file():
-        return {"machine": MACHINE, "jax": {}}
+        return {"machines": {}}
     return json.loads(GOLDEN.read_text())
 
 
+def recorded() -> dict[str, str]:
+    """This machine's and jax version's hashes ({} where none were recorded)."""
+    return load()["machines"].get(machine(), {}).get(version(), {})
+
+
 def sha(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    """sha256 of metrics.jsonl's rows in canonical form (each row's keys sorted, values as JSON
+    writes them): the numbers and names are what is checked, not the order in which a row's keys
+    were written."""
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    text = "".join(json.dumps(row, sort_keys=True) + "\n" for row in rows)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
 def run(name: str, out: Path) -> str:
@@ -81,20 +109,21 @@ def main() -> int:
         got = {n: run(n, Path(d)) for n in a.names}
     golden = load()
     if a.write:
-        golden["jax"][version()] = {**golden["jax"].get(version(), {}), **got}
-        golden["jax"] = dict(sorted(golden["jax"].items()))
+        mine = golden["machines"].setdefault(machine(), {})
+        mine[version()] = {**mine.get(version(), {}), **got}
+        golden["machines"] = {m: dict(sorted(v.items())) for m, v in sorted(golden["machines"].items())}
         GOLDEN.write_text(json.dumps(golden, indent=2) + "\n")
         print(json.dumps(got, indent=2))
         return 0
-    if version() not in golden["jax"]:
-        print(f"no hashes recorded for jax {version()} (recorded: {', '.join(golden['jax'])}); "
-              "record them with --write")
+    want = recorded()
+    if not want:
+        print(f"no hashes recorded for jax {version()} on '{machine()}' (recorded: "
+              f"{json.dumps({m: list(v) for m, v in golden['machines'].items()})}); record them "
+              "with --write from a commit known to be good")
         return 1
-    want = golden["jax"][version()]
     bad = [n for n in got if got[n] != want.get(n)]
     print("mismatch: " + ", ".join(bad) if bad else "all match")
     return 1 if bad else 0
-
 
 if __name__ == "__main__":
     sys.exit(main())
