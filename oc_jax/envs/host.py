@@ -44,6 +44,7 @@ Semantics of `HostVecEnv.step`, per env (leading axis [N]):
 
 from __future__ import annotations
 
+import gc
 import logging
 import multiprocessing
 import signal
@@ -495,6 +496,7 @@ class HostVecEnv:
 
     def close(self) -> None:
         _shutdown(self._vec)
+        _release(self._vec)
 
 
 def _shutdown(vec: Any) -> None:
@@ -509,6 +511,15 @@ def _shutdown(vec: Any) -> None:
             p.kill()
         p.join(timeout=5)
     vec.closed = True
+
+
+def _release(vec: Any) -> None:
+    """Drop a closed async vector env's error queue and worker handles and collect them now, so the
+    queue's semaphores are unregistered even if the process then leaves at once (`os._exit` after
+    a signal during a compile): else multiprocessing's resource tracker warns of leaked ones."""
+    if hasattr(vec, "processes"):
+        vec.error_queue, vec.processes = None, []
+        gc.collect()
 
 
 def _masked(info: dict, key: str, i: int, default: Any) -> Any:
