@@ -329,9 +329,9 @@ class HostVecEnv:
         if self.vector == "sync":
             return gv.SyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP)
         # spawn: no fork of a process running XLA threads; CrashGuard runs inside each worker.
-        # No shared memory: observations come back through the workers' pipes, so the pool holds no
-        # semaphore that a process stopped at once (os._exit after a signal, kill -9) would leak
-        # (multiprocessing's resource tracker then warns on the terminal)
+        # No shared memory: observations come back through the workers' pipes, so a process stopped
+        # at once (os._exit after a signal, kill -9) leaves no shared-memory block behind; `close`
+        # releases the error queue's semaphores (`_release`)
         return gv.AsyncVectorEnv(fns, autoreset_mode=gv.AutoresetMode.SAME_STEP, context="spawn",
                                  shared_memory=False)
 
