@@ -17,7 +17,7 @@
 # from the pendulum/walker GPU timings, not measured: transfer ~15 min (rerun to resume the training
 # runs; the PyFlyt episodes step on the host CPU), bench ~8 min.
 set -euo pipefail
-cd "$(dirname "$0")/.."
+cd "$(dirname "$0")/../.."
 PART=${1:-all}
 OUT=${2:-experiments/results/figures}
 RES=experiments/results
