@@ -13,6 +13,7 @@ compile needed): the pre-flight check of `--resume`.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import re
 import shutil
@@ -66,7 +67,12 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
     host = jax.tree.map(_host_or_global, state)
     meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
     failure = None
-    with silenced(drop_all=True):  # the library's output of a failed write stays off the terminal
+    # the library's output of a failed write stays off the terminal: what it prints and what it
+    # logs (absl's handler may hold a stream of its own, which `silenced` does not see)
+    absl = logging.getLogger("absl")
+    level = absl.level
+    absl.setLevel(logging.CRITICAL + 1)
+    with silenced(drop_all=True):
         try:
             with _manager(run_dir, create=True) as mngr:
                 mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
@@ -75,6 +81,8 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
         except Exception as e:  # noqa: BLE001 - turned into one OSError line below
             failure = e
             _settle()
+        finally:
+            absl.setLevel(level)
     if failure is not None:
         raise _write_error(failure, Path(run_dir) / CKPT_DIR, chunk) from None
 
