@@ -148,4 +148,5 @@ def test_padded_program_runs_each_option_count_as_its_plain_program(option_polic
         np.testing.assert_array_equal(q_kernel[:, k:],
                                       np.asarray(init.params["critic"]["params"]["q"]["Dense_2"]
                                                  ["kernel"])[i][:, k:])
-    assert set(PER_OPTION_KEYS) <= set(m)
+    # diag/* per-option keys are logged only with config `diagnostics` (off here)
+    assert {k for k in PER_OPTION_KEYS if not k.startswith("diag/")} <= set(m)
