@@ -86,27 +86,28 @@ def compare_with_gymnasium(task_id: str, actions: np.ndarray, seed: int, gym_env
     return actions.shape[0]
 
 
-@pytest.mark.parametrize("task_id", list(TASKS))
-def test_native_engine_equals_gymnasium_step_for_step(task_id):
-    """Short version (default suite): 2 episodes x 3 action styles x 60 steps per task."""
-    rng = np.random.default_rng(0)
+def compare_styles(task_id: str, episodes: int, steps: int, rng_seed: int, seed_base: int) -> None:
+    """`episodes` episodes of each action style (calm, random, aggressive) against gymnasium."""
+    rng = np.random.default_rng(rng_seed)
     g = gymnasium.make(task_id)
     size = TASK_SIZES[task_id][1]
     for i, style in enumerate(("calm", "random", "aggressive")):
-        for ep in range(2):
-            compare_with_gymnasium(task_id, actions_of(style, rng, 60, size), seed=10 * i + ep, gym_env=g)
+        for ep in range(episodes):
+            compare_with_gymnasium(task_id, actions_of(style, rng, steps, size),
+                                   seed_base + 10 * i + ep, g)
+
+
+@pytest.mark.parametrize("task_id", list(TASKS))
+def test_native_engine_equals_gymnasium_step_for_step(task_id):
+    """Short version (default suite): 2 episodes x 3 action styles x 60 steps per task."""
+    compare_styles(task_id, episodes=2, steps=60, rng_seed=0, seed_base=0)
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task_id", list(TASKS))
 def test_native_engine_equals_gymnasium_long(task_id):
     """Longer: 5 episodes x 3 styles x 1000 steps (or to termination) per task."""
-    rng = np.random.default_rng(1)
-    g = gymnasium.make(task_id)
-    size = TASK_SIZES[task_id][1]
-    for i, style in enumerate(("calm", "random", "aggressive")):
-        for ep in range(5):
-            compare_with_gymnasium(task_id, actions_of(style, rng, 1000, size), 100 + 10 * i + ep, g)
+    compare_styles(task_id, episodes=5, steps=1000, rng_seed=1, seed_base=100)
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
