@@ -16,6 +16,7 @@ commands of the program and are not run.
 
 from __future__ import annotations
 
+import importlib.util
 import re
 import shlex
 import shutil
@@ -85,7 +86,19 @@ def _placeholders(argv: list[str], here: Path) -> None:
         (here / "my_spec.yaml").write_text("config: mine/base.yaml\noptions: [1, 2]\nseeds: 2\n")
 
 
-def _run_doc(doc: str, here: Path, real_envs: bool, capsys) -> list[str]:
+def missing_optional(rc: int, err: str) -> str | None:
+    """The optional package a command refused to run without (exit 2, one line naming it), if that
+    package is indeed not importable here; else None."""
+    m = re.search(r"needs the optional dependency (\w+)", err)
+    if rc == 2 and m and len(err.strip().splitlines()) == 1 and importlib.util.find_spec(m.group(1)) is None:
+        return m.group(1)
+    return None
+
+
+def _run_doc(doc: str, here: Path, real_envs: bool, capsys, refused: list | None = None) -> list[str]:
+    """Runs `doc`'s commands in order; returns those that ran. A command whose env needs an optional
+    package that is not installed here (PyFlyt on Python 3.12) must refuse with exit 2 and one line
+    naming it; it goes to `refused` instead (and fails the run when `refused` is None)."""
     ran = []
     for line in doc_commands(doc):
         argv = _argv(line)
@@ -95,6 +108,9 @@ def _run_doc(doc: str, here: Path, real_envs: bool, capsys) -> list[str]:
         t0 = time.time()
         rc = main(_sized(argv, real_envs))
         out, err = capsys.readouterr()
+        if refused is not None and missing_optional(rc, err):
+            refused.append(line)
+            continue
         assert rc == 0 and "Traceback" not in err, f"{doc}: `{line}` -> exit {rc}\n{err[-2000:]}"
         ran.append(line)
         time.sleep(max(0.0, 1.05 - (time.time() - t0)))  # default run folders are named by the second
@@ -113,8 +129,9 @@ def test_docs_show_the_commands_this_test_runs():
 @pytest.mark.parametrize("doc", DOCS)
 def test_every_doc_command_runs_at_tiny_size(doc, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    ran = _run_doc(doc, tmp_path, real_envs=False, capsys=capsys)
-    left_out = [c for c in doc_commands(doc) if c not in ran]
+    refused: list[str] = []
+    ran = _run_doc(doc, tmp_path, real_envs=False, capsys=capsys, refused=refused)
+    left_out = [c for c in doc_commands(doc) if c not in ran and c not in refused]
     assert all(_argv(c)[0] == "render" for c in left_out), left_out
 
 
@@ -123,3 +140,11 @@ def test_every_doc_command_runs_at_tiny_size(doc, tmp_path, monkeypatch, capsys)
 def test_every_doc_command_runs_with_its_real_env(doc, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     assert _run_doc(doc, tmp_path, real_envs=True, capsys=capsys) == doc_commands(doc)
+
+
+def test_a_refusal_counts_as_missing_optional_only_when_the_package_is_absent():
+    line = "oc-jax: error: env 'pyflyt:X' needs the optional dependency {} (No module named '{}'): pip ...\n"
+    assert missing_optional(2, line.format("NoSuchPkgOcJax", "NoSuchPkgOcJax")) == "NoSuchPkgOcJax"
+    assert missing_optional(2, line.format("numpy", "numpy")) is None  # installed: a real failure
+    assert missing_optional(1, line.format("NoSuchPkgOcJax", "NoSuchPkgOcJax")) is None
+    assert missing_optional(2, line.format("NoSuchPkgOcJax", "x") + "Traceback ...\n") is None
