@@ -153,6 +153,7 @@ def test_registry_lists_every_brax_port_with_sizes():
     assert env_sizes("hopper") == (11, 3) and env_sizes("no_such_env") is None
 
 
+@pytest.mark.slow  # ~1 min of MJX compile; the default suite's brax port is inverted_pendulum (above)
 def test_mjx_hopper_build_reset_step():
     check_brax_env("hopper")
 

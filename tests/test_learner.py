@@ -50,6 +50,7 @@ def loop_update(nets, params, opt_state, mb, hp):
     """Reference: for each option, its own losses on its own samples (numpy boolean indexing),
     its own optimizer step for pi_w and beta_w; the critic steps once on the summed loss."""
     tx = make_optimizer(hp)
+    tx_update = jax.jit(tx.update)  # jitted pieces: the same math as eager, without op-by-op dispatch
     sl = lambda tree, w: jax.tree.map(lambda x: x[w], tree)  # noqa: E731
     new_params = jax.tree.map(lambda x: x, params)
     new_state = jax.tree.map(lambda x: x, opt_state)
@@ -72,16 +73,16 @@ def loop_update(nets, params, opt_state, mb, hp):
             vf = jnp.mean((sub.target - nets.q(p, sub.obs)[:, w]) ** 2)
             return pg - hp.ent_coef * ent + term + vf
 
-        g = jax.grad(loss_w)(params)
+        g = jax.jit(jax.grad(loss_w))(params)
         for k in ("policy", "termination"):
             if k == "termination" and not (~np.asarray(sub.terminated)).any():
                 continue
-            upd, st = tx.update(sl(g[k], w), sl(opt_state[k], w), sl(params[k], w))
+            upd, st = tx_update(sl(g[k], w), sl(opt_state[k], w), sl(params[k], w))
             p_w = optax.apply_updates(sl(params[k], w), upd)
             new_params[k] = jax.tree.map(lambda full, x: full.at[w].set(x), new_params[k], p_w)
             new_state[k] = jax.tree.map(lambda full, x: full.at[w].set(x), new_state[k], st)
         critic_grad = jax.tree.map(jnp.add, critic_grad, g["critic"])
-    upd, new_state["critic"] = tx.update(critic_grad, opt_state["critic"], params["critic"])
+    upd, new_state["critic"] = tx_update(critic_grad, opt_state["critic"], params["critic"])
     new_params["critic"] = optax.apply_updates(params["critic"], upd)
     return new_params, new_state
 

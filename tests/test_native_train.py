@@ -53,6 +53,11 @@ from oc_jax.envs.native import NativeEnv  # noqa: E402
 from oc_jax.run import checkpoint, runner  # noqa: E402
 
 
+# The equivalences below hold for any env by construction (tests/test_train.py checks them in the
+# default suite); on the C engine they run with `-m slow`, as they compile 3-4 programs whose
+# callbacks JAX's compilation cache cannot keep. The resume test stays in the default suite: the
+# bit-cast float64 state through a checkpoint is the C engine's own.
+@pytest.mark.slow
 def test_native_vmapped_seeds_equal_separate_runs_and_hparams_vmap():
     """Three compiles: 2 seeds vmapped, 1 seed, and (seed, lr) pairs vmapped."""
     cfg = Config(**NATIVE, total_steps=64 * 3)
@@ -95,6 +100,7 @@ def test_native_interrupted_then_resumed_equals_uninterrupted(tmp_path):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+@pytest.mark.slow
 def test_native_packed_option_counts_equal_plain_programs():
     from oc_jax.core.analysis import cut_options
 
