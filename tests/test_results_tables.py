@@ -3,7 +3,8 @@
 The one definition of "final" (README): each seed's mean binned return over the last 10 % of
 training (`oc_jax.report.stats.final_returns`), then the mean (or IQM) over seeds with a 95 %
 percentile bootstrap CI (`stats.summarize`). Each checked table cell is recomputed here from the
-committed per-seed data (`figureK_seeds.csv`, `ablation.json`, `options_vs_ppo.json`): the mean or
+committed per-seed data (`figureK_seeds.csv`, `ablation.json`, `options_vs_ppo.json`; P(> PPO)
+from the committed finals of both agents): the mean or
 IQM must match to the printed digit; a CI endpoint to within 10 % of the interval's width (the
 bootstrap's resampling noise: the same resamples are not drawn by every scipy version).
 
@@ -69,6 +70,22 @@ def options_vs_ppo(task: str, agent: str) -> tuple[float, float, float]:
     return from_finals(a["final"], "iqm")
 
 
+def options_vs_ppo_cpu(task: str, agent: str) -> tuple[float, float, float]:
+    """The CPU comparison (Gymnasium v5 tasks, MuJoCo C, 8 seeds x 300k): an agent's final IQM."""
+    a = json.loads((RES / "options_vs_ppo_cpu/options_vs_ppo.json").read_text())[task]["agents"]
+    return from_finals(a[agent]["final"], "iqm")
+
+
+def poi_cpu(task: str, agent: str) -> tuple[float, float, float]:
+    """P(agent > PPO) and its bootstrap CI, recomputed from both agents' committed finals."""
+    from experiments.studies.options_vs_ppo import poi_ci, probability_of_improvement
+
+    a = json.loads((RES / "options_vs_ppo_cpu/options_vs_ppo.json").read_text())[task]["agents"]
+    x, y = np.array(a[agent]["final"]), np.array(a["PPO"]["final"])
+    return (probability_of_improvement(x, y), *poi_ci(x, y, n_resamples=stats.N_RESAMPLES))
+
+
+CPU_TASKS = [("Hopper-v5", "hopper")]
 HEADLINE = RES / "figure1_gpu_h200"
 
 
@@ -103,6 +120,10 @@ CHECKS = [
     ("README.md", "| Walker2d / Hopper (brax ports) | 2 options, `oc_mujoco`",
      [options_vs_ppo("walker2d", "OC 2"), options_vs_ppo("walker2d", "PPO"),
       options_vs_ppo("hopper", "OC 2"), options_vs_ppo("hopper", "PPO")]),
+    *[("docs/options.md", f"| {env} | PPO |", [options_vs_ppo_cpu(task, "PPO")])
+      for env, task in CPU_TASKS],
+    *[("docs/options.md", f"| {env} | {agent} |", [options_vs_ppo_cpu(task, agent), poi_cpu(task, agent)])
+      for env, task in CPU_TASKS for agent in ("paper OC 2", "OC 2 + remedy")],
     *[("docs/results.md", f"| {name} | {k} |", [headline(task, c), headline(task, c, "iqm")],
        "mean at 100k / 250k steps")
       for name, task in (("InvertedPendulum", "inverted_pendulum"), ("Walker2d", "walker2d"))
