@@ -85,7 +85,7 @@ def poi_cpu(task: str, agent: str) -> tuple[float, float, float]:
     return (probability_of_improvement(x, y), *poi_ci(x, y, n_resamples=stats.N_RESAMPLES))
 
 
-CPU_TASKS = [("Hopper-v5", "hopper")]
+CPU_TASKS = [("Hopper-v5", "hopper"), ("Walker2d-v5", "walker2d")]
 HEADLINE = RES / "figure1_gpu_h200"
 
 
@@ -117,13 +117,16 @@ CHECKS = [
      [ablation("+ global clip, anneal"), ablation("PPO")]),
     ("README.md", "| QuadX-Waypoints (twin) | our PPO (16 seeds",
      [from_seeds("figure2", "quadx_waypoints", "ours: PPO")]),
-    ("README.md", "| Walker2d / Hopper (brax ports) | 2 options, `oc_mujoco`",
+    ("README.md", "| Walker2d / Hopper | 2 options vs our PPO, final IQM",
      [options_vs_ppo("walker2d", "OC 2"), options_vs_ppo("walker2d", "PPO"),
-      options_vs_ppo("hopper", "OC 2"), options_vs_ppo("hopper", "PPO")]),
+      options_vs_ppo("hopper", "OC 2"), options_vs_ppo("hopper", "PPO"),
+      options_vs_ppo_cpu("walker2d", "OC 2 + remedy"), options_vs_ppo_cpu("walker2d", "PPO"),
+      options_vs_ppo_cpu("hopper", "OC 2 + remedy"), options_vs_ppo_cpu("hopper", "PPO")]),
     *[("docs/options.md", f"| {env} | PPO |", [options_vs_ppo_cpu(task, "PPO")])
       for env, task in CPU_TASKS],
     *[("docs/options.md", f"| {env} | {agent} |", [options_vs_ppo_cpu(task, agent), poi_cpu(task, agent)])
-      for env, task in CPU_TASKS for agent in ("paper OC 2", "OC 2 + remedy")],
+      for env, task in CPU_TASKS for agent in ("paper OC 2", "OC 2 + remedy")
+      if (env, agent) != ("Walker2d-v5", "paper OC 2")],
     *[("docs/results.md", f"| {name} | {k} |", [headline(task, c), headline(task, c, "iqm")],
        "mean at 100k / 250k steps")
       for name, task in (("InvertedPendulum", "inverted_pendulum"), ("Walker2d", "walker2d"))
