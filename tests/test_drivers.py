@@ -48,3 +48,35 @@ def test_host_driver_stops_checkpoints_updates_and_resumes_bit_identically(tmp_p
     assert s["resumed_from_update"] == 2 and s["host"]["num_envs"] == 2
     assert [r["env_steps"] for r in _rows(tmp_path / "b")] == [16, 32, 48, 64]
     assert (tmp_path / "a/metrics.jsonl").read_bytes() == (tmp_path / "b/metrics.jsonl").read_bytes()
+
+
+def test_programs_trace_one_at_a_time_and_compile_side_by_side():
+    """compile_program traces under sharding.TRACE_LOCK (flax builds module classes while tracing,
+    which two threads must not do at once): while the lock is held elsewhere no compile gets past
+    its trace, and two compiles started together (each also compiling its init in a second thread)
+    both finish."""
+    import threading
+
+    from oc_jax.core.train import seed_keys
+    from oc_jax.run import sharding
+    from oc_jax.run.drivers import compile_program
+
+    cfg = DEVICE.replace(num_seeds=1, num_options=3)
+    keys, hp = seed_keys(0, 1), cfg.hparams()
+    programs, errors = [], []
+
+    def one():
+        try:
+            programs.append(compile_program(cfg, keys, hp))
+        except Exception as e:  # noqa: BLE001  (reported below)
+            errors.append(e)
+
+    threads = [threading.Thread(target=one) for _ in range(2)]
+    with sharding.TRACE_LOCK:
+        for t in threads:
+            t.start()
+        threads[0].join(2.0)
+        assert not programs and all(t.is_alive() for t in threads)  # each waits for the lock
+    for t in threads:
+        t.join(600)
+    assert not errors and len(programs) == 2, errors

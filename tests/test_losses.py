@@ -74,7 +74,8 @@ def test_termination_advantage_and_loss_match_numpy():
     adv = losses.termination_advantage(jnp.asarray(next_q), jnp.asarray(option), v_jax, eta)
     np.testing.assert_allclose(adv, ref_adv, rtol=1e-5, atol=1e-6)
     beta = rng.random(B).astype(np.float32)
-    np.testing.assert_allclose(losses.termination_loss(beta, adv), beta * ref_adv, rtol=1e-5)
+    # beta * adv: adv's own error bound (rtol 1e-5, atol 1e-6 above) scaled by beta in [0, 1)
+    np.testing.assert_allclose(losses.termination_loss(beta, adv), beta * ref_adv, rtol=1e-5, atol=1e-6)
 
 
 def test_critic_loss_matches_numpy():

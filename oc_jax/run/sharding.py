@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
@@ -201,6 +202,14 @@ class ShardedTrainer(NamedTuple):
     init: Callable[[Any, Any], Any]
 
 
+# Tracing is serialised, XLA compiles are not: the init program compiles in a second thread while
+# the chunk is traced (drivers.compile_program) and a sweep compiles several shapes at once, but
+# tracing runs Python that is not thread-safe (flax builds each `nn.vmap` module class at trace
+# time, and two threads doing so at once raised "dictionary changed size during iteration"). Every
+# trace and lowering of this module holds this lock; `.compile()` (XLA, GIL released) runs outside.
+TRACE_LOCK = threading.RLock()
+
+
 def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> ShardedTrainer:
     """Shard `trainer` (oc_jax.core.train.make_train) over `mesh` (see `make_mesh`).
 
@@ -219,7 +228,8 @@ def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> Sharded
         return state_shardings(mesh, state, trainer.config.num_envs)
 
     def abstract(keys, hp):
-        shapes = jax.eval_shape(v_init, keys, hp)
+        with TRACE_LOCK:
+            shapes = jax.eval_shape(v_init, keys, hp)
         return jax.tree.map(lambda a, s: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=s),
                             shapes, shardings(shapes))
 
@@ -241,9 +251,11 @@ def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> Sharded
             plain = jax.jit(jax.vmap(trainer.init, in_axes=(0, hp_axis)))
             return lambda k, h: place(jax.device_get(plain(fetch(k), fetch(h))))
         keys, hp = place_keys(keys), place_hp(hp)
-        jitted = jax.jit(v_init, in_shardings=(seed_sh, hp_sh), out_shardings=shardings(abstract(keys, hp)))
-        with jax.set_mesh(mesh):
-            compiled = jitted.lower(keys, hp).compile()
+        with TRACE_LOCK, jax.set_mesh(mesh):
+            jitted = jax.jit(v_init, in_shardings=(seed_sh, hp_sh),
+                             out_shardings=shardings(abstract(keys, hp)))
+            lowered = jitted.lower(keys, hp)
+        compiled = lowered.compile()
         return lambda k, h: compiled(place_keys(k), place_hp(h))
 
     def compile_chunk(state, hp):
@@ -251,8 +263,9 @@ def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> Sharded
         hp_tree = jax.tree.map(lambda _: hp_sh, hp)
         jitted = jax.jit(v_chunk, in_shardings=(sh, hp_tree), out_shardings=(sh, replicated),
                          donate_argnums=0)
-        with jax.set_mesh(mesh):
-            return jitted.lower(state, place_hp(hp)).compile()
+        with TRACE_LOCK, jax.set_mesh(mesh):
+            lowered = jitted.lower(state, place_hp(hp))
+        return lowered.compile()
 
     def init(keys, hp):
         return compile_init(keys, hp)(keys, hp)
