@@ -10,6 +10,7 @@ processes ever write one entry (jax's cache takes no lock without the optional `
 """
 
 import atexit
+import os
 import shutil
 import tempfile
 
@@ -23,8 +24,9 @@ configure_runtime()  # the CLI's XLA:CPU flag, before jax initialises its backen
 # matmul precision (TF32) alone differs by ~1e-3, so tests run at full precision everywhere.
 jax.config.update("jax_default_matmul_precision", "highest")
 
-_CACHE = tempfile.mkdtemp(prefix="oc-jax-test-xla-cache-")
-atexit.register(shutil.rmtree, _CACHE, True)
-jax.config.update("jax_compilation_cache_dir", _CACHE)
-jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+if os.environ.get("OC_JAX_TEST_CACHE", "1") != "0":  # OC_JAX_TEST_CACHE=0: every program compiles
+    _CACHE = tempfile.mkdtemp(prefix="oc-jax-test-xla-cache-")
+    atexit.register(shutil.rmtree, _CACHE, True)
+    jax.config.update("jax_compilation_cache_dir", _CACHE)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # not the eager ops' tiny programs
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
