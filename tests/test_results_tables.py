@@ -125,8 +125,7 @@ CHECKS = [
     *[("docs/options.md", f"| {env} | PPO |", [options_vs_ppo_cpu(task, "PPO")])
       for env, task in CPU_TASKS],
     *[("docs/options.md", f"| {env} | {agent} |", [options_vs_ppo_cpu(task, agent), poi_cpu(task, agent)])
-      for env, task in CPU_TASKS for agent in ("paper OC 2", "OC 2 + remedy")
-      if (env, agent) != ("Walker2d-v5", "paper OC 2")],
+      for env, task in CPU_TASKS for agent in ("paper OC 2", "OC 2 + remedy")],
     *[("docs/results.md", f"| {name} | {k} |", [headline(task, c), headline(task, c, "iqm")],
        "mean at 100k / 250k steps")
       for name, task in (("InvertedPendulum", "inverted_pendulum"), ("Walker2d", "walker2d"))
