@@ -3,6 +3,8 @@
 from pathlib import Path
 
 import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
 
 from experiments.studies import option_search as search
 
@@ -70,3 +72,18 @@ def test_diagnosis_ranks_each_seeds_options_by_use_before_averaging():
     np.testing.assert_allclose(late["adv_abs_by_option"], [1.5, 6.0])
     assert abs(late["nongreedy_rate"] - 0.05) < 1e-12 and d["distinct"] == 1 and d["seeds"] == 2
     assert abs(d["early"]["episode_return"] - 0.5) < 1e-12  # first 20 % of 10 updates: 0, 1
+
+
+def test_diagnosis_names_keep_same_named_folders_of_two_tasks_apart():
+    assert search.unique_names([Path("/r/hopper/remedy"), Path("/r/walker2d/remedy"), Path("/r/x")]) \
+        == ["hopper/remedy", "walker2d/remedy", "x"]
+
+
+@given(st.lists(st.lists(st.sampled_from("abc"), min_size=1, max_size=4), min_size=1, max_size=6,
+                unique_by=tuple))
+def test_diagnosis_names_are_unique_path_suffixes(paths):
+    dirs = [Path("/base", *p) for p in paths]
+    names = search.unique_names(dirs)
+    assert len(set(names)) == len(names)
+    for d, n in zip(dirs, names):
+        assert d.as_posix().endswith("/" + n)

@@ -276,6 +276,19 @@ def write_diagnosis(groups: dict[str, dict[str, Any]], out: Path) -> str:
     return md
 
 
+def unique_names(dirs: list[Path]) -> list[str]:
+    """Each folder's shortest path suffix (last 1, 2, ... parts) that no other folder of `dirs`
+    shares: `a/hopper/remedy`, `a/walker2d/remedy` -> `hopper/remedy`, `walker2d/remedy`."""
+    parts = [Path(d).resolve().parts for d in dirs]
+    names = []
+    for mine in parts:
+        for k in range(1, len(mine) + 1):
+            if all(other[-k:] != mine[-k:] for other in parts if other != mine):
+                break
+        names.append("/".join(mine[-k:]))
+    return names
+
+
 def diagnose(dirs: list[Path], out: Path, by: list[str] | None = None) -> str:
     """`diagnosis` of every setting (or `by` group) of each sweep folder, with one figure each."""
     from oc_jax.report.plots import plot_diagnostics
@@ -283,14 +296,14 @@ def diagnose(dirs: list[Path], out: Path, by: list[str] | None = None) -> str:
 
     groups: dict[str, dict[str, Any]] = {}
     out.parent.mkdir(parents=True, exist_ok=True)
-    for d in dirs:
+    for d, dname in zip(dirs, unique_names(dirs)):  # two `remedy` folders of two tasks stay apart
         spec = sw.read_spec(d)
         for label, rows in sweep_report.curves(d, by=by).items():
             rows = [r for r in rows if "diag/sample_share_by_option" in r]
             if not rows:
                 continue
             n = int(spec.base.get("num_options", 2))
-            name = f"{d.name}: {label}" if label else d.name
+            name = f"{dname}: {label}" if label else dname
             groups[name] = diagnosis(rows, n)
             fig = out.parent / f"{out.name}_{re.sub(r'[^A-Za-z0-9.-]+', '_', name).strip('_')}.png"
             plot_diagnostics(rows, n, fig, name)
