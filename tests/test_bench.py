@@ -1,6 +1,7 @@
 """experiments/bench/step.py smoke test (CPU): the table and JSON are well formed; no speed is asserted."""
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -46,7 +47,9 @@ def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
     (row,) = [json.loads(line) for line in out.read_text().splitlines()]
     assert row["config"] == "default" and row["env"] == "probe_counter"
     assert row["epochs"] == 2 and row["minibatches"] == 2
-    assert row["per_minibatch_step_ms"] > 0 and row["per_minibatch_step_ms_baseline"] > 0
+    # (update - prepare) / steps: at this toy size and one rep the difference is timing noise and
+    # may fall below 0 on a loaded machine, so only its form is checked here
+    assert all(math.isfinite(row[k]) for k in ("per_minibatch_step_ms", "per_minibatch_step_ms_baseline"))
     assert row["ratio"] == pytest.approx(row["per_minibatch_step_ms"] / row["per_minibatch_step_ms_baseline"])
     with pytest.raises(SystemExit) as e:
         prof.main(["--baseline", str(tmp_path / "missing.py"), "--out", str(out)])
