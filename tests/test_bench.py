@@ -38,6 +38,7 @@ def test_bench_sb3_peer_rejects_envs_without_a_gymnasium_version(capsys):
     assert "--sb3-steps" in err and "probe_counter" in err and "inverted_pendulum, walker2d" in err
 
 
+@pytest.mark.slow  # two updates compiled twice (~40 s); the profile's parts test stays in the default suite
 def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
     """bench profile --baseline: the current update against a learner.py file, one row per config."""
     out = tmp_path / "ab.jsonl"
@@ -70,6 +71,7 @@ def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
     assert row["per_minibatch_step_ms"] == pytest.approx(1e3 * row["minibatch_loop_s"] / (2 * 2))
 
 
+@pytest.mark.slow  # two sweep benches side by side (~50 s); test_bench_writes_a_row_with_ratios stays
 def test_bench_sweep_rows_under_a_shared_gpu_lock(tmp_path):
     """bench sweep writes one row per agent count as it goes; with --gpu-lock the device-executing
     sections take that file lock (the lock file exists afterwards)."""
