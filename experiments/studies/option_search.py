@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import sys
 from pathlib import Path
@@ -279,7 +280,7 @@ def write_diagnosis(groups: dict[str, dict[str, Any]], out: Path) -> str:
 def unique_names(dirs: list[Path]) -> list[str]:
     """Each folder's shortest path suffix (last 1, 2, ... parts) that no other folder of `dirs`
     shares: `a/hopper/remedy`, `a/walker2d/remedy` -> `hopper/remedy`, `walker2d/remedy`."""
-    parts = [Path(d).resolve().parts for d in dirs]
+    parts = [Path(os.path.abspath(d)).parts for d in dirs]  # links keep the name they were given
     names = []
     for mine in parts:
         for k in range(1, len(mine) + 1):
