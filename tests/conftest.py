@@ -5,8 +5,10 @@ fresh temporary folder that it removes at exit. The suite compiles many identica
 trainer rebuilt for the same config, a run and its resume, the same tiny config in several docs
 commands); with the cache, each is compiled once per process. The cached executable is the compiled
 one, so results are unchanged. JAX does not cache programs with host callbacks (the C engine's and
-the host envs' callbacks), so those still compile each time. Per process, not shared, so no two
-processes ever write one entry (jax's cache takes no lock without the optional `filelock`).
+the host envs' callbacks), so those still compile each time. Per process (each xdist worker),
+not shared between workers, so no two processes write one entry at once (jax's cache takes no lock
+without the optional `filelock`); the `oc-jax` subprocesses a test starts while it waits inherit
+its cache through the environment.
 """
 
 import atexit
@@ -30,3 +32,6 @@ if os.environ.get("OC_JAX_TEST_CACHE", "1") != "0":  # OC_JAX_TEST_CACHE=0: ever
     jax.config.update("jax_compilation_cache_dir", _CACHE)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)  # not the eager ops' tiny programs
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # the `oc-jax` subprocesses a test starts (and waits for) share its process's cache
+    os.environ.update(JAX_COMPILATION_CACHE_DIR=_CACHE, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0.5",
+                      JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")

@@ -57,6 +57,7 @@ def test_profile_update_baseline_ab_writes_both_step_times(tmp_path):
     assert e.value.code == 2 and len(out.read_text().splitlines()) == 1
 
 
+@pytest.mark.slow  # five parts compiled (~50 s); test_bench_writes_a_row_with_ratios stays
 def test_profile_update_writes_each_part_of_an_iteration(tmp_path):
     """bench profile (no --baseline): one row per config with the rollout / targets / minibatch
     loop times and each part's compile seconds."""

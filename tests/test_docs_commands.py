@@ -29,6 +29,10 @@ from oc_jax.cli import main
 from oc_jax.core import config as cfg
 from oc_jax.envs.registry import is_host_env
 
+# both docs on one xdist worker: the guide's commands that compile what the README's did take
+# those programs from the worker's compilation cache (tests/conftest.py)
+pytestmark = pytest.mark.xdist_group("docs_commands")
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ("README.md", "docs/guide.md")
 TINY = ["total_steps=128", "horizon=64", "num_envs=4", "num_minibatches=2", "update_epochs=1",

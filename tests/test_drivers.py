@@ -63,7 +63,8 @@ def test_programs_trace_one_at_a_time_and_compile_side_by_side():
 
     cfg = DEVICE.replace(num_seeds=1, num_options=3)
     keys, hp = seed_keys(0, 1), cfg.hparams()
-    programs, errors = [], []
+    compile_program(cfg, keys, hp)  # warms the suite's compilation cache: the threads below trace
+    programs, errors = [], []       # (what races) and take the compiled programs from the cache
 
     def one():
         try:

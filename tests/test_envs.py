@@ -80,6 +80,7 @@ def test_unknown_env_lists_known_names():
         make_env("cartpole")
 
 
+@pytest.mark.slow  # MJX compiles for ~45 s on a 2-core CPU; test_tasks checks the v5 tasks' contract
 def test_mjx_inverted_pendulum_flags_dtypes_and_fresh_reset():
     env = make_env("inverted_pendulum", episode_length=1000)
     assert (env.observation_size, env.action_size) == (4, 1)

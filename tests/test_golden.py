@@ -19,7 +19,10 @@ WHERE = f"jax {version('jax')} on '{record.machine()}'"
 
 
 @pytest.mark.skipif(not GOLDEN, reason=f"no hashes recorded for {WHERE}")
-@pytest.mark.parametrize("name", ["pendulum_2opt", "default_v5_2opt", "host_pendulum_v1"])
+# pendulum_2opt steps brax's MJX port: MJX compiles for a minute on a 2-core CPU, so it runs with
+# -m slow (the learner's bits are guarded here by the C-engine and host runs)
+@pytest.mark.parametrize("name", [pytest.param("pendulum_2opt", marks=pytest.mark.slow),
+                                  "default_v5_2opt", "host_pendulum_v1"])
 def test_metrics_hash_unchanged(name, tmp_path):
     if name not in GOLDEN:
         pytest.skip(f"{name}: no hash recorded for {WHERE}")

@@ -289,7 +289,7 @@ def test_diagnostics_switch_logs_diag_keys_and_off_logs_none():
     for on in (False, True):
         cfg = config.Config(**small, diagnostics=on, interest=on, diversity_coef=0.1 if on else 0.0)
         tr = make_train(cfg)
-        _, m = jax.jit(tr.train)(jax.random.PRNGKey(0), cfg.hparams())
+        _, m = jax.eval_shape(tr.train, jax.random.PRNGKey(0), cfg.hparams())  # keys, shapes
         keys[on] = {k for k in m if k.startswith("diag/")}
         if on:
             assert m["diag/beta_by_region"].shape == (2, 3, analysis.NUM_REGIONS)

@@ -2,6 +2,8 @@
 
 import csv
 import json
+import os
+import time
 
 import numpy as np
 import pytest
@@ -12,6 +14,8 @@ from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import seed_keys
 from oc_jax.report import sweeps as sweep_report
 from oc_jax.run import sweep
+
+pytestmark = pytest.mark.xdist_group("sweep")  # one worker: the `swept` fixture runs once
 
 TINY = ["env=probe_counter", "num_envs=4", "horizon=64", "num_minibatches=4", "update_epochs=2",
         "total_steps=256", "iters_per_chunk=2", "episode_length=10", "hidden_sizes=[8]"]
@@ -183,6 +187,62 @@ def test_figure1_draws_finished_runs_marks_missing_panels_and_writes_csv(tmp_pat
     final = {r["curve"]: r for r in csv.DictReader(open(tmp_path / "figure1_final.csv"))}
     np.testing.assert_allclose(float(final["1 option"]["mean"]), 1001.0, rtol=1e-3)  # last 10 %: 1 bin
     np.testing.assert_allclose(float(final["2 options"]["iqm"]), 500.5, rtol=1e-3)
+
+
+def _two_tiny_tasks(tmp_path):
+    spec = {"set": parse_overrides(TINY), "options": [2], "seeds": 1}
+    (tmp_path / "spec.yaml").write_text(yaml.safe_dump(spec))
+    return [(n, tmp_path / "spec.yaml", tmp_path / "out" / n) for n in ("a", "b")]
+
+
+STUB = """import signal, sys, time
+signal.signal(signal.SIGINT, lambda *_: sys.exit(130))
+time.sleep(float(sys.argv[1]))
+sys.exit(int(sys.argv[2]))
+"""
+
+
+def test_task_jobs_run_side_by_side_fail_loudly_and_pass_signals_on(tmp_path, monkeypatch, capsys):
+    """figures.py --task-jobs, with a stub in place of `oc-jax sweep --resume` (the real sweeps:
+    the slow test below): the tasks' processes overlap, a failed one fails the call, and a SIGINT
+    reaches every running process, after which the call exits 130 with one line."""
+    import signal
+    import sys
+    import threading
+
+    figs = _figures()
+    tasks = _two_tiny_tasks(tmp_path)
+    handler = signal.getsignal(signal.SIGINT)
+    plan = {"a": (1.5, 0), "b": (1.5, 0)}
+    monkeypatch.setattr(figs, "sweep_command", lambda out: [sys.executable, "-c", STUB,
+                                                            *map(str, plan[out.name])])
+    t0 = time.perf_counter()
+    walls = figs.run_task_sweeps_at_once(tasks, jobs=2, seeds=None)
+    assert set(walls) == {"a", "b"} and time.perf_counter() - t0 < 2.9  # side by side, not 3 s
+    assert all((out / "sweep.yaml").is_file() for _, _, out in tasks)  # folders made up front
+    plan["b"] = (0.1, 3)
+    with pytest.raises(SystemExit, match="1 task sweep"):
+        figs.run_task_sweeps_at_once(tasks, jobs=2, seeds=None)
+    plan.update(a=(30, 0), b=(30, 0))
+    threading.Timer(2.0, os.kill, (os.getpid(), signal.SIGINT)).start()
+    t0 = time.perf_counter()
+    with pytest.raises(SystemExit) as e:
+        figs.run_task_sweeps_at_once(tasks, jobs=2, seeds=None)
+    assert e.value.code == 130 and time.perf_counter() - t0 < 12  # both stubs stopped at once
+    assert "rerun the same command to resume" in capsys.readouterr().err
+    assert signal.getsignal(signal.SIGINT) is handler  # put back
+
+
+@pytest.mark.slow  # two `oc-jax sweep` processes compiling at once (~40 s on 2 cores)
+def test_task_sweeps_run_side_by_side_as_real_sweeps(tmp_path):
+    figs = _figures()
+    tasks = _two_tiny_tasks(tmp_path)
+    figs.run_task_sweeps_at_once(tasks, jobs=2, seeds=None)
+    (cell,) = sweep.cells(sweep.read_spec(tasks[0][2]))
+    a, b = (_rows(sweep.cell_dir(out, cell)) for _, _, out in tasks)
+    drop = [k for k in a[0] if "second" in k or k.endswith("per_s")]
+    assert [{k: v for k, v in r.items() if k not in drop} for r in a] == \
+           [{k: v for k, v in r.items() if k not in drop} for r in b]  # one program, same numbers
 
 
 def test_figure1_panel_from_train_run_folders_stops_where_the_least_advanced_run_is(tmp_path):

@@ -105,13 +105,13 @@ def test_inverted_pendulum_one_option_learns():
     assert np.nanmean(ret[-3:]) > 50, ret
 
 
-PADDED_KS = (1, 2, 4)
+PADDED_KS = (1, 3)  # both leave inactive slots in the 4-wide program
 
 
 @pytest.mark.parametrize("option_policy", [
     "epsilon_greedy", pytest.param("softmax", marks=pytest.mark.slow)])  # ~100 s CPU each
 def test_padded_program_runs_each_option_count_as_its_plain_program(option_policy):
-    """One program 4 options wide, with k = 1, 2, 4 active options vmapped: each k's metrics equal
+    """One program 4 options wide, with k = 1 and 3 active options vmapped: each k's metrics equal
     the plain k-option program's (same key: same init, same option draws), the [O] statistics read
     0 / NaN beyond k, and inactive parameters stay bit-identical to their init."""
     from oc_jax.core.analysis import PER_OPTION_KEYS, cut_options

@@ -142,6 +142,79 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
     return time.perf_counter() - t0
 
 
+def run_task_sweeps_at_once(specs: list[tuple[str, Path, Path]], jobs: int, seeds: int | None,
+                            overrides: dict[str, Any] | None = None) -> dict[str, float]:
+    """Run (or resume) several tasks' sweeps side by side, `jobs` at a time, one `oc-jax sweep
+    --resume` process each, in the order given; returns each task's wall seconds.
+
+    `specs`: (task name, spec file, sweep folder). Every folder is created (and its spec checked)
+    here first, so a bad spec stops the call before anything trains. On a CPU one task's program
+    leaves cores idle (its single-threaded XLA ops, the gaps between callbacks), so two tasks on a
+    2-core CPU fill them; each cell is the same program with the same keys as when run alone.
+    SIGINT / SIGTERM go on to the sweep processes (each checkpoints and stops); this call then
+    exits 130 / 143 with one line, and a rerun resumes."""
+    import signal
+
+    for _, spec_file, out in specs:
+        _prepare(sw.make_spec(spec_file, overrides=overrides, seeds=seeds), out)
+    procs: dict[str, subprocess.Popen] = {}
+    walls: dict[str, float] = {}
+    got: list[int] = []
+
+    def forward(signum, _frame):
+        got.append(signum)
+        for pr in list(procs.values()):
+            if pr.poll() is None:
+                pr.send_signal(signum)
+
+    def one(item: tuple[str, Path, Path]) -> int:
+        name, _, out = item
+        if got:
+            return 0
+        t0 = time.perf_counter()
+        procs[name] = pr = subprocess.Popen(sweep_command(out), cwd=ROOT, start_new_session=True)
+        if got:  # a signal that came while it started
+            pr.send_signal(got[0])
+        rc = pr.wait()
+        walls[name] = time.perf_counter() - t0
+        print(f"figures: {name} {'done' if rc == 0 else f'exit {rc}'} in {walls[name]:.0f} s",
+              flush=True)
+        return rc
+
+    old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        with futures.ThreadPoolExecutor(max(1, jobs)) as pool:
+            rcs = list(pool.map(one, specs))
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+    for _, _, out in specs:
+        sweep_report.write_table(out, sw.read_spec(out))
+    if got:
+        print(f"figures: interrupted; rerun the same command to resume {specs[0][2].parent}",
+              file=sys.stderr)
+        raise SystemExit(128 + got[0])
+    if any(rcs):
+        raise SystemExit(f"figures: {sum(1 for r in rcs if r)} task sweep(s) failed; rerun the same "
+                         "command to resume")
+    return walls
+
+
+def sweep_command(out: Path) -> list[str]:
+    """The process that runs (or resumes) the sweep folder `out`."""
+    return [sys.executable, "-m", "oc_jax", "sweep", "--resume", str(out), "--no-progress"]
+
+
+def default_task_jobs(small: bool, n_tasks: int) -> int:
+    """Tasks run at once by default: on a CPU with --small, one per core (at most one per task);
+    otherwise 1 (a GPU runs one program at a time best; --gpus / --jobs-per-gpu split it)."""
+    if not small or n_tasks < 2:
+        return 1
+    import jax
+
+    return min(n_tasks, os.cpu_count() or 1) if jax.default_backend() == "cpu" else 1
+
+
 def _sb3_job(args: tuple[str, int, int, str]) -> str:
     from experiments.sb3_ppo import run_sb3
 
@@ -454,6 +527,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--gpus", type=int, default=1, help="run sweep groups on this many GPUs at once")
     p.add_argument("--jobs-per-gpu", type=int, default=1,
                    help="sweep groups sharing one GPU at once (compilation overlaps training)")
+    p.add_argument("--task-jobs", type=int,
+                   help="figure1: tasks run at once, one process each (default: with --small on a CPU, "
+                        "one per core; else 1)")
     p.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE", action="extend",
                    help="override the base config of every task's sweep (e.g. total_steps=50000 for a "
                         "smoke run; stamped on the figure)")
@@ -468,8 +544,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="SB3 runs in parallel processes (default: cores - 1)")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
-    if a.gpus < 1 or a.jobs_per_gpu < 1:
-        p.error(f"--gpus and --jobs-per-gpu: must be integers >= 1 (got {a.gpus}, {a.jobs_per_gpu})")
+    if a.gpus < 1 or a.jobs_per_gpu < 1 or (a.task_jobs is not None and a.task_jobs < 1):
+        p.error(f"--gpus, --jobs-per-gpu and --task-jobs: must be integers >= 1 (got {a.gpus}, "
+                f"{a.jobs_per_gpu}, {a.task_jobs})")
     EXTRA_RUNS.clear()
     for item in a.runs:
         task, sep, run = item.partition("=")
@@ -508,7 +585,21 @@ def main(argv: list[str] | None = None) -> int:
     import importlib.util
 
     have_sb3 = importlib.util.find_spec("stable_baselines3") is not None
-    if not a.draw_only:
+    task_jobs = 1
+    if not a.draw_only and a.figure == "figure1" and a.gpus * a.jobs_per_gpu <= 1:
+        task_jobs = a.task_jobs or default_task_jobs(a.small, len(tasks))
+    if task_jobs > 1:
+        t0 = time.perf_counter()
+        walls = run_task_sweeps_at_once(
+            [(t.name, spec_path("figure1", t.name, a.small), out / "figure1" / t.name) for t in tasks],
+            task_jobs, a.seeds, overrides)
+        for t in tasks:
+            timing.setdefault(t.name, []).append({"wall_seconds": round(walls.get(t.name, 0.0), 1),
+                                                  "task_jobs": task_jobs})
+        timing.setdefault("figure", []).append({"wall_seconds": round(time.perf_counter() - t0, 1),
+                                                "task_jobs": task_jobs})
+        save_timing()
+    elif not a.draw_only:
         for t in tasks:
             if a.figure == "figure1":
                 wall = run_task_sweep(spec_path("figure1", t.name, a.small), out / "figure1" / t.name,
