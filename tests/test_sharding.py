@@ -20,6 +20,7 @@ from oc_jax.core.config import ConfigError, load
 from oc_jax.run.sharding import ShardingError, layout
 
 ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.xdist_group("sharding")  # one worker: the module's sweep fixture runs once
 SMALL = dict(env="probe_counter", num_envs=8, horizon=64, num_minibatches=4, total_steps=64 * 4,
              iters_per_chunk=2, episode_length=10, hidden_sizes=(8,), update_epochs=2,
              checkpoint_every=0)  # 4 updates in 2 chunks; each update 2 epochs x 4 minibatches of 16

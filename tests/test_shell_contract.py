@@ -266,8 +266,10 @@ def _full_disk(tmp_path: Path, limits: tuple[int, ...], more: bool) -> None:
         cmds += [[2000, ["eval", ok, "--out", str(tmp_path / "e")]],
                  [3000, ["sweep", "--out", str(tmp_path / "sw"), "--options", "1", "--no-progress",
                          "--set", *sets]]]
+    # without the suite's compilation cache (tests/conftest.py): under the size limit its writes fail
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
     r = subprocess.run([sys.executable, "-c", FULL_DISK, json.dumps(cmds)], capture_output=True,
-                       text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=900)
+                       text=True, env={**env, "PYTHONPATH": str(ROOT)}, timeout=900)
     assert r.returncode == 0, r.stderr[-3000:]
     for (limit, argv), (rc, err) in zip(cmds, json.loads(r.stdout)):
         if limit == 2**40:

@@ -18,7 +18,9 @@ like the MuJoCo tasks; single-seed host PyFlyt runs given with --runs quadx_wayp
 beside the twin's curves, labelled "(PyFlyt)".
 
 --small: the whole figure on a 2-core CPU in <= 30 min: fewer seeds, fewer steps (stamped on the
-figure). Default: the full figure for a GPU, 16 seeds per curve, the paper's step budgets.
+figure); on a CPU its tasks run side by side, one `oc-jax sweep` process each, one per core
+(--task-jobs K sets how many; one task's program leaves part of the cores idle). Default: the full
+figure for a GPU, 16 seeds per curve, the paper's step budgets.
 --gpus N runs one sweep group (task x option count) per GPU, N at a time, in subprocesses;
 --jobs-per-gpu K lets K groups share each GPU (1/K of its memory each), so one group's compilation
 overlaps another's training. --runs TASK=RUN_DIR ... draws TASK's panel (Figure 1: by option
