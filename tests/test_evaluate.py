@@ -17,6 +17,8 @@ from oc_jax.report.evaluate import run_eval
 from oc_jax.report.params import with_zero_std
 from oc_jax.report.plots import plot_timeline
 
+pytestmark = pytest.mark.xdist_group("evaluate")  # one worker: the module's run fixtures run once
+
 TINY = {"env": "probe_counter", "num_envs": 4, "horizon": 64, "num_minibatches": 4,
         "total_steps": 128, "episode_length": 12, "hidden_sizes": [8], "num_seeds": 2}
 
