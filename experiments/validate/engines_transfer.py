@@ -99,6 +99,8 @@ def main() -> int:
     lines = ["| task | trained on | steps | eval: native | eval: mjx | eval: gymnasium (host) |",
              "|---|---|---|---|---|---|"]
     for r in result.values():
+        if "eval" not in r:  # the "run" entry: command, hardware, what was not run
+            continue
         cells = [f"{r['eval'][k]['return_mean']:.1f} ± {r['eval'][k]['return_se']:.1f} "
                  f"(len {r['eval'][k]['length_mean']:.0f})" for k in ("native", "mjx", "gymnasium")]
         lines.append(f"| {r['task']} | {r['trained_on']} | {r['train_steps']} | " + " | ".join(cells) + " |")
