@@ -129,8 +129,7 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
         def one(job):
             gpu = free.get()
             try:
-                cmd = [sys.executable, "-m", "oc_jax", "sweep", "--resume", str(out), "--no-progress",
-                       *(["--only", *[f"{k}={v}" for k, v in job]] if job else [])]
+                cmd = [*sweep_command(out), *(["--only", *[f"{k}={v}" for k, v in job]] if job else [])]
                 env = {**os.environ, **mem, "CUDA_VISIBLE_DEVICES": str(gpu)}
                 return subprocess.run(cmd, env=env, cwd=ROOT).returncode
             finally:
