@@ -11,8 +11,12 @@ them all: checkpoint reads, whose failure is one exception message). This module
 only the standard library: host-env worker processes and the CLI's first lines use it.
 
 `configure_runtime()` is what the CLI and the trainers' entry points call when they start (never on
-import): it installs the import filter and sets one XLA:CPU flag, unless the user set it,
-`--xla_cpu_enable_concurrency_optimized_scheduler=false`. With jax 0.10's CPU
+import): it installs the import filter, sets `MUJOCO_GL=disable` unless the user set `MUJOCO_GL`, and
+sets one XLA:CPU flag, unless the user set it, `--xla_cpu_enable_concurrency_optimized_scheduler=false`.
+`MUJOCO_GL=disable`: with it unset, `import mujoco` imports glfw, whose library search starts a
+`python -c` child per candidate library; a child still running when a signal stops the command wrote
+a BrokenPipeError traceback to the user's terminal after oc-jax's one line. The physics needs no
+OpenGL; rendering picks its backend in a child process of its own (oc_jax/report/render.py). With jax 0.10's CPU
 "concurrency-optimized" scheduler, init programs intermittently never finished their first
 execution on 2-core machines (all XLA threads parked). The cause found later: batched LAPACK QRs
 (the orthogonal init of vmapped seeds and stacked options) waiting on XLA:CPU's intra-op pool from
@@ -89,7 +93,8 @@ XLA_CPU_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
 
 def configure_runtime() -> None:
     """The process-wide settings of an oc-jax command (idempotent): the XLA:CPU flag in XLA_FLAGS
-    (unless already there) and `install_import_filter()`."""
+    (unless already there), `MUJOCO_GL=disable` (unless set) and `install_import_filter()`."""
+    os.environ.setdefault("MUJOCO_GL", "disable")  # no glfw probe children (module docstring)
     if XLA_CPU_FLAG not in os.environ.get("XLA_FLAGS", ""):
         os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {XLA_CPU_FLAG}=false").strip()
     install_import_filter()

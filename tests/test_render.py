@@ -2,6 +2,8 @@
 and the one-line error with the fix when no GL backend works."""
 
 import numpy as np
+import subprocess
+
 import pytest
 from PIL import Image
 
@@ -41,3 +43,19 @@ def test_no_gl_is_a_one_line_error_with_the_fix(monkeypatch):
         gl_backend()
     msg = str(e.value)
     assert "\n" not in msg and "libosmesa6" in msg and "oc-jax eval" in msg
+
+
+@pytest.mark.parametrize("off", ["disable", "OFF", "0"])
+def test_mujoco_gl_disable_picks_a_backend_as_if_unset(monkeypatch, off):
+    """oc-jax's commands set MUJOCO_GL=disable for themselves (oc_jax/quiet.py): rendering still
+    probes EGL, then OSMesa, in its child, as with MUJOCO_GL unset."""
+    tried = []
+
+    def fake_run(argv, env, **kw):
+        tried.append(env["MUJOCO_GL"])
+        return subprocess.CompletedProcess(argv, 1 if env["MUJOCO_GL"] == "egl" else 0, "", "no egl")
+
+    monkeypatch.setenv("MUJOCO_GL", off)
+    monkeypatch.setattr(render, "_chosen", None)
+    monkeypatch.setattr(render.subprocess, "run", fake_run)
+    assert gl_backend() == "osmesa" and tried == ["egl", "osmesa"]

@@ -232,6 +232,37 @@ def test_a_signal_in_the_first_seconds_exits_cleanly(delay, sig, tmp_path):
         assert checkpoint.latest(out) is not None, sorted(os.listdir(out))
 
 
+NO_CHILDREN = textwrap.dedent("""
+    import os, subprocess, sys
+    started = []
+    popen_init = subprocess.Popen.__init__
+    def record(self, args, *a, **kw):
+        started.append(args)
+        return popen_init(self, args, *a, **kw)
+    subprocess.Popen.__init__ = record
+    fork = os.fork
+    os.fork = lambda: started.append("fork") or fork()
+    from oc_jax.cli import main
+    rc = main(sys.argv[1:])
+    print("children:", started, flush=True)
+    sys.exit(rc)
+""")
+
+
+@pytest.mark.parametrize("env", ["probe_counter", "InvertedPendulum-v5"])
+def test_a_device_train_starts_no_child_process(env, tmp_path):
+    """No process outlives a signal's exit to write into the terminal after oc-jax's one line.
+    A library may start children on import (glfw's library probe, under `import mujoco` with
+    MUJOCO_GL unset: their BrokenPipeError tracebacks once followed "oc-jax: stopped"), so this runs
+    the whole command and checks that nothing at all was started."""
+    env_vars = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    r = subprocess.run([sys.executable, "-c", NO_CHILDREN, "train", "--out", str(tmp_path / "r"),
+                        "--no-progress", "--set", *TINY, f"env={env}"], capture_output=True,
+                       text=True, env={**env_vars, "PYTHONPATH": str(ROOT)}, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "children: []" in r.stdout, r.stdout[-2000:]
+
+
 # --- a full disk ----------------------------------------------------------------------------------
 FULL_DISK = textwrap.dedent("""
     import contextlib, io, json, resource, signal, sys, traceback

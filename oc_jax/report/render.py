@@ -8,7 +8,8 @@ subsampled to at most 25 per second of simulated time, played in real time.
 
 Headless OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when it is first imported, so frames
 are rendered in a short child process (`python -m oc_jax.report.render ...`, numpy + mujoco + pillow only)
-whose `MUJOCO_GL` is the first backend that works: `$MUJOCO_GL` if set, else EGL, then OSMesa.
+whose `MUJOCO_GL` is the first backend that works: `$MUJOCO_GL` if set to a backend, else EGL, then
+OSMesa (`disable`, which oc-jax's commands set for themselves when it is unset, picks none).
 So the imports of the parent's work (jax, the agent, the trace files, yaml) sit inside its functions.
 A machine with neither gets a one-line `RenderError` naming the fix; eval and plots do not need GL.
 
@@ -30,6 +31,7 @@ import numpy as np
 from oc_jax.run.folders import OUTPUT_TAG, atomic_file
 
 GL_BACKENDS = ("egl", "osmesa")
+GL_OFF = ("disable", "disabled", "off", "false", "0")  # MuJoCo's values for "no GL context"
 MAX_FPS = 25.0
 # tab10, as the plots (RGB 0-255)
 COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
@@ -67,6 +69,8 @@ def gl_backend() -> str:
     if _chosen is not None:
         return _chosen
     wanted = os.environ.get("MUJOCO_GL", "").strip().lower()
+    if wanted in GL_OFF:  # oc-jax's own default (oc_jax/quiet.py): the physics needs no GL
+        wanted = ""
     candidates = (wanted,) if wanted else GL_BACKENDS
     errors = []
     for b in candidates:
