@@ -1,9 +1,9 @@
 """oc_jax/report/render.py: a short GIF of a MuJoCo model with the option overlay (skipped without GL),
 and the one-line error with the fix when no GL backend works."""
 
-import numpy as np
 import subprocess
 
+import numpy as np
 import pytest
 from PIL import Image
 
