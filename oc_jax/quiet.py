@@ -17,9 +17,8 @@ sets one XLA:CPU flag, unless the user set it, `--xla_cpu_enable_concurrency_opt
 `python -c` child per candidate library; a child still running when a signal stops the command wrote
 a BrokenPipeError traceback to the user's terminal after oc-jax's one line. The physics needs no
 OpenGL; rendering picks its backend in a child process of its own (oc_jax/report/render.py).
-With jax 0.10's CPU
-"concurrency-optimized" scheduler, init programs intermittently never finished their first
-execution on 2-core machines (all XLA threads parked). The cause found later: batched LAPACK QRs
+With jax 0.10's CPU "concurrency-optimized" scheduler, init programs intermittently never finished
+their first execution on 2-core machines (all XLA threads parked). The cause found later: batched LAPACK QRs
 (the orthogonal init of vmapped seeds and stacked options) waiting on XLA:CPU's intra-op pool from
 inside it; `networks.orthogonal` now runs those QRs one matrix at a time. The flag touches only the
 CPU backend, changes no number, and acts only if set before jax initialises its backend.
