@@ -22,7 +22,7 @@ from hypothesis import strategies as st  # noqa: E402
 
 from oc_jax.core.config import Config, ConfigError  # noqa: E402
 from oc_jax.envs import registry  # noqa: E402
-from oc_jax.envs.native import NativeEnv  # noqa: E402
+from oc_jax.envs.native import NativeEnv, pack, unpack  # noqa: E402
 from oc_jax.envs.tasks import TASK_SIZES, TASKS  # noqa: E402
 
 MJX_LACKS, UnknownEnvError = registry.MJX_LACKS, registry.UnknownEnvError
@@ -164,10 +164,10 @@ def test_threaded_batches_equal_the_plain_loop():
 
 @pytest.mark.parametrize("task_id", ["Walker2d-v5", "InvertedPendulum-v5"])
 def test_fused_step_and_reset_equals_the_two_calls(task_id, monkeypatch):
-    """The auto-reset's per-step pair in one callback (`NativeEnv.step_and_reset`) gives the same
-    bits as `step` and `reset` called apart (`Env.step_and_reset`), wrapped as training wraps it
-    (episodes end and reset inside the 120 steps; a 30-step time limit truncates too), and each
-    step of the wrapped env is one callback."""
+    """The auto-reset's per-step pair in one callback (`NativeEnv.step_and_reset`, which resets
+    only the envs whose episode ends) gives the same bits as `step` and `reset` called apart
+    (`Env.step_and_reset`), wrapped as training wraps it (episodes end and reset inside the 120
+    steps; a 30-step time limit truncates too), and each step of the wrapped env is one callback."""
     from oc_jax.envs.base import Env, wrap
 
     def run(env):
@@ -186,8 +186,9 @@ def test_fused_step_and_reset_equals_the_two_calls(task_id, monkeypatch):
 
     calls = []
     engine = NativeEnv(TASKS[task_id]).engine
-    real_pair = engine.step_reset
-    monkeypatch.setattr(engine, "step_reset", lambda *a: calls.append("pair") or real_pair(*a))
+    real_pair = engine.step_reset_packed
+    monkeypatch.setattr(engine, "step_reset_packed",
+                        lambda *a: calls.append("pair") or real_pair(*a))
     fused = run(wrap(NativeEnv(TASKS[task_id]), 30))
     assert calls.count("pair") == 120  # one callback per step
     monkeypatch.setattr(NativeEnv, "step_and_reset", Env.step_and_reset)
@@ -433,3 +434,24 @@ def test_an_unreadable_model_is_exit_2_one_line_no_folder(task_id, physics, dama
     err = capfd.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "cannot load its model" in err and task_id in err, err
     assert not out.exists()
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.integers(0, 2**32 - 1), min_size=1, max_size=12), st.integers(0, 5),
+       st.integers(1, 3))
+def test_pack_and_unpack_keep_every_bit(words, width, batch):
+    """The callbacks' one-operand layout is lossless for any float32 bits (NaN payloads, -0.0,
+    denormals), uint32 and bools, for scalar and vector parts, under a batch dimension."""
+    rng = np.random.default_rng(len(words) + width)
+    u = jnp.asarray(np.resize(np.asarray(words, np.uint32), (batch, len(words))))
+    f = jax.lax.bitcast_convert_type(jnp.asarray(
+        np.resize(np.asarray(words[::-1], np.uint32), (batch, max(width, 1)))), jnp.float32)
+    f = f if width else f[:, 0]
+    b = jnp.asarray(rng.integers(0, 2, batch).astype(bool))
+    layout = ((len(words), jnp.uint32), (width, jnp.float32), (0, jnp.bool_))
+    x = pack(u, f if width else f[:, None], b[:, None])
+    assert x.dtype == jnp.uint32 and x.shape == (batch, len(words) + max(width, 1) + 1)
+    u2, f2, b2 = unpack(x, layout)
+    np.testing.assert_array_equal(np.asarray(u2), np.asarray(u))
+    assert np.asarray(f2).view(np.uint32).tolist() == np.asarray(f).view(np.uint32).tolist()
+    np.testing.assert_array_equal(np.asarray(b2), np.asarray(b))

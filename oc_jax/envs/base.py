@@ -86,11 +86,16 @@ class Env(abc.ABC):
         wrapper prepares something per rollout (`AutoReset(pooled=True)` draws its reset states)."""
         return state
 
-    def step_and_reset(self, state: EnvState, action: jax.Array,
-                       rng: jax.Array) -> tuple[EnvState, EnvState]:
-        """(step(state, action), reset(rng)): the pair the per-step auto-reset computes. An env may
-        compute both at once (the C engine: one host callback, one exit from the compiled loop,
-        instead of two); the result must equal the two calls."""
+    def step_and_reset(self, state: EnvState, action: jax.Array, rng: jax.Array,
+                       ends: jax.Array | bool = False) -> tuple[EnvState, EnvState]:
+        """(step(state, action), reset(rng)): the pair the per-step auto-reset computes, which reads
+        the fresh state only where the episode ends: where the step terminates or truncates, or
+        `ends` (bool [], a truncation decided by a wrapper above, e.g. `TimeLimit`) holds.
+
+        Here both calls; an env may compute both at once (the C engine: one host callback, one exit
+        from the compiled loop, instead of two) and leave the fresh state unspecified (any value,
+        still a function of the inputs) where the episode goes on. Where it ends, the result must
+        equal the two calls."""
         return self.step(state, action), self.reset(rng)
 
     # -- the batch of N envs the acting loop steps (leaves [N, ...]) ---------------------------
@@ -149,7 +154,8 @@ class Wrapper(Env):
         return self.env.begin_rollout(state)
 
     # step_and_reset: `Env`'s two calls (right for any wrapper); a wrapper whose step and reset
-    # are its inner env's plus its own bookkeeping passes the pair through (TimeLimit).
+    # are its inner env's plus its own bookkeeping passes the pair through, adding to `ends` the
+    # truncations it decides (TimeLimit).
 
 
 def initial_state(inner: Any, obs: jax.Array) -> EnvState:
@@ -180,9 +186,10 @@ class TimeLimit(Wrapper):
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         return self._after_step(state, self.env.step(state, action))
 
-    def step_and_reset(self, state: EnvState, action: jax.Array,
-                       rng: jax.Array) -> tuple[EnvState, EnvState]:
-        s, fresh = self.env.step_and_reset(state, action, rng)
+    def step_and_reset(self, state: EnvState, action: jax.Array, rng: jax.Array,
+                       ends: jax.Array | bool = False) -> tuple[EnvState, EnvState]:
+        ends = ends | (state.info["steps"] + 1 >= self.episode_length)  # this step truncates
+        s, fresh = self.env.step_and_reset(state, action, rng, ends)
         return self._after_step(state, s), self._after_reset(fresh)
 
 

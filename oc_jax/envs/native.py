@@ -19,8 +19,12 @@ through one `jax.pure_callback` per batch.
   Gymnasium's `reset` does: `mj_resetData`, qpos = init_qpos + noise, qvel = init_qvel + noise,
   `mj_forward`;
 * `step_and_reset` (the auto-reset's per-step pair, `base.Env.step_and_reset`) does both in one
-  callback, so a training step leaves the compiled loop once, not twice (each exit costs about a
-  millisecond on a loaded 2-core CPU; docs/benchmarks.md).
+  callback, so a training step leaves the compiled loop once, not twice, and runs the reset's
+  `mj_forward` only for the envs whose episode ends at that step;
+* every callback takes one uint32 array and returns one (`pack` / `unpack`: the float32 operands
+  and results travel bit-cast, losslessly, beside the state): jax hands each operand of a
+  `pure_callback` to Python through its own `device_put`, which cost more than the physics of
+  8 Walker2d envs once a call had four operands (docs/benchmarks.md).
 
 The callback depends on nothing but its inputs (each call takes scratch `MjData` from a pool, so
 concurrent calls never share one), which is what makes it sound under jit, vmap and sharding.
@@ -50,6 +54,46 @@ def _f64_to_u32(x: np.ndarray) -> np.ndarray:
     """[..., n] float64 -> [..., 2n] uint32 (the same bytes)."""
     x = np.ascontiguousarray(x, np.float64)
     return x.view(np.uint32).reshape(x.shape[:-1] + (2 * x.shape[-1],))
+
+
+def pack(*parts: jax.Array) -> jax.Array:
+    """float32 / uint32 / bool arrays [..., n_i] -> one [..., sum n_i] uint32 (the same bits; bools
+    as 0 / 1)."""
+    def u32(x: jax.Array) -> jax.Array:
+        if x.dtype == jnp.uint32:
+            return x
+        if x.dtype == jnp.bool_:
+            return x.astype(jnp.uint32)
+        return jax.lax.bitcast_convert_type(x.astype(jnp.float32), jnp.uint32)
+    return jnp.concatenate([u32(x) for x in parts], axis=-1)
+
+
+def unpack(x: jax.Array, layout: tuple[tuple[int, Any], ...]) -> list[jax.Array]:
+    """The inverse of `pack`: [..., sum n_i] uint32 and ((n_i, dtype_i), ...) -> the parts, each
+    [..., n_i] (`n_i` = 0: a scalar part [...])."""
+    out, at = [], 0
+    for n, dtype in layout:
+        width = max(n, 1)
+        v = x[..., at:at + width]
+        at += width
+        if dtype == jnp.bool_:
+            v = v != 0
+        elif dtype != jnp.uint32:
+            v = jax.lax.bitcast_convert_type(v, dtype)
+        out.append(v[..., 0] if n == 0 else v)
+    return out
+
+
+def _np_pack(*parts: np.ndarray) -> np.ndarray:
+    """Host side of `pack`: float32 / uint32 / bool arrays [..., n_i] (a bool or float32 [...] as
+    n_i = 1) -> [..., sum n_i] uint32."""
+    def u32(x: np.ndarray) -> np.ndarray:
+        if x.dtype == np.uint32:
+            return x
+        if x.dtype == np.bool_:
+            return x.astype(np.uint32)
+        return np.ascontiguousarray(x, np.float32).view(np.uint32)
+    return np.concatenate([u32(x) for x in parts], axis=-1)
 
 
 def _u32_to_f64(x: np.ndarray) -> np.ndarray:
@@ -193,6 +237,44 @@ class NativeEngine:
         step's four then reset's two."""
         return self.step(state, ctrl) + self.reset(qpos_noise, qvel_noise)
 
+    # --- the packed callbacks (`pack` / `unpack`: one uint32 operand, one result) -------------------
+    def _split(self, x: np.ndarray, *sizes: int) -> list[np.ndarray]:
+        cuts = np.cumsum(sizes)[:-1]
+        return np.split(np.asarray(x), cuts, axis=-1)
+
+    def _step_out(self, out: tuple[np.ndarray, ...]) -> list[np.ndarray]:
+        state, obs, reward, terminated = out
+        return [state, obs, reward[..., None], terminated[..., None]]
+
+    def step_packed(self, x: np.ndarray) -> np.ndarray:
+        """[..., 2W + nu] (state, ctrl) -> [..., 2W + D + 2] (state, obs, reward, terminated)."""
+        state, ctrl = self._split(x, 2 * self.width, self.m.nu)
+        return _np_pack(*self._step_out(self.step(state, ctrl.view(np.float32))))
+
+    def reset_packed(self, x: np.ndarray) -> np.ndarray:
+        """[..., nq + nv] (qpos, qvel noise) -> [..., 2W + D] (state, obs)."""
+        qp, qv = self._split(x, self.m.nq, self.m.nv)
+        return _np_pack(*self.reset(qp.view(np.float32), qv.view(np.float32)))
+
+    def step_reset_packed(self, x: np.ndarray) -> np.ndarray:
+        """[..., 2W + nu + nq + nv + 1] (state, ctrl, reset noise, `ends`) -> [..., (2W + D + 2) +
+        (2W + D)]: `step_packed`'s result, then the fresh reset of the envs whose episode ends here
+        (the step terminates or `ends` != 0: a wrapper's truncation); zeros for the others, whose
+        fresh state the auto-reset never reads (`base.Env.step_and_reset`)."""
+        m, x = self.m, np.asarray(x)
+        batch = x.shape[:-1]
+        state, ctrl, qp, qv, ends = self._split(x.reshape(-1, x.shape[-1]), 2 * self.width, m.nu,
+                                                m.nq, m.nv, 1)
+        stepped = self._step_out(self.step(state, ctrl.view(np.float32)))
+        fresh_state = np.zeros((len(state), 2 * self.width), np.uint32)
+        fresh_obs = np.zeros((len(state), self.obs_size), np.float32)
+        need = np.flatnonzero(stepped[3][:, 0] | (ends[:, 0] != 0))
+        if need.size:
+            fresh_state[need], fresh_obs[need] = self.reset(qp[need].view(np.float32),
+                                                            qv[need].view(np.float32))
+        out = _np_pack(*stepped, fresh_state, fresh_obs)
+        return out.reshape(batch + out.shape[-1:])
+
     # --- views of a carried state (host side; tests, transfer) --------------------------------------------
     def qpos_qvel(self, state: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """qpos [..., nq], qvel [..., nv] (float64) of carried states [..., 2W]."""
@@ -236,25 +318,28 @@ class NativeEnv(Env):
     def __init__(self, task: Task):
         self.task = task
         self.engine = engine(task)
-        e = self.engine
-        self._state_shape = jax.ShapeDtypeStruct((2 * e.width,), jnp.uint32)
-        self._obs_shape = jax.ShapeDtypeStruct((e.obs_size,), jnp.float32)
 
     def ctrl(self, action: jax.Array) -> jax.Array:
         """[A] action in [-1, 1] -> [A] float32 ctrl in the model's range."""
         e = self.engine
         return jnp.asarray(e.ctrl_mid) + jnp.asarray(e.ctrl_half) * action.astype(jnp.float32)
 
+    def _call(self, fn, x: jax.Array, layout: tuple[tuple[int, Any], ...]) -> list[jax.Array]:
+        width = sum(max(n, 1) for n, _ in layout)
+        shape = jax.ShapeDtypeStruct(x.shape[:-1] + (width,), jnp.uint32)
+        return unpack(jax.pure_callback(fn, shape, x, vmap_method="broadcast_all"), layout)
+
+    def _layouts(self) -> tuple[tuple, tuple]:
+        e = self.engine
+        reset = ((2 * e.width, jnp.uint32), (e.obs_size, jnp.float32))
+        return reset[:2] + ((0, jnp.float32), (0, jnp.bool_)), reset
+
     def reset(self, rng: jax.Array) -> EnvState:
         m = self.engine.m
         qpos_noise, qvel_noise = reset_noise(self.task, m.nq, m.nv, rng)
-        inner, obs = jax.pure_callback(self.engine.reset, (self._state_shape, self._obs_shape),
-                                       qpos_noise, qvel_noise, vmap_method="broadcast_all")
+        inner, obs = self._call(self.engine.reset_packed, pack(qpos_noise, qvel_noise),
+                                self._layouts()[1])
         return initial_state(inner, obs)
-
-    def _step_shapes(self) -> tuple[jax.ShapeDtypeStruct, ...]:
-        return (self._state_shape, self._obs_shape, jax.ShapeDtypeStruct((), jnp.float32),
-                jax.ShapeDtypeStruct((), jnp.bool_))
 
     def _stepped(self, state: EnvState, inner: jax.Array, obs: jax.Array, reward: jax.Array,
                  terminated: jax.Array) -> EnvState:
@@ -262,18 +347,22 @@ class NativeEnv(Env):
                              terminated=terminated, truncated=jnp.zeros((), bool))
 
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
-        out = jax.pure_callback(self.engine.step, self._step_shapes(), state.inner, self.ctrl(action),
-                                vmap_method="broadcast_all")
+        out = self._call(self.engine.step_packed, pack(state.inner, self.ctrl(action)),
+                         self._layouts()[0])
         return self._stepped(state, *out)
 
-    def step_and_reset(self, state: EnvState, action: jax.Array,
-                       rng: jax.Array) -> tuple[EnvState, EnvState]:
-        """The step and a fresh reset from `rng` in one callback (equal to `step` and `reset`)."""
+    def step_and_reset(self, state: EnvState, action: jax.Array, rng: jax.Array,
+                       ends: jax.Array | bool = False) -> tuple[EnvState, EnvState]:
+        """The step and, where the episode ends (it terminates, or `ends`), a fresh reset from `rng`,
+        in one callback (`base.Env.step_and_reset`; equal to `step` and `reset` there)."""
         m = self.engine.m
         qpos_noise, qvel_noise = reset_noise(self.task, m.nq, m.nv, rng)
-        *out, inner, obs = jax.pure_callback(
-            self.engine.step_reset, self._step_shapes() + (self._state_shape, self._obs_shape),
-            state.inner, self.ctrl(action), qpos_noise, qvel_noise, vmap_method="broadcast_all")
+        step_layout, reset_layout = self._layouts()
+        *out, inner, obs = self._call(
+            self.engine.step_reset_packed,
+            pack(state.inner, self.ctrl(action), qpos_noise, qvel_noise,
+                 jnp.reshape(jnp.asarray(ends, bool), (1,))),
+            step_layout + reset_layout)
         return self._stepped(state, *out), initial_state(inner, obs)
 
     @property
