@@ -162,6 +162,23 @@ def test_threaded_batches_equal_the_plain_loop():
         np.testing.assert_array_equal(a, b)
 
 
+def test_the_pool_takes_a_batch_only_when_each_thread_gets_enough_physics(monkeypatch):
+    """`chunks(n)`: one thread until each of k threads would get POOL_MIN_WORK_S of physics (by
+    the engine's timed `step_cost_s`); a fixed OC_JAX_NATIVE_THREADS_FROM replaces the rule."""
+    from oc_jax.envs import native
+
+    monkeypatch.delenv("OC_JAX_NATIVE_THREADS_FROM", raising=False)
+    e = native.NativeEngine(TASKS["InvertedPendulum-v5"], threads=2)
+    assert e.threads_from is None and e.step_cost_s > 0
+    e.step_cost_s = native.POOL_MIN_WORK_S / 4
+    assert [e.chunks(n) for n in (1, 4, 7, 8, 64)] == [1, 1, 1, 2, 2]
+    e.threads = 8
+    assert [e.chunks(n) for n in (8, 12, 64)] == [2, 3, 8]
+    monkeypatch.setenv("OC_JAX_NATIVE_THREADS_FROM", "16")
+    fixed = native.NativeEngine(TASKS["InvertedPendulum-v5"], threads=4)
+    assert fixed.step_cost_s == 0.0 and [fixed.chunks(n) for n in (8, 16, 64)] == [1, 4, 4]
+
+
 @pytest.mark.parametrize("task_id", ["Walker2d-v5", "InvertedPendulum-v5"])
 def test_fused_step_and_reset_equals_the_two_calls(task_id, monkeypatch):
     """The auto-reset's per-step pair in one callback (`NativeEnv.step_and_reset`, which resets

@@ -28,10 +28,14 @@ through one `jax.pure_callback` per batch.
 
 The callback depends on nothing but its inputs (each call takes scratch `MjData` from a pool, so
 concurrent calls never share one), which is what makes it sound under jit, vmap and sharding.
-Batches of at least `threads_from` envs are split over a thread pool (`mj_step` runs without the
-GIL); the threshold and thread count are `OC_JAX_NATIVE_THREADS` / `..._FROM` (defaults from
-experiments/bench/engines.py). Under sharding over several CPU devices XLA runs a host callback on
-one device, so the stepping is not split over the mesh (results are unchanged).
+A batch is split over a thread pool (`mj_step` runs without the GIL) when each thread gets at least
+`POOL_MIN_WORK_S` of physics: the engine times one env step of its model when it is built
+(`step_cost_s`), so Walker2d-v5's 8 training envs go to 2 threads and InvertedPendulum-v5's 8 stay on
+one (a part of a callback this short loses more to the hand-over than it gains; experiments/bench/
+engines.py `--parts threads`). The thread count is `OC_JAX_NATIVE_THREADS` (default: the CPU count,
+at most 8); `OC_JAX_NATIVE_THREADS_FROM=N` replaces the rule by a fixed batch size. Which envs a
+thread steps never changes a bit of the result. Under sharding over several CPU devices XLA runs a
+host callback on one device, so the stepping is not split over the mesh (results are unchanged).
 """
 
 from __future__ import annotations
@@ -102,6 +106,9 @@ def _u32_to_f64(x: np.ndarray) -> np.ndarray:
     return x.view(np.float64).reshape(x.shape[:-1] + (x.shape[-1] // 2,))
 
 
+POOL_MIN_WORK_S = 3e-4  # physics per thread per callback below which the pool loses (module doc)
+
+
 class NativeEngine:
     """Host side of `NativeEnv`: the model, a pool of scratch `MjData`, and the batched step/reset."""
 
@@ -123,8 +130,9 @@ class NativeEngine:
         self.init_qvel = np.zeros(self.m.nv)
         self.threads = threads if threads is not None else int(os.environ.get(
             "OC_JAX_NATIVE_THREADS", min(os.cpu_count() or 1, 8)))
-        self.threads_from = threads_from if threads_from is not None else int(os.environ.get(
-            "OC_JAX_NATIVE_THREADS_FROM", 256))
+        env_from = os.environ.get("OC_JAX_NATIVE_THREADS_FROM")
+        self.threads_from = threads_from if threads_from is not None else (
+            int(env_from) if env_from else None)  # None: by `step_cost_s` (module docstring)
         self._pool: queue.SimpleQueue = queue.SimpleQueue()
         self._executor: ThreadPoolExecutor | None = None
         self._lock = threading.Lock()
@@ -133,6 +141,34 @@ class NativeEngine:
         self._shapes = {f: np.shape(getattr(d, f)) for f in task.fields}
         self.obs_size = int(self.observe({f: np.array(getattr(d, f))[None]
                                           for f in task.fields}).shape[-1])
+        self.step_cost_s = 0.0  # one thread while it is measured
+        if self.threads_from is None:
+            self.step_cost_s = self._time_one_step()
+
+    def _time_one_step(self) -> float:
+        """CPU seconds of one env step of this model on one thread (the fastest of 8 batches of 4 envs
+        after 4 warm-up batches, from the initial state: the frame skip's `mj_step`s and the step's
+        own Python)."""
+        import time
+
+        n, nq, nv = 4, self.m.nq, self.m.nv
+        state, _ = self.reset(np.zeros((n, nq), np.float32), np.zeros((n, nv), np.float32))
+        ctrl = np.zeros((n, self.m.nu), np.float32)
+        best = float("inf")
+        for i in range(12):  # the first calls run on cold caches: the fastest of the later ones
+            t = time.thread_time()  # this thread's CPU time: not the time other processes take
+            state = self.step(state, ctrl)[0]
+            if i >= 4:
+                best = min(best, time.thread_time() - t)
+        return best / n
+
+    def chunks(self, n: int) -> int:
+        """How many threads step a batch of n envs (1: the calling thread alone)."""
+        if self.threads <= 1 or n < 2:
+            return 1
+        if self.threads_from is not None:
+            return min(self.threads, n) if n >= self.threads_from else 1
+        return max(1, min(self.threads, n, int(n * self.step_cost_s / POOL_MIN_WORK_S)))
 
     # --- scratch data -------------------------------------------------------------------------------
     def _data(self):
@@ -142,9 +178,10 @@ class NativeEngine:
             return self.mujoco.MjData(self.m)
 
     def _map(self, fn, n: int) -> None:
-        """fn(start, stop, data) over [0, n) in chunks: one chunk below `threads_from`, else one per
-        thread; each chunk gets its own scratch MjData."""
-        if n < self.threads_from or self.threads <= 1:
+        """fn(start, stop, data) over [0, n) in `chunks(n)` chunks, one per thread; each chunk gets
+        its own scratch MjData."""
+        k = self.chunks(n)
+        if k <= 1:
             d = self._data()
             try:
                 fn(0, n, d)
@@ -154,7 +191,6 @@ class NativeEngine:
         with self._lock:
             if self._executor is None:
                 self._executor = ThreadPoolExecutor(self.threads, thread_name_prefix="oc-jax-mujoco")
-        k = self.threads
         bounds = [(i * n // k, (i + 1) * n // k) for i in range(k)]
 
         def run(b: tuple[int, int]) -> None:
