@@ -54,16 +54,19 @@ def compile_program(config: Config, keys: jax.Array, hp: Any, hp_batched: bool =
     (`sharding.make_mesh`; a `ShardingError` says which sizes work). Thread-safe, so a sweep can
     compile several static shapes at once.
 
-    The init program (env reset, orthogonal inits: about 40 % of the compile of the default run)
-    compiles in a second thread while the chunk is traced and compiled: XLA compiles release the
-    GIL, so on a 2-core CPU the two overlap (the programs and their numbers are unchanged)."""
+    The chunk, the longer compile, is traced first; then the init program (env reset, orthogonal
+    inits: about 40 % of the compile of the default run) is traced and compiled in a second thread
+    while XLA compiles the chunk: XLA compiles release the GIL, so on a 2-core CPU the two overlap
+    and the init's tracing is off the critical path (the programs and their numbers are
+    unchanged)."""
     t0 = time.perf_counter()
     trainer = make_train(config)
     mesh = sharding.make_mesh(int(np.shape(keys)[0]), config.num_envs, config.devices)
     sharded = sharding.shard_trainer(trainer, mesh, hp_batched)
     abstract = sharded.abstract(keys, hp)
+    chunk_lowered = sharded.lower_chunk(abstract, hp)
     init_join = _in_thread(lambda: sharded.compile_init(keys, hp))
-    chunk_c = sharded.compile_chunk(abstract, hp)
+    chunk_c = chunk_lowered.compile()
     init_c = init_join()
     params_finite = jax.jit(jax.vmap(lambda p: jnp.all(jnp.stack(
         [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)]))),

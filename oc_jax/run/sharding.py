@@ -183,9 +183,10 @@ class ShardedTrainer(NamedTuple):
     abstract(keys [B, 2], hp) -> the state's ShapeDtypeStructs, each with its mesh sharding
                                  (a restore target for `checkpoint.restore`)
     compile_init(keys, hp)    -> callable (keys, hp) -> sharded state
-    compile_chunk(state, hp)  -> compiled (state, hp) -> (state, metrics): state donated (and
-                                 `state` may be `abstract(...)`), metrics replicated; hp from
-                                 `place_hp`
+    lower_chunk(state, hp)    -> the chunk traced and lowered (`.compile()` -> compiled (state,
+                                 hp) -> (state, metrics): state donated (and `state` may be
+                                 `abstract(...)`), metrics replicated; hp from `place_hp`)
+    compile_chunk(state, hp)  -> lower_chunk(state, hp).compile()
     init(keys, hp)            -> compile_init(keys, hp)(keys, hp)
     """
 
@@ -198,6 +199,7 @@ class ShardedTrainer(NamedTuple):
     place_hp: Callable[[Any], Any]
     place_keys: Callable[[Any], Any]
     compile_init: Callable[[Any, Any], Callable[[Any, Any], Any]]
+    lower_chunk: Callable[[Any, Any], Any]
     compile_chunk: Callable[[Any, Any], Any]
     init: Callable[[Any, Any], Any]
 
@@ -258,20 +260,22 @@ def shard_trainer(trainer: Any, mesh: Mesh, hp_batched: bool = False) -> Sharded
         compiled = lowered.compile()
         return lambda k, h: compiled(place_keys(k), place_hp(h))
 
-    def compile_chunk(state, hp):
+    def lower_chunk(state, hp):
         sh = shardings(state)
         hp_tree = jax.tree.map(lambda _: hp_sh, hp)
         jitted = jax.jit(v_chunk, in_shardings=(sh, hp_tree), out_shardings=(sh, replicated),
                          donate_argnums=0)
         with TRACE_LOCK, jax.set_mesh(mesh):
-            lowered = jitted.lower(state, place_hp(hp))
-        return lowered.compile()
+            return jitted.lower(state, place_hp(hp))
+
+    def compile_chunk(state, hp):
+        return lower_chunk(state, hp).compile()
 
     def init(keys, hp):
         return compile_init(keys, hp)(keys, hp)
 
     return ShardedTrainer(mesh, trainer, hp_batched, abstract, shardings, place, place_hp, place_keys,
-                          compile_init, compile_chunk, init)
+                          compile_init, lower_chunk, compile_chunk, init)
 
 
 def fetch(tree: Any) -> Any:
