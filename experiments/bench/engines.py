@@ -10,7 +10,8 @@ Parts (`--parts`, default all):
 * ``train``    -- 2-option Walker2d training at paper settings (configs/walker2d.yaml: 8 envs,
                   horizon 5000) for `--train-steps` steps through `oc-jax train`, on
                   Walker2d-v5 physics: native, Walker2d-v5 physics: mjx and the host path
-                  gym:Walker2d-v5: compile s and env steps/s from each run's summary.json; ratios.
+                  gym:Walker2d-v5 (`--paths ... host_async`: also with gymnasium's worker
+                  processes): compile s and env steps/s from each run's summary.json; ratios.
 * ``threads``  -- the C engine's callback alone (no JAX) on one thread and on the pool, per batch size.
 * ``rollout``  -- one paper-setting Walker2d-v5 training rollout on the C engine: the time inside the
                   step and reset callbacks and outside them, the same rollout on a probe env, and
@@ -242,7 +243,8 @@ def _train(args: list[str]) -> dict:
 def train(out: Path, steps: int, paths: list[str], note: str, seeds: int = 1) -> None:
     got = {}
     sets_of = {"native": ["env=Walker2d-v5", "physics=native"], "mjx": ["env=Walker2d-v5", "physics=mjx"],
-               "host": ["env=gym:Walker2d-v5", "physics=auto"]}
+               "host": ["env=gym:Walker2d-v5", "physics=auto"],
+               "host_async": ["env=gym:Walker2d-v5", "physics=auto", "host_vector=async"]}
     for name in paths:
         sets = sets_of[name]
         # one update per compiled chunk, so `steps` / horizon updates all count (compile is separate)
@@ -287,7 +289,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--train-steps", type=int, default=15_000, help="3 updates of horizon 5000")
     ap.add_argument("--train-seeds", type=int, default=1, help="vmapped seeds of the train part")
     ap.add_argument("--paths", nargs="+", default=["native", "mjx", "host"],
-                    choices=["native", "mjx", "host"])
+                    choices=["native", "mjx", "host", "host_async"],
+                    help="host_async: the host path with gymnasium's worker processes")
     ap.add_argument("--note", default="")
     a = ap.parse_args(argv)
     import oc_jax  # noqa: F401  (XLA:CPU flag before jax initialises)
