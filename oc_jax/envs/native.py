@@ -43,6 +43,7 @@ from __future__ import annotations
 import os
 import queue
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -149,8 +150,6 @@ class NativeEngine:
         """CPU seconds of one env step of this model on one thread (the fastest of 8 batches of 4 envs
         after 4 warm-up batches, from the initial state: the frame skip's `mj_step`s and the step's
         own Python)."""
-        import time
-
         n, nq, nv = 4, self.m.nq, self.m.nv
         state, _ = self.reset(np.zeros((n, nq), np.float32), np.zeros((n, nv), np.float32))
         ctrl = np.zeros((n, self.m.nu), np.float32)
