@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from oc_jax.cli import main
 from oc_jax.core.config import Config, to_dict
@@ -182,6 +184,29 @@ def test_bad_input_is_exit_2_one_line_nothing_written(argv, match, world, capsys
     assert lines[0].startswith("oc-jax: error:") and match in lines[0], lines[0]
     assert snapshot(world) == before, "a file was created or changed"
     assert not any(p.search(ln) for p in NOISE[:3] for ln in (out + err).splitlines())
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(var=st.sampled_from(["OC_JAX_NATIVE_THREADS", "OC_JAX_NATIVE_THREADS_FROM"]),
+       raw=st.one_of(st.integers(-10**12, 0).map(str), st.integers(2**31, 10**13).map(str),
+                     st.text(st.characters(blacklist_categories=("Cs",), blacklist_characters="\x00"),
+                             min_size=1, max_size=8)
+                     .filter(lambda t: t.strip() and not t.strip().lstrip("+").isdigit())))
+def test_bad_thread_settings_of_the_c_engine_are_exit_2_naming_the_variable(var, raw, world,
+                                                                          capsys, monkeypatch):
+    """The C engine's environment variables are input too: anything but a whole number in
+    [1, 2^31 - 1] stops `train` before any folder is made, with one line naming the variable."""
+    monkeypatch.chdir(world)
+    for name in ("OC_JAX_NATIVE_THREADS", "OC_JAX_NATIVE_THREADS_FROM"):  # one bad variable at a time
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv(var, raw)
+    before = snapshot(world)
+    code = main(["train", "--out", "new_run", "--set", "env=InvertedPendulum-v5", "physics=native"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and var in lines[0] and "Traceback" not in err, err
+    assert snapshot(world) == before
 
 
 class _nothing:

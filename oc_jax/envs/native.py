@@ -108,6 +108,30 @@ def _u32_to_f64(x: np.ndarray) -> np.ndarray:
 
 
 POOL_MIN_WORK_S = 3e-4  # physics per thread per callback below which the pool loses (module doc)
+THREADS_VAR, THREADS_FROM_VAR = "OC_JAX_NATIVE_THREADS", "OC_JAX_NATIVE_THREADS_FROM"
+
+
+class ThreadSettingError(ValueError):
+    """An `OC_JAX_NATIVE_THREADS*` environment variable that is not a whole number >= 1."""
+
+
+def thread_settings() -> tuple[int, int | None]:
+    """(thread count, fixed batch size from which the pool is used or None: by `step_cost_s`) from
+    the environment (module docstring); raises `ThreadSettingError` naming the variable."""
+    def read(name: str, default: int | None) -> int | None:
+        raw = os.environ.get(name, "").strip()
+        if not raw:
+            return default
+        try:
+            value = int(raw)
+        except ValueError:
+            value = 0
+        if not 1 <= value <= 2**31 - 1:
+            raise ThreadSettingError(f"environment variable {name}: must be a whole number from 1 to "
+                                     f"{2**31 - 1}, or unset (got {raw!r})")
+        return value
+
+    return read(THREADS_VAR, min(os.cpu_count() or 1, 8)), read(THREADS_FROM_VAR, None)
 
 
 class NativeEngine:
@@ -129,11 +153,10 @@ class NativeEngine:
         self.ctrl_half = ((hi - lo) / 2).astype(np.float32)
         self.init_qpos = self.m.qpos0.copy()
         self.init_qvel = np.zeros(self.m.nv)
-        self.threads = threads if threads is not None else int(os.environ.get(
-            "OC_JAX_NATIVE_THREADS", min(os.cpu_count() or 1, 8)))
-        env_from = os.environ.get("OC_JAX_NATIVE_THREADS_FROM")
-        self.threads_from = threads_from if threads_from is not None else (
-            int(env_from) if env_from else None)  # None: by `step_cost_s` (module docstring)
+        env_threads, env_from = thread_settings()
+        self.threads = threads if threads is not None else env_threads
+        self.threads_from = threads_from if threads_from is not None else env_from  # None: by
+        # `step_cost_s` (module docstring)
         self._pool: queue.SimpleQueue = queue.SimpleQueue()
         self._executor: ThreadPoolExecutor | None = None
         self._lock = threading.Lock()

@@ -24,6 +24,7 @@ import jax
 from oc_jax.core.config import INT32_MAX, Config, ConfigError
 from oc_jax.core.config import load as load_config
 from oc_jax.envs.mjx_task import EngineUnsupported, put_model
+from oc_jax.envs.native import ThreadSettingError, thread_settings
 from oc_jax.envs.registry import UnknownEnvError, is_host_env, resolve_physics
 from oc_jax.envs.tasks import TASKS, ModelError, load_model
 from oc_jax.run import checkpoint
@@ -135,15 +136,18 @@ def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR") -> Config:
 def check_env(config: Config) -> None:
     """The env of `config` can be built: device envs are known names (config validation) whose
     physics engine runs on this device (`registry.resolve_physics`: native only on a CPU, not an
-    engine the task lacks) and whose model file loads (`tasks.check_model`); a host env is built
-    once, its spaces checked, and closed (`oc_jax.envs.host.check_env`)."""
+    engine the task lacks), whose model file loads (`tasks.check_model`) and, on the C engine,
+    whose thread settings parse (`native.thread_settings`); a host env is built once, its spaces
+    checked, and closed (`oc_jax.envs.host.check_env`)."""
     if not is_host_env(config.env):
 
         try:
             engine = resolve_physics(config.env, config.physics)
             if config.env in TASKS:
                 load_model(TASKS[config.env])
-        except (UnknownEnvError, ModelError) as e:
+            if engine == "native":
+                thread_settings()
+        except (UnknownEnvError, ModelError, ThreadSettingError) as e:
             raise ConfigError(str(e)) from None
         if engine == "mjx" and config.env in TASKS:
 
