@@ -289,12 +289,6 @@ class NativeEngine:
         return (_f64_to_u32(out).reshape(batch + (2 * self.width,)),
                 obs.astype(np.float32).reshape(batch + (self.obs_size,)))
 
-    def step_reset(self, state: np.ndarray, ctrl: np.ndarray, qpos_noise: np.ndarray,
-                   qvel_noise: np.ndarray) -> tuple[np.ndarray, ...]:
-        """`step` and `reset` in one callback (the auto-reset's per-step pair): their outputs,
-        step's four then reset's two."""
-        return self.step(state, ctrl) + self.reset(qpos_noise, qvel_noise)
-
     # --- the packed callbacks (`pack` / `unpack`: one uint32 operand, one result) -------------------
     def _split(self, x: np.ndarray, *sizes: int) -> list[np.ndarray]:
         cuts = np.cumsum(sizes)[:-1]
