@@ -11,7 +11,9 @@ Parts (`--parts`, default all):
                   horizon 5000) for `--train-steps` steps through `oc-jax train`, on
                   Walker2d-v5 physics: native, Walker2d-v5 physics: mjx and the host path
                   gym:Walker2d-v5 (`--paths ... host_async`: also with gymnasium's worker
-                  processes): compile s and env steps/s from each run's summary.json; ratios.
+                  processes): compile s and env steps/s from each run's summary.json; ratios;
+                  and, with both native and host, the ceiling row (`ceiling`): the host run's
+                  seconds over the C engine path's floor (its physics callbacks plus the update).
 * ``threads``  -- the C engine's callback alone (no JAX) on one thread and on the pool, per batch size.
 * ``rollout``  -- one paper-setting Walker2d-v5 training rollout on the C engine: the time inside the
                   step and reset callbacks and outside them, the same rollout on a probe env, and
@@ -161,52 +163,57 @@ def threads(out: Path, task: str, batches: list[int], steps: int, note: str) -> 
                     "threads_over_1": round(got[cores] / got[1], 2)}, note)
 
 
-def rollout_split(out: Path, config: str, note: str) -> None:
-    """Where one training rollout's time goes on the C engine: the rollout of `config` (e.g. the
-    paper's walker2d: 625 steps x 8 envs) jitted alone, with the time spent inside the step and reset
-    callbacks' Python functions counted; the same rollout on a probe env (no physics, no callback);
-    and a trivial `pure_callback` (identity on a [8, 60] uint32 array) in a jitted scan of 625 steps,
-    the price of one host callback from a compiled loop on this machine."""
+def _timed_rollouts(cfg, reps: int = 1) -> tuple[float, dict, object]:
+    """Wall s of `reps` rollouts of `cfg` (jitted alone, after a warm-up rollout) and, on the C
+    engine, {"step" | "reset": [calls, s]}: the time spent inside the engine's step and reset (the
+    physics, the task's numpy and the thread hand-offs: everything of the callbacks but jax's
+    hand-over)."""
     import time
 
     import jax
-    import jax.numpy as jnp
 
-    from oc_jax.core.config import load, parse_overrides
     from oc_jax.core.rollout import rollout
     from oc_jax.core.train import make_train
 
-    def timed(cfg):
-        tr = make_train(cfg)
-        nets, hp = tr.nets, cfg.hparams()
-        eng = getattr(tr.env.unwrapped, "engine", None)
-        spent = {"step": [0, 0.0], "reset": [0, 0.0]}
-        if eng is not None:
-            for name in spent:
-                real = getattr(eng, name)
+    tr = make_train(cfg)
+    nets, hp = tr.nets, cfg.hparams()
+    eng = getattr(tr.env.unwrapped, "engine", None)
+    spent = {"step": [0, 0.0], "reset": [0, 0.0]}
+    if eng is not None:
+        for name in spent:
+            real = getattr(eng, name)
 
-                def spy(*a, real=real, name=name):
-                    t = time.perf_counter()
-                    o = real(*a)
-                    spent[name][0] += 1
-                    spent[name][1] += time.perf_counter() - t
-                    return o
+            def spy(*a, real=real, name=name):
+                t = time.perf_counter()
+                o = real(*a)
+                spent[name][0] += 1
+                spent[name][1] += time.perf_counter() - t
+                return o
 
-                setattr(eng, name, spy)
+            setattr(eng, name, spy)
+    try:
         state = jax.jit(tr.init)(jax.random.PRNGKey(0), hp)
         roll = jax.jit(lambda s, k: rollout(tr.env, nets, s.params, hp, s.actor, k, cfg.rollout_length))
         jax.block_until_ready(roll(state, jax.random.PRNGKey(1)))
         for v in spent.values():
             v[:] = [0, 0.0]
         t = time.perf_counter()
-        jax.block_until_ready(roll(state, jax.random.PRNGKey(2)))
+        for i in range(reps):
+            jax.block_until_ready(roll(state, jax.random.PRNGKey(2 + i)))
         dt = time.perf_counter() - t
+    finally:
         if eng is not None:  # the engine is the process's one: put its methods back
             del eng.step, eng.reset
-        return dt, spent, cfg
+    return dt, spent, cfg
 
-    dt, spent, cfg = timed(load(config))
-    dt_probe, _, _ = timed(load(config, parse_overrides(["env=probe_counter"])))
+
+def _trivial_callback_ms(shape: tuple[int, ...], n: int) -> float:
+    """The price (ms) of one trivial host callback (identity on a uint32 array of `shape`) from a
+    compiled loop: a jitted scan of n steps, timed after a warm-up run."""
+    import time
+
+    import jax
+    import jax.numpy as jnp
 
     def f(x):
         return x
@@ -215,12 +222,26 @@ def rollout_split(out: Path, config: str, note: str) -> None:
         return jax.pure_callback(f, jax.ShapeDtypeStruct(c.shape, c.dtype), c,
                                  vmap_method="broadcast_all") + 1, None
 
-    g = jax.jit(lambda c: jax.lax.scan(body, c, None, length=625)[0])
-    x = jnp.zeros((8, 60), jnp.uint32)
+    g = jax.jit(lambda c: jax.lax.scan(body, c, None, length=n)[0])
+    x = jnp.zeros(shape, jnp.uint32)
     jax.block_until_ready(g(x))
     t = time.perf_counter()
     jax.block_until_ready(g(x))
-    trivial_ms = 1e3 * (time.perf_counter() - t) / 625
+    return 1e3 * (time.perf_counter() - t) / n
+
+
+def rollout_split(out: Path, config: str, note: str) -> None:
+    """Where one training rollout's time goes on the C engine: the rollout of `config` (e.g. the
+    paper's walker2d: 625 steps x 8 envs) jitted alone, with the time spent inside the step and reset
+    callbacks' Python functions counted; the same rollout on a probe env (no physics, no callback);
+    and a trivial `pure_callback` (identity on a [8, 60] uint32 array) in a jitted scan of 625 steps,
+    the price of one host callback from a compiled loop on this machine."""
+    from oc_jax.core.config import load, parse_overrides
+
+    dt, spent, cfg = _timed_rollouts(load(config))
+    dt_probe, _, _ = _timed_rollouts(load(config, parse_overrides(["env=probe_counter"])))
+
+    trivial_ms = _trivial_callback_ms((8, 60), 625)
     n = cfg.rollout_length
     write(out, {"part": "rollout", "config": config, "env": cfg.env, "envs": cfg.num_envs, "steps": n,
                 "rollout_s": round(dt, 2), "ms_per_step": round(1e3 * dt / n, 2),
@@ -264,6 +285,41 @@ def train(out: Path, steps: int, paths: list[str], note: str, seeds: int = 1) ->
         write(out, {"part": "train", "ratio": "native/mjx, native/host",
                     **{f"native_over_{k}": round(n / got[k]["steps_per_second"], 2)
                        for k in got if k != "native"}}, note)
+    if "native" in got and "host" in got:
+        ceiling(out, steps, got["native"], got["host"], note)
+
+
+def ceiling(out: Path, steps: int, native: dict, host: dict, note: str) -> None:
+    """The most the C engine path could gain over the host path in this run: the host run's train
+    seconds over the C engine path's floor, the sum of
+    * the seconds inside the C engine's step and reset for the same env steps (`_timed_rollouts`,
+      this process, the same thread rule): physics, the task's numpy, the thread hand-offs;
+    * one trivial host callback's price per step (`_trivial_callback_ms`, the operand's shape);
+    * the same rollouts on a probe env (the policy, the sampling and the loop, no physics);
+    * the host run's own update seconds (the same compiled update).
+    The floor leaves out what jax spends on a real callback beyond a trivial one, the metrics and
+    the final checkpoint, so the native path cannot beat `native_ceiling_over_host` without
+    a faster physics step, a cheaper callback or a faster update."""
+    from oc_jax.core.config import load, parse_overrides
+
+    cfg = load("walker2d", parse_overrides(["env=Walker2d-v5", "physics=native"]))
+    n_roll = max(1, steps // cfg.horizon)
+    dt, spent, _ = _timed_rollouts(cfg, n_roll)
+    engine_s = spent["step"][1] + spent["reset"][1]
+    calls = n_roll * cfg.rollout_length  # one callback per step (`NativeEnv.step_and_reset`)
+    handover_s = calls * _trivial_callback_ms((cfg.num_envs, 83), cfg.rollout_length) / 1e3
+    probe_s, _, _ = _timed_rollouts(load("walker2d", parse_overrides(["env=probe_counter"])), n_roll)
+    update_s = host["host"]["update_seconds"]
+    floor = engine_s + handover_s + probe_s + update_s
+    write(out, {"part": "train", "ceiling": "host train s / (C engine + hand-over + policy + update s)",
+                "env_steps": n_roll * cfg.horizon, "native_rollouts_s": round(dt, 2),
+                "native_engine_s": round(engine_s, 2), "callback_handover_s": round(handover_s, 2),
+                "probe_env_rollouts_s": round(probe_s, 2), "host_update_s": update_s,
+                "native_floor_s": round(floor, 2), "native_train_s": native["train_seconds"],
+                "host_train_s": host["train_seconds"],
+                "native_over_host": round(host["train_seconds"] / native["train_seconds"], 2),
+                "native_ceiling_over_host": round(host["train_seconds"] / floor, 2),
+                "load_average": os.getloadavg()[0]}, note)
 
 
 def default(out: Path, note: str) -> None:
