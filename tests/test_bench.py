@@ -1,4 +1,5 @@
-"""experiments/bench/step.py smoke test (CPU): the table and JSON are well formed; no speed is asserted."""
+"""experiments/bench smoke tests (CPU): the tables, JSON rows and their arithmetic are well formed; no
+speed is asserted."""
 
 import json
 import math
@@ -84,3 +85,43 @@ def test_bench_sweep_rows_under_a_shared_gpu_lock(tmp_path):
     assert [r["agents"] for r in rows] == [1, 2]
     assert all(r["train_sps"] > 0 and r["compile_s"] > 0 for r in rows)
     assert lock.exists() and "| inverted_pendulum |" in out.with_suffix(".md").read_text()
+
+
+def test_engines_rollout_timer_counts_every_callback_of_the_c_engine():
+    from experiments.bench import engines
+    from oc_jax.core.config import load, parse_overrides
+    from oc_jax.core.train import make_train
+
+    cfg = load("inverted_pendulum", parse_overrides(["num_envs=2", "horizon=16", "num_minibatches=1"]))
+    dt, spent, _ = engines._timed_rollouts(cfg, reps=2)
+    assert cfg.env == "InvertedPendulum-v5" and cfg.rollout_length == 8
+    assert spent["step"][0] == 2 * cfg.rollout_length  # one batched step per rollout step
+    assert 0 < spent["step"][1] + spent["reset"][1] < dt
+    eng = make_train(cfg).env.unwrapped.engine  # the process's one engine of the task
+    assert "step" not in vars(eng) and "reset" not in vars(eng)  # the spies are gone again
+
+
+def test_engines_ceiling_row_is_host_seconds_over_the_sum_of_the_floor(tmp_path, monkeypatch):
+    from experiments.bench import engines
+
+    calls = []
+
+    def fake_rollouts(cfg, reps=1):
+        calls.append((cfg.env, reps))
+        if cfg.env == "probe_counter":
+            return 0.25, {"step": [0, 0.0], "reset": [0, 0.0]}, cfg
+        return 4.0, {"step": [reps * cfg.rollout_length, 2.5], "reset": [10, 0.1]}, cfg
+
+    monkeypatch.setattr(engines, "_timed_rollouts", fake_rollouts)
+    monkeypatch.setattr(engines, "_trivial_callback_ms", lambda shape, n: 0.2)
+    out = tmp_path / "rows.jsonl"
+    engines.ceiling(out, 15_000, {"train_seconds": 5.0},
+                    {"train_seconds": 10.0, "host": {"update_seconds": 1.0}}, "test")
+    row = json.loads(out.read_text().splitlines()[-1])
+    assert calls == [("Walker2d-v5", 3), ("probe_counter", 3)]
+    handover = 3 * 625 * 0.2 / 1e3
+    assert row["callback_handover_s"] == round(handover, 2)
+    floor = 2.6 + handover + 0.25 + 1.0
+    assert row["native_floor_s"] == round(floor, 2)
+    assert row["native_ceiling_over_host"] == round(10.0 / floor, 2)
+    assert row["native_over_host"] == 2.0 and row["note"] == "test"
