@@ -113,12 +113,14 @@ def test_engines_ceiling_row_is_host_seconds_over_the_sum_of_the_floor(tmp_path,
         return 4.0, {"step": [reps * cfg.rollout_length, 2.5], "reset": [10, 0.1]}, cfg
 
     monkeypatch.setattr(engines, "_timed_rollouts", fake_rollouts)
-    monkeypatch.setattr(engines, "_trivial_callback_ms", lambda shape, n: 0.2)
+    shapes = []
+    monkeypatch.setattr(engines, "_trivial_callback_ms", lambda shape, n: shapes.append(shape) or 0.2)
     out = tmp_path / "rows.jsonl"
     engines.ceiling(out, 15_000, {"train_seconds": 5.0},
                     {"train_seconds": 10.0, "host": {"update_seconds": 1.0}}, "test")
     row = json.loads(out.read_text().splitlines()[-1])
     assert calls == [("Walker2d-v5", 3), ("probe_counter", 3)]
+    assert shapes == [(8, 83)]  # Walker2d-v5's per-step operand: 2 x 29 + 6 + 9 + 9 + 1 uint32
     handover = 3 * 625 * 0.2 / 1e3
     assert row["callback_handover_s"] == round(handover, 2)
     floor = 2.6 + handover + 0.25 + 1.0

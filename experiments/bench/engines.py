@@ -301,13 +301,16 @@ def ceiling(out: Path, steps: int, native: dict, host: dict, note: str) -> None:
     the final checkpoint, so the native path cannot beat `native_ceiling_over_host` without
     a faster physics step, a cheaper callback or a faster update."""
     from oc_jax.core.config import load, parse_overrides
+    from oc_jax.core.train import make_train
 
     cfg = load("walker2d", parse_overrides(["env=Walker2d-v5", "physics=native"]))
     n_roll = max(1, steps // cfg.horizon)
     dt, spent, _ = _timed_rollouts(cfg, n_roll)
     engine_s = spent["step"][1] + spent["reset"][1]
     calls = n_roll * cfg.rollout_length  # one callback per step (`NativeEnv.step_and_reset`)
-    handover_s = calls * _trivial_callback_ms((cfg.num_envs, 83), cfg.rollout_length) / 1e3
+    e = make_train(cfg).env.unwrapped.engine  # its operand: state, ctrl, reset noise, `ends`
+    width = 2 * e.width + e.m.nu + e.m.nq + e.m.nv + 1
+    handover_s = calls * _trivial_callback_ms((cfg.num_envs, width), cfg.rollout_length) / 1e3
     probe_s, _, _ = _timed_rollouts(load("walker2d", parse_overrides(["env=probe_counter"])), n_roll)
     update_s = host["host"]["update_seconds"]
     floor = engine_s + handover_s + probe_s + update_s
