@@ -6,7 +6,7 @@ runs one warm-up chunk, then alternates `--chunks` timed chunks with checkpoint 
 restore, and reports: state size, chunk seconds, save / restore seconds (median), and the share
 of wall time spent checkpointing at `checkpoint_every` (save / (checkpoint_every x chunk + save)).
 A host env (gym:/pyflyt:) is measured the same way with one host update per "chunk" and
-`HostTrainer.save` (learner state + the envs' replay record).
+the host driver's `save` (learner state + the envs' replay record).
 
     python -m experiments.bench checkpoint                               # tiny CPU default
     python -m experiments.bench checkpoint --config configs/inverted_pendulum.yaml --seeds 16 \\
@@ -69,27 +69,36 @@ def bench_device(config, chunks: int, tmp: Path) -> dict:
 
 
 def bench_host(config, chunks: int, tmp: Path) -> dict:
-    from oc_jax.run.host_train import HostTrainer
+    """A host env through the host loop's driver (`oc_jax.run.drivers.HostDriver`): one update per
+    "chunk", `save` = learner state + the pool's replay record, restore = rebuild and replay."""
+    from oc_jax.run.drivers import HostDriver
 
-    trainer = HostTrainer(config)
+    driver = HostDriver(config)
     t0 = time.perf_counter()
-    state = trainer.init(seed_keys(config.seed, 1)[0])
+    driver.check(None)
+    state = driver.start()
     compile_s = time.perf_counter() - t0
-    state, _, _ = trainer.iteration(state)  # warm-up
+    state, _, _ = driver.chunk(state)  # warm-up
+    meta = {"metric_rows": 0, "config": to_dict(config)}
     chunk_s, save_s = [], []
-    for _ in range(chunks):
-        t = time.perf_counter()
-        state, _, _ = trainer.iteration(state)
-        chunk_s.append(time.perf_counter() - t)
-        t = time.perf_counter()
-        trainer.save(tmp, state, {"metric_rows": 0, "config": to_dict(config)})
-        save_s.append(time.perf_counter() - t)
-    trainer.close()
+    try:
+        for _ in range(chunks):
+            t = time.perf_counter()
+            state, _, _ = driver.chunk(state)
+            chunk_s.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            driver.save(tmp, int(state.iteration), state, meta)
+            save_s.append(time.perf_counter() - t)
+    finally:
+        driver.close()
+    restorer = HostDriver(config)  # restore = rebuild the envs and replay their record
     t = time.perf_counter()
-    restorer = HostTrainer(config)  # restore = rebuild the envs and replay their record
-    restorer.restore(tmp)
-    restore_s = time.perf_counter() - t
-    restorer.close()
+    try:
+        restorer.check(None)
+        restorer.restore(tmp)
+        restore_s = time.perf_counter() - t
+    finally:
+        restorer.close()
     return {"compile_s": compile_s, "chunk_s": chunk_s, "save_s": save_s, "restore_s": restore_s,
             "state_bytes": _nbytes({"p": state.params, "o": state.opt_state}),
             "updates_per_chunk": 1}

@@ -217,7 +217,7 @@ def default_task_jobs(small: bool, n_tasks: int) -> int:
 
 
 def _sb3_job(args: tuple[str, int, int, str]) -> str:
-    from experiments.sb3_ppo import run_sb3
+    from experiments.paper.sb3_ppo import run_sb3
 
     env, steps, seed, out = args
     run_sb3(env, steps, seed, out)
