@@ -22,6 +22,12 @@ their first execution on 2-core machines (all XLA threads parked). The cause fou
 (the orthogonal init of vmapped seeds and stacked options) waiting on XLA:CPU's intra-op pool from
 inside it; `networks.orthogonal` now runs those QRs one matrix at a time. The flag touches only the
 CPU backend, changes no number, and acts only if set before jax initialises its backend.
+The second XLA:CPU flag caps the instruction set XLA generates code for at AVX2 on x86-64
+(`--xla_cpu_max_isa=AVX2`; `OC_JAX_CPU_ISA=native` or another cap changes it, a `--xla_cpu_max_isa`
+of the user's own in XLA_FLAGS wins). Without it XLA uses the widest vectors the CPU has, and the
+same run gave other last bits on an AVX-512 machine than on an AVX2 one, which training amplifies
+into other returns; with it, every x86-64 CPU with AVX2 runs the same kernels (docs/guide.md,
+"Reproducibility", says what was measured).
 """
 
 from __future__ import annotations
@@ -31,6 +37,7 @@ import importlib.abc
 import importlib.machinery
 import io
 import os
+import platform
 import re
 import sys
 import tempfile
@@ -89,14 +96,49 @@ class _QuietFinder(importlib.abc.MetaPathFinder):
 
 
 XLA_CPU_FLAG = "--xla_cpu_enable_concurrency_optimized_scheduler"
+ISA_FLAG = "--xla_cpu_max_isa"
+ISA_VAR = "OC_JAX_CPU_ISA"  # the instruction-set cap of XLA's CPU code: AVX2 (default) or native
+DEFAULT_ISA = "AVX2"
+# XLA's names for its --xla_cpu_max_isa caps (x86-64), oldest first; "native" lifts the cap
+ISAS = ("SSE4_2", "AVX", "AVX2", "AVX512", "AVX512_VNNI", "AVX512_BF16", "AMX", "AMX_FP16")
+
+
+class IsaSettingError(ValueError):
+    """`OC_JAX_CPU_ISA` set to something that is not an XLA instruction-set cap nor `native`."""
+
+
+def cpu_isa_setting() -> str:
+    """The XLA:CPU instruction-set cap this process asks for: `OC_JAX_CPU_ISA` (one of `ISAS` or
+    `native`), default `AVX2`, or the user's own `--xla_cpu_max_isa` in XLA_FLAGS, which wins;
+    `native` on a CPU that is not x86-64 (the caps are x86 names). Raises `IsaSettingError`."""
+    for tok in os.environ.get("XLA_FLAGS", "").split():
+        if tok.startswith(ISA_FLAG + "="):
+            return tok.partition("=")[2]
+    raw = os.environ.get(ISA_VAR, "").strip()
+    if raw and raw.upper() not in ISAS and raw.lower() != "native":
+        raise IsaSettingError(f"environment variable {ISA_VAR}: must be one of "
+                              f"{', '.join(ISAS)} or native, or unset (got {raw!r})")
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return "native"
+    return "native" if raw.lower() == "native" else (raw.upper() or DEFAULT_ISA)
 
 
 def configure_runtime() -> None:
-    """The process-wide settings of an oc-jax command (idempotent): the XLA:CPU flag in XLA_FLAGS
-    (unless already there), `MUJOCO_GL=disable` (unless set) and `install_import_filter()`."""
+    """The process-wide settings of an oc-jax command (idempotent): the XLA:CPU flags in XLA_FLAGS
+    (the scheduler flag and the instruction-set cap `cpu_isa_setting()`, each unless already
+    there), `MUJOCO_GL=disable` (unless set) and `install_import_filter()`. A bad `OC_JAX_CPU_ISA`
+    sets no cap here; the commands' pre-flight check reports it (exit 2)."""
     os.environ.setdefault("MUJOCO_GL", "disable")  # no glfw probe children (module docstring)
-    if XLA_CPU_FLAG not in os.environ.get("XLA_FLAGS", ""):
-        os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + f" {XLA_CPU_FLAG}=false").strip()
+    flags = os.environ.get("XLA_FLAGS", "")
+    if XLA_CPU_FLAG not in flags:
+        flags = f"{flags} {XLA_CPU_FLAG}=false"
+    try:
+        isa = cpu_isa_setting()
+    except IsaSettingError:
+        isa = "native"
+    if isa != "native" and ISA_FLAG not in flags:
+        flags = f"{flags} {ISA_FLAG}={isa}"
+    os.environ["XLA_FLAGS"] = flags.strip()
     install_import_filter()
 
 

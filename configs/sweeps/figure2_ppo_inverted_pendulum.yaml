@@ -1,10 +1,8 @@
 # Figure 2, our PPO (algo: ppo, configs/ppo_inverted_pendulum.yaml) on InvertedPendulum-v5, full
-# size: 500k steps x 16 seeds in one program, horizon 2048 = 64 envs x 32 (the config: 8 x 256;
-# fewer sequential steps on a GPU, the same 2048 samples per update). With 64 envs no episode of
-# >= 950 steps can end before ~61k env steps per seed, so "first >= 950" is floored there
-# (docs/options.md, "The PPO baseline").
+# size: 500k steps x 16 seeds in one program, horizon 2048 = 8 envs x 256 (the config's own layout;
+# each cell is  oc-jax train --config ppo_inverted_pendulum seed=S). On a GPU (MJX) the GPU runs
+# pass --set num_envs=64 (64 x 32, the same 2048 samples per update), a program of its own.
 config: ppo_inverted_pendulum
 set:
   total_steps: 500000
-  num_envs: 64
 seeds: 16

@@ -44,7 +44,7 @@ import yaml
 from tqdm import tqdm
 
 from oc_jax.core.config import Config, to_dict
-from oc_jax.run import checkpoint, sharding
+from oc_jax.run import checkpoint, provenance, sharding
 from oc_jax.run.folders import CONFIG_FILE, Claim, RunDirError, claim_folder, lock_existing, write_text
 from oc_jax.run.metrics import METRICS_FILE, final_returns, metric_rows, read_metrics
 from oc_jax.run.signals import StopSignal
@@ -418,7 +418,8 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
         "env_steps_per_seed": done * steps,
         "compile_seconds": round(driver.compile_seconds, 2), "train_seconds": round(train_s, 2),
         "steps_per_second": round(done_steps / max(train_s, 1e-9), 1),
-        "final_return": final_returns(rows, seeds), "device": str(jax.devices()[0]), **extra,
+        "final_return": final_returns(rows, seeds), "device": str(jax.devices()[0]),
+        "runtime": provenance.record(), **extra,
     }
     summary["out_dir"] = str(out)
     if loop.interrupted is not None:

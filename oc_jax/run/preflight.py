@@ -27,6 +27,7 @@ from oc_jax.envs.mjx_task import EngineUnsupported, put_model
 from oc_jax.envs.native import ThreadSettingError, thread_settings
 from oc_jax.envs.registry import UnknownEnvError, is_host_env, resolve_physics
 from oc_jax.envs.tasks import TASKS, ModelError, load_model
+from oc_jax.quiet import IsaSettingError, cpu_isa_setting
 from oc_jax.run import checkpoint
 from oc_jax.run.folders import (
     CONFIG_FILE,
@@ -138,7 +139,12 @@ def check_env(config: Config) -> None:
     physics engine runs on this device (`registry.resolve_physics`: native only on a CPU, not an
     engine the task lacks), whose model file loads (`tasks.check_model`) and, on the C engine,
     whose thread settings parse (`native.thread_settings`); a host env is built once, its spaces
-    checked, and closed (`oc_jax.envs.host.check_env`)."""
+    checked, and closed (`oc_jax.envs.host.check_env`). Any env: `OC_JAX_CPU_ISA` names an XLA
+    instruction-set cap (`quiet.cpu_isa_setting`)."""
+    try:
+        cpu_isa_setting()
+    except IsaSettingError as e:
+        raise ConfigError(str(e)) from None
     if not is_host_env(config.env):
 
         try:

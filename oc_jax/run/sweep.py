@@ -41,7 +41,7 @@ from oc_jax.core.analysis import cut_options
 from oc_jax.core.train import seed_keys
 from oc_jax.envs.registry import is_host_env
 from oc_jax.quiet import configure_runtime
-from oc_jax.run import checkpoint
+from oc_jax.run import checkpoint, provenance
 from oc_jax.run.drivers import DeviceDriver
 from oc_jax.run.folders import Claim, claim_folder, lock_existing
 from oc_jax.run.loop import Finished, Interrupted, NumericalError, drive, nonfinite_seeds, wait_for
@@ -102,7 +102,7 @@ def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: St
     live = np.ones(len(cs), dtype=bool)
     steps_per_chunk = driver.steps_per_chunk
     timing = {"compile_seconds": round(driver.compile_seconds, 2), "group_size": len(cs),
-              "device": str(jax.devices()[0])}
+              "device": str(jax.devices()[0]), "runtime": provenance.record()}
 
     def base_summary(c: Cell) -> dict[str, Any]:
         return {"env": cfg.env, "num_options": c.config.num_options, "setting": c.setting,

@@ -7,11 +7,12 @@ tests/golden/metrics_sha256.json holds one set of hashes per machine and jax ver
 ({"machines": {machine: {jax version: {run: sha256}}}}). XLA's CPU code generation depends on the
 CPU it compiles for (its model and vector extensions), and each jax release may change the last
 bits, so the same run can hash differently on another CPU or jax: `machine()` names the CPU
-(architecture, model name, AVX-512 or not), `--write` records (or replaces) only the running
-machine's and jax version's entry, and a check compares against that entry. A new machine's entry
-must be recorded from a commit known to be good (the commit before a refactor), never from the
-refactor itself. tests/test_golden.py checks the same runs and skips, naming the machine, where no
-entry exists.
+(architecture, model name, AVX-512 or not, and the instruction-set cap XLA runs under:
+oc_jax.quiet.cpu_isa_setting, AVX2 unless OC_JAX_CPU_ISA says otherwise), `--write` records (or
+replaces) only the running machine's and jax version's entry, and a check compares against that
+entry. A new machine's entry must be recorded from a commit known to be good (the commit before a
+refactor), never from the refactor itself. tests/test_golden.py checks the same runs and skips,
+naming the machine, where no entry exists.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ RUNS: dict[str, list[str]] = {
 
 
 def machine() -> str:
-    """The CPU that XLA compiles for, e.g. 'x86_64 AMD EPYC avx512' (from /proc/cpuinfo)."""
+    """The CPU that XLA compiles for, e.g. 'x86_64 AMD EPYC avx512 isa=AVX2' (from /proc/cpuinfo)."""
     model, flags = platform.processor() or "cpu", set()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -63,7 +64,11 @@ def machine() -> str:
                 break
     except OSError:
         pass
-    return f"{platform.machine()} {model}" + (" avx512" if "avx512f" in flags else "")
+    sys.path.insert(0, str(HERE.parent.parent))
+    from oc_jax.quiet import cpu_isa_setting  # the XLA:CPU instruction-set cap the runs get
+
+    return (f"{platform.machine()} {model}" + (" avx512" if "avx512f" in flags else "")
+            + f" isa={cpu_isa_setting()}")
 
 
 def version() -> str:
