@@ -110,12 +110,16 @@ class Config:
     option_ent_floor: float = _traced(0.0)  # h_min (nats): hinge penalty below it on H(pi_Omega) (0: off)
     option_ent_floor_coef: float = _traced(1.0)  # weight of the entropy-floor hinge
     diversity_coef: float = _traced(0.0)  # tau of DEOC's reward r~ = (1 - tau) r + tau D(s) (0: off)
+    beta_floor: float = _traced(0.0)  # b: every termination is b + (1 - b) beta_w(s') (0: off)
+    beta_target_duration: float = _traced(0.0)  # D: rate prior on beta toward 1 / D per option (0: off)
+    beta_reg_coef: float = _traced(1.0)  # weight of the termination rate prior
     normalize_obs: bool = _traced(False)  # running mean/std observation normalisation (clipped to +-10)
     normalize_reward: bool = _traced(False)  # scale rewards by the running std of the discounted return
     normalize_advantage: bool = _traced(False)  # per-minibatch advantage standardisation
     clip_value_loss: bool = _traced(False)  # PPO's clipped value loss (clip range clip_eps)
     global_grad_clip: bool = _traced(False)  # one gradient norm over all networks and options (PPO)
     anneal_lr: bool = _traced(False)  # linear decay of lr to 0 over the run (CleanRL)
+    anneal_eta: bool = _traced(False)  # linear decay of the termination margin eta to 0 over the run
     # --- host ------------------------------------------------------------------------------------
     seed: int = _host(0)
     num_seeds: int = _host(1)
@@ -318,6 +322,14 @@ def _validate(c: Config) -> None:
     _check(c.option_ent_floor_coef >= 0 and math.isfinite(c.option_ent_floor_coef),
            "option_ent_floor_coef", "a finite number >= 0", c.option_ent_floor_coef)
     _check(0.0 <= c.diversity_coef <= 1.0, "diversity_coef", "in [0, 1]", c.diversity_coef)
+    _check(0.0 <= c.beta_floor < 1.0, "beta_floor", "in [0, 1) (0: off)", c.beta_floor)
+    _check(c.beta_target_duration == 0.0 or 1.0 <= c.beta_target_duration < math.inf,
+           "beta_target_duration", "0 (off) or a finite number of steps >= 1", c.beta_target_duration)
+    _check(c.beta_reg_coef >= 0 and math.isfinite(c.beta_reg_coef), "beta_reg_coef",
+           "a finite number >= 0", c.beta_reg_coef)
+    for name in ("beta_floor", "beta_target_duration"):
+        _check(c.algo == "oc" or getattr(c, name) == 0.0, name,
+               "0 with algo: ppo (no termination network)", getattr(c, name))
     _check(not c.interest or c.algo == "oc", "interest", "false with algo: ppo (one option: nothing "
            "to choose)", c.interest)
     _check(c.devices == "all" or (isinstance(c.devices, int) and not isinstance(c.devices, bool)
@@ -542,12 +554,21 @@ FIELD_DOCS: dict[str, tuple[str, str]] = {  # key -> (meaning, allowed values)
     "diversity_coef": ("tau of the Diversity-Enriched Option-Critic reward (1 - tau) r + tau D(s), "
                        "D = mean pairwise KL between the options' action distributions (0: off)",
                        "number in [0, 1]"),
+    "beta_floor": ("b: minimum termination probability; every option terminates with probability "
+                   "b + (1 - b) beta_w(s'), in acting, the targets and the termination loss (0: off)",
+                   "number in [0, 1)"),
+    "beta_target_duration": ("D: termination rate prior, beta_reg_coef * KL(Bernoulli(mean beta_w) || "
+                             "Bernoulli(1/D)) per option over its live arrivals (a geometric duration "
+                             "of mean D has beta = 1/D; 0: off)", "0, or a number >= 1 (steps)"),
+    "beta_reg_coef": ("weight of the termination rate prior (beta_target_duration)", "number >= 0"),
     "normalize_obs": ("running mean/std observation normalisation (clipped to +-10)", _BOOL),
     "normalize_reward": ("scale rewards by the running std of the discounted return", _BOOL),
     "normalize_advantage": ("per-minibatch advantage standardisation", _BOOL),
     "clip_value_loss": ("PPO's clipped value loss (clip range clip_eps)", _BOOL),
     "global_grad_clip": ("one gradient norm over all networks and options (PPO)", _BOOL),
     "anneal_lr": ("linear decay of lr to 0 over the run (CleanRL)", _BOOL),
+    "anneal_eta": ("linear decay of the termination margin eta to 0 over the run (eq. 2's margin "
+                   "at update i is eta (1 - i / updates))", _BOOL),
     "seed": ("first seed (seeds are seed .. seed + num_seeds - 1)", _NONNEG),
     "num_seeds": ("seeds, vmapped in one compiled program", _POS),
     "tensorboard": ("also write TensorBoard event files", _BOOL),

@@ -20,8 +20,10 @@ and no terminations the same functions are exactly PPO with GAE (`algo: ppo`).
 
 Collapse remedies (each off by default; docs/algorithm.md, "Collapse remedies"): DEOC's diversity
 reward (`option_diversity`, `diversity_reward`; Kamat & Precup 2020), interest functions over the
-policy over options (`selection.policy_logits`; Khetarpal et al. 2020) and an entropy floor on a learned
-policy over options (`entropy_floor_loss`).
+policy over options (`selection.policy_logits`; Khetarpal et al. 2020), an entropy floor on a learned
+policy over options (`entropy_floor_loss`), a floor on the termination probability
+(`selection.floored_beta`), a rate prior on beta toward a target duration (`termination_rate_prior`)
+and the termination margin eta annealed to 0 (`train.eta_schedule`).
 
 Padded option axis (config `max_options`): the functions over options take `active`, an [O] bool
 mask of the options in play (None: all). Inactive options are excluded from max Q, V_Omega and the
@@ -36,7 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from oc_jax.core.networks import OptionCriticNets, gaussian_entropy, gaussian_log_prob
-from oc_jax.core.selection import mask_options, option_value, policy_logits, take
+from oc_jax.core.selection import floored_beta, mask_options, option_value, policy_logits, take
 
 
 # --- bootstrap value of the targets ----------------------------------------------------------
@@ -209,6 +211,33 @@ def entropy_floor_loss(entropy: jax.Array, floor: jax.Array, coef: jax.Array) ->
     return jnp.where(floor > 0, coef * jnp.maximum(floor - entropy, 0.0), 0.0)
 
 
+def bernoulli_kl(p: jax.Array, q: jax.Array, eps: float = 1e-6) -> jax.Array:
+    """KL(Bernoulli(p) || Bernoulli(q)) = p log(p / q) + (1 - p) log((1 - p) / (1 - q)), elementwise,
+    both clipped to [eps, 1 - eps] (finite values and gradients at 0 and 1)."""
+    p, q = jnp.clip(p, eps, 1.0 - eps), jnp.clip(q, eps, 1.0 - eps)
+    return p * jnp.log(p / q) + (1.0 - p) * jnp.log((1.0 - p) / (1.0 - q))
+
+
+def termination_rate_prior(beta: jax.Array, option: jax.Array, live: jax.Array, option_width: int,
+                           target_duration: jax.Array, coef: jax.Array) -> jax.Array:
+    """Rate prior on each option's termination toward a target duration D -> [O] (minimised):
+
+        coef * KL(Bernoulli(mean beta_w) || Bernoulli(1 / D)),
+
+    mean beta_w = the mean of beta_w(s_{t+1}) over w's live (non-terminal) arrivals in the batch
+    (beta [B] of each sample's own option, live [B] in {0, 1}). An option whose durations are
+    geometric with termination probability beta has mean duration 1 / beta, so the prior pulls each
+    option's average termination rate toward 1 / D (duration D) and leaves where it terminates --
+    beta's dependence on the state -- to eq. (2). It acts on each option separately, so the dominant
+    option's beta cannot fall to ~0.01 (the collapse of docs/options.md) without paying for it; the
+    log makes the pull strongest as beta_w -> 0. 0 for an option with no live sample, and everywhere
+    when D = 0 (off).
+    """
+    mean_beta, counts = per_option_mean(beta, option, option_width, weight=live)  # [O]
+    kl = bernoulli_kl(mean_beta, 1.0 / jnp.maximum(target_duration, 1.0))
+    return jnp.where((target_duration > 0) & (counts > 0), coef * kl, 0.0)
+
+
 def per_option_mean(values: jax.Array, option: jax.Array, option_width: int,
                     weight: jax.Array | None = None) -> tuple[jax.Array, jax.Array]:
     """Mean of `values` [B] over each option's own samples -> (means [O], counts [O]).
@@ -263,10 +292,15 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
     # no termination gradient at terminal states: the episode (and option) ends regardless
     live = 1.0 - mb.terminated.astype(jnp.float32)
     if nets.termination is not None:
-        beta = take(nets.beta(params, mb.next_obs), mb.option)  # beta_w(s_{t+1})
+        # beta_w(s_{t+1}), floored as in acting (`floored_beta`: b + (1 - b) beta; b = 0: beta)
+        beta = take(floored_beta(nets.beta(params, mb.next_obs), hp.beta_floor), mb.option)
         term = termination_loss(beta, mb.termination_advantage)
+        # rate prior toward the target duration: KL(Bern(mean beta_w) || Bern(1 / D)) per option
+        rate_o = termination_rate_prior(beta, mb.option, live, width, hp.beta_target_duration,
+                                        hp.beta_reg_coef)
     else:
         term = jnp.zeros_like(pg)
+        rate_o = jnp.zeros((width,), pg.dtype)
 
     q = take(nets.q(params, mb.obs), mb.option)
     vf = critic_loss(q, mb.target, mb.q_old, hp.clip_eps, hp.clip_value_loss)
@@ -275,7 +309,7 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
     ent_o, _ = per_option_mean(entropy, mb.option, width)
     term_o, term_counts = per_option_mean(term, mb.option, width, weight=live)
     vf_o, _ = per_option_mean(vf, mb.option, width)
-    total = jnp.sum(pg_o - hp.ent_coef * ent_o + term_o + hp.vf_coef * vf_o)
+    total = jnp.sum(pg_o - hp.ent_coef * ent_o + term_o + hp.vf_coef * vf_o) + jnp.sum(rate_o)
     ratio = jnp.exp(log_prob - mb.log_prob)
     metrics = {
         "loss/policy": pg.mean(), "loss/termination": term.mean(), "loss/critic": vf.mean(),

@@ -1,8 +1,8 @@
 """The policy over options at step time: which option runs, and when it ends.
 
 Owns pi_Omega (the paper's epsilon-greedy choice over Q_Omega, or PPOC's learned softmax, either
-reweighted by interest functions when they are on) and the
-termination draw on arrival at s_{t+1} (Algorithm 1, lines 4 and 9-14): `choose_option` picks
+reweighted by interest functions when they are on) and the termination draw (with an optional floor
+on beta, `floored_beta`) on arrival at s_{t+1} (Algorithm 1, lines 4 and 9-14): `choose_option` picks
 w ~ pi_Omega(.|s); `after_step` samples whether w_t terminates at s_{t+1} under beta_{w_t}(s_{t+1})
 and draws the next option where it did or where the episode ended. `option_probs` gives
 pi_Omega(.|s) itself (for V_Omega in the learner and the option statistics). The acting loop
@@ -98,6 +98,19 @@ def option_probs(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.Ar
     return jax.nn.softmax(mask_options(logits, active), axis=-1)
 
 
+def floored_beta(beta: jax.Array, floor: jax.Array) -> jax.Array:
+    """The termination probability with a floor b (config `beta_floor`): b + (1 - b) beta  [..., O].
+
+    Every option hands the choice back with probability >= b at every step, so its expected
+    duration is <= 1 / b however far the learned beta falls (the collapse of docs/options.md: the
+    dominant option's beta -> 0.01, so the policy over options is almost never asked again). This is
+    the "epsilon" of DAC's high-level policy (Zhang & Whiteson 2019: the option is re-chosen at every
+    step through pi^H(w_t|s_t, w_{t-1}) = (1 - beta) [w_t = w_{t-1}] + beta pi_Omega(w_t|s_t)) held
+    above b. b = 0 returns `beta` itself (bit for bit: the switch is off).
+    """
+    return jnp.where(floor > 0, floor + (1.0 - floor) * beta, beta)
+
+
 def take(x: jax.Array, option: jax.Array) -> jax.Array:
     """x [B, O] -> x[b, option[b]] [B]."""
     return jnp.take_along_axis(x, option[..., None], axis=-1)[..., 0]
@@ -122,11 +135,14 @@ def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Ar
 
     next_obs [N, D] is the true s_{t+1}; reset_obs [N, D] the observation the env continues from
     (== next_obs unless done). Returns (option_terminated [N] bool, next_option [N], next_q [N, O],
-    next_beta [N, O]).
+    next_beta [N, O]); next_beta is the floored termination probability (`floored_beta`), which the
+    draw, the targets and the option statistics all use.
     """
     k_term, k_opt = jax.random.split(rng)
     next_q = nets.q(params, next_obs)
     next_beta = nets.beta(params, next_obs)
+    if nets.termination is not None:  # PPO has no terminations to floor
+        next_beta = floored_beta(next_beta, hp.beta_floor)  # b + (1 - b) beta (0: off)
     terminated = jax.random.uniform(k_term, option.shape) < take(next_beta, option)
     choose_obs = jnp.where(done[:, None], reset_obs, next_obs)
     q_choose = jnp.where(done[:, None], nets.q(params, reset_obs), next_q)

@@ -80,6 +80,16 @@ def lr_schedule(config: Config, hp: HParams, iteration: jax.Array) -> jax.Array:
     return jnp.where(hp.anneal_lr, frac, 1.0)
 
 
+def eta_schedule(config: Config, hp: HParams, iteration: jax.Array) -> jax.Array:
+    """The termination margin eta of eq. (2) at update `iteration` (0-based): eta, or with
+    `anneal_eta` eta (1 - iteration / updates), linear to 0 like `lr_schedule`. Early on eta keeps
+    options from switching every step; late in a run it is what drives every option's beta toward
+    0 (docs/options.md, the diagnosis: Q - V + eta is nearly all eta), so annealing it hands eq. (2)
+    back to Q_Omega - V_Omega. Off, the result is hp.eta itself (bit for bit)."""
+    frac = 1.0 - jnp.asarray(iteration, jnp.float32) / config.num_iterations
+    return jnp.where(hp.anneal_eta, hp.eta * frac, hp.eta)
+
+
 class Trainer(NamedTuple):
     config: Config
     env: Env
@@ -118,8 +128,9 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
         actor, tr, log = rollout(env, nets, state.params, hp, state.actor, k_roll, t_len)
         active = nets.active(hp)  # [O] options in play (None: all)
         probs = option_probs(nets, state.params, tr.next_obs, tr.next_q, hp.epsilon, active)
+        hp_update = hp.replace(eta=eta_schedule(config, hp, state.iteration))  # anneal_eta
         params, opt_state, upd_metrics = update(
-            nets, state.params, state.opt_state, tr, hp, k_upd, config.update_epochs,
+            nets, state.params, state.opt_state, tr, hp_update, k_upd, config.update_epochs,
             config.num_minibatches, config.advantage, lr_schedule(config, hp, state.iteration),
             config.diagnostics)
         state = TrainState(params=params, opt_state=opt_state, actor=actor, rng=rng,
