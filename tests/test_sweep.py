@@ -342,3 +342,32 @@ def test_every_shipped_sweep_spec_is_valid():
             assert (spec.base["lr"], spec.base["epsilon"], spec.base["horizon"]) == (1e-4, 0.15, 5000)
         else:
             assert spec.base["algo"] == "ppo", p.name
+
+
+def test_a_cut_off_group_resumes_from_its_checkpoint_and_writes_the_rows_of_an_uninterrupted_sweep(
+        tmp_path, monkeypatch):
+    """A vmapped group checkpoints mid-run; stopped after 3 of 6 chunks (its rows of chunk 3 beyond
+    the checkpoint of chunk 2, as after kill -9), resumed: every cell's rows are those of the
+    sweep that ran through, and the group folder is gone."""
+    from oc_jax.run import loop
+
+    argv = ["sweep", "--options", "1", "2", "--seeds", "2", "--set", *TINY, "total_steps=384",
+            "iters_per_chunk=1", "checkpoint_every=2", "--no-progress"]
+    assert main([*argv, "--out", str(tmp_path / "through")]) == 0
+    real = loop.drive
+    monkeypatch.setattr(sweep, "drive", lambda *a, **k: real(*a, **k, stop_after=3))
+    cut = tmp_path / "cut"
+    main([*argv, "--out", str(cut)])
+    (gdir, names), = sweep.cut_groups(cut)
+    assert len(names) == 4 and not any((cut / "cells" / n / "summary.json").exists() for n in names)
+    assert all(len(_rows(cut / "cells" / n)) == 3 for n in names)
+    # as after kill -9 between checkpoints: the rows of chunk 3 are not covered by checkpoint 2
+    import shutil
+    shutil.rmtree(gdir / "checkpoints" / "3")
+    monkeypatch.setattr(sweep, "drive", real)
+    assert main(["sweep", "--resume", str(cut), "--no-progress"]) == 0
+    for n in names:
+        assert _rows(cut / "cells" / n) == _rows(tmp_path / "through" / "cells" / n), n
+        s = json.loads((cut / "cells" / n / "summary.json").read_text())
+        assert s["status"] == "done" and s["resumed_from_chunk"] == 2
+    assert not (cut / "groups").exists()

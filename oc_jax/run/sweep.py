@@ -10,8 +10,11 @@ in `num_options`) the program is `max_options` wide and each cell's option count
 cell's metrics.jsonl is cut back to its own option count, so it has the fields of a plain run.
 
 A cell whose losses or parameters go non-finite is marked failed and stops logging; the others
-in its program finish. `resume` skips cells that have a summary (done or failed) and reruns the
-rest from scratch (resumption is per whole cell: vmapped groups write no mid-run checkpoints).
+in its program finish. A group checkpoints its whole vmapped state every `checkpoint_every` chunks
+and at a signal (SWEEP_DIR/groups/<id>/, oc_jax/run/sweep_folder.py); `resume` skips cells that
+have a summary (done or failed), continues a cut-off group from its latest checkpoint (its cells'
+rows cut back to what the checkpoint covers: the rows are those of an uninterrupted sweep), and
+runs the other pending cells from the start.
 Host-stepped envs (gym:, pyflyt:) cannot be vmapped; their cells run one after another as
 `oc-jax train` runs (`runner.run`), and a cut-off host cell resumes from its own checkpoint.
 
@@ -38,12 +41,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from oc_jax.core.analysis import cut_options
+from oc_jax.core.config import to_dict
 from oc_jax.core.train import seed_keys
 from oc_jax.envs.registry import is_host_env
 from oc_jax.quiet import configure_runtime
 from oc_jax.run import checkpoint, provenance
 from oc_jax.run.drivers import DeviceDriver
-from oc_jax.run.folders import Claim, claim_folder, lock_existing
+from oc_jax.run.folders import Claim, claim_folder, lock_existing, write_text
 from oc_jax.run.loop import Finished, Interrupted, NumericalError, drive, nonfinite_seeds, wait_for
 from oc_jax.run.metrics import final_returns, metric_rows, read_metrics
 from oc_jax.run.runner import run
@@ -52,9 +56,13 @@ from oc_jax.run.sweep_folder import (  # noqa: F401  (re-exported: the sweep API
     SWEEP_FILE,
     cell_dir,
     cell_status,
+    cut_groups,
+    group_dir,
     open_spec_folder,
     read_spec,
+    remove_group,
     start_cell,
+    start_group,
     write_spec,
     write_summary,
 )
@@ -93,13 +101,47 @@ def _driver(cs: list[Cell]):
     return driver
 
 
-def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: StopSignal) -> int | None:
-    """Train one group (one program, cells vmapped); returns the signal number if interrupted."""
+def _truncate_rows(d: Path, n: int) -> None:
+    """Keep the first `n` rows of cell `d`'s metrics.jsonl (those its group's checkpoint covers)."""
+    p = d / "metrics.jsonl"
+    kept = p.read_text().splitlines(keepends=True)[:n] if p.is_file() else []
+    if len(kept) != n:
+        raise checkpoint.CheckpointError(
+            f"cell '{d}': metrics.jsonl has {len(kept)} rows, its group's checkpoint covers {n}; "
+            "the cell cannot resume (rerun the sweep into a new folder)")
+    write_text(p, "".join(kept))
+
+
+def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: StopSignal,
+               resume: bool = False, on_checkpoint: Callable[[], Any] = lambda: None) -> int | None:
+    """Train one group (one program, cells vmapped); returns the signal number if interrupted.
+
+    The group checkpoints its whole vmapped state into its group folder (`sweep_folder.group_dir`)
+    every `checkpoint_every` chunks and at a signal; `resume` continues from the latest of those,
+    each cell's metrics.jsonl cut back to the rows the checkpoint covers, so a resumed group writes
+    the rows an uninterrupted one would. `on_checkpoint()` runs after each checkpoint (the shell
+    commits a fresh sweep folder then: it is resumable). The folder goes once every cell has its
+    summary."""
     cfg = program_config(cs)
-    state = wait_for(driver.start, stop, "before the group's first chunk")
-    dirs = [start_cell(sweep_dir, c) for c in cs]
-    files = [open(d / "metrics.jsonl", "w") for d in dirs]
-    live = np.ones(len(cs), dtype=bool)
+    gdir = group_dir(sweep_dir, [c.name for c in cs])
+    start, before_s = 0, 0.0
+    if resume:
+        driver.check(gdir)  # the checkpoint belongs to this program's config (else one line)
+        state, meta = wait_for(lambda: driver.restore(gdir), stop, "while restoring the group's "
+                               "checkpoint; the sweep folder is unchanged")
+        start, before_s = int(meta["step"]), float(meta.get("train_seconds", 0.0))
+        dirs = [cell_dir(sweep_dir, c) for c in cs]
+        for d, n in zip(dirs, meta["metric_rows"]):
+            _truncate_rows(d, int(n))
+        written = [int(n) for n in meta["metric_rows"]]
+        live = np.array([cell_status(sweep_dir, c) != "failed" for c in cs])
+    else:
+        state = wait_for(driver.start, stop, "before the group's first chunk")
+        start_group(sweep_dir, cs)
+        dirs = [start_cell(sweep_dir, c) for c in cs]
+        written = [0] * len(cs)
+        live = np.ones(len(cs), dtype=bool)
+    files = [open(d / "metrics.jsonl", "a") for d in dirs]
     steps_per_chunk = driver.steps_per_chunk
     timing = {"compile_seconds": round(driver.compile_seconds, 2), "group_size": len(cs),
               "device": str(jax.devices()[0]), "runtime": provenance.record()}
@@ -125,26 +167,42 @@ def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: St
             mine = {k: np.asarray(v)[i:i + 1] for k, v in metrics.items()}  # [1, iters, ...]
             if cs[i].config.option_width != cfg.option_width:  # packed: [O] metrics cut to this k
                 mine = cut_options(mine, cs[i].config.option_width, axis=2)
-            for r in metric_rows(mine, [cs[i].seed]):
+            rows = metric_rows(mine, [cs[i].seed])
+            for r in rows:
                 files[i].write(json.dumps(r) + "\n")
             files[i].flush()
+            written[i] += len(rows)
         return live
 
+    t_session = time.perf_counter()
+
+    def save(done: int, state: Any) -> None:
+        if done >= driver.n_chunks:
+            return  # the end: the summaries follow at once, the group folder goes
+        driver.save(gdir, done, state, {
+            "metric_rows": list(written), "config": to_dict(cfg), "cells": [c.name for c in cs],
+            "train_seconds": before_s + time.perf_counter() - t_session})
+        on_checkpoint()
+
     try:
-        loop = drive(driver, state, stop, on_chunk=on_chunk, progress=progress)
+        loop = drive(driver, state, stop, on_chunk=on_chunk, start=start, save=save, progress=progress)
     finally:
         for f in files:
             f.close()
     if loop.interrupted is not None:
         return loop.interrupted
     steps = loop.done * steps_per_chunk
+    train_s = before_s + loop.train_seconds
     for i in np.nonzero(live)[0]:
         rows = read_metrics(dirs[i])
         write_summary(dirs[i], {
             **base_summary(cs[i]), "status": "done", "env_steps_per_seed": steps,
             "final_return": {str(k): v for k, v in final_returns(rows, [cs[i].seed]).items()},
-            "train_seconds": round(loop.train_seconds, 2),
-            "steps_per_second": round(len(cs) * steps / max(loop.train_seconds, 1e-9), 1)})
+            "train_seconds": round(train_s, 2),
+            "steps_per_second": round(len(cs) * (loop.done - start) * steps_per_chunk
+                                      / max(loop.train_seconds, 1e-9), 1),
+            "resumed_from_chunk": start if resume else None})
+    remove_group(gdir)
     return None
 
 
@@ -231,7 +289,17 @@ def _run_cells(spec: SweepSpec, out: Path, every: list[Cell], chosen: list[Cell]
                stop: StopSignal, progress: bool, compile_workers: int | None, pack: bool,
                on_cell_done: CellDone) -> dict[str, Any]:
     pending = [c for c in chosen if cell_status(out, c) == "pending"]
-    todo = groups(pending, pack)
+    # groups cut off mid-run resume whole from their checkpoints; the other pending cells regroup
+    by_name = {c.name: c for c in chosen}
+    status = {c.name: cell_status(out, c) for c in chosen}
+    cut: list[list[Cell]] = []
+    for gdir, names in cut_groups(out):
+        if (all(n in by_name for n in names) and any(status[n] == "pending" for n in names)
+                and not any(status[n] == "done" for n in names) and checkpoint.latest(gdir) is not None):
+            cut.append([by_name[n] for n in names])
+    in_cut = {c.name for g in cut for c in g}
+    todo = cut + groups([c for c in pending if c.name not in in_cut], pack)
+    resumed = {id(g) for g in cut}
     device = [g for g in todo if not is_host_env(g[0].config.env)]
     host = [g for g in todo if is_host_env(g[0].config.env)]
     workers = default_compile_workers(len(device)) if compile_workers is None else compile_workers
@@ -250,7 +318,8 @@ def _run_cells(spec: SweepSpec, out: Path, every: list[Cell], chosen: list[Cell]
         for g, driver, job in zip(device, drivers, jobs):
             what = f"while compiling the program of {g[0].name} and {len(g) - 1} more cell(s)"
             wait_for(job.result if job is not None else driver.compile, stop, what)
-            interrupted = _run_group(out, g, driver, progress, stop)
+            interrupted = _run_group(out, g, driver, progress, stop, resume=id(g) in resumed,
+                                     on_checkpoint=claim.commit if claim is not None else lambda: None)
             driver.program = None  # free the program before the next one runs
             if interrupted is not None:
                 break

@@ -7,12 +7,16 @@
     SWEEP_DIR/cells/<cell>/config.yaml   the cell's resolved config (seed=s, num_seeds=1)
     SWEEP_DIR/cells/<cell>/metrics.jsonl one row per update, as `oc-jax train` writes
     SWEEP_DIR/cells/<cell>/summary.json  status done | failed (+ error), final return, group timing
+    SWEEP_DIR/groups/<id>/cells.json     a running group's cells (one compiled program), in order
+    SWEEP_DIR/groups/<id>/checkpoints/   its mid-run checkpoints (the vmapped state), removed once
+                                         every cell of the group has its summary
 
 Every file is written atomically (`folders.write_text`); each cell folder carries a run marker.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 from pathlib import Path
@@ -86,3 +90,56 @@ def start_cell(sweep_dir: Path, cell: Cell) -> Path:
 
 def write_summary(d: Path, summary: dict[str, Any]) -> None:
     write_text(d / "summary.json", json.dumps(summary, indent=2))
+
+
+GROUPS_DIR = "groups"
+GROUP_CELLS = "cells.json"
+
+
+def group_dir(sweep_dir: Path, names: list[str]) -> Path:
+    """The folder of a group of cells run as one program: named by a hash of its cells' names."""
+    h = hashlib.sha256("\n".join(names).encode()).hexdigest()[:16]
+    return Path(sweep_dir) / GROUPS_DIR / h
+
+
+def start_group(sweep_dir: Path, cs: list[Cell]) -> Path:
+    """A fresh group folder holding the list of its cells (a cut-off one of the same cells goes)."""
+    d = group_dir(sweep_dir, [c.name for c in cs])
+    if d.exists():
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
+    write_text(d / GROUP_CELLS, json.dumps([c.name for c in cs]))
+    return d
+
+
+def group_cells(d: Path) -> list[str] | None:
+    """The cell names of group folder `d`, in program order (None: not a readable group folder)."""
+    try:
+        names = json.loads((d / GROUP_CELLS).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        return None
+    return names if group_dir(d.parent.parent, names) == d else None
+
+
+def cut_groups(sweep_dir: Path) -> list[tuple[Path, list[str]]]:
+    """The group folders of `sweep_dir` left by a cut-off run: (folder, its cell names), sorted."""
+    root = Path(sweep_dir) / GROUPS_DIR
+    if not root.is_dir():
+        return []
+    out = []
+    for d in sorted(root.iterdir()):
+        names = group_cells(d) if d.is_dir() else None
+        if names:
+            out.append((d, names))
+    return out
+
+
+def remove_group(d: Path) -> None:
+    """A finished group's folder (its checkpoints); the groups/ folder too once it is empty."""
+    shutil.rmtree(d, ignore_errors=True)
+    try:
+        d.parent.rmdir()
+    except OSError:
+        pass
