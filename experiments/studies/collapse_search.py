@@ -1,0 +1,173 @@
+"""The termination-remedy search: its sweep specs, its rule (fixed before the runs) and its table.
+
+The search (docs/options.md, "The termination-remedy search") is two built-in sweep specs,
+configs/sweeps/collapse_search_hopper.yaml and collapse_search_walker2d.yaml: per task one compiled
+program of 8 settings x 8 seeds x 299,008 env steps on MuJoCo's C engine, every grid key traced
+(eta x beta_target_duration x beta_floor; docs/algorithm.md, "Collapse remedies"):
+
+    oc-jax sweep collapse_search_hopper --out runs/collapse_search/Hopper-v5
+    oc-jax sweep collapse_search_walker2d --out runs/collapse_search/Walker2d-v5
+    python -m experiments.studies.collapse_search select runs/collapse_search
+
+Rule (`collapse_rule`), written in the specs' headers before any run:
+1. per task and setting, the final IQM over the seeds (a seed's final return: its mean
+   5000-step-binned return over the last 10 % of training, `oc_jax.report.stats`), divided by
+   the baseline's (`BASELINE`: eta 0.1, no rate prior, no floor: the agent of the committed
+   8 x 300k comparison), averaged over the tasks;
+2. a setting is *eligible* if its options are distinct (`option_search.keeps_options`: >= 2
+   options each on > 10 % of the steps and mean duration > 5 steps over the last 10 % of updates,
+   the comparison's "distinct seeds") in >= 75 % of the seeds on every task;
+3. the eligible setting with the highest mean normalised IQM wins (ties: more distinct seeds, then
+   the baseline); if none is eligible, the setting with the most distinct seeds over the tasks
+   wins (ties: the higher normalised IQM), and the table says that no setting met the constraint.
+
+`select` reads the finished sweep folders (a parent folder, or the folders themselves; every
+number comes from the cells' metrics.jsonl) and writes OUT/collapse_search.md (the table: per task
+final IQM with its 95 % bootstrap CI, distinct seeds, usage of the most used option, mean
+duration), OUT/collapse_search.json (every seed's final return and distinct flag) and prints the
+choice as the `--set` keys that reproduce it (`--remedy` of experiments/studies/options_vs_ppo.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments.studies.option_search import DISTINCT_SHARE, setting_scores
+from experiments.studies.options_vs_ppo import option_summary
+from oc_jax.report import stats
+from oc_jax.report import sweeps as sweep_report
+
+SPECS = ("collapse_search_hopper", "collapse_search_walker2d")  # configs/sweeps/<name>.yaml
+BASELINE = {"eta": 0.1, "beta_target_duration": 0.0, "beta_floor": 0.0}
+
+
+def setting_result(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """One setting on one task: `option_search.setting_scores` (final returns, IQM, distinct seeds)
+    plus the IQM's 95 % bootstrap CI and the option statistics of the last 10 % of updates."""
+    s = setting_scores(rows)
+    summary = stats.summarize(np.asarray(s["finals"], float))
+    return {**s, "iqm_lo": summary["iqm_lo"], "iqm_hi": summary["iqm_hi"],
+            "options": option_summary(rows)}
+
+
+def collapse_rule(table: dict[str, dict[str, dict[str, Any]]], baseline: str | None,
+                  share: float = DISTINCT_SHARE) -> dict[str, Any]:
+    """The rule (module docstring) on {setting label: {task: setting_result}}; `baseline` is the
+    label of `BASELINE`. Settings missing a task are left out."""
+    tasks = sorted({t for v in table.values() for t in v})
+    complete = {k: v for k, v in table.items() if all(t in v for t in tasks)}
+    norm: dict[str, float] = {}
+    for k, v in complete.items():
+        ratios = [v[t]["final_iqm"] / complete[baseline][t]["final_iqm"]
+                  if baseline in complete and complete[baseline][t]["final_iqm"] else np.nan
+                  for t in tasks]
+        norm[k] = float(np.mean(ratios))
+    distinct = {k: sum(x["keeps"] for x in v.values()) for k, v in complete.items()}
+    eligible = [k for k, v in complete.items()
+                if all(x["keeps"] >= share * len(x["seeds"]) for x in v.values())]
+
+    def by_iqm(k):  # ties: more distinct seeds, then the baseline (no change without a gain)
+        return (-np.nan_to_num(norm[k], nan=-np.inf), -distinct[k], k != baseline)
+
+    def by_distinct(k):
+        return (-distinct[k], -np.nan_to_num(norm[k], nan=-np.inf), k != baseline)
+
+    best = (min(eligible, key=by_iqm) if eligible
+            else min(complete, key=by_distinct) if complete else None)
+    return {"tasks": tasks, "settings": table, "normalised_iqm": norm, "distinct": distinct,
+            "baseline": baseline, "eligible": eligible, "best": best,
+            "rule_fallback": not eligible, "distinct_share": share}
+
+
+def sweep_dirs(paths: list[Path]) -> list[Path]:
+    """Sweep folders: each path itself if it is one, else its sub-folders that are."""
+    from oc_jax.run import sweep as sw
+
+    return [q for d in paths for q in ([d] if (d / sw.SWEEP_FILE).is_file()
+                                       else sorted(x for x in d.iterdir() if (x / sw.SWEEP_FILE).is_file()))]
+
+
+def baseline_label(grid: dict[str, list[Any]]) -> str:
+    """The setting label (`sweep_spec.setting_label`) of BASELINE in a spec's grid order."""
+    from oc_jax.run.sweep_spec import setting_label
+
+    return setting_label({k: BASELINE[k] for k in grid if k in BASELINE})
+
+
+def select(dirs: list[Path]) -> dict[str, Any]:
+    """The rule over finished sweep folders (one per task; a task's env names it)."""
+    from oc_jax.run import sweep as sw
+
+    table: dict[str, dict[str, dict[str, Any]]] = {}
+    base = None
+    for d in dirs:
+        spec = sw.read_spec(d)
+        base = baseline_label(spec.grid)
+        for label, rows in sweep_report.curves(d).items():
+            if rows:
+                table.setdefault(label, {})[spec.base["env"]] = setting_result(rows)
+    return collapse_rule(table, base)
+
+
+def overrides(label: str) -> list[str]:
+    """A setting label 'k=v, k=v' as KEY=VALUE strings."""
+    return [kv.strip() for kv in label.split(",")] if label and label != "base" else []
+
+
+def write_table(out: Path, sel: dict[str, Any]) -> str:
+    """OUT/collapse_search.md and .json; returns the markdown."""
+    head = " | ".join(f"{t}: final IQM [95 % CI] | distinct | top usage | duration" for t in sel["tasks"])
+    lines = [f"| setting | IQM / baseline (mean over tasks) | {head} |",
+             "|---|---|" + "---|---|---|---|" * len(sel["tasks"])]
+    for k in sorted(sel["normalised_iqm"], key=lambda k: (-np.nan_to_num(sel["normalised_iqm"][k],
+                                                                           nan=-np.inf), k)):
+        cells = []
+        for t in sel["tasks"]:
+            v = sel["settings"][k][t]
+            o = v.get("options") or {}
+            usage = (o.get("usage") or [np.nan])[0]
+            cells.append(f"{v['final_iqm']:.0f} [{v['iqm_lo']:.0f}, {v['iqm_hi']:.0f}] | "
+                         f"{v['keeps']}/{len(v['seeds'])} | {usage:.2f} | {o.get('duration', np.nan):.1f}")
+        mark = " **(selected)**" if k == sel["best"] else ""
+        mark += " (baseline)" if k == sel["baseline"] else ""
+        lines.append(f"| {k}{mark} | {sel['normalised_iqm'][k]:.3f} | " + " | ".join(cells) + " |")
+    if sel["rule_fallback"]:
+        lines.append(f"\nNo setting had distinct options in >= {sel['distinct_share']:.0%} of the seeds "
+                     "on every task; the setting with the most distinct seeds is selected.")
+    if sel["best"] is not None:
+        lines.append(f"\nSelected: `{' '.join(overrides(sel['best']))}`")
+    md = "\n".join(lines) + "\n"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "collapse_search.md").write_text(md)
+    (out / "collapse_search.json").write_text(json.dumps(sel, indent=1, default=float) + "\n")
+    return md
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("select", help="apply the rule to finished sweep folders and write the table")
+    s.add_argument("dirs", nargs="+", type=Path, help="the search folder, or its sweep folders")
+    s.add_argument("--out", type=Path, help="where the table goes (default: the search folder)")
+    a = p.parse_args(argv)
+    missing = [d for d in a.dirs if not d.is_dir()]
+    if missing:
+        print(f"collapse_search: dirs: '{missing[0]}' is not a folder", file=sys.stderr)
+        return 2
+    dirs = sweep_dirs(a.dirs)
+    if not dirs:
+        print(f"collapse_search: dirs: no sweep folder in {' '.join(map(str, a.dirs))}", file=sys.stderr)
+        return 2
+    out = a.out or (a.dirs[0] if len(a.dirs) == 1 and dirs != a.dirs else dirs[0].parent)
+    print(write_table(out, select(dirs)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

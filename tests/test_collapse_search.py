@@ -1,0 +1,80 @@
+"""experiments/studies/collapse_search.py: the termination-remedy search's specs, rule and table."""
+
+import json
+
+import numpy as np
+import pytest
+
+from experiments.studies import collapse_search as cs
+from oc_jax.core.config import FIELD_KINDS
+from oc_jax.run import sweep_spec
+
+
+def _rows(seed, usage, duration, n=20, ret=1.0):
+    return [{"seed": seed, "env_steps": 5000 * (i + 1), "episode_return": ret * i, "episodes": 1,
+             "option_usage": usage, "option_duration": duration} for i in range(n)]
+
+
+@pytest.mark.parametrize("name", cs.SPECS)
+def test_the_search_specs_are_one_program_of_traced_settings_with_the_baseline(name):
+    spec = sweep_spec.make_spec(name)
+    cells = sweep_spec.cells(spec)
+    assert len(sweep_spec.groups(cells)) == 1  # every grid key traced: one compiled program
+    assert all(FIELD_KINDS[k] == "traced" for k in spec.grid)
+    assert len(spec.seeds) == 8 and spec.base["total_steps"] == 299_008 and spec.note is None
+    assert spec.base["physics"] == "auto" and spec.base["num_options"] == 2
+    labels = {sweep_spec.setting_label(c.setting) for c in cells}
+    assert len(labels) == 8 and cs.baseline_label(spec.grid) in labels
+
+
+def _result(finals, keeps):
+    n = len(finals)
+    return {"final_iqm": float(np.mean(sorted(finals)[n // 4: n - n // 4])), "keeps": keeps,
+            "seeds": list(range(n)), "finals": finals}
+
+
+def test_rule_normalises_by_the_baseline_and_requires_distinct_options_on_every_task():
+    base, a, b = "eta=0.1, x=0", "eta=0.0, x=0", "eta=0.0, x=1"
+    table = {
+        base: {"H": _result([100.0] * 8, 4), "W": _result([200.0] * 8, 4)},
+        a: {"H": _result([300.0] * 8, 8), "W": _result([300.0] * 8, 5)},  # best IQM, 5/8 on W
+        b: {"H": _result([120.0] * 8, 6), "W": _result([220.0] * 8, 7)},  # eligible
+    }
+    sel = cs.collapse_rule(table, base)
+    assert abs(sel["normalised_iqm"][a] - (3.0 + 1.5) / 2) < 1e-12
+    assert sel["eligible"] == [b] and sel["best"] == b and not sel["rule_fallback"]
+    table[b]["W"]["keeps"] = 5  # now nobody is eligible: the most distinct seeds wins
+    sel = cs.collapse_rule(table, base)
+    assert sel["rule_fallback"] and sel["best"] == a  # 13 distinct seeds against 11 and 8
+    table[a]["W"]["keeps"] = 3  # a tie on distinct seeds (11): the higher normalised IQM
+    assert cs.collapse_rule(table, base)["best"] == a
+
+
+def test_rule_ties_go_to_more_distinct_seeds_then_the_baseline():
+    base, a = "eta=0.1", "eta=0.0"
+    table = {base: {"H": _result([100.0] * 8, 6)}, a: {"H": _result([100.0] * 8, 6)}}
+    assert cs.collapse_rule(table, base)["best"] == base
+    table[a]["H"]["keeps"] = 7
+    assert cs.collapse_rule(table, base)["best"] == a
+
+
+def test_setting_result_and_table_from_per_seed_rows(tmp_path):
+    rows = (_rows(0, [0.6, 0.4], 12.0) + _rows(1, [0.97, 0.03], 40.0, ret=2.0)
+            + _rows(2, [0.5, 0.5], 3.0, ret=3.0))
+    r = cs.setting_result(rows)
+    assert r["keeps"] == 1 and r["seeds"] == [0, 1, 2]  # seed 1 one option, seed 2 too short
+    assert r["iqm_lo"] <= r["final_iqm"] <= r["iqm_hi"]
+    np.testing.assert_allclose(r["options"]["usage"][0], np.mean([0.6, 0.97, 0.5]))
+    table = {"eta=0.1, beta_floor=0.0": {"Hopper-v5": r}, "eta=0.0, beta_floor=0.05": {"Hopper-v5": r}}
+    sel = cs.collapse_rule(table, "eta=0.1, beta_floor=0.0")
+    md = cs.write_table(tmp_path, sel)
+    assert "(baseline)" in md and "**(selected)**" in md and "No setting had distinct" in md
+    assert "Selected: `eta=0.1 beta_floor=0.0`" in md  # a tie: the baseline
+    assert json.loads((tmp_path / "collapse_search.json").read_text())["best"] == sel["best"]
+
+
+def test_select_rejects_a_missing_folder_with_status_2(tmp_path, capsys):
+    assert cs.main(["select", str(tmp_path / "nope")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "dirs" in err[0]
+    assert cs.main(["select", str(tmp_path)]) == 2  # a folder without sweeps
