@@ -67,18 +67,23 @@ else
   SEEDS=32; TINY=(); SWEEP_SEEDS=(1 8 32 128 256); RATIO_ENVS=(1024 4096); AGENTS=256
 fi
 
+# The GPU layout of each task (the specs take the configs' CPU layout, 8 x 625): fewer sequential
+# MJX steps, the same 5000 samples per update; a program of its own, so its numbers are its own.
+declare -A GPU_ENVS=([inverted_pendulum]=100 [walker2d]=250)
+
 fig1_task() {  # fig1_task ROWS DIR TASK NOTE [ENV...]: one task's packed sweep, then its row in ROWS
   local rows=$1 dir=$2 task=$3 note=$4; shift 4
-  local s0 s1
+  local s0 s1 envs=${GPU_ENVS[$3]} layout=()
+  [ ${#TINY[@]} -eq 0 ] && layout=(num_envs="$envs")  # tiny: TINY's own layout
   s0=$(date +%s.%N)
   env "$@" python3 -m oc_jax sweep "configs/sweeps/figure1_${task}.yaml" --seeds "$SEEDS" --no-progress \
-    --out "$dir/$task" --set "${TINY[@]}" checkpoint_every=0
+    --out "$dir/$task" --set "${layout[@]}" "${TINY[@]}" checkpoint_every=0
   s1=$(date +%s.%N)
   row "$rows" task="$task" seeds_per_count="$SEEDS" option_counts=1/2/4 \
     wall_s="$(python3 -c "print(round($s1 - $s0, 1))")" \
     compile_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$dir/$task/cells.csv'))); print(max(float(x['compile_seconds'] or 0) for x in r))")" \
     train_s="$(python3 -c "import csv; r = list(csv.DictReader(open('$dir/$task/cells.csv'))); print(max(float(x['train_seconds'] or 0) for x in r))")" \
-    cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS$note"
+    cmd="oc-jax sweep configs/sweeps/figure1_${task}.yaml --seeds $SEEDS --set num_envs=$envs$note"
 }
 
 case "$PART" in
