@@ -1,9 +1,13 @@
 """experiments/studies/collapse_search.py: the termination-remedy search's specs, rule and table."""
 
 import json
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from experiments.studies import collapse_search as cs
 from oc_jax.core.config import FIELD_KINDS
@@ -78,3 +82,25 @@ def test_select_rejects_a_missing_folder_with_status_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "dirs" in err[0]
     assert cs.main(["select", str(tmp_path)]) == 2  # a folder without sweeps
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.sampled_from([0.0, 0.1, 0.01]), st.sampled_from([0.0, 10.0, 25.5]),
+       st.sampled_from([0.0, 0.05]), st.booleans())
+def test_the_prepared_config_is_the_shipped_one_with_the_choice(eta, duration, floor, anneal):
+    from oc_jax.core.config import load, to_dict
+
+    keys = {**{k: to_dict(load(cs.SHIPPED))[k] for k in cs.OPTION_KEYS}, "eta": eta,
+            "beta_target_duration": duration, "beta_floor": floor, "anneal_eta": anneal,
+            "option_ent_floor": 0.4}
+    change = cs.config_change(cs.SHIPPED, keys)
+    assert "option_policy" not in change and change["option_ent_floor"] == 0.4  # only what differs
+    text = cs.shipped_config_text(cs.SHIPPED.read_text(), change, "the pick")
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "oc_mujoco.yaml"
+        path.write_text(text)
+        got = to_dict(load(path))
+    assert got == {**to_dict(load(cs.SHIPPED)), **keys}
+    shipped = cs.SHIPPED.read_text().splitlines()
+    assert [ln for ln in shipped if ln.startswith("#")] == [ln for ln in text.splitlines()
+                                                          if ln.startswith("#") and ln != "# the pick"]

@@ -26,6 +26,8 @@ number comes from the cells' metrics.jsonl) and writes OUT/collapse_search.md (t
 final IQM with its 95 % bootstrap CI, distinct seeds, usage of the most used option, mean
 duration), OUT/collapse_search.json (every seed's final return and distinct flag) and prints the
 choice as the `--set` keys that reproduce it (`--remedy` of experiments/studies/options_vs_ppo.py).
+With `--config-out PATH` it also writes configs/oc_mujoco.yaml with the choice's option keys to
+PATH, a new file (the shipped config keeps its name when PATH replaces it; docs/options.md).
 """
 
 from __future__ import annotations
@@ -149,13 +151,66 @@ def write_table(out: Path, sel: dict[str, Any]) -> str:
     return md
 
 
+OPTION_KEYS = ("option_policy", "option_ent_coef", "deliberation_cost", "diversity_coef", "option_ent_floor",
+               "option_ent_floor_coef", "interest", "anneal_eta", "eta", "beta_target_duration",
+               "beta_floor", "beta_reg_coef")  # what the search fixes or searches in the option agent
+SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "oc_mujoco.yaml"
+
+
+def chosen_keys(sweep_dir: Path, label: str) -> dict[str, Any]:
+    """The option keys (`OPTION_KEYS`) of the selected setting's cells in one search folder."""
+    from oc_jax.core.config import to_dict
+    from oc_jax.run import sweep as sw
+    from oc_jax.run.sweep_spec import cells, setting_label
+
+    cell = next(c for c in cells(sw.read_spec(sweep_dir)) if setting_label(c.setting) == label)
+    d = to_dict(cell.config)
+    return {k: d[k] for k in OPTION_KEYS}
+
+
+def config_change(shipped: Path, keys: dict[str, Any]) -> dict[str, Any]:
+    """The keys whose value differs from what `shipped` (a config file) resolves to."""
+    from oc_jax.core.config import load, to_dict
+
+    now = to_dict(load(shipped))
+    return {k: v for k, v in keys.items() if now[k] != v}
+
+
+def _yaml_value(v: Any) -> str:
+    import yaml
+
+    return yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
+
+
+def shipped_config_text(text: str, keys: dict[str, Any], note: str) -> str:
+    """`text` (a config YAML's lines) with each top-level `key: value` line of `keys` replaced in
+    place (its comment kept), the keys it lacks appended after `note` (a comment line)."""
+    lines, seen = text.splitlines(), set()
+    for i, line in enumerate(lines):
+        k = line.split(":", 1)[0].strip()
+        if k in keys and not line.startswith((" ", "#")):
+            comment = line[line.index("#"):] if "#" in line else ""
+            lines[i] = f"{k}: {_yaml_value(keys[k])}" + (f"  {comment}" if comment else "")
+            seen.add(k)
+    rest = [k for k in keys if k not in seen]
+    if rest:
+        lines += [f"# {note}"] + [f"{k}: {_yaml_value(keys[k])}" for k in rest]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
     s = sub.add_parser("select", help="apply the rule to finished sweep folders and write the table")
     s.add_argument("dirs", nargs="+", type=Path, help="the search folder, or its sweep folders")
     s.add_argument("--out", type=Path, help="where the table goes (default: the search folder)")
+    s.add_argument("--config-out", type=Path, metavar="PATH",
+                   help="also write configs/oc_mujoco.yaml with the selected setting's option keys to "
+                        "PATH (a new file; the shipped config itself is never touched)")
     a = p.parse_args(argv)
+    if a.config_out is not None and a.config_out.exists():
+        print(f"collapse_search: --config-out: '{a.config_out}' exists (a new file only)", file=sys.stderr)
+        return 2
     missing = [d for d in a.dirs if not d.is_dir()]
     if missing:
         print(f"collapse_search: dirs: '{missing[0]}' is not a folder", file=sys.stderr)
@@ -165,7 +220,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"collapse_search: dirs: no sweep folder in {' '.join(map(str, a.dirs))}", file=sys.stderr)
         return 2
     out = a.out or (a.dirs[0] if len(a.dirs) == 1 and dirs != a.dirs else dirs[0].parent)
-    print(write_table(out, select(dirs)))
+    sel = select(dirs)
+    print(write_table(out, sel))
+    if a.config_out is not None and sel["best"] is not None:
+        change = config_change(SHIPPED, chosen_keys(dirs[0], sel["best"]))
+        a.config_out.write_text(shipped_config_text(
+            SHIPPED.read_text(), change, "the termination-remedy search's pick (docs/options.md)"))
+        print(f"collapse_search: {a.config_out}: oc_mujoco with "
+              f"{' '.join(f'{k}={v}' for k, v in change.items()) or 'no change'}")
     return 0
 
 
