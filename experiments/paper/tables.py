@@ -1,0 +1,843 @@
+"""Every generated results table of README.md and docs/, written from the committed data.
+
+A doc holds a generated table between two markers, `<!-- table:NAME -->` and `<!-- /table:NAME -->`;
+`python -m experiments.paper.tables` rewrites what lies between them from `TABLES[NAME]()`, and
+`--check` writes nothing and exits 1 naming every table whose text differs (tests/test_results_tables.py
+runs it byte for byte). Each table function reads only files under experiments/results/: per-seed
+finals (`figureK_seeds.csv`, `ablation.json`, `options_vs_ppo.json`, `remedies.json`) and, for the
+hardware, jax version, task and physics, the fields each run recorded (a cell's `summary.json` and
+`config.yaml`, a figure's or script's timing file). A field a run did not record is printed as "not
+recorded"; nothing about a machine is typed here.
+
+Statistics are `oc_jax.report.stats`: a seed's final return is its mean binned return over the last
+10 % of training, then the mean or IQM over seeds with a 95 % percentile bootstrap CI. Seeds are
+sorted numerically before the bootstrap (the resamples index the seeds in that order). CI ends
+carry Monte-Carlo noise: measured on Figure 1's committed 16-seed cells (H100 run, mean and IQM,
+10 resample seeds), one end's standard deviation is 1.3 % of the interval's width (median; at most
+2.5 %) at stats' 2000 resamples and 0.34 % (at most 1.4 %) at 20,000, and reordering the seeds
+moves an end as much as changing the resample seed does. So every CI here uses `N_RESAMPLES` =
+20,000, drawn with `DRAWS` = 8 resample seeds (0-7): an end is the median of its 8 draws, printed to
+the finest decimal place (never finer than the point estimate) whose unit exceeds the spread of the
+8 draws. Another resample seed or seed order moves a printed end by at most about one unit of its
+last digit; the digits beyond it, which the bootstrap does not fix, are not printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import difflib
+import json
+import re
+import sys
+from collections import defaultdict
+from collections.abc import Callable
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from oc_jax.report import stats
+
+REPO = Path(__file__).resolve().parents[2]
+RES = REPO / "experiments" / "results"
+DOCS = ("README.md", "docs/results.md", "docs/options.md", "docs/benchmarks.md")
+N_RESAMPLES = 20_000
+DRAWS = 8
+NOT_RECORDED = "not recorded"
+MINUS = "\u2212"
+REGION = re.compile(r"(<!-- table:([\w-]+) -->\n)(.*?)(<!-- /table:\2 -->)", re.S)
+
+TABLES: dict[str, Callable[[], str]] = {}
+
+
+def table(fn: Callable[[], str]) -> Callable[[], str]:
+    TABLES[fn.__name__] = fn
+    return fn
+
+
+# ---------------------------------------------------------------------------------------- numbers
+
+
+def num(v: float, d: int = 1) -> str:
+    """v with d decimals (d < 0: rounded to 10^-d), the minus sign as U+2212."""
+    if v is None or not np.isfinite(v):
+        return "n/a"
+    s = f"{round(float(v), d):.{max(d, 0)}f}"
+    return s.replace("-", MINUS) if s.lstrip("-").strip("0.") else s.lstrip("-")
+
+
+def seed_key(s: Any) -> tuple:
+    """Numeric order for seed ids: 2 < 10; 'run/3' sorts by its prefix, then 3."""
+    parts = re.split(r"(\d+)", str(s))
+    return tuple(int(p) if p.isdigit() else p for p in parts)
+
+
+def _stat_fn(stat: str):
+    return np.mean if stat == "mean" else (lambda a, axis=0: stats.iqm(a, axis=axis))
+
+
+@cache
+def _draws(finals: tuple[float, ...], stat: str) -> np.ndarray:
+    """[DRAWS, 2] bootstrap CI ends of `stat` over the finals, one row per resample seed."""
+    x = np.asarray(finals, dtype=float)[:, None]
+    return np.array(
+        [
+            [float(e[0]) for e in stats.bootstrap_ci(x, _stat_fn(stat), n_resamples=N_RESAMPLES, seed=r)]
+            for r in range(DRAWS)
+        ]
+    )
+
+
+def stable_end(draws: np.ndarray, d: int) -> str:
+    """One CI end from its DRAWS resample seeds: their median, printed at the finest place (at most
+    d decimals) whose unit exceeds the draws' spread (max - min)."""
+    spread = float(np.ptp(draws))
+    dd = d
+    while dd > -5 and 10.0**-dd <= spread:
+        dd -= 1
+    return num(float(np.median(draws)), dd)
+
+
+def point(finals: list[float], stat: str = "mean") -> float:
+    x = np.asarray(finals, dtype=float)
+    return float(np.mean(x)) if stat == "mean" else float(stats.iqm(x))
+
+
+def ci(finals: list[float], stat: str = "mean", d: int = 1) -> str:
+    """'m [lo, hi]' of per-seed finals (already in numeric seed order); n < 2: 'm'."""
+    x = tuple(float(v) for v in finals)
+    m = num(point(list(x), stat), d)
+    if len(x) < 2:
+        return m
+    dr = _draws(x, stat)
+    return f"{m} [{stable_end(dr[:, 0], d)}, {stable_end(dr[:, 1], d)}]"
+
+
+# ------------------------------------------------------------------------------------ recorded data
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    import yaml
+
+    return yaml.safe_load(path.read_text()) if path.is_file() else {}
+
+
+@cache
+def seeds_csv(path: Path) -> dict[tuple[str, str], tuple[list[str], np.ndarray]]:
+    """figureK_seeds.csv -> {(task, curve): (seed ids in numeric order, binned returns [seeds, bins])}."""
+    by: dict = defaultdict(lambda: defaultdict(dict))
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            v = float(r["return"]) if r["return"] not in ("", "nan") else np.nan
+            by[(r["task"], r["curve"])][r["seed"]][int(r["env_steps"])] = v
+    out = {}
+    for k, seeds in by.items():
+        steps = sorted(next(iter(seeds.values())))
+        order = sorted(seeds, key=seed_key)
+        out[k] = order, np.array([[seeds[s].get(t, np.nan) for t in steps] for s in order])
+    return out
+
+
+def finals_of(path: Path, task: str, curve: str) -> list[float]:
+    _, y = seeds_csv(path)[(task, curve)]
+    return [float(v) for v in stats.final_returns(y)]
+
+
+def curve_at(path: Path, task: str, curve: str, step: int) -> float:
+    """The mean over seeds of the binned return in the bin ending at `step`."""
+    seeds, y = seeds_csv(path)[(task, curve)]
+    return float(np.mean(y[:, step // stats.BIN_STEPS - 1]))
+
+
+def describe(summary: dict[str, Any]) -> str:
+    """A cell's or run's recorded hardware and jax version, in words ('not recorded' for gaps)."""
+    rec = next(
+        (summary[k] for k in ("provenance", "hardware", "machine") if isinstance(summary.get(k), dict)),
+        summary,
+    )
+    versions = rec.get("versions") or {}
+    jax_v = versions.get("jax") or rec.get("jax")
+    acc = rec.get("accelerator") or rec.get("device_kind")
+    cpu = rec.get("cpu") if isinstance(rec.get("cpu"), dict) else None
+    device = str(summary.get("device", ""))
+    if acc and acc != "cpu":
+        where = str(acc)
+    elif cpu:
+        where = f"{cpu.get('model', 'CPU')} ({cpu.get('cores', '?')} cores, {cpu.get('vector') or 'no SIMD'})"
+    elif device.startswith("cpu"):
+        where = f"CPU (model {NOT_RECORDED})"
+    elif device.startswith(("cuda", "gpu")):
+        where = f"GPU (model {NOT_RECORDED})"
+    else:
+        where = f"device {NOT_RECORDED}"
+    libs = [f"jax {jax_v}" if jax_v else f"jax {NOT_RECORDED}"]
+    if versions.get("mujoco"):
+        libs.append(f"mujoco {versions['mujoco']}")
+    return ", ".join([where, *libs])
+
+
+def cells_of(sweep_dir: Path) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """[(summary.json, config.yaml)] of a sweep folder's cells, or of a run folder itself."""
+    dirs = sorted((sweep_dir / "cells").glob("*")) if (sweep_dir / "cells").is_dir() else [sweep_dir]
+    out = []
+    for d in dirs:
+        s = d / "summary.json"
+        if s.is_file():
+            out.append((json.loads(s.read_text()), _read_yaml(d / "config.yaml")))
+    return out
+
+
+def recorded(items: list[str]) -> str:
+    """Distinct recorded values in first-seen order, joined by ' / '."""
+    return " / ".join(dict.fromkeys(items)) or NOT_RECORDED
+
+
+def sweep_hardware(sweep_dir: Path) -> str:
+    return recorded([describe(s) for s, _ in cells_of(sweep_dir)])
+
+
+def sweep_task(sweep_dir: Path) -> str:
+    """The env and physics the cells recorded, e.g. 'InvertedPendulum-v5, physics auto'."""
+    out = []
+    for s, c in cells_of(sweep_dir):
+        env = s.get("env") or c.get("env") or NOT_RECORDED
+        phys = s.get("physics") or c.get("physics")
+        out.append(
+            f"{env}, physics {phys}" if phys else f"`{env}` (brax port)" if env in BRAX_PORTS else str(env)
+        )
+    return recorded(out)
+
+
+BRAX_PORTS = ("inverted_pendulum", "walker2d", "hopper", "halfcheetah", "ant", "humanoid")
+
+
+def timing_hardware(path: Path, task: str | None = None) -> str:
+    """The `hardware` field of a figure's timing json (per task or for all), its first clause."""
+    h = json.loads(path.read_text()).get("hardware") if path.is_file() else None
+    if isinstance(h, dict):
+        h = h.get(task)
+    if not h:
+        return NOT_RECORDED
+    return re.split(r"[;:]|, program", h)[0].strip()
+
+
+# -------------------------------------------------------------------------------- Figure 1, H200
+
+H200 = RES / "figure1_gpu_h200"
+
+
+def _h200_final(task: str, curve: str) -> dict[str, str]:
+    with open(H200 / "figure1_final.csv") as f:
+        return next(r for r in csv.DictReader(f) if (r["task"], r["curve"]) == (task, curve))
+
+
+def _h200_curve(task: str, curve: str) -> dict[int, tuple[float, float, float]]:
+    with open(H200 / "figure1_curves.csv") as f:
+        return {
+            int(r["env_steps"]): (float(r["mean"]), float(r["ci_low"]), float(r["ci_high"]))
+            for r in csv.DictReader(f)
+            if (r["task"], r["curve"]) == (task, curve)
+        }
+
+
+def _summary_ci(r: dict[str, str], stat: str) -> str:
+    """A CI as the run's own summary (figure1_final.csv) printed it: per-seed finals not kept."""
+    return f"{num(float(r[stat]))} [{num(float(r[stat + '_lo']))}, {num(float(r[stat + '_hi']))}]"
+
+
+def _h200_timing() -> list[dict[str, Any]]:
+    return [json.loads(ln) for ln in (H200 / "timing.jsonl").read_text().splitlines() if ln.strip()]
+
+
+def h200_hardware() -> str:
+    rows = _h200_timing()
+    return recorded([describe(r) for r in rows])
+
+
+@table
+def figure1_h200_timing() -> str:
+    lines = [
+        "| task | program | wall s (compile incl.) | compile s | train s | hardware (recorded) |",
+        "|---|---|---:|---:|---:|---|",
+    ]
+    for r in _h200_timing():
+        n = int(r["seeds_per_count"])
+        k = len(str(r["option_counts"]).split("/"))
+        lines.append(
+            f"| `{r['task']}` (brax port) | {k} option counts x {n} seeds x 500k | {r['wall_s']:.1f} | "
+            f"{r['compile_s']:.1f} | {r['train_s']:.1f} | {describe(r)} |"
+        )
+    q = json.loads((H200 / "quadx_timing.json").read_text())
+    p = q["quadx_waypoints_programs"][0]
+    dev = (H200 / "device.txt").read_text().split()
+    hw = f"{' '.join(dev[2:])}, jax {dev[0]}" if len(dev) >= 3 else NOT_RECORDED
+    lines.append(
+        f"| QuadX-Waypoints (twin) | {len(q['quadx_waypoints_programs'])} option counts x "
+        f"{int(p['runs']) // len(q['quadx_waypoints_programs'])} seeds x 1.5M | "
+        f"{q['quadx_waypoints'][0]['wall_seconds']:.1f} | {float(p['compile_seconds']):.1f} | "
+        f"{float(p['train_seconds']):.1f} | {hw} |"
+    )
+    return "\n".join(lines)
+
+
+@table
+def figure1_h200() -> str:
+    lines = [
+        "| task | options | seeds | final return, mean [95 % CI] | IQM [95 % CI] "
+        "| mean at 100k / 250k steps |",
+        "|---|---|---|---|---|---|",
+    ]
+    for task in ("inverted_pendulum", "walker2d"):
+        for k, c in (("1", "1 option"), ("2", "2 options"), ("4", "4 options")):
+            r, cur = _h200_final(task, c), _h200_curve(task, c)
+            lines.append(
+                f"| `{task}` | {k} | {r['n']} | {_summary_ci(r, 'mean')} | {_summary_ci(r, 'iqm')} | "
+                f"{num(cur[100_000][0], 0)} / {num(cur[250_000][0], 0)} |"
+            )
+    return "\n".join(lines)
+
+
+@table
+def figure1_h200_quadx() -> str:
+    lines = [
+        "| options | seeds | final (last 10 %) | IQM (final) | 500k | 1M | 1.5M (last bin) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k, c in (("1", "1 option"), ("2", "2 options")):
+        r, cur = _h200_final("quadx_waypoints", c), _h200_curve("quadx_waypoints", c)
+        last = max(cur)
+        at = [f"{num(cur[s][0])} [{num(cur[s][1])}, {num(cur[s][2])}]" for s in (500_000, 1_000_000, last)]
+        lines.append(
+            f"| {k} | {r['n']} | {_summary_ci(r, 'mean')} | {_summary_ci(r, 'iqm')} | {' | '.join(at)} |"
+        )
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- Figures 1 and 2, H100 era
+
+FIGS = RES / "figures"
+
+
+def _below(finals: list[float], threshold: float = 900.0) -> str:
+    return str(int(np.sum(np.asarray(finals) < threshold)))
+
+
+@table
+def figures_brax_ports() -> str:
+    f1, f2 = FIGS / "figure1_seeds.csv", FIGS / "figure2_seeds.csv"
+    lines = [
+        "| task | agent | seeds | final return, mean [95 % CI] | IQM [95 % CI] | mean at 100k / 200k steps "
+        "| seeds ending < 900 | hardware (recorded) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    rows = [
+        (
+            f1,
+            task,
+            c,
+            f"{c.split()[0]} option{'s' if c[0] != '1' else ''}",
+            FIGS / "figure1" / task,
+            sweep_hardware(FIGS / "figure1" / task),
+        )
+        for task in ("inverted_pendulum", "walker2d")
+        for c in ("1 option", "2 options", "4 options")
+    ]
+    for task in ("inverted_pendulum", "walker2d"):
+        rows.append(
+            (
+                f2,
+                task,
+                "ours: PPO",
+                "our PPO (Figure 2)",
+                FIGS / "figure2" / task,
+                f"{timing_hardware(FIGS / 'figure2_timing.json', task)}; cells: "
+                f"{sweep_hardware(FIGS / 'figure2' / task)}",
+            )
+        )
+        sb3 = FIGS / "figure2" / "sb3" / task
+        rows.append(
+            (
+                f2,
+                task,
+                "SB3 PPO",
+                "SB3 PPO (Figure 2)",
+                None,
+                recorded(
+                    [
+                        f"{s.get('env')}, {s.get('device', NOT_RECORDED)}"
+                        for s, _ in (cells_of(d)[0] for d in sorted(sb3.glob("seed=*")))
+                    ]
+                ),
+            )
+        )
+    for path, task, c, label, sweep, hw in rows:
+        fin = finals_of(path, task, c)
+        pend = task == "inverted_pendulum"
+        name = f"`{task}` (brax port)" if sweep is not None else task
+        lines.append(
+            f"| {name} | {label} | {len(fin)} | {ci(fin)} | {ci(fin, 'iqm')} | "
+            f"{num(curve_at(path, task, c, 100_000), 0)} / {num(curve_at(path, task, c, 200_000), 0)} | "
+            f"{_below(fin) if pend else ''} | {hw} |"
+        )
+    return "\n".join(lines)
+
+
+@table
+def figure2_quadx() -> str:
+    f2 = FIGS / "figure2_seeds.csv"
+    lines = [
+        "| task | agent | seeds | final return, mean [95 % CI] | IQM [95 % CI] | mean at 100k / 200k steps "
+        "| hardware (recorded) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    twin = FIGS / "figure2" / "quadx_waypoints_twin_ppo"
+    for c, label, hw in (
+        (
+            "ours: PPO",
+            "our PPO on the twin (Figure 2)",
+            f"{timing_hardware(FIGS / 'figure2_timing.json', 'quadx_waypoints')}; run: "
+            f"{sweep_hardware(twin)}",
+        ),
+        ("ours: PPO (PyFlyt)", "our PPO on PyFlyt", sweep_hardware(RES / "quadx_waypoints_ppo")),
+    ):
+        fin = finals_of(f2, "quadx_waypoints", c)
+        lines.append(
+            f"| QuadX-Waypoints | {label} | {len(fin)} | {ci(fin)} | {ci(fin, 'iqm')} | "
+            f"{num(curve_at(f2, 'quadx_waypoints', c, 100_000), 0)} / "
+            f"{num(curve_at(f2, 'quadx_waypoints', c, 200_000), 0)} | {hw} |"
+        )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- Figure 1 --small
+
+SMALL = RES / "figures_small"
+
+
+@table
+def figure1_small() -> str:
+    path = SMALL / "figure1_seeds.csv"
+    lines = [
+        "| task (recorded) | curve | seeds | final return, mean [95 % CI] | hardware (recorded) |",
+        "|---|---|---|---|---|",
+    ]
+    hw = timing_hardware(SMALL / "figure1_timing.json")
+    for task, curves in (
+        ("inverted_pendulum", ("1 option", "2 options", "4 options")),
+        ("walker2d", ("1 option", "2 options", "4 options")),
+        ("quadx_waypoints", ("1 option", "2 options")),
+    ):
+        sweep = SMALL / "figure1" / task
+        fins = [finals_of(path, task, c) for c in curves]
+        cells = " / ".join(ci(f) for f in fins)
+        lines.append(
+            f"| {sweep_task(sweep)} | {' / '.join(c.split()[0] for c in curves)} options | "
+            f"{recorded([str(len(f)) for f in fins])} | {cells} | {hw}; cells: {sweep_hardware(sweep)} |"
+        )
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------------------- ablation
+
+ABL = RES / "ablation_walker2d_h100"
+
+
+@table
+def ablation() -> str:
+    a = json.loads((ABL / "ablation.json").read_text())
+    names = {
+        "PPO": "PPO (`configs/ppo_walker2d.yaml` at 256 × 8)",
+        "paper OC": "paper OC (one-step Q_U, ε-greedy, lr 1e-4)",
+        "+ GAE(0.95)": "+ GAE(0.95), option-aware",
+        "+ obs norm": "+ observation normalisation",
+        "+ reward norm": "+ reward scaling",
+        "+ adv norm": "+ advantage standardisation",
+        "+ value clip": "+ clipped value loss, vf 0.5",
+        "+ global clip, anneal": "+ global grad clip, lr annealing (every PPO technique)",
+        "+ softmax PoO": "+ softmax policy over options (PPOC) instead of ε-greedy",
+    }
+    bold = {"PPO", "+ global clip, anneal"}
+    lines = [
+        f"| row ({a['env']}, {a['seeds']} seeds, {a['device']}, jax {a.get('jax', NOT_RECORDED)}) "
+        "| final return, mean [95 % CI] | IQM [95 % CI] |",
+        "|---|---|---|",
+    ]
+    for r in a["rows"]:
+        m = ci(r["final"], "mean", 0)
+        if r["label"] in bold:
+            head, _, rest = m.partition(" ")
+            m = f"**{head}** {rest}"
+        lines.append(f"| {names.get(r['label'], r['label'])} | {m} | {ci(r['final'], 'iqm', 0)} |")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------------ options against PPO
+
+OVP, OVP_CPU = RES / "options_vs_ppo", RES / "options_vs_ppo_cpu"
+
+
+def _agents(folder: Path, task: str) -> dict[str, dict[str, Any]]:
+    return json.loads((folder / "options_vs_ppo.json").read_text())[task]["agents"]
+
+
+def agent_finals(a: dict[str, Any]) -> list[float]:
+    """An agent's per-seed finals in numeric seed order."""
+    seeds = a.get("seeds") or list(range(len(a["final"])))
+    return [f for _, f in sorted(zip(seeds, a["final"]), key=lambda t: seed_key(t[0]))]
+
+
+def poi(x: list[float], y: list[float]) -> str:
+    """P(X > Y) [95 % CI] (options_vs_ppo's definition and bootstrap) at N_RESAMPLES, stable digits."""
+    from experiments.studies.options_vs_ppo import poi_ci, probability_of_improvement
+
+    xa, ya = np.asarray(x), np.asarray(y)
+    dr = np.array([poi_ci(xa, ya, n_resamples=N_RESAMPLES, seed=r) for r in range(DRAWS)])
+    return (
+        f"{num(probability_of_improvement(xa, ya), 2)} [{stable_end(dr[:, 0], 2)}, {stable_end(dr[:, 1], 2)}]"
+    )
+
+
+def _ovp_rows(folder: Path, tasks: list[tuple[str, str]], agents: list[str]) -> list[str]:
+    lines = [
+        "| task | agent | seeds | final IQM [95 % CI] | IQM / PPO | P(> PPO) [95 % CI] | usage per option "
+        "| mean duration | distinct seeds |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for task, name in tasks:
+        ag = _agents(folder, task)
+        ppo = agent_finals(ag["PPO"])
+        for agent in agents:
+            if agent not in ag:
+                continue
+            a, fin = ag[agent], agent_finals(ag[agent])
+            o = a.get("options") or {}
+            if agent == "PPO":
+                rest = "– | – | – | – | –"
+            else:
+                ratio = point(fin, "iqm") / point(ppo, "iqm")
+                use = " / ".join(f"{u:.2f}" for u in o["usage"]) if o else "–"
+                dur = f"{o['duration']:.0f}" if o else "–"
+                dist = f"{o['distinct_seeds']}/{o['seeds']}" if o else "–"
+                rest = f"{ratio:.2f} | {poi(fin, ppo)} | {use} | {dur} | {dist}"
+            lines.append(f"| {name} | {agent} | {len(fin)} | {ci(fin, 'iqm', 0)} | {rest} |")
+    return lines
+
+
+@table
+def options_vs_ppo_brax_ports() -> str:
+    return "\n".join(
+        _ovp_rows(
+            OVP,
+            [(t, f"`{t}` (brax port)") for t in ("walker2d", "hopper", "inverted_pendulum")],
+            ["PPO", "OC 1", "OC 2", "OC 4"],
+        )
+    )
+
+
+@table
+def options_vs_ppo_v5_cpu() -> str:
+    return "\n".join(
+        _ovp_rows(
+            OVP_CPU,
+            [("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5")],
+            ["PPO", "paper OC 2", "OC 2 + remedy"],
+        )
+    )
+
+
+REMEDY = RES / "remedy_search"
+
+
+@table
+def remedies() -> str:
+    r = json.loads((REMEDY / "remedies.json").read_text())
+    tasks = r["tasks"]
+    lines = [
+        "| setting | IQM / baseline (mean over tasks) | "
+        + " | ".join(f"{t}: final IQM / distinct seeds" for t in tasks)
+        + " |",
+        "|---" * (2 + len(tasks)) + "|",
+    ]
+    order = sorted(r["settings"], key=lambda k: -r["normalised_iqm"][k])
+    for k in order:
+        tag = " **(selected)**" if k == r["best"] else " (baseline)" if k == r["baseline"] else ""
+        cells = [
+            f"{r['settings'][k][t]['final_iqm']:.0f} / {sum(r['settings'][k][t]['distinct'])}/"
+            f"{len(r['settings'][k][t]['distinct'])}"
+            for t in tasks
+        ]
+        lines.append(f"| {k}{tag} | {r['normalised_iqm'][k]:.3f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------ PPO's late dips (Figure 2 left)
+
+
+def late_dips_cells(y: np.ndarray, threshold: float = 950.0) -> list[str]:
+    """Binned returns [seeds, bins] -> median first bin >= threshold, seeds holding from their first
+    crossing, seeds >= threshold over the whole second half, finals >= threshold, final IQM, worst
+    final (docs/options.md defines each)."""
+    steps = stats.BIN_STEPS * np.arange(1, y.shape[1] + 1)
+    first, holds = [], 0
+    for row in y:
+        ok = np.flatnonzero(np.nan_to_num(row, nan=-np.inf) >= threshold)
+        first.append(steps[ok[0]] if len(ok) else np.inf)
+        holds += int(len(ok) > 0 and np.all(row[ok[0] :] >= threshold))
+    late = int(np.all(y[:, y.shape[1] // 2 :] >= threshold, axis=1).sum())
+    fin = stats.final_returns(y)
+    n = len(y)
+    return [
+        f"{np.median(first) / 1000:.0f}k",
+        f"{holds}/{n}",
+        f"{late}/{n}",
+        f"{int((fin >= threshold).sum())}/{n}",
+        f"{float(stats.iqm(fin)):.1f}",
+        f"{fin.min():.1f}",
+    ]
+
+
+def first_falls(y: np.ndarray, seeds: list[str], threshold: float = 950.0) -> dict[str, int]:
+    """{seed: env steps of the last bin >= threshold before it stays below} for seeds that end below."""
+    fin = stats.final_returns(y)
+    out = {}
+    for s, row, f in zip(seeds, y, fin):
+        if f < threshold:
+            ok = np.flatnonzero(np.nan_to_num(row, nan=-np.inf) >= threshold)
+            if len(ok):
+                out[s] = int(stats.BIN_STEPS * (ok[-1] + 1))
+    return out
+
+
+@table
+def late_dips() -> str:
+    f2 = FIGS / "figure2_seeds.csv"
+    ours, sb3 = (
+        seeds_csv(f2)[("inverted_pendulum", "ours: PPO")],
+        seeds_csv(f2)[("inverted_pendulum", "SB3 PPO")],
+    )
+    config = _ppo_pendulum_group("8x256_logstd-1.0986_500k_config")
+    lines = [
+        "| run | median first ≥ 950 | holds ≥ 950 | late ≥ 950 | final ≥ 950 | final IQM "
+        "| worst seed's final |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, y in (
+        ("Figure 2 (`inverted_pendulum` brax port, 64 × 32, init_log_std −1.0986)", ours[1]),
+        ("brax port at the config's layout (8 × 256, init_log_std −1.0986; `ppo_pendulum/`)", config),
+        ("SB3 PPO, InvertedPendulum-v5 (Figure 2)", sb3[1]),
+    ):
+        lines.append(f"| {label} | " + " | ".join(late_dips_cells(y)) + " |")
+    return "\n".join(lines)
+
+
+def _ppo_pendulum_group(name: str) -> np.ndarray:
+    """experiments/results/ppo_pendulum/NAME.jsonl.gz rows -> binned returns [seeds, bins]."""
+    import gzip
+
+    rows = [json.loads(ln) for ln in gzip.open(RES / "ppo_pendulum" / f"{name}.jsonl.gz", "rt") if ln.strip()]
+    total = max(int(r["env_steps"]) for r in rows)
+    _, by = stats.binned_seeds(rows, total)
+    return np.stack([by[s] for s in sorted(by)])
+
+
+# ------------------------------------------------------------------------------------------ README
+
+
+def ovp_cpu_job(task: str) -> tuple[str, str]:
+    """(physics, CPU model) of the CPU comparison's jobs of `task`, as jobs.log recorded their
+    command (`--set physics=...`) and `lscpu`'s model name; NOT_RECORDED / '' where absent."""
+    log = OVP_CPU / "jobs.log"
+    phys, model = [], []
+    if log.is_file():
+        job = None
+        for ln in log.read_text().splitlines():
+            if ln.startswith("== "):
+                job = ln[3:]
+            elif job and f"_{task}_" in f"{job}_" and ln.startswith("cmd:"):
+                m = re.search(r"physics=(\w+)", ln)
+                phys.append(m.group(1) if m else NOT_RECORDED)
+            elif job and f"_{task}_" in f"{job}_" and "Model name:" in ln:
+                model.append(ln.split("Model name:")[1].strip())
+    return recorded(phys), (recorded(model) if model else "")
+
+
+@table
+def readme_v5() -> str:
+    """The README's rows on Gymnasium's v5 tasks and the QuadX twin, from the committed data."""
+    small = SMALL / "figure1_seeds.csv"
+    lines = [
+        "| task (recorded) | agent, seeds × steps | final return, mean [95 % CI] | hardware (recorded) "
+        "| command |",
+        "|---|---|---|---|---|",
+    ]
+    hw = timing_hardware(SMALL / "figure1_timing.json")
+    for task, curves in (
+        ("inverted_pendulum", ("1 option", "2 options", "4 options")),
+        ("walker2d", ("1 option", "2 options", "4 options")),
+    ):
+        fins = [finals_of(small, task, c) for c in curves]
+        steps = cells_of(SMALL / "figure1" / task)[0][0]["env_steps_per_seed"]
+        lines.append(
+            f"| {sweep_task(SMALL / 'figure1' / task)} | 1 / 2 / 4 options, "
+            f"{len(fins[0])} × {steps // 1000}k "
+            f"(Figure 1 `--small`) | {' / '.join(ci(f) for f in fins)} | {hw} | "
+            "`python -m experiments.paper.figures figure1 --small` |"
+        )
+    for task, name in (("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5")):
+        ag = _agents(OVP_CPU, task)
+        rem, ppo = agent_finals(ag["OC 2 + remedy"]), agent_finals(ag["PPO"])
+        prog = [json.loads(ln) for ln in (OVP_CPU / "programs.jsonl").read_text().splitlines() if ln.strip()]
+        hwc = recorded([describe(p) for p in prog if task in str(p.get("task", p.get("env", ""))).lower()])
+        phys, model = ovp_cpu_job(task)
+        if model:
+            hwc = hwc.replace(f"CPU (model {NOT_RECORDED})", f"{model} CPU")
+        lines.append(
+            f"| {name}, physics {phys} | 2 options + entropy floor vs our PPO, {len(rem)} × 300k, "
+            "final IQM | "
+            f"{ci(rem, 'iqm', 0)} vs {ci(ppo, 'iqm', 0)} | {hwc} | "
+            "`python -m experiments.studies.options_vs_ppo run` (docs/options.md) |"
+        )
+    twin = RES / "figure1_gpu_h200"
+    fins = [_h200_final("quadx_waypoints", c) for c in ("1 option", "2 options")]
+    dev = (twin / "device.txt").read_text().split()
+    lines.append(
+        f"| QuadX-Waypoints (JAX twin) | 1 / 2 options, {fins[0]['n']} × 1.5M | "
+        f"{' / '.join(_summary_ci(r, 'mean') for r in fins)} (CIs as the run's summary recorded them) | "
+        f"{' '.join(dev[2:])}, jax {dev[0]} | `bash experiments/gpu/quadx.sh fig1 DIR` |"
+    )
+    f2 = FIGS / "figure2_seeds.csv"
+    fin = finals_of(f2, "quadx_waypoints", "ours: PPO")
+    lines.append(
+        f"| QuadX-Waypoints (JAX twin) | our PPO, {len(fin)} × 1.5M | {ci(fin)} | "
+        f"{timing_hardware(FIGS / 'figure2_timing.json', 'quadx_waypoints')} | "
+        "`oc-jax train --config configs/ppo_quadx_twin.yaml` |"
+    )
+    return "\n".join(lines)
+
+
+@table
+def readme_brax_ports() -> str:
+    """The README's rows measured on brax's MJX ports (their own commands; not the v5 configs)."""
+    lines = [
+        "| brax port | agent, seeds | final return, mean [95 % CI] | hardware (recorded) |",
+        "|---|---|---|---|",
+    ]
+    hw = h200_hardware()
+    for task in ("inverted_pendulum", "walker2d"):
+        rs = [_h200_final(task, c) for c in ("1 option", "2 options", "4 options")]
+        lines.append(
+            f"| `{task}` | 1 / 2 / 4 options, {rs[0]['n']} (CIs as the run's summary recorded them) | "
+            f"{' / '.join(_summary_ci(r, 'mean') for r in rs)} | {hw} |"
+        )
+    f2 = FIGS / "figure2_seeds.csv"
+    fin = finals_of(f2, "walker2d", "ours: PPO")
+    lines.append(
+        f"| `walker2d` | our PPO, {len(fin)} | {ci(fin)} | "
+        f"{timing_hardware(FIGS / 'figure2_timing.json', 'walker2d')} |"
+    )
+    a = json.loads((ABL / "ablation.json").read_text())
+    row = {r["label"]: agent_finals({"final": r["final"]}) for r in a["rows"]}
+    lines.append(
+        f"| `walker2d` | 2 options + every PPO technique vs PPO, {a['seeds']}, 1M | "
+        f"{ci(row['+ global clip, anneal'], 'mean', 0)} vs {ci(row['PPO'], 'mean', 0)} | "
+        f"{a['device']}, jax {a.get('jax', NOT_RECORDED)} |"
+    )
+    for task in ("walker2d", "hopper"):
+        ag = _agents(OVP, task)
+        oc2, ppo = agent_finals(ag["OC 2"]), agent_finals(ag["PPO"])
+        lines.append(
+            f"| `{task}` | 2 options (`oc_mujoco`) vs our PPO, {len(oc2)}, 1M, final IQM | "
+            f"{ci(oc2, 'iqm', 0)} vs {ci(ppo, 'iqm', 0)} | {_ovp_hardware()} |"
+        )
+    return "\n".join(lines)
+
+
+def _ovp_hardware() -> str:
+    """options_vs_ppo/device.txt: the GPU's name, then 'JAX_VERSION [devices]' (as the script wrote it)."""
+    d = OVP / "device.txt"
+    if not d.is_file():
+        return NOT_RECORDED
+    name, _, rest = d.read_text().partition("\n")
+    return f"{name.strip()}, jax {rest.split()[0]}" if rest.split() else name.strip()
+
+
+# --------------------------------------------------------------------------------------------- CLI
+
+
+@cache
+def generate(name: str) -> str:
+    """TABLES[name]() computed once per process (the docs and the test share it)."""
+    return TABLES[name]()
+
+
+def render(text: str, only: set[str] | None = None) -> tuple[str, list[str]]:
+    """text with every generated region rewritten -> (new text, names of the regions it holds)."""
+    names: list[str] = []
+
+    def sub(m: re.Match) -> str:
+        name = m.group(2)
+        if name not in TABLES:
+            raise KeyError(f"unknown table '{name}' (known: {', '.join(TABLES)})")
+        names.append(name)
+        if only is not None and name not in only:
+            return m.group(0)
+        return f"{m.group(1)}{generate(name)}\n{m.group(4)}"
+
+    return REGION.sub(sub, text), names
+
+
+def stale(repo: Path = REPO) -> dict[str, list[str]]:
+    """{doc: unified diff lines} for every doc whose generated regions differ from the data."""
+    out = {}
+    for doc in DOCS:
+        path = repo / doc
+        if not path.is_file():
+            continue
+        old = path.read_text()
+        new, _ = render(old)
+        if new != old:
+            out[doc] = list(
+                difflib.unified_diff(
+                    old.splitlines(), new.splitlines(), doc, doc + " (generated)", lineterm="", n=0
+                )
+            )
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m experiments.paper.tables", description=__doc__.splitlines()[0]
+    )
+    p.add_argument("--check", action="store_true", help="write nothing; exit 1 if a generated table differs")
+    p.add_argument("--list", action="store_true", help="print each table's name and the doc holding it")
+    a = p.parse_args(argv)
+    if a.list:
+        for doc in DOCS:
+            if (REPO / doc).is_file():
+                for name in render((REPO / doc).read_text(), only=set())[1]:
+                    print(f"{name}\t{doc}")
+        return 0
+    diffs = stale()
+    if a.check:
+        for lines in diffs.values():
+            print("\n".join(lines))
+        if diffs:
+            print(
+                f"stale tables in: {', '.join(diffs)} (python -m experiments.paper.tables rewrites them)",
+                file=sys.stderr,
+            )
+        return 1 if diffs else 0
+    for doc in diffs:
+        path = REPO / doc
+        new, _ = render(path.read_text())
+        tmp = path.with_name(f".{path.name}.tables-tmp")
+        tmp.write_text(new)
+        tmp.replace(path)
+        print(f"rewrote {doc}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
