@@ -75,7 +75,8 @@ def test_stale_names_the_doc_with_the_edited_table(tmp_path):
 
 
 @pytest.mark.parametrize(
-    "folder,fig", [("figures", "figure1"), ("figures", "figure2"), ("figures_small", "figure1")]
+    "folder,fig",
+    [("figures_brax_ports", "figure1"), ("figures_brax_ports", "figure2"), ("figures_small", "figure1")],
 )
 def test_the_generated_means_agree_with_the_figure_scripts_summaries(folder, fig):
     """figures.py summarised the same per-seed data when it drew the figure (figureK_final.csv)."""

@@ -317,7 +317,8 @@ def figure1_h200_quadx() -> str:
 
 # ---------------------------------------------------------------------- Figures 1 and 2, H100 era
 
-FIGS = RES / "figures"
+FIGS = RES / "figures_brax_ports"  # the brax-port Figures 1 and 2 (seeds, cells, timing)
+FIG2_V5 = RES / "figures" / "figure2"  # the runs Figure 2 keeps beside the v5 rows: SB3, the QuadX twin
 
 
 def _below(finals: list[float], threshold: float = 900.0) -> str:
@@ -356,7 +357,7 @@ def figures_brax_ports() -> str:
                 f"{sweep_hardware(FIGS / 'figure2' / task)}",
             )
         )
-        sb3 = FIGS / "figure2" / "sb3" / task
+        sb3 = FIG2_V5 / "sb3" / task
         rows.append(
             (
                 f2,
@@ -392,7 +393,7 @@ def figure2_quadx() -> str:
         "| hardware (recorded) |",
         "|---|---|---|---|---|---|---|",
     ]
-    twin = FIGS / "figure2" / "quadx_waypoints_twin_ppo"
+    twin = FIG2_V5 / "quadx_waypoints_twin_ppo"
     for c, label, hw in (
         (
             "ours: PPO",
