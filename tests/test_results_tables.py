@@ -104,3 +104,130 @@ def test_a_printed_ci_end_keeps_only_the_digits_its_draws_agree_on():
     assert tables.stable_end(np.array([968.71, 968.69, 968.74]), 1) == "968.7"
     assert tables.stable_end(np.array([968.2, 969.4, 968.9]), 1) == "970"  # spread 1.2 > 1: tens
     assert tables.stable_end(np.array([-14.81, -14.79]), 1) == "\u221214.8"
+
+
+# ------------------------------------------------- the full-size v5 figures, on a synthetic folder
+
+RUNTIME = {
+    "cpu": {"arch": "x86_64", "model": "Test CPU", "cores": 2, "vector": "avx2", "xla_max_isa": "AVX2"},
+    "versions": {"jax": "0.0.1", "mujoco": "9.9.9"},
+    "accelerator": "cpu",
+}
+
+
+def _write_sweep(folder: Path, spec, done, returns) -> None:
+    """A sweep folder as `oc-jax sweep` leaves it: sweep.yaml, and per finished cell its config.yaml
+    and summary.json (unfinished cells: config only); `returns(cell)` draws a finished cell's curve."""
+    import json
+
+    import yaml
+
+    from oc_jax.core.config import to_dict
+    from oc_jax.run.sweep_folder import write_spec
+    from oc_jax.run.sweep_spec import cells
+
+    folder.mkdir(parents=True)
+    write_spec(spec, folder)
+    for c in cells(spec):
+        d = folder / "cells" / c.name
+        d.mkdir(parents=True)
+        (d / "config.yaml").write_text(yaml.safe_dump(to_dict(c.config), sort_keys=False))
+        if done(c):
+            summary = {
+                "env": c.config.env,
+                "num_options": c.config.num_options,
+                "status": "done",
+                "device": "cpu:0",
+                "runtime": RUNTIME,
+            }
+            (d / "summary.json").write_text(json.dumps(summary))
+            returns(c)
+
+
+@pytest.fixture(scope="module")
+def v5_root(tmp_path_factory):
+    """figures.py's layout at a toy size: Figure 1 (Walker2d-v5, 1/2/4 options x 3 seeds, 20k steps,
+    the 4-option seed 2 unfinished) and Figure 2 (our PPO 2 seeds, SB3 2 seeds), with the seeds.csv
+    that `figures ... --draw-only` writes from the finished runs."""
+    import json
+
+    import numpy as np
+
+    from experiments.paper.figures import spec_path
+    from oc_jax.run.sweep_spec import make_spec
+
+    root = tmp_path_factory.mktemp("figures")
+    rng = np.random.default_rng(0)
+    bins = [5000, 10000, 15000, 20000]
+    truth: dict = {}
+
+    def curve(label):
+        def f(c):
+            y = rng.uniform(-50, 3000, len(bins)).round(1)
+            truth.setdefault(label(c), {})[c.seed] = y
+            return y
+
+        return f
+
+    f1 = make_spec(spec_path("figure1", "walker2d", False), seeds=3, overrides={"total_steps": 20000})
+    _write_sweep(
+        root / "figure1" / "walker2d",
+        f1,
+        lambda c: not (c.config.num_options == 4 and c.seed == 2),
+        curve(lambda c: f"{c.config.num_options} option{'s' * (c.config.num_options > 1)}"),
+    )
+    f2 = make_spec(spec_path("figure2", "walker2d", False, "_ppo"), seeds=2, overrides={"total_steps": 20000})
+    _write_sweep(root / "figure2" / "walker2d", f2, lambda c: True, curve(lambda c: "ours: PPO"))
+    for seed in (0, 1):
+        d = root / "figure2" / "sb3" / "walker2d" / f"seed={seed}"
+        d.mkdir(parents=True)
+        (d / "summary.json").write_text(
+            json.dumps({"status": "done", "env": "gym:Walker2d-v5", "device": "cpu (torch, 1 thread)"})
+        )
+        truth.setdefault("SB3 PPO", {})[seed] = rng.uniform(0, 2000, len(bins)).round(1)
+    for fig in ("figure1", "figure2"):
+        with open(root / f"{fig}_seeds.csv", "w") as f:
+            f.write("task,curve,seed,env_steps,return\n")
+            for label, seeds in truth.items():
+                if (fig == "figure1") == ("option" in label):
+                    for s, y in sorted(seeds.items(), key=lambda t: -t[0]):  # any order in the file
+                        f.writelines(f"walker2d,{label},{s},{b},{v}\n" for b, v in zip(bins, y))
+    return root, truth
+
+
+def _cells(table: str) -> list[list[str]]:
+    return [[x.strip() for x in ln.strip("|").split("|")] for ln in table.splitlines()[2:]]
+
+
+def test_the_v5_figure_tables_read_what_finished(v5_root):
+    import numpy as np
+
+    from oc_jax.report import stats
+    from oc_jax.run import provenance
+
+    root, truth = v5_root
+    rows = _cells(tables.figure1_v5(root))
+    assert [r[1] for r in rows] == ["1 option", "2 options", "4 options"]
+    for r, label in zip(rows, ["1 option", "2 options", "4 options"]):
+        fin = [float(stats.final_returns(truth[label][s][None])[0]) for s in sorted(truth[label])]
+        assert r[3].split(" [")[0] == tables.num(float(np.mean(fin)))
+        assert r[4].split(" [")[0] == tables.num(float(stats.iqm(np.asarray(fin))))
+        assert r[0] == "Walker2d-v5, physics auto"
+        assert r[6] == provenance.describe(RUNTIME)
+        assert r[7] == "`oc-jax sweep configs/sweeps/figure1_walker2d.yaml --seeds 3 --set total_steps=20000`"
+    assert rows[0][2] == "3 × 20k" and rows[2][2] == "2 of 3 (the rest unfinished) × 20k"
+    rows = _cells(tables.figure2_v5(root))
+    assert [r[1] for r in rows] == ["our PPO", "SB3 PPO"]
+    ppo_steps = 18432  # total_steps=20000 rounded down to whole updates of 2048, as the folder recorded
+    assert (
+        rows[0][7]
+        == f"`oc-jax sweep configs/sweeps/figure2_ppo_walker2d.yaml --seeds 2 --set total_steps={ppo_steps}`"
+    )
+    assert rows[1][0] == "gym:Walker2d-v5" and rows[1][6] == "cpu (torch, 1 thread)"
+    readme = _cells(tables.readme_results(root))
+    assert len(readme) == 5 and readme[0][1] == "Option-Critic + PPO, 1 option"
+
+
+def test_the_v5_figure_tables_of_an_empty_folder_are_their_headers(tmp_path):
+    for fn in (tables.figure1_v5, tables.figure2_v5, tables.readme_results):
+        assert len(fn(tmp_path).splitlines()) == 2

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from oc_jax.report import stats
+from oc_jax.run import provenance
 
 REPO = Path(__file__).resolve().parents[2]
 RES = REPO / "experiments" / "results"
@@ -152,30 +153,24 @@ def curve_at(path: Path, task: str, curve: str, step: int) -> float:
 
 
 def describe(summary: dict[str, Any]) -> str:
-    """A cell's or run's recorded hardware and jax version, in words ('not recorded' for gaps)."""
-    rec = next(
-        (summary[k] for k in ("provenance", "hardware", "machine") if isinstance(summary.get(k), dict)),
-        summary,
-    )
-    versions = rec.get("versions") or {}
-    jax_v = versions.get("jax") or rec.get("jax")
-    acc = rec.get("accelerator") or rec.get("device_kind")
-    cpu = rec.get("cpu") if isinstance(rec.get("cpu"), dict) else None
+    """A cell's or run's recorded hardware and versions, in words: `provenance.describe` of its
+    `runtime` (what `provenance.record()` wrote) where it has one; for older data, which has none,
+    its `device_kind` / `device` and `jax` fields ("not recorded" for what it lacks)."""
+    if isinstance(summary.get("runtime"), dict):
+        return provenance.describe(summary["runtime"])
+    acc = summary.get("device_kind")
     device = str(summary.get("device", ""))
     if acc and acc != "cpu":
         where = str(acc)
-    elif cpu:
-        where = f"{cpu.get('model', 'CPU')} ({cpu.get('cores', '?')} cores, {cpu.get('vector') or 'no SIMD'})"
+    elif device and not re.fullmatch(r"(cpu|cuda|gpu|tpu|rocm):\d+", device):
+        return device  # not a jax device (e.g. SB3's "cpu (torch, 1 thread)"): as recorded
     elif device.startswith("cpu"):
         where = f"CPU (model {NOT_RECORDED})"
-    elif device.startswith(("cuda", "gpu")):
+    elif device:
         where = f"GPU (model {NOT_RECORDED})"
     else:
         where = f"device {NOT_RECORDED}"
-    libs = [f"jax {jax_v}" if jax_v else f"jax {NOT_RECORDED}"]
-    if versions.get("mujoco"):
-        libs.append(f"mujoco {versions['mujoco']}")
-    return ", ".join([where, *libs])
+    return f"{where}, jax {summary.get('jax') or NOT_RECORDED}"
 
 
 def cells_of(sweep_dir: Path) -> list[tuple[dict[str, Any], dict[str, Any]]]:
@@ -409,6 +404,180 @@ def figure2_quadx() -> str:
             f"{num(curve_at(f2, 'quadx_waypoints', c, 100_000), 0)} / "
             f"{num(curve_at(f2, 'quadx_waypoints', c, 200_000), 0)} | {hw} |"
         )
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------- Figures 1 and 2, full size, v5 tasks
+#
+# The full-size runs on Gymnasium's v5 tasks land under FIGS_V5 (figures.py's layout: figureK/<task>/
+# sweep folders, figure2/sb3/<task>/seed=S/, figureK_seeds.csv from `figures ... --draw-only`). The
+# functions below read whatever has finished: a curve appears once figureK_seeds.csv holds it, its
+# seeds column says how many of the spec's seeds that is, and its hardware is what its finished cells
+# recorded. They take the results folder as an argument (tests/test_results_tables.py runs them on a
+# synthetic one); once the data is committed, a doc's marker is hooked up with e.g.
+# `TABLES["figure1_v5"] = lambda: figure1_v5(FIGS_V5)`.
+
+FIGS_V5 = RES / "figures"
+
+
+def _curve_label(k: int) -> str:
+    return f"{k} option{'s' if k != 1 else ''}"
+
+
+def _done_cells(sweep_dir: Path, k: int | None = None) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """(summary.json, config.yaml) of a sweep folder's finished cells (of option count k, if given)."""
+    return [
+        (s, c)
+        for s, c in cells_of(sweep_dir)
+        if s.get("status", "done") == "done"
+        and (k is None or int(c.get("num_options", s.get("num_options", 0))) == k)
+    ]
+
+
+def sweep_command(fig: str, task: str, sweep_dir: Path, kind: str = "") -> str:
+    """The `oc-jax sweep` command that gives `sweep_dir`'s cells: the spec figures.py runs for (fig,
+    task), plus `--seeds` and `--set KEY=VALUE` wherever the folder's recorded spec (its sweep.yaml)
+    differs from that file's."""
+    from experiments.paper.figures import spec_path
+    from oc_jax.run.sweep_folder import read_spec
+    from oc_jax.run.sweep_spec import make_spec
+
+    path = spec_path(fig, task, False, kind)
+    cmd = f"oc-jax sweep {path.relative_to(REPO).as_posix()}"
+    if not path.is_file() or not (sweep_dir / "sweep.yaml").is_file():
+        return cmd
+    want, got = make_spec(path), read_spec(sweep_dir)
+    extra = []
+    if got.seeds != want.seeds:
+        first = want.seeds[0] if want.seeds else 0
+        contiguous = got.seeds == list(range(first, first + len(got.seeds)))
+        extra.append(
+            f"--seeds {len(got.seeds)}" if contiguous else f"--seeds {' '.join(map(str, got.seeds))}"
+        )
+    sets = [
+        f"{k}={','.join(map(str, v)) if isinstance(v, list) else v}"
+        for k, v in got.base.items()
+        if json.dumps(v) != json.dumps(want.base.get(k)) and k != "seed"
+    ]
+    if sets:
+        extra.append("--set " + " ".join(sets))
+    return " ".join([cmd, *extra])
+
+
+def v5_rows(root: Path, fig: str) -> list[dict[str, Any]]:
+    """One dict per finished curve of the full-size figure `fig` under root: task (recorded), agent,
+    finals (numeric seed order), seeds of the spec, the 100k / 250k means, hardware (recorded) and
+    the command that gives the curve."""
+    from experiments.paper.figures import TASKS
+
+    path = root / f"{fig}_seeds.csv"
+    if not path.is_file():
+        return []
+    data = seeds_csv(path)
+    out = []
+    for task in TASKS:
+        for (t, curve), (seeds, y) in data.items():
+            if t != task:
+                continue
+            if fig == "figure1" and re.fullmatch(r"\d+ options?", curve):
+                k = int(curve.split()[0])
+                sweep = root / "figure1" / task
+                cells, n_spec = _done_cells(sweep, k), _spec_seeds(sweep)
+                agent, cmd = _curve_label(k), sweep_command("figure1", task, sweep)
+            elif fig == "figure2" and curve == "ours: PPO":
+                sweep = root / "figure2" / task
+                cells, n_spec = _done_cells(sweep), _spec_seeds(sweep)
+                agent, cmd = "our PPO", sweep_command("figure2", task, sweep, "_ppo")
+            elif fig == "figure2" and curve == "SB3 PPO":
+                sweep = root / "figure2" / "sb3" / task
+                runs = sorted(sweep.glob("seed=*"))
+                cells = [(s, c) for d in runs for s, c in cells_of(d) if s.get("status") == "done"]
+                n_spec = len(runs) or None
+                agent = "SB3 PPO"
+                cmd = f"python -m experiments.paper.figures figure2 --no-ours --tasks {task}"
+            else:  # e.g. --runs curves "(PyFlyt)": not a sweep of this figure
+                continue
+            envs = recorded([str(s.get("env") or c.get("env") or NOT_RECORDED) for s, c in cells])
+            phys = [
+                str(s.get("physics") or c.get("physics"))
+                for s, c in cells
+                if s.get("physics") or c.get("physics")
+            ]
+            steps = stats.BIN_STEPS * np.arange(1, y.shape[1] + 1)
+            at = {s: float(np.nanmean(y[:, i])) for i, s in enumerate(steps)}
+            out.append(
+                {
+                    "task": f"{envs}, physics {recorded(phys)}" if phys else envs,
+                    "agent": agent,
+                    "curve": curve,
+                    "finals": [float(v) for v in stats.final_returns(y)],
+                    "seeds": len(seeds),
+                    "of": n_spec,
+                    "steps": int(steps[-1]),
+                    "at": (at.get(100_000), at.get(250_000)),
+                    "hardware": recorded([describe(s) for s, _ in cells]),
+                    "command": cmd,
+                }
+            )
+    return out
+
+
+def _spec_seeds(sweep_dir: Path) -> int | None:
+    from oc_jax.run.sweep_folder import read_spec
+
+    return len(read_spec(sweep_dir).seeds) if (sweep_dir / "sweep.yaml").is_file() else None
+
+
+def _seeds_cell(r: dict[str, Any]) -> str:
+    return (
+        str(r["seeds"])
+        if r["of"] in (None, r["seeds"])
+        else f"{r['seeds']} of {r['of']} (the rest unfinished)"
+    )
+
+
+def _steps(n: int) -> str:
+    return f"{n / 1e6:g}M" if n >= 1_000_000 else f"{n // 1000}k"
+
+
+def figure_v5(root: Path, fig: str) -> str:
+    """docs/results.md's full-size Figure 1 or Figure 2 table on the v5 tasks."""
+    lines = [
+        f"| task (recorded) | {'options' if fig == 'figure1' else 'agent'} | seeds × steps | final return, "
+        "mean [95 % CI] | IQM [95 % CI] | mean at 100k / 250k steps | hardware (recorded) | command |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in v5_rows(root, fig):
+        a, b = (num(v, 0) if v is not None else "–" for v in r["at"])
+        lines.append(
+            f"| {r['task']} | {r['agent']} | {_seeds_cell(r)} × {_steps(r['steps'])} | {ci(r['finals'])} | "
+            f"{ci(r['finals'], 'iqm')} | {a} / {b} | {r['hardware']} | `{r['command']}` |"
+        )
+    return "\n".join(lines)
+
+
+def figure1_v5(root: Path = FIGS_V5) -> str:
+    return figure_v5(root, "figure1")
+
+
+def figure2_v5(root: Path = FIGS_V5) -> str:
+    return figure_v5(root, "figure2")
+
+
+def readme_results(root: Path = FIGS_V5) -> str:
+    """The README's results table: one row per finished curve of the full-size Figures 1 and 2."""
+    lines = [
+        "| task (recorded) | agent | final return, mean [95 % CI] | IQM [95 % CI] | seeds × steps "
+        "| command | hardware (recorded) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for fig in ("figure1", "figure2"):
+        for r in v5_rows(root, fig):
+            agent = f"Option-Critic + PPO, {r['agent']}" if fig == "figure1" else r["agent"]
+            lines.append(
+                f"| {r['task']} | {agent} | {ci(r['finals'])} | {ci(r['finals'], 'iqm')} | "
+                f"{_seeds_cell(r)} × {_steps(r['steps'])} | `{r['command']}` | {r['hardware']} |"
+            )
     return "\n".join(lines)
 
 
