@@ -21,6 +21,7 @@ BENCHMARKS = {
     "sharding": "the sharded code path on one device, and scaling over N devices",
     "sweep": "sweep-shaped programs (many agents at paper settings) vs raw stepping",
     "profile": "where one paper-setting iteration spends its time",
+    "isa": "XLA's CPU instruction-set cap (AVX2) against none: seconds and whether the metrics move",
 }
 
 
