@@ -35,8 +35,7 @@ import argparse
 import os
 import sys
 
-from oc_jax.quiet import configure_runtime
-from oc_jax.run.signals import install_exit_handlers, restore_handlers
+from oc_jax.boundary import run_main
 
 CACHE_ENV = "OC_JAX_COMPILE_CACHE"
 
@@ -135,20 +134,19 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """`oc-jax ...` -> exit status. Called with `argv` (in-process, e.g. tests), the signal
+    """`oc-jax ...` -> exit status, inside the error boundary (oc_jax/boundary.py: signals first, then
+    one line and a status for every end). Called with `argv` (in-process, e.g. tests), the signal
     handlers in place before are put back on return; the `oc-jax` script keeps ours to its exit."""
-    old = install_exit_handlers()  # first: a signal from here on exits 128 + N, cleanly
-    try:
-        configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
+
+    def command() -> int:
         args = _parser().parse_args(argv)
         # The one function-local import of the CLI: jax, orbax and matplotlib load only after the
-        # signal handling above is in place (a Ctrl-C during these imports exits 130, no traceback).
+        # signal handling is in place (a Ctrl-C during these imports exits 130, no traceback).
         from oc_jax import commands  # start-up: jax and the commands load after the arguments parse
 
         return commands.dispatch(args)
-    finally:
-        if argv is not None:
-            restore_handlers(old)
+
+    return run_main(command, "oc-jax", argv)
 
 
 if __name__ == "__main__":

@@ -21,24 +21,13 @@ import sys
 import time
 from pathlib import Path
 
+from oc_jax.boundary import errors
 from oc_jax.core import config as cfg
 from oc_jax.run import preflight
 from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, SWEEP_FILE, RunDirError
 from oc_jax.run.metrics import has_metrics
 
 CACHE_ENV = "OC_JAX_COMPILE_CACHE"
-# exceptions meaning bad input (exit 2), each with one line: (module, name); a module not imported
-# yet cannot have raised its error, so none is imported just to catch it
-BAD_INPUT = (("oc_jax.core.config", "ConfigError"), ("oc_jax.envs.registry", "UnknownEnvError"),
-             ("oc_jax.envs.host", "HostEnvError"), ("oc_jax.run.folders", "RunDirError"),
-             ("oc_jax.run.checkpoint", "CheckpointError"), ("oc_jax.run.sweep_spec", "SweepError"),
-             ("oc_jax.report.evaluate", "EvalError"), ("oc_jax.run.preflight", "InputError"),
-             ("oc_jax.run.sharding", "ShardingError"))
-
-
-def _errors(names: tuple[tuple[str, str], ...]) -> tuple[type[BaseException], ...]:
-    return tuple(getattr(sys.modules[m], n) for m, n in names
-                 if m in sys.modules and hasattr(sys.modules[m], n))
 
 
 def enable_compile_cache(path: str | None) -> None:
@@ -222,30 +211,12 @@ def train(args: argparse.Namespace) -> dict:
                progress=not args.no_progress, resume=bool(args.resume), curve=plot_curve)
 
 
-def _one_line(e: BaseException) -> str:
-    return " ".join(str(e).split())
-
-
 def dispatch(args: argparse.Namespace) -> int:
-    """Run the parsed command -> exit status (see the module docstring)."""
-    try:
-        return _dispatch(args)
-    except OSError as e:  # disk full, name too long, permission, a folder gone: one line, the path
-        where = f"'{e.filename}': " if e.filename else ""
-        print(f"oc-jax: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # only where no handler of ours was installed (in-process callers)
-        print("oc-jax: interrupted", file=sys.stderr)
-        return 130
-
-
-def _dispatch(args: argparse.Namespace) -> int:
+    """Run the parsed command -> exit status (see the module docstring). Bad input, OSErrors and
+    anything unexpected propagate to the error boundary (oc_jax/boundary.py), which turns them into
+    one line and exit 2 (or 1); the outcomes of the loop and of render are turned here."""
     if args.command in ("envs", "config"):
-        try:
-            return reference(args)
-        except cfg.ConfigError as e:
-            print(f"oc-jax: error: {_one_line(e)}", file=sys.stderr)
-            return 2
+        return reference(args)
     loop_errors = (("oc_jax.run.loop", "NumericalError"), ("oc_jax.run.loop", "Finished"),
                    ("oc_jax.run.loop", "Interrupted"), ("oc_jax.report.render", "RenderError"))
     try:
@@ -261,11 +232,8 @@ def _dispatch(args: argparse.Namespace) -> int:
         if args.command == "plot":
             return plot(args)
         summary = train(args)
-    except BaseException as e:
-        if isinstance(e, _errors(BAD_INPUT)):
-            print(f"oc-jax: error: {_one_line(e)}", file=sys.stderr)
-            return 2
-        if not isinstance(e, _errors(loop_errors)):
+    except Exception as e:
+        if not isinstance(e, errors(loop_errors)):
             raise
         return _loop_exit(e)
     return _report_run(summary)

@@ -1,0 +1,158 @@
+"""The error boundary of every entry point (`oc-jax` and each `python -m experiments....` main): what
+reaches the terminal when a command ends, whatever ended it. Standard library only, so it is in place
+before jax, orbax or matplotlib load.
+
+`run_main(fn, prog)` installs the SIGINT/SIGTERM handling (oc_jax/run/signals.py) and the runtime
+settings (oc_jax/quiet.py), calls `fn()` and turns its end into an exit status with at most one line
+on stderr, never a traceback:
+
+- 0 and whatever `fn` returned: done; a stdout pipe closed by its reader (`oc-jax envs | head -1`)
+  is also 0 and quiet, as coreutils do (the rest of stdout goes to /dev/null);
+- 2: bad input, one line: every class in `BAD_INPUT` (the project's input errors), an `OSError` (the
+  path and the reason: disk full, permission, a folder gone), out of memory (host or device), a
+  `SystemExit` with a message (the experiments' "folder X not found"), argparse's own exit 2;
+- 128 + N: SIGINT / SIGTERM (the handlers exit by themselves; a `KeyboardInterrupt` that reached
+  here gives 130);
+- 1: anything else. The line names the exception, the innermost frame of the project's code where
+  it was raised and the file the full traceback was written to (a temporary file `oc-jax-crash-*.txt`
+  in the system's temporary folder).
+
+The error classes are looked up by module name in `sys.modules` (a module not imported cannot have
+raised its error), so nothing is imported here to catch it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+import tempfile
+import traceback
+from collections.abc import Callable
+
+from oc_jax.quiet import configure_runtime
+from oc_jax.run.signals import install_exit_handlers, restore_handlers
+
+# exceptions meaning bad input (exit 2), each with a one-line message: (module, class name)
+BAD_INPUT = (("oc_jax.core.config", "ConfigError"), ("oc_jax.envs.registry", "UnknownEnvError"),
+             ("oc_jax.envs.host", "HostEnvError"), ("oc_jax.run.folders", "RunDirError"),
+             ("oc_jax.run.checkpoint", "CheckpointError"), ("oc_jax.run.sweep_spec", "SweepError"),
+             ("oc_jax.report.agent", "EvalError"), ("oc_jax.report.evaluate", "EvalError"),
+             ("oc_jax.run.preflight", "InputError"), ("oc_jax.run.sharding", "ShardingError"))
+ROOTS = ("oc_jax", "experiments")  # the packages whose frames name "where" in an internal error
+
+
+def errors(names: tuple[tuple[str, str], ...]) -> tuple[type[BaseException], ...]:
+    """The classes of `names` whose module is imported."""
+    return tuple(getattr(sys.modules[m], n) for m, n in names
+                 if m in sys.modules and isinstance(getattr(sys.modules[m], n, None), type))
+
+
+def one_line(text: object) -> str:
+    """`text` on one line: newlines and runs of white space become one space."""
+    return " ".join(str(text).split())
+
+
+def is_out_of_memory(e: BaseException) -> bool:
+    """Host (`MemoryError`) or device (XLA's RESOURCE_EXHAUSTED) out of memory."""
+    return isinstance(e, MemoryError) or (
+        type(e).__name__ in ("XlaRuntimeError", "JaxRuntimeError") and "RESOURCE_EXHAUSTED" in str(e))
+
+
+def where(e: BaseException) -> str:
+    """'path.py:LINE in function' of the innermost frame of oc_jax/ or experiments/ in `e`'s
+    traceback (else the innermost frame)."""
+    frames = traceback.extract_tb(e.__traceback__)
+    if not frames:
+        return "?"
+    ours = [f for f in frames if any(f"{os.sep}{r}{os.sep}" in f.filename for r in ROOTS)]
+    f = (ours or frames)[-1]
+    name = f.filename
+    for r in ROOTS:
+        i = name.rfind(f"{os.sep}{r}{os.sep}")
+        if i >= 0:
+            name = name[i + 1:]
+            break
+    return f"{name}:{f.lineno} in {f.name}"
+
+
+def write_crash(e: BaseException, prog: str, argv: list[str] | None) -> str:
+    """The full traceback of `e` (and the command line) in a new temporary file -> its path."""
+    fd, path = tempfile.mkstemp(prefix=f"{prog.replace(' ', '_')}-crash-", suffix=".txt")
+    with os.fdopen(fd, "w", encoding="utf-8", errors="backslashreplace") as f:
+        f.write(f"{prog} {' '.join(sys.argv[1:] if argv is None else argv)!s}\n\n")
+        f.write("".join(traceback.format_exception(e)))
+    return path
+
+
+def _quiet_stdout() -> None:
+    """The reader of stdout went away: the rest of stdout (the interpreter's final flush
+    included) goes to /dev/null."""
+    with contextlib.suppress(Exception):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+
+
+def _say(prog: str, text: str) -> None:
+    with contextlib.suppress(Exception):
+        sys.stderr.write(f"{prog}: error: {text}\n")
+        sys.stderr.flush()
+
+
+def exit_status(e: BaseException, prog: str, argv: list[str] | None = None) -> int:
+    """The exit status of a command that raised `e`, its one line written to stderr."""
+    if isinstance(e, SystemExit):
+        code = e.code
+        if code is None:
+            return 0
+        if isinstance(code, int):
+            return code
+        _say(prog, one_line(code))  # raise SystemExit("message"): a refusal, one line
+        return 2
+    if isinstance(e, BrokenPipeError):
+        _quiet_stdout()
+        return 0
+    if isinstance(e, KeyboardInterrupt):  # only where no handler of ours was installed
+        with contextlib.suppress(Exception):
+            sys.stderr.write(f"{prog}: interrupted\n")
+        return 130
+    if isinstance(e, errors(BAD_INPUT)):
+        _say(prog, one_line(e))
+        return 2
+    if is_out_of_memory(e):
+        _say(prog, "out of memory (" + one_line(str(e).split("\n")[0])[:160] + "): use fewer seeds, "
+             "envs or sweep cells, or smaller networks")
+        return 2
+    if isinstance(e, RecursionError):
+        _say(prog, f"input nested too deeply to read ({where(e)})")
+        return 2
+    if isinstance(e, OSError):  # disk full, name too long, permission, a folder gone: the path
+        name = e.filename
+        shown = f"'{os.fsdecode(name) if isinstance(name, bytes) else name}': " if name else ""
+        _say(prog, f"{shown}{e.strerror or one_line(e)}")
+        return 2
+    try:
+        path = write_crash(e, prog, argv)
+        saved = f"full traceback in {path}"
+    except Exception as w:  # noqa: BLE001 - the report must not fail
+        saved = f"the traceback could not be saved ({type(w).__name__})"
+    _say(prog, f"internal error: {type(e).__name__}: {one_line(e)[:200]} (at {where(e)}); {saved}")
+    return 1
+
+
+def run_main(fn: Callable[[], int | None], prog: str, argv: list[str] | None = None) -> int:
+    """Run `fn()` inside the boundary -> its exit status (module docstring). `argv` is None for a
+    real process (the handlers stay to its exit); otherwise the signal handlers in place before are
+    put back on return (in-process callers, tests)."""
+    old = install_exit_handlers()  # first: a signal from here on exits 128 + N, cleanly
+    try:
+        configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
+        code = fn()
+        sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's final flush
+        return 0 if code is None else int(code)
+    except BaseException as e:  # noqa: BLE001 - the boundary: every end becomes a status
+        return exit_status(e, prog, argv)
+    finally:
+        if argv is not None:
+            restore_handlers(old)
