@@ -28,6 +28,8 @@ from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, SWEEP_FILE, RunDirError
 from oc_jax.run.metrics import has_metrics
 
 CACHE_ENV = "OC_JAX_COMPILE_CACHE"
+CONTRADICTION = ("--resume and --overwrite contradict each other: --resume {d} continues the folder "
+                 "in place, --overwrite replaces it (oc-jax {what} --out {d} --overwrite); pass one")
 
 
 def enable_compile_cache(path: str | None) -> None:
@@ -65,6 +67,8 @@ def sweep(args: argparse.Namespace) -> int:
 
     if args.compile_workers is not None:
         preflight.check_count(args.compile_workers, "--compile-workers", 0, 64)
+    if args.resume and args.overwrite:
+        raise cfg.ConfigError(CONTRADICTION.format(what="sweep", d="SWEEP_DIR"))
     if args.resume:
         if args.spec or args.config or args.set or args.options or args.seeds or args.grid or args.out:
             raise cfg.ConfigError("--resume takes the sweep folder's own sweep.yaml: drop the spec, "
@@ -107,12 +111,34 @@ def sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def as_text(name: str) -> str:
+    """A folder name as matplotlib draws it literally (its `$` are not TeX math delimiters)."""
+    return name.replace("$", r"\$")
+
+
+def check_drawable(text: str, flag: str) -> None:
+    """`text` can be drawn as a figure's text (matplotlib's mathtext parses its `$...$` parts):
+    else InputError naming `flag`."""
+    from matplotlib.figure import Figure  # start-up: matplotlib, plot only
+
+    fig = Figure()
+    fig.suptitle(text)
+    try:
+        fig.canvas.draw()
+    except (ValueError, UnicodeError, RuntimeError) as e:
+        first = " ".join(str(e).split("\n")[0].split())[:120]
+        raise preflight.InputError(f"{flag} {text[:80]!r}: matplotlib cannot draw it ({first}); write "
+                                   "a literal $ as \\$") from None
+
+
 def plot(args: argparse.Namespace) -> int:
     from oc_jax.report.plots import plot_curves  # start-up: matplotlib
     from oc_jax.report.sweeps import curves  # start-up: scipy
     from oc_jax.run.metrics import read_metrics  # start-up: with plot_curves
 
     preflight.check_count(args.bin, "--bin")
+    if args.title is not None:
+        check_drawable(args.title, "--title")
     for d in args.dirs:
         if not ((Path(d) / SWEEP_FILE).is_file() or has_metrics(d)):
             raise RunDirError(f"'{d}' is neither a run folder (metrics.jsonl) nor a sweep folder "
@@ -126,15 +152,15 @@ def plot(args: argparse.Namespace) -> int:
         try:
             if (p / SWEEP_FILE).is_file():
                 for label, rows in curves(p).items():
-                    groups[f"{p.name}: {label}" if len(args.dirs) > 1 else label] = rows
+                    groups[f"{as_text(p.name)}: {label}" if len(args.dirs) > 1 else label] = rows
             else:
-                groups[p.name] = read_metrics(p)
+                groups[as_text(p.name)] = read_metrics(p)
         except (OSError, ValueError, KeyError, TypeError) as e:  # ValueError: a corrupt JSON line
             raise RunDirError(f"'{d}': its metrics cannot be read ({type(e).__name__}: "
                               f"{(str(e).splitlines() or [''])[0][:120]})") from None
     if not any(groups.values()):
         raise RunDirError("no finished runs to plot in " + ", ".join(args.dirs))
-    plot_curves(groups, out, args.title or ", ".join(Path(d).name for d in args.dirs),
+    plot_curves(groups, out, args.title or ", ".join(as_text(Path(d).name) for d in args.dirs),
                 bin_steps=args.bin)
     print(f"curves: {out}")
     return 0
@@ -187,6 +213,8 @@ def train(args: argparse.Namespace) -> dict:
     from oc_jax.run.runner import run  # start-up: the trainer
 
     note = None
+    if args.resume and args.overwrite:
+        raise cfg.ConfigError(CONTRADICTION.format(what="train", d="RUN_DIR"))
     if args.resume:
         if args.config or args.set or args.seeds is not None or args.out or args.devices:
             raise cfg.ConfigError("--resume takes the run folder's own config.yaml: drop "

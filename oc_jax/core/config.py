@@ -49,6 +49,10 @@ from flax import struct
 from oc_jax.envs import registry
 from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs
 
+# a hung host step is told from a slow one after at least a second (below, every step of a busy
+# machine "hangs" and the pool restarts forever), at most a day
+MIN_STEP_TIMEOUT, MAX_STEP_TIMEOUT = 1.0, 86400.0
+
 
 class ConfigError(ValueError):
     """A config value (or key) is invalid; the message is one line naming the field."""
@@ -336,8 +340,10 @@ def _validate(c: Config) -> None:
                                   and c.devices >= 1), "devices", "'all' or an integer >= 1", c.devices)
     _check(c.host_vector in HOST_VECTORS, "host_vector", f"one of {', '.join(HOST_VECTORS)}",
            c.host_vector)
-    _check(_is_number(c.host_step_timeout) and 0 <= c.host_step_timeout < math.inf,
-           "host_step_timeout", "a finite number of seconds >= 0 (0: no timeout)", c.host_step_timeout)
+    _check(_is_number(c.host_step_timeout) and (c.host_step_timeout == 0 or MIN_STEP_TIMEOUT
+                                                 <= c.host_step_timeout <= MAX_STEP_TIMEOUT),
+           "host_step_timeout", f"0 (no timeout) or seconds in [{MIN_STEP_TIMEOUT:g}, "
+           f"{MAX_STEP_TIMEOUT:g}]", c.host_step_timeout)
     for f in dataclasses.fields(c):  # last: each field's own range (narrower) speaks first
         _type_range(f.name, getattr(c, f.name))
 
@@ -360,8 +366,14 @@ def _coerce(key: str, value: Any) -> Any:
     t = _FIELD_TYPES[key]
     default = getattr(Config, key, None) if key != "hidden_sizes" else (64, 64)
     if key == "hidden_sizes":
-        if isinstance(value, str):
-            value = [v for v in value.replace("[", "").replace("]", "").split(",") if v.strip()]
+        if isinstance(value, str):  # "64,64" (a YAML string); brackets only as one matched pair
+            raw, text = value, value.strip()
+            if text.startswith("[") and text.endswith("]"):
+                text = text[1:-1]
+            value = text.split(",")
+            if "[" in text or "]" in text or any(not v.strip() for v in value):
+                raise ConfigError(f"config field 'hidden_sizes': must be a list of integers, e.g. "
+                                  f"[64, 64] (got {raw!r})")
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"config field 'hidden_sizes': must be a list of integers (got {value!r})")
         out = tuple(_as_int(v) for v in value)
@@ -415,16 +427,55 @@ def to_dict(c: Config) -> dict[str, Any]:
     return d
 
 
+class _StrictLoader(yaml.SafeLoader):
+    """YAML's safe loader that refuses a mapping with the same key twice (plain YAML keeps the
+    last one silently)."""
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                dup = key in seen
+            except TypeError:  # an unhashable key: the constructor below says so
+                break
+            if dup:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (line {key_node.start_mark.line + 1})",
+                    key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep)
+
+
+_StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                              _StrictLoader.construct_mapping)
+
+
+def read_yaml(text: str, what: str, error: type[Exception] = None) -> Any:
+    """`text` as YAML, strictly: a duplicate key, a document nested too deeply to read, or text
+    that is not YAML raises `error` (default ConfigError) with one line naming `what` and why."""
+    error = error or ConfigError
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 - a SafeLoader
+    except yaml.YAMLError as e:
+        raise error(f"{what}: not valid YAML ({' '.join(str(e).split())[:200]})") from None
+    except RecursionError:
+        raise error(f"{what}: nested too deeply to read") from None
+
+
 def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """Parse ``KEY=VALUE`` strings (values read as YAML scalars/lists)."""
+    """Parse ``KEY=VALUE`` strings (values read as YAML scalars/lists; text that is not YAML stays
+    a string, which the field's check then accepts or refuses). A key given twice is refused."""
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
             raise ConfigError(f"override '{item}': must be KEY=VALUE, e.g. num_options=4")
         k, v = item.split("=", 1)
         try:
-            out[k.strip()] = yaml.safe_load(v)
-        except yaml.YAMLError:
+            out[k.strip()] = read_yaml(v, f"override '{k.strip()}'")
+        except ConfigError as e:
+            if "nested too deeply" in str(e):
+                raise
             out[k.strip()] = v
     return out
 
@@ -481,11 +532,10 @@ def load_dict(path: str | Path | None = None, overrides: dict[str, Any] | None =
     if path is not None:
         p = resolve_config(path)
         try:
-            loaded = yaml.safe_load(p.read_text()) or {}
+            text = p.read_text()
         except (OSError, UnicodeDecodeError) as e:
             raise ConfigError(f"config file '{path}': cannot be read ({type(e).__name__})") from None
-        except yaml.YAMLError as e:
-            raise ConfigError(f"config file '{path}': not valid YAML ({str(e).splitlines()[0]})") from None
+        loaded = read_yaml(text, f"config file '{path}'") or {}
         if not isinstance(loaded, dict):
             raise ConfigError(f"config file '{path}': must be a mapping of key: value")
         d.update(loaded)

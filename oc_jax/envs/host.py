@@ -120,6 +120,10 @@ def env_factory(name: str, episode_length: int = 1000) -> Callable[[], Any]:
             except gym.error.DependencyNotInstalled as e:
                 raise HostEnvError(f"env '{name}': missing dependency ({_gym_error_line(e)}); "
                                    f"{EXTRA_HINT['mujoco']}") from None
+            except ImportError as e:  # the v2/v3 MuJoCo ids (mujoco-py, gone from gymnasium), ...
+                raise HostEnvError(f"env '{name}': gymnasium cannot make '{env_id}' "
+                                   f"({_gym_error_line(e)}); the MuJoCo tasks are gym:<Task>-v5 "
+                                   "(e.g. gym:Hopper-v5) or the device envs (oc-jax envs)") from None
             except (gym.error.Error, ValueError, TypeError) as e:  # NameNotFound, VersionNotFound, ...
                 raise HostEnvError(f"env '{name}': gymnasium cannot make '{env_id}' "
                                    f"({_gym_error_line(e)}); use gym:<a registered gymnasium id with "

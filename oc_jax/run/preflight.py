@@ -12,6 +12,7 @@ compiling anything.
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
@@ -50,6 +51,14 @@ def _nearest_existing(p: Path) -> Path:
     return p
 
 
+def _utf8(text: str) -> bool:
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:  # bytes of another encoding, decoded as surrogates (os.fsdecode)
+        return False
+    return True
+
+
 def _check_creatable(p: Path, flag: str) -> None:
     """`p` (absent) can be created: its names are printable (no control character, which would
     split every line that names it) and fit the filesystem, and its nearest existing ancestor is a
@@ -57,6 +66,9 @@ def _check_creatable(p: Path, flag: str) -> None:
     if any(ord(c) < 32 or ord(c) == 127 for c in str(p)):
         raise InputError(f"{flag} {str(p)!r}: cannot be created: the name holds a control character "
                          "(a newline, a tab, ...); choose a printable name")
+    if not str(p).isprintable() and not _utf8(str(p)):
+        raise InputError(f"{flag} {str(p)!r}: cannot be created: the name is not valid UTF-8 (it could "
+                         "not be printed or recorded); choose a UTF-8 name")
     a = _nearest_existing(p)
     try:
         name_max = os.pathconf(a if a.is_dir() else a.parent, "PC_NAME_MAX")
@@ -207,6 +219,16 @@ def preflight(config: Config, out: str | Path | None, resume: bool = False,
 
 
 MAX_EVAL_EPISODES = 10_000  # eval plays its episodes in parallel, one batch
+MIN_FPS, MAX_FPS = 0.01, 1000.0  # render: a GIF frame lasts a whole number of ms, at most ~100 s
+
+
+def check_identity(run_dir: Path, config: Config) -> dict[str, Any]:
+    """The latest checkpoint of `run_dir` reads whole and was written by the folder's own config
+    (seed included), as a resume proves: a checkpoint copied in from another run is refused
+    naming the first differing field -> its meta."""
+    meta = checkpoint.verify(run_dir)
+    checkpoint.check_config(meta, config, Path(run_dir))
+    return meta
 
 
 def check_analysis(args: Any) -> None:
@@ -225,7 +247,7 @@ def check_analysis(args: Any) -> None:
         seeds = list(range(config.seed, config.seed + config.num_seeds))
         if args.agent is not None and args.agent not in seeds:
             raise InputError(f"--agent {args.agent}: must be one of the run's seeds {seeds[0]}..{seeds[-1]}")
-        checkpoint.verify(run_dir)
+        check_identity(run_dir, config)
         check_new_dir(args.out or run_dir / EVAL_DIR, args.overwrite, what="evaluation folder",
                       hint="pass --out for another one or --overwrite", kinds=("eval",))
         return
@@ -241,8 +263,8 @@ def check_analysis(args: Any) -> None:
         raise InputError(f"--eval '{eval_dir}': holds no evaluation (no trace.csv)")
     else:  # evaluated first (10 episodes) into RUN_DIR/eval
         n = 10
-        if args.command == "render":
-            checkpoint.verify(run_dir)
+        if args.command == "render" or (run_dir / checkpoint.CKPT_DIR).is_dir():
+            check_identity(run_dir, config)
         check_new_dir(eval_dir, False, what="evaluation folder",
                       hint="pass --eval for the evaluation to use")
     if args.episode >= n:
@@ -255,10 +277,18 @@ def check_analysis(args: Any) -> None:
     if not pyflyt and config.env not in BRAX_ENVS:
         raise InputError(f"env '{config.env}' has no MuJoCo model to render (renderable: "
                          f"{', '.join(BRAX_ENVS)} and pyflyt:<id>)")
-    check_positive(args.fps, "--fps")
+    if args.fps is not None and not (isinstance(args.fps, (int, float))
+                                     and MIN_FPS <= args.fps <= MAX_FPS):
+        raise InputError(f"--fps: must be a number in [{MIN_FPS:g}, {MAX_FPS:g}] (got {args.fps!r})")
     check_count(args.size[0], "--size W", 1, 8192)
     check_count(args.size[1], "--size H", 1, 8192)
     check_count(args.max_frames, "--max-frames")
     default = f"episode{args.episode}_trajectory.png" if pyflyt else f"episode{args.episode}.gif"
-    check_new_file(args.out or eval_dir / default, (".png", ".pdf") if pyflyt else (".gif", ".mp4"),
+    out = Path(args.out or eval_dir / default)
+    check_new_file(out, (".png", ".pdf") if pyflyt else (".gif", ".mp4"),
                    overwrite=getattr(args, "overwrite", False))
+    if args.out and not out.parent.is_dir():
+        raise InputError(f"--out '{out}': folder '{out.parent}' does not exist")
+    if out.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        raise InputError(f"--out '{out}': MP4 needs imageio-ffmpeg (pip install imageio imageio-ffmpeg), "
+                         "or write a .gif")

@@ -70,7 +70,12 @@ def initialize_distributed() -> None:
                 kw[key] = int(os.environ[var])
             except ValueError:
                 raise ShardingError(f"{var}: must be an integer (got {os.environ[var]!r})") from None
-    jax.distributed.initialize(**kw)
+    try:
+        jax.distributed.initialize(**kw)
+    except (RuntimeError, ValueError) as e:  # no coordinator found, jax already running, ...
+        raise ShardingError(f"--distributed: {' '.join(str(e).split())[:200]} (run under SLURM or Open "
+                            "MPI, or set JAX_COORDINATOR_ADDRESS=host:port, JAX_NUM_PROCESSES and "
+                            "JAX_PROCESS_ID)") from None
 
 
 def is_main_process() -> bool:

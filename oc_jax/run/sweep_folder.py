@@ -24,7 +24,7 @@ from typing import Any
 
 import yaml
 
-from oc_jax.core.config import to_dict
+from oc_jax.core.config import read_yaml, to_dict
 from oc_jax.run.folders import SWEEP_FILE, write_marker, write_text
 from oc_jax.run.sweep_spec import Cell, SweepError, SweepSpec, cells
 
@@ -54,9 +54,9 @@ def read_spec(sweep_dir: str | Path) -> SweepSpec:
     if not p.is_file():
         raise SweepError(f"'{sweep_dir}' is not a sweep folder (no {SWEEP_FILE})")
     try:
-        d = yaml.safe_load(p.read_text())
+        d = read_yaml(p.read_text(), f"'{p}'", SweepError)
         spec = SweepSpec(d["base"], d["grid"], d["seeds"])
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError) as e:
+    except (OSError, UnicodeDecodeError, KeyError, TypeError) as e:
         raise SweepError(f"'{p}': not a readable sweep spec ({type(e).__name__}: "
                          f"{(str(e).splitlines() or [''])[0][:120]}); keys base, grid, seeds") from None
     cells(spec)

@@ -17,8 +17,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from oc_jax.core.config import (
     FIELD_KINDS,
     HOST_FIELDS,
@@ -28,6 +26,7 @@ from oc_jax.core.config import (
     from_dict,
     load_dict,
     parse_overrides,
+    read_yaml,
     resolve_config,
     to_dict,
     total_steps_note,
@@ -90,12 +89,10 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
     if spec_path is not None:
         p = resolve_config(spec_path, "sweeps", "sweep spec")  # a file, or a built-in spec's name
         try:
-            d = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise SweepError(f"sweep spec '{spec_path}': not valid YAML ({str(e).splitlines()[0]})") \
-                from None
+            text = p.read_text()
         except (OSError, UnicodeDecodeError) as e:
             raise SweepError(f"sweep spec '{spec_path}': cannot be read ({type(e).__name__})") from None
+        d = read_yaml(text, f"sweep spec '{spec_path}'", SweepError) or {}
         if not isinstance(d, dict):
             raise SweepError(f"sweep spec '{spec_path}': must be a mapping with keys {', '.join(SPEC_KEYS)}")
         unknown = sorted(set(map(str, d)) - set(SPEC_KEYS))
@@ -121,7 +118,12 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
     opts = options if options is not None else d.get("options")
     if opts is not None:
         g["num_options"] = list(opts) if isinstance(opts, (list, tuple)) else [opts]
-    for k, v in {**(d.get("grid") or {}), **(grid or {})}.items():
+    for k, v in (d.get("grid") or {}).items():  # each axis a list of values, as the CLI's KEY=V1,V2
+        if not isinstance(v, (list, tuple)):
+            raise SweepError(f"grid key '{k}': must be a list of values, e.g. {k}: [{v!r}] (got the "
+                             f"single value {v!r}; a fixed value goes under 'set:')")
+        g[k] = list(v)
+    for k, v in (grid or {}).items():
         g[k] = list(v) if isinstance(v, (list, tuple)) else [v]
     for k, vals in g.items():
         if k not in FIELD_KINDS:
@@ -155,7 +157,10 @@ def parse_grid(items: list[str]) -> dict[str, list[Any]]:
         if "=" not in item:
             raise SweepError(f"grid '{item}': must be KEY=V1,V2,..., e.g. lr=1e-4,3e-4")
         k, v = item.split("=", 1)
-        out[k.strip()] = [parse_overrides([f"x={x}"])["x"] for x in v.split(",") if x.strip()]
+        if not k.strip() or any(not x.strip() for x in v.split(",")):
+            raise SweepError(f"grid '{item}': must be KEY=V1,V2,... with no empty value, e.g. "
+                             "lr=1e-4,3e-4")
+        out[k.strip()] = [parse_overrides([f"x={x}"])["x"] for x in v.split(",")]
     return out
 
 
