@@ -17,6 +17,9 @@ on stderr, never a traceback:
   it was raised and the file the full traceback was written to (a temporary file `oc-jax-crash-*.txt`
   in the system's temporary folder).
 
+Before `fn` runs, `quiet_libraries` keeps the libraries' deprecation warnings and matplotlib's cache
+warning off the terminal (oc_jax/quiet.py does the rest: MJX's warp lines, MuJoCo's log).
+
 The error classes are looked up by module name in `sys.modules` (a module not imported cannot have
 raised its error), so nothing is imported here to catch it.
 """
@@ -28,6 +31,7 @@ import os
 import sys
 import tempfile
 import traceback
+import warnings
 from collections.abc import Callable
 
 from oc_jax.quiet import configure_runtime
@@ -40,6 +44,7 @@ BAD_INPUT = (("oc_jax.core.config", "ConfigError"), ("oc_jax.envs.registry", "Un
              ("oc_jax.report.agent", "EvalError"), ("oc_jax.report.evaluate", "EvalError"),
              ("oc_jax.run.preflight", "InputError"), ("oc_jax.run.sharding", "ShardingError"))
 ROOTS = ("oc_jax", "experiments")  # the packages whose frames name "where" in an internal error
+QUIET_WARNINGS = (DeprecationWarning, PendingDeprecationWarning, FutureWarning)
 
 
 def errors(names: tuple[tuple[str, str], ...]) -> tuple[type[BaseException], ...]:
@@ -147,8 +152,10 @@ def run_main(fn: Callable[[], int | None], prog: str, argv: list[str] | None = N
     put back on return (in-process callers, tests)."""
     old = install_exit_handlers()  # first: a signal from here on exits 128 + N, cleanly
     try:
-        configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
-        code = fn()
+        with warnings.catch_warnings():
+            configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
+            quiet_libraries()
+            code = fn()
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's final flush
         return 0 if code is None else int(code)
     except BaseException as e:  # noqa: BLE001 - the boundary: every end becomes a status
@@ -156,3 +163,28 @@ def run_main(fn: Callable[[], int | None], prog: str, argv: list[str] | None = N
     finally:
         if argv is not None:
             restore_handlers(old)
+
+
+def quiet_libraries() -> None:
+    """What libraries would tell the user that is not the user's concern stays off the terminal:
+    their deprecation warnings (gymnasium's "environment X is out of date", jax's and brax's API
+    notices), and matplotlib's "created a temporary cache directory" warning under a HOME it
+    cannot write (its cache goes to a folder of ours in the system's temporary folder instead)."""
+    for category in QUIET_WARNINGS:
+        warnings.simplefilter("ignore", category)
+    shown = warnings.showwarning
+
+    def show(message, category, *args, **kw):  # gymnasium re-adds a filter of its own on import
+        if not issubclass(category, QUIET_WARNINGS):
+            shown(message, category, *args, **kw)
+
+    warnings.showwarning = show  # put back by run_main's `warnings.catch_warnings()`
+    if "MPLCONFIGDIR" not in os.environ:
+        home = os.environ.get("XDG_CONFIG_HOME") or os.path.join(os.path.expanduser("~"), ".config")
+        mine = os.path.join(home, "matplotlib")
+        probe = mine if os.path.isdir(mine) else home if os.path.isdir(home) else os.path.dirname(home)
+        if not os.access(probe, os.W_OK | os.X_OK):
+            alt = os.path.join(tempfile.gettempdir(), f"oc-jax-matplotlib-{os.getuid()}")
+            with contextlib.suppress(OSError):
+                os.makedirs(alt, mode=0o700, exist_ok=True)
+                os.environ["MPLCONFIGDIR"] = alt

@@ -119,13 +119,16 @@ def as_text(name: str) -> str:
 def check_drawable(text: str, flag: str) -> None:
     """`text` can be drawn as a figure's text (matplotlib's mathtext parses its `$...$` parts):
     else InputError naming `flag`."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # start-up: matplotlib, plot only
     from matplotlib.figure import Figure  # start-up: matplotlib, plot only
 
+    if not preflight.is_utf8(text):
+        raise preflight.InputError(f"{flag} {text[:80]!r}: not valid UTF-8 text")
     fig = Figure()
     fig.suptitle(text)
     try:
-        fig.canvas.draw()
-    except (ValueError, UnicodeError, RuntimeError) as e:
+        FigureCanvasAgg(fig).draw()
+    except (ValueError, TypeError, UnicodeError, RuntimeError) as e:
         first = " ".join(str(e).split("\n")[0].split())[:120]
         raise preflight.InputError(f"{flag} {text[:80]!r}: matplotlib cannot draw it ({first}); write "
                                    "a literal $ as \\$") from None
@@ -292,6 +295,10 @@ def _report_run(summary: dict) -> int:
     if summary.get("process", 0) != 0:  # a worker of a multi-process run: process 0 reports
         print(f"oc-jax: process {summary['process']} done; run folder {summary['out_dir']}")
         return 128 + summary["interrupted"] if "interrupted" in summary else 0
+    if summary.get("finished"):
+        print(f"oc-jax: stopped (signal {summary['interrupted']}) as the run finished; it is complete "
+              f"(run folder {summary['out_dir']})", file=sys.stderr)
+        return 128 + summary["interrupted"]
     if "interrupted" in summary:
         print(f"oc-jax: stopped (signal {summary['interrupted']}) after "
               f"{summary['env_steps_per_seed']} env steps per seed; checkpoint saved. Resume with: "

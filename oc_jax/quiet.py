@@ -10,6 +10,10 @@ that do not match `NOISE` are written to stderr, so real errors stay visible (`d
 them all: checkpoint reads, whose failure is one exception message). This module imports
 only the standard library: host-env worker processes and the CLI's first lines use it.
 
+The import filter also sends MuJoCo's log (its compiler's deprecation warnings, e.g. HalfCheetah's
+"settotalmass", and its physics warnings) nowhere instead of to the terminal and to
+`MUJOCO_LOG.TXT` in the user's current folder (`quiet_mujoco`, when `mujoco` is imported).
+
 `configure_runtime()` is what the CLI and the trainers' entry points call when they start (never on
 import): it installs the import filter, sets `MUJOCO_GL=disable` unless the user set `MUJOCO_GL`, and
 sets one XLA:CPU flag, unless the user set it, `--xla_cpu_enable_concurrency_optimized_scheduler=false`.
@@ -83,11 +87,25 @@ class _QuietLoader(importlib.abc.Loader):
                 self._loader.exec_module(module)
         finally:
             _replay(buf.getvalue())
+        if module.__name__ == "mujoco":
+            quiet_mujoco(module)
+
+
+def quiet_mujoco(mujoco) -> None:
+    """MuJoCo's own warnings (a deprecated compiler attribute such as HalfCheetah's 'settotalmass',
+    unstable physics) neither go to the terminal nor into MUJOCO_LOG.TXT in the user's current
+    folder: MuJoCo's log goes nowhere (the commands report what matters: a non-finite state is
+    exit 3). A MuJoCo without `MjLogConfig` is left as it is."""
+    with contextlib.suppress(Exception):
+        log = mujoco.MjLogConfig.get()
+        log.logto_file = False
+        log.logto_console = False
+        log.set()
 
 
 class _QuietFinder(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path, target=None):
-        if name not in NOISY_MODULES:
+        if name not in NOISY_MODULES and name != "mujoco":
             return None
         spec = importlib.machinery.PathFinder.find_spec(name, path, target)
         if spec is not None and spec.loader is not None:
@@ -146,6 +164,8 @@ def install_import_filter() -> None:
     """Import `NOISY_MODULES` with their printed noise dropped (idempotent)."""
     if not any(isinstance(f, _QuietFinder) for f in sys.meta_path):
         sys.meta_path.insert(0, _QuietFinder())
+    if "mujoco" in sys.modules:  # imported before (in-process callers)
+        quiet_mujoco(sys.modules["mujoco"])
 
 
 @contextlib.contextmanager

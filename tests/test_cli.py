@@ -158,7 +158,9 @@ BAD = [
     (["render", "pend", "--out", "x.avi"], "must end in .gif or .mp4"),
     (["render", "pend", "--size", "0", "0"], "--size W: must be an integer in [1, 8192]"),
     (["render", "pend", "--size", "480"], "--size: expected 2 arguments"),
-    (["render", "pend", "--fps", "-1"], "--fps: must be a finite number > 0"),
+    (["render", "pend", "--fps", "-1"], "--fps: must be a number in [0.01, 1000]"),
+    (["render", "pend", "--fps", "1e-300"], "--fps: must be a number in [0.01, 1000]"),
+    (["render", "pend", "--out", "missing/v.gif"], "folder 'missing' does not exist"),
     (["render", "pend", "--max-frames", "0"], "--max-frames: must be an integer in [1,"),
     (["render", "pend", "--episode", "7"], "--episode 7: must be in 0..1"),
     (["render", "pend", "--out", "ro/v.gif"], "is not writable"),
@@ -173,10 +175,7 @@ def test_bad_input_is_exit_2_one_line_nothing_written(argv, match, world, capsys
         pytest.skip("root writes into read-only folders")
     monkeypatch.chdir(world)
     before = snapshot(world)
-    with pytest.raises(SystemExit) if argv[-1] in ("abc", "--bogus", "480") else _nothing() as ex:
-        code = main(argv)
-    if ex is not None:
-        code = ex.value.code
+    code = main(argv)  # argparse's errors too: the boundary returns their status
     out, err = capsys.readouterr()
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2, err
@@ -207,14 +206,6 @@ def test_bad_thread_settings_of_the_c_engine_are_exit_2_naming_the_variable(var,
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert code == 2 and len(lines) == 1 and var in lines[0] and "Traceback" not in err, err
     assert snapshot(world) == before
-
-
-class _nothing:
-    def __enter__(self):
-        return None
-
-    def __exit__(self, *exc):
-        return False
 
 
 def test_the_table_covers_every_subcommand():

@@ -79,7 +79,8 @@ OUT_OF_RANGE = {
     "max_grad_norm": st.floats(max_value=0.0),
     "eta": st.sampled_from([math.inf, -math.inf]),
     "init_log_std": st.sampled_from([math.inf, -math.inf]),
-    "host_step_timeout": st.one_of(st.floats(max_value=-1e-9), st.just(math.inf)),
+    "host_step_timeout": st.one_of(st.floats(max_value=-1e-9), st.just(math.inf),
+                                   st.floats(1e-300, 0.999), st.floats(86400.5, 1e300)),
     "activation": junk_text, "env": junk_text, "host_vector": junk_text, "physics": junk_text,
 }
 
@@ -144,7 +145,7 @@ VALID = {
     # seed + num_seeds - 1 must fit int32, so seeds stop 64 short of 2**31 - 1
     "seed": st.integers(0, 2**31 - 64), "num_seeds": st.integers(1, 64), "tensorboard": st.booleans(),
     "checkpoint_every": st.integers(0, 1000), "host_vector": st.sampled_from(cfg.HOST_VECTORS),
-    "host_step_timeout": f32(0.0, 1e4),
+    "host_step_timeout": st.one_of(st.just(0.0), f32(1.0, 1e4)),
     "devices": st.one_of(st.just("all"), st.integers(1, 64)),
     "physics": st.just("auto"),  # every env takes auto; the engine rules: tests/test_tasks.py
 }

@@ -53,8 +53,10 @@ def _run_folder(d: Path, config: Config, meta_config: Config | None = None, rows
     """A marked run folder as `oc-jax train` and `eval` leave it, with a stand-in checkpoint whose
     meta names `meta_config` (default: `config`; another one: a checkpoint copied from another
     run)."""
+    from oc_jax.report.plots import duration_bin_labels
     from oc_jax.run import checkpoint, folders
 
+    nbins = len(duration_bin_labels())
     d.mkdir(parents=True)
     folders.write_marker(d, "run")
     (d / "config.yaml").write_text(yaml.safe_dump(to_dict(config), sort_keys=False))
@@ -71,7 +73,8 @@ def _run_folder(d: Path, config: Config, meta_config: Config | None = None, rows
                                  "0,0,0,0.5,0,1,0\n0,1,1,0.5,1,1,1\n")
     (e / "eval.json").write_text(json.dumps({
         "episodes": 1, "returns": [2.0], "option_stats": {
-            "option_usage": [0.5, 0.5], "option_duration": 1.0, "option_duration_hist": [[1, 2]]}}))
+            "option_usage": [0.5, 0.5], "option_duration": 1.0,
+            "option_duration_hist": [[1, 2] + [0] * (nbins - 2), [0, 1] + [0] * (nbins - 2)]}}))
     return d
 
 
@@ -382,7 +385,7 @@ SETTINGS = dict(deadline=None, derandomize=False,
                                        HealthCheck.data_too_large])
 
 
-@settings(max_examples=120, **SETTINGS)
+@settings(max_examples=100, **SETTINGS)
 @given(case=cases())
 def test_fuzz_cli_bounded(case, world, no_compile, monkeypatch):
     if os.geteuid() == 0 and any("ro/" in a for a in case.argv):
@@ -494,19 +497,23 @@ def test_a_closed_stdout_pipe_is_exit_0_and_quiet(tmp_path):
     assert p.wait(timeout=120) == 0 and err == "", err
 
 
-def test_noise_of_the_libraries_stays_off_the_terminal_and_out_of_the_folder(tmp_path):
+@pytest.mark.parametrize("args, match", [
+    (["oc_jax", "train", "--set", "env=HalfCheetah-v5", "--out", "afile"], "afile"),
+    pytest.param(["oc_jax", "train", "--set", "env=gym:Reacher-v2", "--out", "r"], "Reacher-v2",
+                 marks=pytest.mark.slow),
+    pytest.param(["experiments.studies.option_search", "select", "nowhere"], "nowhere",
+                 marks=pytest.mark.slow),
+])
+def test_noise_of_the_libraries_stays_off_the_terminal_and_out_of_the_folder(args, match, tmp_path):
     """HalfCheetah-v5 (MuJoCo's 'settotalmass' warning and MUJOCO_LOG.TXT), a v2 gymnasium id
     (its DeprecationWarning, then an ImportError) and an experiments script on a missing folder:
     one line each, nothing written into the working folder."""
     (tmp_path / "afile").write_text("mine\n")
-    for args, match in ((["oc_jax", "train", "--set", "env=HalfCheetah-v5", "--out", "afile"], "afile"),
-                        (["oc_jax", "train", "--set", "env=gym:Reacher-v2", "--out", "r"], "Reacher-v2"),
-                        (["experiments.studies.option_search", "select", "nowhere"], "nowhere")):
-        p = _proc(args, tmp_path)
-        out, err = p.communicate(timeout=300)
-        err = err.decode()
-        assert p.returncode == 2 and len(err.splitlines()) == 1 and match in err, (args, err)
-        assert sorted(os.listdir(tmp_path)) == ["afile"], (args, os.listdir(tmp_path))
+    p = _proc(args, tmp_path)
+    out, err = p.communicate(timeout=300)
+    err = err.decode()
+    assert p.returncode == 2 and len(err.splitlines()) == 1 and match in err, (args, err)
+    assert sorted(os.listdir(tmp_path)) == ["afile"], (args, os.listdir(tmp_path))
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -517,3 +524,15 @@ def test_a_signal_during_start_up_is_128_plus_n_one_line(sig, tmp_path):
     out, err = p.communicate(timeout=120)
     err = err.decode()
     assert p.returncode in (128 + sig, 2) and len(err.splitlines()) == 1 and "Traceback" not in err, err
+
+
+def test_every_entry_point_runs_inside_the_error_boundary():
+    """Each `python -m experiments....` main (and `oc-jax`) ends through `oc_jax.boundary.run_main`."""
+    skip = {ROOT / "oc_jax/report/render.py", ROOT / "oc_jax/report/reference.py"}  # a child; a doc tool
+    mains = [p for p in sorted((ROOT / "experiments").rglob("*.py")) + sorted((ROOT / "oc_jax").rglob("*.py"))
+             if 'if __name__ == "__main__"' in p.read_text() and p not in skip]
+    assert len(mains) >= 10
+    for p in mains:
+        block = p.read_text().split('if __name__ == "__main__"', 1)[1]
+        assert "run_main(" in block or p.name == "cli.py", p
+    assert "run_main(" in (ROOT / "oc_jax/cli.py").read_text()

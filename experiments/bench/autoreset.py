@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import jax
 
 from experiments.bench.step import raw_steps_per_second
 from oc_jax.envs import make_env
 from oc_jax.envs.base import AutoReset
-from oc_jax.quiet import configure_runtime
 
 
 def without_autoreset(env):
@@ -64,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    raise SystemExit(main())
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "autoreset"))

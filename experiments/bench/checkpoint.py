@@ -19,6 +19,7 @@ import argparse
 import json
 import platform
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -29,7 +30,6 @@ import numpy as np
 from oc_jax.core.config import load, parse_overrides, to_dict
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import is_host_env
-from oc_jax.quiet import configure_runtime
 from oc_jax.run import checkpoint
 
 TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
@@ -134,6 +134,7 @@ def main(argv: list[str] | None = None) -> None:
         Path(a.out).write_text(json.dumps(row, indent=2) + "\n")
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    main()
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "checkpoint"))

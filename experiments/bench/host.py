@@ -16,13 +16,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from oc_jax.core.config import load, parse_overrides
-from oc_jax.quiet import configure_runtime
 
 
 def bench(config, raw_steps: int, iterations: int) -> dict:
@@ -88,6 +88,7 @@ def main(argv: list[str] | None = None) -> None:
                 Path(a.out).write_text(json.dumps(rows, indent=2) + "\n")
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    main()
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "host"))

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -31,7 +32,6 @@ from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.learner import prepare, sgd_step, update
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
-from oc_jax.quiet import configure_runtime
 
 
 def _compile(f, *args):
@@ -154,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    jnp.zeros(())
-    raise SystemExit(main())
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(lambda: (jnp.zeros(()), main())[1], "profile"))  # the backend starts after the flag

@@ -42,7 +42,6 @@ import numpy as np
 
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.quiet import configure_runtime
 from oc_jax.run import sharding
 
 A = argparse.Namespace()  # the parsed arguments, set by `main`
@@ -249,6 +248,7 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
         f.write("\n".join(lines) + "\n")
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    main()
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "sharding"))

@@ -31,6 +31,7 @@ import datetime
 import fcntl
 import json
 import platform
+import sys
 import time
 
 import jax
@@ -41,7 +42,6 @@ from experiments.paper import sb3_ppo as sb3
 from oc_jax.core.config import Config, load
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
-from oc_jax.quiet import configure_runtime
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 
@@ -395,7 +395,7 @@ def main(argv: list[str] | None = None) -> None:
             rewrite()
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    jnp.zeros(())  # initialise the backend after the flag is set
-    main()
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(lambda: (jnp.zeros(()), main())[1], "step"))  # the backend starts after the flag

@@ -25,6 +25,7 @@ import argparse
 import datetime
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -35,7 +36,6 @@ from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
-from oc_jax.quiet import configure_runtime
 
 ROOT = Path(__file__).resolve().parents[2]
 AGENT_STEPS = 500_000  # the paper's steps per agent
@@ -180,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    raise SystemExit(main())
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "sweep"))

@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -145,5 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-if __name__ == "__main__":
-    raise SystemExit(main())
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "sb3_ppo"))

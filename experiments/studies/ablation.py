@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -40,7 +41,6 @@ import numpy as np
 
 from oc_jax.core.config import HParams, load
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.quiet import configure_runtime
 from oc_jax.report import stats
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -225,6 +225,7 @@ def main() -> None:
     print((out / "ablation.md").read_text())
 
 
-if __name__ == "__main__":
-    configure_runtime()  # the XLA:CPU flag, before jax initialises its backend
-    main()
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "ablation"))

@@ -64,5 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0 if all(v is not None and v[1] > v[0] for v in fl.values()) else 1
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # inside the error boundary: signals, one line per failure
+    from oc_jax.boundary import run_main
+
+    sys.exit(run_main(main, "learning_check"))

@@ -302,7 +302,12 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
                 lock = lock_existing(out) if main_process else None
             else:
                 claim = _claim_collectively(out, overwrite, config)
-            return _train(driver, out, claim, stop, progress, resume, stop_after, main_process, curve)
+            summary = _train(driver, out, claim, stop, progress, resume, stop_after, main_process,
+                             curve)
+            if stop.signum and "interrupted" not in summary:  # a signal after the final checkpoint:
+                summary["interrupted"] = stop.signum  # the run is whole, and the exit says 128 + N
+                summary["finished"] = True
+            return summary
         except BaseException:
             if claim is not None:
                 claim.rollback()  # no-op once committed (after the first checkpoint)

@@ -51,10 +51,11 @@ def _nearest_existing(p: Path) -> Path:
     return p
 
 
-def _utf8(text: str) -> bool:
+def is_utf8(text: str) -> bool:
+    """`text` encodes as UTF-8 (not: bytes of another encoding, decoded as surrogates)."""
     try:
         text.encode("utf-8")
-    except UnicodeEncodeError:  # bytes of another encoding, decoded as surrogates (os.fsdecode)
+    except UnicodeEncodeError:
         return False
     return True
 
@@ -66,7 +67,7 @@ def _check_creatable(p: Path, flag: str) -> None:
     if any(ord(c) < 32 or ord(c) == 127 for c in str(p)):
         raise InputError(f"{flag} {str(p)!r}: cannot be created: the name holds a control character "
                          "(a newline, a tab, ...); choose a printable name")
-    if not str(p).isprintable() and not _utf8(str(p)):
+    if not str(p).isprintable() and not is_utf8(str(p)):
         raise InputError(f"{flag} {str(p)!r}: cannot be created: the name is not valid UTF-8 (it could "
                          "not be printed or recorded); choose a UTF-8 name")
     a = _nearest_existing(p)
