@@ -23,7 +23,9 @@ standard library for that reason. Every argument is checked before anything is w
 (oc_jax/run/preflight.py): a bad one is one line on stderr and exit status 2, with no file created
 or changed.
 
-Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint), 3 numerical fault,
+Exit status (oc_jax/boundary.py turns every end into one): 0 done (or stdout's reader left), 1 an
+internal error (one line naming where, and the file with the traceback), 2 bad input (config, env,
+run folder, checkpoint, an OSError, out of memory), 3 numerical fault,
 4 no headless OpenGL for `render` (the message says how to get one), 128+signal after SIGINT/SIGTERM
 (a checkpoint was written first, or, before the first one, the run folder was rolled back).
 `train --resume` on a finished run prints one line and exits 0, changing nothing.

@@ -1,10 +1,8 @@
 """The commands behind `oc-jax` (oc_jax/cli.py parses; this module runs): each checks its arguments
 (oc_jax/run/preflight.py), runs the shell (oc_jax/run) and draws or tables the results
-(oc_jax/report), and turns every known failure into an exit status with one line on stderr.
-
-Exit status: 0 done, 2 bad input (config, env, run folder, checkpoint, an output path, any OSError:
-one line naming the path), 3 numerical fault, 4 no headless OpenGL for `render`, 128 + signal
-after SIGINT/SIGTERM.
+(oc_jax/report). Bad input raises the project's input errors, which the error boundary
+(oc_jax/boundary.py) turns into one line and exit 2; the loop's outcomes are turned here: 3 numerical
+fault, 4 no headless OpenGL for `render`, 128 + signal after SIGINT/SIGTERM, 0 done.
 
 Function-local imports here are for start-up time only: `oc-jax config`, `oc-jax envs` and every
 exit-2 check load jax and the config (a few seconds) but not the trainer's modules
