@@ -335,6 +335,8 @@ def test_every_shipped_sweep_spec_is_valid():
     assert len(specs) >= 10
     for p in specs:
         spec = sweep.make_spec(p)  # validates every cell's config
+        if p.stem.startswith("collapse_search"):  # the remedy search (tests/test_collapse_search.py)
+            continue
         full = not p.stem.endswith("_small")
         assert not full or len(spec.seeds) >= 16, p.name  # the full figures: >= 16 seeds per curve
         if p.stem.startswith("figure1"):
