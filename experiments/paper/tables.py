@@ -812,6 +812,240 @@ def _ppo_pendulum_group(name: str) -> np.ndarray:
     return np.stack([by[s] for s in sorted(by)])
 
 
+# ----------------------------------------------------------------- benchmarks.md: the engines
+#
+# experiments/results/engines/engines_cpu.jsonl holds every row `python -m experiments.bench engines`
+# wrote (each with its `date`, `cpu`, `cores`, `jax` and `note`). A run of a part is the rows up to
+# and including the part's ratio row; the tables print the runs the bench made with nothing else
+# running (note "idle: ...") and, for the raw stepping, also the runs it made beside other jobs.
+
+ENGINES = RES / "engines"
+
+
+def _engine_runs(part: str, idle_only: bool = True) -> list[list[dict[str, Any]]]:
+    """The rows of each run of `part` (closed by its ratio row, or a ceiling row right after it)."""
+    runs: list[list[dict[str, Any]]] = []
+    cur: list[dict[str, Any]] = []
+    for r in jsonl(ENGINES / "engines_cpu.jsonl"):
+        if r.get("part") != part:
+            continue
+        if "ceiling" in r and runs and not cur:
+            runs[-1].append(r)
+            continue
+        cur.append(r)
+        if "ratio" in r:
+            runs.append(cur)
+            cur = []
+    return [run for run in runs if not idle_only or str(run[0].get("note", "")).startswith("idle")]
+
+
+def _hhmm(r: dict[str, Any]) -> str:
+    return str(r.get("date", ""))[11:16] or NOT_RECORDED
+
+
+def _when(r: dict[str, Any]) -> str:
+    """A row's recorded date and time (UTC), 'YYYY-MM-DD HH:MM'."""
+    return f"{str(r.get('date', ''))[:10]} {_hhmm(r)}"
+
+
+def _engines_machine(rows: list[dict[str, Any]]) -> str:
+    return recorded(
+        [
+            f"{r.get('cpu', NOT_RECORDED)} CPU ({r.get('cores', '?')} cores), "
+            f"jax {r.get('jax', NOT_RECORDED)}"
+            for r in rows
+        ]
+    )
+
+
+def _k(v: float) -> str:
+    return f"{v:,.0f}"
+
+
+@table
+def engines_raw() -> str:
+    names = {
+        "native_1thread": "native, 1 thread",
+        "native_threads": "native, thread pool ({threads} threads)",
+        "native_seeds_threads": "native, {seeds} vmapped seeds x {envs} envs in one callback, "
+        "{threads} threads",
+        "mjx": "mjx",
+    }
+    lines = [
+        "| run (UTC) | machine | engine | envs | env steps/s | compile s | over MJX (same run) |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for run in _engine_runs("raw", idle_only=False):
+        ratio = run[-1]
+        when = f"{_when(run[0])}, " + (
+            "idle" if str(run[0].get("note", "")).startswith("idle") else "other jobs beside"
+        )
+        for r in run[:-1]:
+            over = ratio.get(f"{r['row']}_over_mjx")
+            lines.append(
+                f"| {when} | {_engines_machine([r])} | {names[r['row']].format(**r)} | "
+                f"{r['seeds'] * r['envs']} | "
+                f"{_k(r['env_steps_per_s'])} | {r['compile_s']:.1f} | {f'{over:.1f}x' if over else ''} |"
+            )
+    return "\n".join(lines)
+
+
+@table
+def engines_threads() -> str:
+    rows = [
+        r
+        for r in jsonl(ENGINES / "engines_cpu.jsonl")
+        if r.get("part") == "threads" and str(r.get("note", "")).startswith("idle")
+    ]
+    lines = [
+        "| run (UTC) | envs | 1 thread: env steps/s | 2 threads: env steps/s | 2 threads / 1 |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {_when(r)} | {r['envs']} | {_k(r['callback_env_steps_per_s_1thread'])} | "
+            f"{_k(r['callback_env_steps_per_s_2threads'])} | {r['threads_over_1']:.2f}x |"
+        )
+    return "\n".join(lines)
+
+
+def _train_cell(r: dict[str, Any] | None, compile_: bool = True) -> str:
+    if r is None:
+        return ""
+    head = f"{r['compile_s']:.1f} / " if compile_ else ""
+    return f"{head}{r['train_s']:.2f} / {_k(r['env_steps_per_s'])}"
+
+
+@table
+def engines_train() -> str:
+    lines = [
+        "| run (UTC, first row) | paths | native: compile s / train s / env steps/s "
+        "| mjx: compile s / train s "
+        "/ env steps/s | host `gym:Walker2d-v5`: train s / env steps/s | native / mjx | native / host "
+        "| ceiling native / host |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for run in _engine_runs("train"):
+        by = {r["path"]: r for r in run if "path" in r}
+        ratio = next(r for r in run if "ratio" in r)
+        ceil = next((r for r in run if "ceiling" in r), None)
+        nm, nh = ratio.get("native_over_mjx"), ratio.get("native_over_host")
+        host = f"{nh:.2f}x" if nh else ""
+        if ratio.get("native_over_host_async"):
+            host += f" (async host: {ratio['native_over_host_async']:.2f}x)"
+        c = ""
+        if ceil:
+            c = f"{ceil['native_ceiling_over_host']:.2f}x"
+            if "callback_handover_s" not in ceil:
+                c += " (C engine + update only)"
+        lines.append(
+            f"| {_when(run[0])} | {' '.join(by)} | {_train_cell(by.get('native'))} | "
+            f"{_train_cell(by.get('mjx'))} | {_train_cell(by.get('host'), False)} | "
+            f"{f'{nm:.2f}x' if nm else ''} | {host} | {c} |"
+        )
+    return "\n".join(lines)
+
+
+@table
+def engines_ceiling() -> str:
+    lines = [
+        "| run (UTC) | C engine's step and reset s | callback hand-over s | policy and loop s "
+        "| update s (the host run's) | floor s | host train s | ceiling | load average |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for run in _engine_runs("train"):
+        c = next((r for r in run if "ceiling" in r and "callback_handover_s" in r), None)
+        if c:
+            lines.append(
+                f"| {_when(c)} | {c['native_engine_s']:.2f} | {c['callback_handover_s']:.2f} | "
+                f"{c['probe_env_rollouts_s']:.2f} | {c['host_update_s']:.2f} | {c['native_floor_s']:.2f} | "
+                f"{c['host_train_s']:.2f} | **{c['native_ceiling_over_host']:.2f}x** | "
+                f"{c['load_average']:.1f} |"
+            )
+    return "\n".join(lines)
+
+
+@table
+def engines_rollout() -> str:
+    lines = [
+        "| run (UTC) | rollout s | inside the step callbacks s | inside the resets s | outside them s "
+        "| probe env's rollout s | trivial callback ms | load average |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in jsonl(ENGINES / "engines_cpu.jsonl"):
+        if r.get("part") == "rollout":
+            lines.append(
+                f"| {_when(r)} | {r['rollout_s']:.2f} | {r['step_callbacks_s']:.2f} | "
+                f"{r['reset_callbacks_s']:.2f} | {r['outside_callbacks_s']:.2f} | "
+                f"{r['probe_env_rollout_s']:.2f} | "
+                f"{r['trivial_callback_ms']:.2f} | {r['load_average']:.1f} |"
+            )
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------- XLA's CPU instruction-set cap
+
+ISA = RES / "isa" / "isa_cpu.jsonl"
+
+
+def jsonl(path: Path) -> list[dict[str, Any]]:
+    return [json.loads(ln) for ln in path.read_text().splitlines() if ln.strip()] if path.is_file() else []
+
+
+def _cpu_of(r: dict[str, Any]) -> str:
+    """The machine a row ran on, without the cap it ran under (that is the row's setting)."""
+    rt = r.get("runtime")
+    if not isinstance(rt, dict):
+        return NOT_RECORDED
+    cpu = {k: v for k, v in (rt.get("cpu") or {}).items() if k != "xla_max_isa"}
+    return re.sub(r", XLA ISA [^)]*", "", provenance.describe({**rt, "cpu": cpu}))
+
+
+def isa_table(path: Path = ISA) -> str:
+    """`python -m experiments.bench isa`'s rows: per machine and run, the median train seconds under
+    the AVX2 cap and without it (native), their ratio, and whether the metrics hashes agree (between
+    the settings, and the capped runs' across machines)."""
+    from statistics import median
+
+    rows = jsonl(path)
+    capped: dict[str, set[str]] = defaultdict(set)  # run -> AVX2 hashes over machines
+    for r in rows:
+        if r["isa"] == "AVX2":
+            capped[r["run"]].add(r["metrics_sha256"])
+    machines = list(dict.fromkeys(_cpu_of(r) for r in rows))
+    lines = [
+        "| machine (recorded) | run | repeats | train s, AVX2 cap (median) | train s, native (median) "
+        "| native / AVX2 | metrics, AVX2 vs native | AVX2 metrics on every machine |",
+        "|---|---|---:|---:|---:|---:|---|---|",
+    ]
+    for m in machines:
+        for run in dict.fromkeys(r["run"] for r in rows if _cpu_of(r) == m):
+            by = {
+                i: [r for r in rows if _cpu_of(r) == m and r["run"] == run and r["isa"] == i]
+                for i in ("AVX2", "native")
+            }
+            if not all(by.values()):
+                continue
+            med = {i: median(float(r["train_seconds"]) for r in by[i]) for i in by}
+            hashes = {i: {r["metrics_sha256"] for r in by[i]} for i in by}
+            if any(len(h) > 1 for h in hashes.values()):
+                agree = "repeats of one setting differ"
+            else:
+                agree = "bit-identical" if hashes["AVX2"] == hashes["native"] else "differ"
+            across = (
+                "one machine"
+                if len(machines) == 1
+                else "bit-identical"
+                if len(capped[run]) == 1
+                else f"differ ({len(capped[run])} hashes)"
+            )
+            lines.append(
+                f"| {m} | `{by['AVX2'][0]['cmd']}` | {min(map(len, by.values()))} | {med['AVX2']:.2f} | "
+                f"{med['native']:.2f} | {med['native'] / med['AVX2']:.3f} | {agree} | {across} |"
+            )
+    return "\n".join(lines)
+
+
 # ------------------------------------------------------------------------------------------ README
 
 
