@@ -983,6 +983,169 @@ def engines_rollout() -> str:
     return "\n".join(lines)
 
 
+@table
+def engines_default() -> str:
+    lines = [
+        "| run (UTC) | conditions | compile s | train s | env steps/s | final return |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in jsonl(ENGINES / "engines_cpu.jsonl"):
+        if r.get("part") == "default":
+            idle = str(r.get("note", "")).startswith("idle")
+            fin = " / ".join(num(v) for v in r["final_return"].values())
+            lines.append(
+                f"| {_when(r)} | {'idle' if idle else 'other jobs beside'} | {r['compile_s']:.1f} | "
+                f"{r['train_s']:.1f} | {_k(r['env_steps_per_s'])} | {fin} |"
+            )
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------- benchmarks.md: peers, host, GPU batch
+
+PEERS = RES / "bench_peers_cpu"
+TARGETS = {"oc": 0.9, "ppo": 1.0}  # ours / brax PPO at equal updates (benchmarks.md's targets)
+
+
+def _bench_rows(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    d = json.loads(path.read_text())
+    return d["meta"], d["rows"]
+
+
+def _agent(r: dict[str, Any]) -> str:
+    if r["algo"] == "ppo":
+        return "our PPO (`algo: ppo`)"
+    return f"{r['num_options']} option{'s' if r['num_options'] != 1 else ''}"
+
+
+def _bench_meta(meta: dict[str, Any]) -> str:
+    where = meta.get("device_kind") or meta.get("device") or NOT_RECORDED
+    where = f"CPU, {meta['host_cpus']} cores" if where == "cpu" and meta.get("host_cpus") else where
+    libs = ", ".join(f"{k} {meta[k]}" for k in ("jax", "brax") if meta.get(k))
+    return f"{where}, {libs}, {str(meta.get('date', NOT_RECORDED))[:10]}"
+
+
+def _ksps(v: float | None) -> str:
+    return "" if v is None else f"{v / 1000:.1f}k"
+
+
+def peers_table(files: list[str], sb3: bool = False, target: bool = False) -> str:
+    metas, rows = [], []
+    for f in files:
+        m, rs = _bench_rows(PEERS / f)
+        metas.append(_bench_meta(m))
+        rows += rs
+    head = (
+        f"| envs ({recorded(metas)}) | agent | ours steps/s | ceiling (our wrapped env stepped) | brax PPO "
+        "| ours / brax |"
+    )
+    sep = "|---:|---|---:|---:|---:|---:|"
+    if sb3:
+        head, sep = head + " SB3 PPO (1 env) | ours / SB3 |", sep + "---:|---:|"
+    if target:
+        head, sep = head + " target |", sep + "---|"
+    lines = [head, sep]
+    for r in rows:
+        ratio = r["train_sps"] / r["brax_sps"]
+        cells = [
+            str(r["num_envs"]),
+            _agent(r),
+            _ksps(r["train_sps"]),
+            _ksps(r["ceiling_sps"]),
+            _ksps(r["brax_sps"]),
+            f"{ratio:.2f}",
+        ]
+        if sb3:
+            cells += (
+                [f"{r['sb3_sps']:.0f}", f"{r['train_sps'] / r['sb3_sps']:.1f}"]
+                if "sb3_sps" in r
+                else ["", ""]
+            )
+        if target:
+            t = TARGETS.get(r["algo"]) if r["algo"] == "ppo" or r["num_options"] == 2 else None
+            cells.append("" if t is None else f">= {t}: {'met' if round(ratio, 2) >= t else 'missed'}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+@table
+def bench_peers_cpu() -> str:
+    return peers_table(["cpu_bench_peers.json", "cpu_bench_peers_ppo.json"], sb3=True)
+
+
+@table
+def bench_peers_matched() -> str:
+    return peers_table(["cpu_bench_matched.json"], target=True)
+
+
+@table
+def bench_peers_flat() -> str:
+    return peers_table(["cpu_bench_flat.json"], target=True)
+
+
+@table
+def bench_walker4096() -> str:
+    meta, rows = _bench_rows(RES / "bench_walker4096" / "bench_walker4096.json")
+    brax = json.loads((RES / "bench_walker4096" / "brax_walker4096.json").read_text())["brax_sps"]
+    ceiling = recorded([_ksps(r["ceiling_sps"]) for r in rows])
+    lines = [
+        f"| walker2d, 4096 envs, rollout {meta['rollout_length']} ({_bench_meta(meta)}) | steps/s "
+        "| / ceiling "
+        "| / brax PPO |",
+        "|---|---:|---:|---:|",
+        f"| our wrapped MJX env, random-action stepping (ceiling) | {ceiling} | 1 | |",
+    ]
+    for r in rows:
+        lines.append(
+            f"| ours, {_agent(r)} | {_ksps(r['train_sps'])} | {r['train_sps'] / r['ceiling_sps']:.2f} | "
+            f"{r['train_sps'] / brax:.2f} |"
+        )
+    c = rows[0]["ceiling_sps"]
+    lines.append(f"| brax PPO (steady epoch) | {_ksps(brax)} | {brax / c:.2f} | 1 |")
+    return "\n".join(lines)
+
+
+@table
+def bench_host_quadx() -> str:
+    rows = json.loads((RES / "bench_host_quadx_cpu" / "cpu_host_bench_quadx.json").read_text())
+    lines = [
+        "| vector | envs | raw | acting | training | update s |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['vector']} | {r['num_envs']} | {r['raw_steps_per_s']:.0f} | "
+            f"{r['acting_steps_per_s']:.0f} | "
+            f"{r['training_steps_per_s']:.0f} | {r['update_seconds']:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+@table
+def bench_host_one_rollout_quiet() -> str:
+    from statistics import median
+
+    rows = jsonl(RES / "bench_host_one_rollout" / "rows_quiet.jsonl")
+    lines = [
+        "| env | side (code) | training env steps/s, reps in order | median | mean | load average (1 min) |",
+        "|---|---|---|---:|---:|---|",
+    ]
+    med = {}
+    for side in dict.fromkeys(r["side"] for r in rows):
+        rs = sorted((r for r in rows if r["side"] == side), key=lambda r: r["rep"])
+        v = [r["training_steps_per_s"] for r in rs]
+        med[side] = (median(v), float(np.mean(v)))
+        loads = [float(r["loadavg_1_5_15"].split()[0]) for r in rs]
+        lines.append(
+            f"| {rs[0]['env']}, {rs[0]['num_envs']} {rs[0]['vector']} envs | {side} ({rs[0]['code']}) | "
+            f"{', '.join(f'{x:.0f}' for x in v)} | {med[side][0]:.0f} | {med[side][1]:.0f} | "
+            f"{min(loads):.1f} to {max(loads):.1f} |"
+        )
+    if {"before", "after"} <= set(med):
+        a, b = med["after"], med["before"]
+        lines.append(f"| after / before | | | {a[0] / b[0]:.3f} | {a[1] / b[1]:.3f} | |")
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------- XLA's CPU instruction-set cap
 
 ISA = RES / "isa" / "isa_cpu.jsonl"
