@@ -104,3 +104,48 @@ def test_the_prepared_config_is_the_shipped_one_with_the_choice(eta, duration, f
     shipped = cs.SHIPPED.read_text().splitlines()
     assert [ln for ln in shipped if ln.startswith("#")] == [ln for ln in text.splitlines()
                                                           if ln.startswith("#") and ln != "# the pick"]
+
+
+def test_compare_builds_the_comparison_from_each_folders_seed_rows(tmp_path, monkeypatch):
+    ppo = _rows(0, [1.0], 1e9, ret=2.0) + _rows(1, [1.0], 1e9, ret=3.0)
+    oc = _rows(0, [0.6, 0.4], 12.0) + _rows(1, [0.95, 0.05], 30.0, ret=4.0) + _rows(2, [0.5, 0.5], 9.0)
+    monkeypatch.setattr(cs, "folder_rows", lambda d: {"ppo": ppo, "oc": oc}[Path(d).name])
+    res = cs.compare("walker2d", Path("ppo"), {"OC 2": Path("oc")}, tmp_path)
+    a, b = res["agents"]["OC 2"], res["agents"]["PPO"]
+    assert len(a["final"]) == 3 and len(b["final"]) == 2
+    x, y = np.array(a["final"])[:, None], np.array(b["final"])[None, :]
+    assert a["poi"] == pytest.approx(np.mean((x > y) + 0.5 * (x == y)))
+    assert a["poi_lo"] <= a["poi"] <= a["poi_hi"] and a["iqm_lo"] <= a["iqm"] <= a["iqm_hi"]
+    assert a["options"]["distinct_seeds"] == 2  # seed 1: one option takes 95 % of the steps
+    saved = json.loads((tmp_path / "walker2d" / "result.json").read_text())["agents"]
+    assert saved["OC 2"]["final"] == a["final"] and saved["PPO"]["final"] == b["final"]
+    assert "| walker2d | OC 2 | 3 |" in (tmp_path / "options_vs_ppo.md").read_text()
+
+
+@pytest.mark.slow
+def test_compare_writes_the_comparison_table_from_any_sweep_folders(tmp_path, capsys):
+    from oc_jax.cli import main as cli
+
+    tiny = ["env=probe_counter", "num_envs=4", "horizon=64", "num_minibatches=4", "update_epochs=1",
+            "total_steps=256", "iters_per_chunk=2", "episode_length=10", "hidden_sizes=[8]"]
+    assert cli(["sweep", "--seeds", "2", "--set", *tiny, "algo=ppo", "num_options=1", "--out",
+                str(tmp_path / "ppo"), "--no-progress"]) == 0
+    assert cli(["sweep", "--seeds", "3", "--set", *tiny, "--grid", "beta_floor=0.0,0.2", "--out",
+                str(tmp_path / "oc"), "--no-progress"]) == 0
+    out = tmp_path / "table"
+    # one agent per folder: a folder of two settings is refused with one line, status 2
+    assert cs.main(["compare", "--task", "hopper", "--ppo", str(tmp_path / "ppo"), "--agent",
+                    f"OC 2={tmp_path / 'oc'}", "--out", str(out)]) == 2
+    assert "2 settings" in capsys.readouterr().err
+    assert cs.main(["compare", "--task", "hopper", "--ppo", str(tmp_path / "ppo"), "--agent",
+                    f"OC 2={tmp_path / 'ppo'}", "--out", str(out)]) == 0
+    res = json.loads((out / "hopper" / "result.json").read_text())
+    ppo, oc = res["agents"]["PPO"], res["agents"]["OC 2"]
+    assert ppo["final"] == oc["final"] and len(ppo["final"]) == 2 and oc["poi"] == 0.5
+    assert {"iqm", "iqm_lo", "iqm_hi", "poi_lo", "poi_hi", "options"} <= set(oc)
+    assert "| hopper | OC 2 |" in (out / "options_vs_ppo.md").read_text()
+    for bad in (["--task", "nope"], ["--task", "hopper", "--agent", "x"]):
+        argv = ["compare", "--ppo", str(tmp_path / "ppo"), "--agent", f"a={tmp_path / 'ppo'}",
+                "--out", str(out), *bad]
+        assert cs.main(argv) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1

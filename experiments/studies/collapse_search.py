@@ -26,7 +26,11 @@ number comes from the cells' metrics.jsonl) and writes OUT/collapse_search.md (t
 final IQM with its 95 % bootstrap CI, distinct seeds, usage of the most used option, mean
 duration), OUT/collapse_search.json (every seed's final return and distinct flag) and prints the
 choice as the `--set` keys that reproduce it (`--remedy` of experiments/studies/options_vs_ppo.py).
-With `--config-out PATH` it also writes configs/oc_mujoco.yaml with the choice's option keys to
+`compare --task T --ppo DIR --agent LABEL=DIR ...` writes the full-size comparison's table for one
+task from any sweep folders (one agent per folder; OUT/<task>/result.json and OUT/options_vs_ppo.*
+in experiments/studies/options_vs_ppo.py's format: final IQM and mean with 95 % bootstrap CIs,
+P(> PPO) with its CI, usage, durations, distinct seeds).
+With `select --config-out PATH` it also writes configs/oc_mujoco.yaml with the choice's option keys to
 PATH, a new file (the shipped config keeps its name when PATH replaces it; docs/options.md).
 """
 
@@ -198,6 +202,37 @@ def shipped_config_text(text: str, keys: dict[str, Any], note: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def folder_rows(d: Path) -> list[dict[str, Any]]:
+    """Every finished cell's rows of a sweep folder that holds ONE setting (its seeds); ValueError
+    naming the folder when it holds several (compare one agent per folder)."""
+    groups = sweep_report.curves(d)
+    if len(groups) > 1:
+        raise ValueError(f"'{d}' holds {len(groups)} settings ({', '.join(groups)}); one agent per folder")
+    return [r for rows in groups.values() for r in rows]
+
+
+def compare(task: str, ppo: Path, agents: dict[str, Path], out: Path) -> dict[str, Any]:
+    """The comparison's table for one task from any sweep folders (one agent each): writes
+    OUT/<task>/result.json in experiments/studies/options_vs_ppo.py's format (every seed's final
+    return, final IQM and mean with 95 % bootstrap CIs, P(> PPO) with its CI, option usage,
+    durations, distinct seeds) and redraws OUT/options_vs_ppo.{md,json,png} over every task there."""
+    from experiments.studies import options_vs_ppo as ovp
+
+    rows = {"PPO": folder_rows(ppo), **{k: folder_rows(v) for k, v in agents.items()}}
+    empty = [k for k, v in rows.items() if not v]
+    if empty:
+        raise ValueError(f"agent '{empty[0]}': no finished cell")
+    total = max(int(r["env_steps"]) for v in rows.values() for r in v)
+    res = {"total_steps": total, "agents": {"PPO": ovp.agent_result(rows["PPO"], total, None)}}
+    ppo_final = np.array(res["agents"]["PPO"]["final"])
+    for k in agents:
+        res["agents"][k] = ovp.agent_result(rows[k], total, ppo_final)
+    (out / task).mkdir(parents=True, exist_ok=True)
+    (out / task / "result.json").write_text(json.dumps(res, indent=1) + "\n")
+    ovp.report(out)
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     sub = p.add_subparsers(dest="cmd", required=True)
@@ -207,7 +242,35 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--config-out", type=Path, metavar="PATH",
                    help="also write configs/oc_mujoco.yaml with the selected setting's option keys to "
                         "PATH (a new file; the shipped config itself is never touched)")
+    c = sub.add_parser("compare", help="the comparison's table for one task from any sweep folders")
+    c.add_argument("--task", required=True, help="the task's name in the table (one of "
+                   "experiments/studies/options_vs_ppo.py's TASKS: walker2d, hopper, halfcheetah, ant, "
+                   "inverted_pendulum)")
+    c.add_argument("--ppo", type=Path, required=True, help="PPO's sweep folder")
+    c.add_argument("--agent", action="append", required=True, metavar="LABEL=DIR",
+                   help="an option agent's sweep folder (repeat for more)")
+    c.add_argument("--out", type=Path, required=True, help="OUT/<task>/result.json, OUT/options_vs_ppo.*")
     a = p.parse_args(argv)
+    if a.cmd == "compare":
+        from experiments.studies.options_vs_ppo import TASKS
+        from oc_jax.run.sweep import SWEEP_FILE
+
+        agents = dict(x.split("=", 1) for x in a.agent if "=" in x)
+        bad = ([f"--task: must be one of {', '.join(TASKS)} (got {a.task!r})"] if a.task not in TASKS else [])
+        bad += [f"--agent: must be LABEL=DIR (got {x!r})" for x in a.agent if "=" not in x]
+        bad += [f"--agent {k}: '{v}' is not a sweep folder" for k, v in agents.items()
+                if not (Path(v) / SWEEP_FILE).is_file()]
+        bad += [f"--ppo: '{a.ppo}' is not a sweep folder"] if not (a.ppo / SWEEP_FILE).is_file() else []
+        if bad:
+            print(f"collapse_search: {bad[0]}", file=sys.stderr)
+            return 2
+        try:
+            compare(a.task, a.ppo, {k: Path(v) for k, v in agents.items()}, a.out)
+        except ValueError as e:
+            print(f"collapse_search: {e}", file=sys.stderr)
+            return 2
+        print((a.out / "options_vs_ppo.md").read_text())
+        return 0
     if a.config_out is not None and a.config_out.exists():
         print(f"collapse_search: --config-out: '{a.config_out}' exists (a new file only)", file=sys.stderr)
         return 2
