@@ -609,6 +609,81 @@ def figure1_small() -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------- one-seed runs: QuadX on PyFlyt, pendulum
+
+
+def _rows_gz(path: Path) -> list[dict[str, Any]]:
+    import gzip
+
+    with gzip.open(path, "rt") as f:
+        return [json.loads(ln) for ln in f if ln.strip()]
+
+
+def _first_step(rows: list[dict[str, Any]], ok: Callable[[float], bool]) -> str:
+    """The env steps of the first update whose episode return passes `ok`, as '450k' ('never')."""
+    hit = next(
+        (r["env_steps"] for r in rows if np.isfinite(r["episode_return"]) and ok(r["episode_return"])), None
+    )
+    return "never" if hit is None else f"{hit / 1000:.0f}k"
+
+
+def _final_binned(rows: list[dict[str, Any]]) -> np.ndarray:
+    total = max(int(r["env_steps"]) for r in rows)
+    _, by = stats.binned_seeds(rows, total)
+    return stats.final_returns(np.stack([by[s] for s in sorted(by)]))
+
+
+@table
+def quadx_pyflyt() -> str:
+    lines = [
+        "| options | env (recorded) | first update with return > 0 | final return (last 10 %, binned) "
+        "| eval, 10 episodes (stochastic) | waypoints reached per episode, last 150k | steps/s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k in (1, 2):
+        d = RES / f"quadx_waypoints_{k}opt"
+        s = json.loads((d / "summary.json").read_text())
+        rows = _rows_gz(d / "metrics.jsonl.gz")
+        total = max(r["env_steps"] for r in rows)
+        wp = np.mean([r["episode_num_targets_reached"] for r in rows if r["env_steps"] > total - 150_000])
+        ev = [json.loads((d / e / "eval.json").read_text()) for e in ("eval", "eval-det") if (d / e).is_dir()]
+        evs = f"{ev[0]['return_mean']:.1f} ± {ev[0]['return_std']:.1f}"
+        if len(ev) > 1:
+            evs += f" (deterministic {ev[1]['return_mean']:.1f} ± {ev[1]['return_std']:.1f})"
+        lines.append(
+            f"| {k} | {s['env']} | {_first_step(rows, lambda v: v > 0)} | "
+            f"{num(float(_final_binned(rows)[0]))} "
+            f"| {evs} | {wp:.3f} | {s['steps_per_second']:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+@table
+def paper_pendulum_cpu() -> str:
+    lines = [
+        "| options | env (recorded) | first update with return 1000 (seed 0 / seed 1) | return at 100k steps "
+        "| final (per seed) | train time, steps/s (all seeds) | hardware (recorded) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k in (1, 2, 4):
+        base = RES / "paper_pendulum_cpu" / f"cpu_paper_pendulum_{k}opt"
+        s = json.loads(base.with_name(base.name + "_summary.json").read_text())
+        rows = _rows_gz(base.with_name(base.name + "_metrics.jsonl.gz"))
+        seeds = sorted({r["seed"] for r in rows})
+        per = [[r for r in rows if r["seed"] == sd] for sd in seeds]
+        first = " / ".join(_first_step(p, lambda v: v >= 1000) for p in per)
+        at = " / ".join(
+            num(next(r["episode_return"] for r in p if r["env_steps"] == 100_000), 0) for p in per
+        )
+        fin = " / ".join(num(s["final_return"][str(sd)], 0) for sd in seeds)
+        env = f"`{s['env']}` (brax port)" if s["env"] in BRAX_PORTS else s["env"]
+        lines.append(
+            f"| {k} | {env} | {first} | {at} | {fin} | {s['train_seconds']:.0f} s, "
+            f"{s['steps_per_second'] / 1000:.1f}k/s | {describe(s)} |"
+        )
+    return "\n".join(lines)
+
+
 # ---------------------------------------------------------------------------------------- ablation
 
 ABL = RES / "ablation_walker2d_h100"
@@ -739,6 +814,119 @@ def remedies() -> str:
             for t in tasks
         ]
         lines.append(f"| {k}{tag} | {r['normalised_iqm'][k]:.3f} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------- options.md: the searches, layouts and job walls
+
+
+@table
+def ppo_layouts() -> str:
+    """experiments/results/ppo_pendulum/table.json: the 100k-step layout sweeps (16 seeds each)."""
+    groups = {g["group"]: g for g in json.loads((RES / "ppo_pendulum" / "table.json").read_text())}
+    lines = [
+        "| layout (envs × rollout) | init_log_std | seeds × steps | median first ≥ 950 | holds ≥ 950 |",
+        "|---|---|---|---|---|",
+    ]
+    for key, layout, logstd in (
+        ("64x32_logstd0_100k", "64 × 32 (Figure 2's layout)", "0"),
+        ("8x256_logstd0_100k", "8 × 256 (the config's layout)", "0"),
+        ("8x256_logstd-1.0986_100k", "8 × 256", "log(1/3) = −1.0986"),
+    ):
+        g = groups[key]
+        lines.append(
+            f"| {layout} | {logstd} | {g['seeds']} × {g['total_steps'] / 1000:.1f}k | "
+            f"{g['median_first'] / 1000:.0f}k | {g['holds']}/{g['seeds']} |"
+        )
+    return "\n".join(lines)
+
+
+def _setting_label(key: str) -> str:
+    """'option_policy=softmax, deliberation_cost=0.0, eta=0.1, option_ent_coef=0.1' -> 'softmax, cost 0,
+    η 0.1, option entropy 0.1'."""
+    kv = dict(p.split("=", 1) for p in key.split(", "))
+    names = {"deliberation_cost": "cost", "eta": "η", "option_ent_coef": "option entropy"}
+    parts = [kv.pop("option_policy", "").replace("_", "-")]
+    parts += [f"{names.get(k, k)} {float(v):g}" for k, v in kv.items()]
+    return ", ".join(p for p in parts if p)
+
+
+@table
+def option_search_top() -> str:
+    """The top of search.json by AUC (6 settings, the selected one always), and the worst."""
+    d = json.loads((RES / "option_search" / "search.json").read_text())
+    task = d["tasks"][0]
+    by_auc = sorted(d["settings"], key=lambda k: -d["settings"][k][task]["auc"])
+    shown = list(dict.fromkeys([*by_auc[:6], d["best"]]))
+    shown = sorted(shown, key=by_auc.index) + [by_auc[-1]]
+    lines = ["| setting | AUC | final | seeds keeping options |", "|---|---|---|---|"]
+    for k in shown:
+        r = d["settings"][k][task]
+        tag = " (selected)" if k == d["best"] else " (worst)" if k == by_auc[-1] else ""
+        keeps = f"{r['keeps']}/{len(r['seeds'])}"
+        lines.append(f"| {_setting_label(k)}{tag} | {r['auc']:.0f} | {r['final']:.0f} | {keeps} |")
+    return "\n".join(lines)
+
+
+@table
+def remedy_timing() -> str:
+    rows = jsonl(REMEDY / "timing.jsonl")
+    lines = [
+        "| program | runs | compile s | train s | env steps/s | device |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['program']} | {r['group_size']} | {r['compile_seconds']:.0f} | {r['train_seconds']:.0f} | "
+            f"{r['steps_per_second'] / 1000:.1f}k | {describe(r)} |"
+        )
+    return "\n".join(lines)
+
+
+def _jobs_log(path: Path) -> dict[str, dict[str, Any]]:
+    """jobs.log -> {job: {"cmd", "start", "wall_s", "load_start", "load_end", "cpu"}}."""
+    jobs: dict[str, dict[str, Any]] = {}
+    job = None
+    for ln in path.read_text().splitlines() if path.is_file() else []:
+        if ln.startswith("== "):
+            job = jobs.setdefault(ln[3:].strip(), {})
+        elif job is None:
+            continue
+        elif ln.startswith("cmd:"):
+            job["cmd"] = ln[4:].strip()
+        elif ln.startswith("start "):
+            job["start"] = ln.split()[1]
+            if "Model name:" in ln:
+                job["cpu"] = ln.split("Model name:")[1].strip()
+        elif ln.startswith("rc "):
+            job["wall_s"] = float(ln.split("wall_s")[1])
+        elif "load average:" in ln:
+            job["load_start" if ln.startswith("uptime-start") else "load_end"] = float(
+                ln.split("load average:")[1].split(",")[0]
+            )
+    return jobs
+
+
+@table
+def options_vs_ppo_cpu_jobs() -> str:
+    progs = {p["program"]: p for p in jsonl(OVP_CPU / "programs.jsonl")}
+    jobs = _jobs_log(OVP_CPU / "jobs.log")
+    names = {"ppo": "PPO", "paper": "paper OC 2", "remedy": "OC 2 + remedy"}
+    lines = [
+        "| job (task, agent) | wall s | compile s / train s | env steps/s | load average (start → end) "
+        "| started (UTC) | CPU (recorded) |",
+        "|---|---:|---|---:|---|---|---|",
+    ]
+    for name, p in progs.items():
+        task, agent = name.split("/")
+        j = jobs.get(f"ovp_{task}_{agent}", {})
+        wall = f"{j['wall_s']:.0f}" if "wall_s" in j else NOT_RECORDED
+        load = f"{j['load_start']:.1f} → {j['load_end']:.1f}" if "load_end" in j else NOT_RECORDED
+        lines.append(
+            f"| {p['env']}, {names.get(agent, agent)} | {wall} | {p['compile_seconds']:.0f} / "
+            f"{p['train_seconds']:.0f} | {p['steps_per_second'] / 1000:.1f}k | {load} | "
+            f"{j.get('start', NOT_RECORDED)[:16].replace('T', ' ')} | {j.get('cpu', NOT_RECORDED)} |"
+        )
     return "\n".join(lines)
 
 
