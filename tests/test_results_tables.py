@@ -231,3 +231,36 @@ def test_the_v5_figure_tables_read_what_finished(v5_root):
 def test_the_v5_figure_tables_of_an_empty_folder_are_their_headers(tmp_path):
     for fn in (tables.figure1_v5, tables.figure2_v5, tables.readme_results):
         assert len(fn(tmp_path).splitlines()) == 2
+
+
+def test_the_isa_table_compares_hashes_between_settings_and_machines(tmp_path):
+    import json
+
+    def row(model, isa, sha, t):
+        rt = {**RUNTIME, "cpu": {**RUNTIME["cpu"], "model": model, "xla_max_isa": isa}}
+        return {
+            "run": "default",
+            "isa": isa,
+            "cmd": "oc-jax train",
+            "train_seconds": t,
+            "metrics_sha256": sha,
+            "runtime": rt,
+        }
+
+    rows = [
+        row("A", "AVX2", "x", 10.0),
+        row("A", "native", "y", 12.0),
+        row("A", "native", "y", 14.0),
+        row("A", "AVX2", "x", 11.0),
+        row("B", "AVX2", "x", 20.0),
+        row("B", "native", "x", 20.0),
+    ]
+    path = tmp_path / "isa_cpu.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    a, b = _cells(tables.isa_table(path))
+    assert a[0].startswith("A (2 cores, avx2)") and "XLA ISA" not in a[0]
+    assert a[3:] == ["10.50", "13.00", "1.238", "differ", "bit-identical"]
+    assert b[3:] == ["20.00", "20.00", "1.000", "bit-identical", "bit-identical"]
+    rows[4]["metrics_sha256"] = "z"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert _cells(tables.isa_table(path))[0][7] == "differ (2 hashes)"

@@ -1397,6 +1397,9 @@ def isa_table(path: Path = ISA) -> str:
     return "\n".join(lines)
 
 
+TABLES["xla-cpu-instruction-set"] = isa_table  # benchmarks.md#xla-cpu-instruction-set
+
+
 # ------------------------------------------------------------------------------------------ README
 
 
