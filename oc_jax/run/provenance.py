@@ -27,7 +27,7 @@ PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "gymnasium", "numpy", "flax
 def cpu() -> dict[str, Any]:
     """{"arch", "model", "cores", "vector": the widest vector extension the CPU has (avx512, avx2,
     ... or "" off x86), "xla_max_isa": the cap XLA's CPU code runs under ("native": none)}."""
-    model, flags = platform.processor() or "", set()
+    model, flags = "", set()  # not platform.processor(): on Linux it starts a `uname -p` child
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             key, _, value = line.partition(":")
