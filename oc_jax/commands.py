@@ -100,6 +100,10 @@ def sweep(args: argparse.Namespace) -> int:
     print(f"sweep folder: {s['out_dir']}  ({s['cells']} cells: {s['done']} done, {s['failed']} failed, "
           f"{s['pending']} pending; this call ran {s['ran']}, skipped {s['skipped']} finished, "
           f"{s['wall_seconds']} s)")
+    if s.get("finished"):
+        print(f"oc-jax: stopped (signal {s['interrupted']}) as the sweep finished; it is complete "
+              f"(sweep folder {s['out_dir']})", file=sys.stderr)
+        return 128 + s["interrupted"]
     if s["interrupted"] is not None:
         print(f"oc-jax: stopped (signal {s['interrupted']}); unfinished cells rerun with: "
               f"oc-jax sweep --resume {s['out_dir']}", file=sys.stderr)

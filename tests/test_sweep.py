@@ -373,3 +373,22 @@ def test_a_cut_off_group_resumes_from_its_checkpoint_and_writes_the_rows_of_an_u
         s = json.loads((cut / "cells" / n / "summary.json").read_text())
         assert s["status"] == "done" and s["resumed_from_chunk"] == 2
     assert not (cut / "groups").exists()
+
+
+def test_a_signal_after_the_last_chunk_of_a_sweep_is_not_swallowed(tmp_path, monkeypatch, capsys):
+    """SIGTERM arriving as the last group finishes: every cell is done, and the exit is 143."""
+    from oc_jax.run import loop
+
+    real = loop.drive
+
+    def drive_then_signal(driver, state, stop, **k):
+        out = real(driver, state, stop, **k)
+        stop.signum = 15  # after the loop's last look at the flag
+        return out
+
+    monkeypatch.setattr(sweep, "drive", drive_then_signal)
+    out = tmp_path / "late"
+    rc = main(["sweep", "--options", "2", "--seeds", "1", "--set", *TINY, "--out", str(out), "--no-progress"])
+    assert rc == 143 and "as the sweep finished; it is complete" in capsys.readouterr().err
+    summary = json.loads((out / "cells" / "num_options=2,seed=0" / "summary.json").read_text())
+    assert summary["status"] == "done"

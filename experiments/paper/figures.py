@@ -117,7 +117,10 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
     if gpus * jobs_per_gpu <= 1:
         s = sw.run_sweep(None, out, resume=True, progress=progress)
         if s["interrupted"] is not None:
-            raise SystemExit(f"figures: interrupted; rerun the same command to resume {out}")
+            print(f"figures: stopped (signal {s['interrupted']}); "
+                  + (f"{out} is complete" if s.get("finished") else
+                     f"rerun the same command to resume {out} from its checkpoints"), file=sys.stderr)
+            raise SystemExit(128 + s["interrupted"])
     else:  # one subprocess per program (option counts are packed into one), each on a free GPU
         keys = sw.split_keys(spec)
         jobs = sorted({tuple((k, sw.fmt_value(c.setting[k])) for k in keys) for c in sw.cells(spec)})

@@ -345,4 +345,6 @@ def _run_cells(spec: SweepSpec, out: Path, every: list[Cell], chosen: list[Cell]
                "skipped": len(chosen) - len(pending), "done": status.count("done"),
                "failed": status.count("failed"), "pending": status.count("pending"),
                "wall_seconds": round(time.perf_counter() - t0, 1), "interrupted": interrupted}
+    if interrupted is None and stop.signum is not None:  # the signal came after the last chunk
+        summary.update(interrupted=stop.signum, finished=True)
     return summary
