@@ -930,6 +930,243 @@ def options_vs_ppo_cpu_jobs() -> str:
     return "\n".join(lines)
 
 
+@table
+def options_vs_ppo_v5_cpu_findings() -> str:
+    """The CPU comparison's findings per task, every number from options_vs_ppo_cpu/options_vs_ppo.json
+    (and the 49k-step durations from remedy_search/diagnosis.json)."""
+    diag = json.loads((REMEDY / "diagnosis.json").read_text())
+    out = []
+    for task, name in (("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5")):
+        ag = _agents(OVP_CPU, task)
+        ppo, paper, rem = (agent_finals(ag[a]) for a in ("PPO", "paper OC 2", "OC 2 + remedy"))
+        pci, plo, _ = ci_ends(ppo)
+        rci, _, rhi = ci_ends(rem)
+        o = ag["OC 2 + remedy"]["options"]
+        search = diag[f"{name}-softmax: diversity_coef=0.0, option_ent_floor=0.4"]["late"]["option_duration"]
+        below = (
+            "every one of its seeds ends below every PPO seed"
+            if max(paper) < min(ppo)
+            else ("some of its seeds end above a PPO seed")
+        )
+        curve = ag["paper OC 2"].get("curve", {}).get("mean")
+        out += [
+            f"On {task}, at 300k steps:",
+            f"* **The paper's agent:** final IQM {point(paper, 'iqm'):.0f}, "
+            f"{point(paper, 'iqm') / point(ppo, 'iqm'):.2f}× PPO's; {below} (P(> PPO) {poi(paper, ppo)}; "
+            f"its best seed ends at {max(paper):.0f}, PPO's worst at {min(ppo):.0f})"
+            + (f"; its mean curve peaks at {max(curve):.0f} (`options_vs_ppo.png`)." if curve else "."),
+            f"* **The remedy agent:** {point(rem, 'iqm') / point(ppo, 'iqm'):.2f}× PPO's IQM, P(> PPO) "
+            f"{poi(rem, ppo)}. Its interval {rci} "
+            + (
+                f"overlaps PPO's {pci}, so its CI is not below PPO's"
+                if rhi >= plo
+                else f"lies below PPO's {pci}"
+            )
+            + ("; its IQM misses 1.0×." if point(rem, "iqm") < point(ppo, "iqm") else "."),
+            f"* **Options distinct in {o['distinct_seeds']} of {o['seeds']} seeds** (usage "
+            f"{' / '.join(f'{u:.2f}' for u in o['usage'])}); the mean duration, {search:.0f} steps at 49k "
+            f"steps in the remedy search, is {o['duration']:.0f} here.",
+            "",
+        ]
+    return "\n".join(out[:-1])
+
+
+# ------------------------------------------------------- options.md: the collapse diagnostics
+
+DIAG_ROWS = (  # (setting as docs/options.md names it, the diagnosis group's program and keys, phases, tasks)
+    (
+        "baseline",
+        "softmax: diversity_coef=0.0, option_ent_floor=0.0",
+        ("early", "late"),
+        ("Hopper-v5", "Walker2d-v5"),
+    ),
+    ("diversity 0.05", "softmax: diversity_coef=0.05, option_ent_floor=0.0", ("late",), ("Hopper-v5",)),
+    (
+        "diversity 0.05 + floor 0.4",
+        "softmax: diversity_coef=0.05, option_ent_floor=0.4",
+        ("late",),
+        ("Hopper-v5",),
+    ),
+    ("interest functions", "interest: diversity_coef=0.0", ("late",), ("Hopper-v5", "Walker2d-v5")),
+    (
+        "floor 0.4",
+        "softmax: diversity_coef=0.0, option_ent_floor=0.4",
+        ("late",),
+        ("Hopper-v5", "Walker2d-v5"),
+    ),
+)
+
+
+def _pair(v: list[float], d: int) -> str:
+    return " / ".join(num(x, d) for x in v)
+
+
+@table
+def collapse_diagnostics() -> str:
+    """remedy_search/diagnosis.json (`option_search diagnose`): per task and setting, the early and late
+    means over seeds of the options ranked by sample share; β is the mean over the three value regions."""
+    d = json.loads((REMEDY / "diagnosis.json").read_text())
+    lines = [
+        "| task | setting | seeds | phase | sample share (rank 0 / 1) | Q(s′,ω) − V(s′) + η (0 / 1) "
+        "| β (0 / 1) | mean duration | π_Ω entropy | Q_Ω gap |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for task in ("Hopper-v5", "Walker2d-v5"):
+        for label, key, phases, on in DIAG_ROWS:
+            g = d.get(f"{task}-{key}")
+            if g is None or task not in on:
+                continue
+            for ph in phases:
+                r = g[ph]
+                beta = [float(np.mean(b)) for b in r["beta_by_region"]]
+                lines.append(
+                    f"| {task} | {label} | {g['seeds']} | {ph} | {_pair(r['sample_share_by_option'], 2)} | "
+                    f"{_pair(r['term_adv_by_option'], 3)} | {_pair(beta, 2)} | {num(r['option_duration'])} | "
+                    f"{num(r['option_entropy'], 2)} | {num(r['q_gap'], 2)} |"
+                )
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------- options.md: the option search's programs
+
+OPTION_SEARCH = RES / "option_search"
+
+
+def _program_of(cells_csv: Path) -> dict[str, str]:
+    """A sweep's cells.csv -> its (one) program's row: every cell of one group shares these fields."""
+    with open(cells_csv) as f:
+        return next(csv.DictReader(f))
+
+
+@table
+def option_search_programs() -> str:
+    """The option search's two programs, as their cells.csv recorded them (no machine is recorded)."""
+    out = []
+    for pol, name in (("epsilon_greedy", "epsilon-greedy"), ("softmax", "softmax")):
+        r = _program_of(OPTION_SEARCH / f"inverted_pendulum-{pol}" / "cells.csv")
+        out.append(
+            f"the {name} program compiled in {float(r['compile_seconds']):.0f} s and trained its "
+            f"{r['group_size']} runs ({int(r['env_steps']):,} env steps each) in "
+            f"{float(r['train_seconds']):.0f} s, {float(r['steps_per_second']) / 1000:.1f}k env steps/s"
+        )
+    return (
+        "Each program's compile and train seconds, as its `cells.csv` "
+        f"(`experiments/results/option_search/`) recorded them: {out[0]}; {out[1]}. The files record no "
+        "machine or load; both ran on the shared 2-core CPU, the first under heavy load."
+    )
+
+
+# ------------------------------------------------------- options.md: the targets, against the runs
+
+
+def ci_ends(finals: list[float], stat: str = "iqm", d: int = 0) -> tuple[str, float, float]:
+    """('[lo, hi]' as `ci` prints it, lo, hi): the ends are the medians of the DRAWS resample seeds."""
+    dr = _draws(tuple(float(v) for v in finals), stat)
+    lo, hi = float(np.median(dr[:, 0])), float(np.median(dr[:, 1]))
+    return f"[{stable_end(dr[:, 0], d)}, {stable_end(dr[:, 1], d)}]", lo, hi
+
+
+def _target_cells(folder: Path, tasks: list[str], agents: list[str]) -> dict[str, dict[str, Any]]:
+    """Per agent: per task its IQM CI, PPO's, whether its CI is not below PPO's (its upper end >= PPO's
+    lower), its IQM / PPO's, its P(> PPO) point and its distinct seeds."""
+    from experiments.studies.options_vs_ppo import probability_of_improvement
+
+    out: dict[str, dict[str, Any]] = {}
+    for task in tasks:
+        ag = _agents(folder, task)
+        ppo = agent_finals(ag["PPO"])
+        pci, plo, _ = ci_ends(ppo)
+        for a in agents:
+            if a not in ag:
+                continue
+            fin = agent_finals(ag[a])
+            aci, _, ahi = ci_ends(fin)
+            o = ag[a].get("options") or {}
+            out.setdefault(a, {})[task] = {
+                "ci": aci,
+                "ppo_ci": pci,
+                "ok": ahi >= plo,
+                "ratio": point(fin, "iqm") / point(ppo, "iqm"),
+                "poi": float(probability_of_improvement(np.asarray(fin), np.asarray(ppo))),
+                "distinct": (o.get("distinct_seeds"), o.get("seeds")),
+            }
+    return out
+
+
+TASK_SHORT = {"walker2d": "walker2d", "hopper": "hopper", "inverted_pendulum": "pendulum"}
+
+
+@table
+def option_targets() -> str:
+    gpu_tasks = ["walker2d", "hopper", "inverted_pendulum"]
+    gpu = _target_cells(OVP, gpu_tasks, ["OC 1", "OC 2", "OC 4"])
+    cpu = _target_cells(OVP_CPU, ["hopper", "walker2d"], ["OC 2 + remedy", "paper OC 2"])
+    n_gpu = len(next(iter(_agents(OVP, "walker2d").values()))["final"])
+    n_cpu = len(next(iter(_agents(OVP_CPU, "walker2d").values()))["final"])
+
+    def ci_row(cells: dict[str, dict[str, Any]], agent: str) -> str:
+        c = cells[agent]
+        ok = sum(v["ok"] for v in c.values())
+        per = ", ".join(f"{TASK_SHORT[t]} {v['ci']} vs {v['ppo_ci']}" for t, v in c.items())
+        return f"{agent}: {ok} of {len(c)} ({per})"
+
+    def ratio_row(cells: dict[str, dict[str, Any]], agent: str) -> str:
+        c = cells[agent]
+        return f"{agent}: " + ", ".join(
+            f"{TASK_SHORT[t]} {c[t]['ratio']:.2f}×" for t in ("walker2d", "hopper") if t in c
+        )
+
+    def distinct_row(cells: dict[str, dict[str, Any]], agent: str) -> str:
+        c = cells[agent]
+        return f"{agent}: " + ", ".join(
+            f"{TASK_SHORT[t]} {v['distinct'][0]}/{v['distinct'][1]}" for t, v in c.items()
+        )
+
+    multi = [(cells, a) for cells, names in ((gpu, ["OC 2", "OC 4"]), (cpu, list(cpu))) for a in names]
+    best = max(
+        (cells[a][t]["ratio"] for cells, a in multi for t in ("walker2d", "hopper") if t in cells[a]),
+        default=float("nan"),
+    )
+    best_poi = max(cells[a][t]["poi"] for cells, a in multi for t in ("walker2d", "hopper") if t in cells[a])
+    every_ok = all(v["ok"] for cells, a in ((gpu, "OC 2"), (cpu, "OC 2 + remedy")) for v in cells[a].values())
+    share = [
+        cells[a][t]["distinct"][0] / cells[a][t]["distinct"][1]
+        for cells, a in multi
+        for t in ("walker2d", "hopper")
+        if t in cells[a]
+    ]
+    lines = [
+        f"| target | H100 (brax ports, {n_gpu} seeds × 1M) | 2-core CPU (v5 tasks, {n_cpu} seeds × 300k) "
+        "| verdict |",
+        "|---|---|---|---|",
+        f"| IQM CI not below PPO's on ≥ 4 of 5 tasks | {'; '.join(ci_row(gpu, a) for a in gpu)} | "
+        f"{'; '.join(ci_row(cpu, a) for a in cpu)} | open: halfcheetah and ant never ran; "
+        + (
+            "on every task that ran the best option agent's CI overlaps PPO's |"
+            if every_ok
+            else "a best option agent's CI lies below PPO's on a task that ran |"
+        ),
+        f"| IQM ≥ 1.0× PPO on walker2d and hopper | {'; '.join(ratio_row(gpu, a) for a in gpu)} | "
+        f"{'; '.join(ratio_row(cpu, a) for a in cpu)} | "
+        + (
+            f"missed: no agent with ≥ 2 options reaches 1.0× on either task (at most {best:.2f}×); their "
+            f"P(> PPO) there is ≤ {best_poi:.2f} |"
+            if best < 1.0
+            else f"met by an agent with ≥ 2 options ({best:.2f}×) |"
+        ),
+        "| distinct options in ≥ 12/16 seeds | "
+        f"{'; '.join(distinct_row(gpu, a) for a in gpu if a != 'OC 1')} | "
+        f"{'; '.join(distinct_row(cpu, a) for a in cpu)} | "
+        + (
+            f"missed on walker2d and hopper (every agent with ≥ 2 options: {100 * min(share):.0f} % to "
+            f"{100 * max(share):.0f} % of the seeds, the target 75 %) |"
+            if max(share) < 0.75
+            else "met on some of walker2d and hopper |"
+        ),
+    ]
+    return "\n".join(lines)
+
+
 # ------------------------------------------------------------------ PPO's late dips (Figure 2 left)
 
 
