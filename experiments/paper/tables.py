@@ -1571,6 +1571,425 @@ def bench_host_one_rollout_quiet() -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------ benchmarks.md: MJX against the C engine
+
+AGREE = ENGINES / "agree_cpu.json"
+TRANSFER = ENGINES / "transfer_cpu" / "transfer.json"
+
+
+def _e(v: float | None) -> str:
+    """An error in one significant figure and a half: 7.3e-8; exactly 0 as 0; missing as –."""
+    if v is None:
+        return "–"
+    return "0" if v == 0 else re.sub(r"e([+-])0*(\d)", r"e\1\2", f"{v:.1e}").replace("e+", "e")
+
+
+def _vs(a: float, b: float, lo: int = 2, hi: int = 3) -> str:
+    """'a vs b' at the fewest decimals in [lo, hi] that tell them apart (hi if none does)."""
+    d = next((d for d in range(lo, hi + 1) if num(a, d) != num(b, d)), hi)
+    return f"{num(a, d)} vs {num(b, d)}"
+
+
+@table
+def engines_agree() -> str:
+    d = json.loads(AGREE.read_text())
+    m = re.search(r"(\d+) steps", d["run"]["command"])
+    limit = int(m.group(1)) if m else None
+    lines = [
+        "| task | steps compared (to the first termination) | error after 1 / 5 / 20 steps | one step from "
+        "the "
+        "same state: max / median | reward, max abs. error | terminations | random-policy return, native vs "
+        "mjx | episode length |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for task, r in d.items():
+        if task == "run":
+            continue
+        ps, rp = r["per_step"], r["random_policy"]
+        n, nat, mjx = ps["steps_compared"], rp["native"], rp["mjx"]
+        drift = ps["drift_rel_obs_err"]
+        err = " / ".join(_e(drift.get(k)) for k in ("1", "5", "20"))
+        err += "".join(f" ({float(v):.2g} at {k})" for k, v in drift.items() if int(k) > 20)
+        steps = f"{n} (no termination)" if n == limit else str(n)
+        term = (
+            ("agree (none)" if n == limit else "agree")
+            if ps["terminations_agree"]
+            else ("**differ** (one engine ends an episode the other does not)")
+        )
+        ret = _vs(nat["return_mean"], mjx["return_mean"])
+        if rp["return_diff_in_se"] >= 0.001:
+            ret += f" ({rp['return_diff_in_se']:.2g} SE apart)"
+        ln = _vs(nat["length_mean"], mjx["length_mean"], 2, 2)
+        if rp["length_diff_in_se"] > 0:
+            ln += f" ({rp['length_diff_in_se']:.2g} SE apart)"
+        elif nat["length_mean"] == r.get("episode_length_limit"):
+            ln += " (the limit)"
+        lines.append(
+            f"| {task} | {steps} | {err} | {_e(ps['one_step_rel_obs_err_max'])} / "
+            f"{_e(ps['one_step_rel_obs_err_median'])} | {_e(ps['one_step_reward_abs_err_max'])} | {term} | "
+            f"{ret} | "
+            f"{ln} |"
+        )
+    return "\n".join(lines)
+
+
+def _transfer_table(task: str, detail: bool) -> str:
+    """transfer.json's rows of `task`: per training engine, each evaluation's mean return ± SE."""
+    d = json.loads(TRANSFER.read_text())
+    lines = ["| trained on | steps | C engine | MJX | gymnasium (host) |", "|---|---|---|---|---|"]
+    for eng, name in (("native", "C engine"), ("mjx", "MJX")):
+        r = d.get(f"{task} trained on {eng}")
+        if r is None:
+            continue
+        fin = " / ".join(num(v, 1) for v in r["train_final_return"].values())
+        cells = []
+        for ev in ("native", "mjx", "gymnasium"):
+            e = r["eval"][ev]
+            if detail:
+                cells.append(f"{e['return_mean']:.2f} ± {e['return_se']:.2f} ({e['length_mean']:.1f})")
+            else:
+                cells.append(
+                    f"{e['return_mean']:.1f} ± {e['return_se']:.1f} ({e['episodes_at_limit']} of "
+                    f"{e['episodes']} episodes reach the {e['episode_limit']}-step limit)"
+                )
+        lines.append(f"| {name} (final training return {fin}) | {r['train_steps']:,} | {' | '.join(cells)} |")
+    return "\n".join(lines)
+
+
+@table
+def engines_transfer_pendulum() -> str:
+    return _transfer_table("InvertedPendulum-v5", False)
+
+
+@table
+def engines_transfer_walker() -> str:
+    return _transfer_table("Walker2d-v5", True)
+
+
+# ---------------------------------------------------------- benchmarks.md: sweep-shaped programs
+
+SWEEP_BENCH = RES / "bench_sweep"
+
+
+def _sweep_row(r: dict[str, Any]) -> str:
+    return (
+        f"| `{r['env']}` (brax port) | {r['agents']} | {_k(r['train_sps'])} | {r['train_over_raw']:.2f} | "
+        f"{r['wrapped_over_raw']:.2f} | {r['compile_s']:.1f} | {r['s_per_agent']:.1f} / "
+        f"{r['s_per_agent_with_compile']:.1f} |"
+    )
+
+
+@table
+def bench_sweep_rows() -> str:
+    """bench_sweep/{cpu,gpu_h200}.jsonl: every row the script finished, with its recorded machine."""
+    lines = [
+        "| env | agents | train env steps/s | / brax raw stepping | our wrapped env / brax raw | compile s "
+        "| s per 500k agent (without / with compile) |",
+        "|---|---:|---:|---:|---:|---:|---|",
+    ]
+    out = []
+    for f in ("cpu.jsonl", "gpu_h200.jsonl"):
+        rows = jsonl(SWEEP_BENCH / f)
+        if not rows:
+            continue
+        meta = rows[0]["meta"]
+        cmd = str(meta.get("command", NOT_RECORDED)).replace(
+            "python experiments/bench_sweep.py", "python -m experiments.bench sweep"
+        )
+        out.append(f"`{f}` ({_bench_meta(meta)}; `{cmd}`):")
+        out += ["", lines[0], lines[1], *(_sweep_row(r) for r in rows), ""]
+    return "\n".join(out[:-1])
+
+
+GPU_PARTS = RES / "figure1_gpu_h200"
+
+
+@table
+def gpu_sweep_parts() -> str:
+    """The GPU script's sweep-shaped parts, each from the rows its part wrote."""
+    fig = {r["task"]: r for r in jsonl(GPU_PARTS / "timing.jsonl")}
+    ov = {r["task"]: r for r in jsonl(GPU_PARTS / "overlap" / "figure1_overlap.jsonl")}
+    cache = {r["run"]: r for r in jsonl(RES / "compile_cache_h200" / "cache.jsonl")}
+    a256 = jsonl(RES / "agents256_h200" / "agents256.jsonl")[0]
+    meta, rows = _bench_rows(RES / "bench_walker_h200" / "bench_walker.json")
+    by = {(r["num_envs"], r["algo"]): r for r in rows}
+    envs = sorted({r["num_envs"] for r in rows})
+    k = len(str(fig["walker2d"]["option_counts"]).split("/"))
+    n = int(fig["walker2d"]["seeds_per_count"])
+    both = ov["both"]["wall_s"]
+    hw = recorded(
+        [describe(r) for r in [*fig.values(), *ov.values(), *cache.values(), a256]]
+        + [f"{meta.get('device_kind', NOT_RECORDED)}, jax {meta.get('jax', NOT_RECORDED)}"]
+    )
+    lines = [
+        f"| what ({hw}) | result | part |",
+        "|---|---|---|",
+        f"| Figure 1's MJX part, packed: 2 tasks x {k} option counts x {n} seeds x 500k, paper settings | "
+        f"{sum(r['wall_s'] for r in fig.values()):.0f} s wall, compile included (pendulum "
+        f"{fig['inverted_pendulum']['wall_s']:.1f} s, walker {fig['walker2d']['wall_s']:.1f} s); one task "
+        "after "
+        "the other | `figure1` |",
+        "| the same two programs started at once (each given 45 % of the GPU's memory) | "
+        f"**{both:.0f} s wall**, compile included (pendulum {ov['inverted_pendulum']['wall_s']:.1f} s, "
+        "walker "
+        f"{ov['walker2d']['wall_s']:.1f} s: compiles {ov['inverted_pendulum']['compile_s']:.0f} / "
+        f"{ov['walker2d']['compile_s']:.0f} s run side by side on the host CPU); target <= 300 s: "
+        f"{'met' if both <= 300 else 'missed'} | `figure1_overlap` |",
+        "| persistent compilation cache, Walker2d `oc-jax train` (num_envs 250, 10k steps) | "
+        f"compile {cache['cold']['compile_s']:.1f} s cold, {cache['warm']['compile_s']:.1f} s warm (wall "
+        f"{cache['cold']['wall_s']:.1f} / {cache['warm']['wall_s']:.1f} s) | `cache` |",
+        f"| {a256['agents']} Walker2d agents (2 options) x 500k steps, one program | {a256['wall_s']:.0f} "
+        "s wall "
+        f"(compile {a256['compile_seconds']:.0f} s), {a256['s_per_agent']:.2f} s per agent, "
+        f"{a256['steps_per_second'] / 1000:.0f}k env steps/s training; target <= 1.4 s per agent: "
+        f"{'met' if a256['s_per_agent'] <= 1.4 else 'missed'} | `agents256` |",
+        f"| Walker2d, rollout {meta['rollout_length']}, ours / brax PPO (same run), 2 options / PPO | "
+        + "; ".join(
+            f"{by[(e, 'oc')]['ours_over_brax']:.2f} / {by[(e, 'ppo')]['ours_over_brax']:.2f} at {e} envs"
+            for e in envs
+        )
+        + " | `ratios` |",
+        f"| Walker2d, rollout {meta['rollout_length']}, ours / our wrapped env's random-action stepping "
+        "(same run; "
+        "`experiments.bench step`'s ceiling), 2 options / PPO | "
+        + "; ".join(f"{by[(e, 'oc')]['ratio']:.2f} / {by[(e, 'ppo')]['ratio']:.2f} at {e} envs" for e in envs)
+        + " | `ratios` |",
+    ]
+    return "\n".join(lines)
+
+
+# ------------------------------------------------- benchmarks.md: sharding, checkpoints, auto-reset
+
+
+@table
+def bench_sharding_gpu() -> str:
+    d = json.loads((RES / "sharding" / "sharding_gpu_h100_2026-12-14.json").read_text())
+    m, r = d["meta"], d["rows"][0]
+    ratios = [u / s for u, s in zip(r["chunk_s_unsharded"], r["chunk_s_sharded"])]
+    return (
+        f"**The sharded path on one GPU** ({_bench_meta(m)}; `python -m experiments.bench sharding --modes "
+        f"overhead --env {m['env']} --num-envs {r['num_envs']} --seeds {r['seeds']} --reps {m['reps']}`, "
+        f"the `{m['env']}` brax port; "
+        f"`experiments/results/sharding/sharding_gpu_h100_2026-12-14.{{json,md}}`): "
+        f"{r['seeds']} vmapped seeds × {r['num_envs']} envs, {m['num_options']} options, rollout "
+        f"{m['rollout_length']}, {m['update_epochs']} epochs × {m['num_minibatches']} minibatches. Unsharded "
+        f"`jax.jit(jax.vmap(train_chunk))` {r['unsharded_sps'] / 1000:.0f}k env steps/s, `shard_trainer` "
+        "on a "
+        f"1 × 1 mesh {r['sharded_sps'] / 1000:.0f}k: **{r['sharded_over_unsharded']:.3f}**, the ratio of the "
+        f"medians of {m['reps']} alternating timed chunks; chunk by chunk the ratio ranges "
+        f"{min(ratios):.2f}–{max(ratios):.2f} (mean {np.mean(ratios):.3f}), so the difference is within the "
+        f"run's own spread. Both optimised programs have "
+        f"{'the same' if r['same_ops'] else 'different'} HLO opcode counts; compile "
+        f"{r['compile_s'][0]:.1f} vs "
+        f"{r['compile_s'][1]:.1f} s."
+    )
+
+
+def _ckpt(path: Path, cmd: str) -> str:
+    c = json.loads(path.read_text())
+    saves = c["save_s_all"]
+    return (
+        f"`{cmd}` ({c['device']}; {c['platform']}): state {c['state_mb']:.2f} MB ({c['num_seeds']} vmapped "
+        "seeds), "
+        f"one save {c['save_s']:.2f} s (median of {len(saves)}; {min(saves):.2f}–{max(saves):.2f} s, the "
+        "first "
+        f"{saves[0]:.2f} s), restore {c['restore_s']:.2f} s, one chunk ({c['updates_per_chunk']} updates × "
+        f"{c['horizon']} steps × {c['num_seeds']} seeds) {c['chunk_s']:.1f} s: a save is "
+        f"{100 * c['save_over_chunk']:.1f} % of a chunk, **{100 * c['overhead_share']:.2f} %** of wall "
+        "time at "
+        f"`checkpoint_every: {c['checkpoint_every']}`"
+    )
+
+
+@table
+def bench_checkpoint() -> str:
+    d = RES / "bench_checkpoint"
+    return (
+        "On the CPU, "
+        + _ckpt(
+            d / "cpu_bench_checkpoint_pendulum.json",
+            "python -m experiments.bench checkpoint --config configs/inverted_pendulum.yaml --seeds 2 "
+            "--chunks 3",
+        )
+        + ". On one GPU, "
+        + _ckpt(
+            d / "gpu_bench_checkpoint_pendulum_h100.json",
+            "python -m experiments.bench checkpoint --config configs/inverted_pendulum.yaml --seeds 16",
+        )
+        + "."
+    )
+
+
+@table
+def bench_autoreset() -> str:
+    r = json.loads((RES / "bench_autoreset_cpu" / "cpu_bench_autoreset_walker.json").read_text())[0]
+    return (
+        f"`python -m experiments.bench autoreset --env {r['env']} --num-envs {r['num_envs']} --rollout "
+        f"{r['rollout']}` ({r['device']}, jax {r.get('jax', NOT_RECORDED)}; the `{r['env']}` brax port, raw "
+        f"vmapped stepping in rollouts of {r['rollout']} steps): per-step fresh reset (the default) "
+        f"{r['with_autoreset_sps']:.0f} steps/s, `reset_pool: true` {r['reset_pool_sps']:.0f}, no "
+        "AutoReset at all "
+        f"{r['without_sps']:.0f}. The per-step reset costs {100 * (1 - r['ratio']):.0f} % of raw stepping "
+        "and "
+        f"`reset_pool` removes it ({r['reset_pool_sps'] / r['with_autoreset_sps']:.2f} × the default; "
+        f"{r['pool_ratio']:.2f} × no reset). Compile {r['compile_with_s']:.0f} s with the per-step reset, "
+        f"{r['compile_pool_s']:.0f} s with the pool, {r['compile_without_s']:.0f} s without any reset."
+    )
+
+
+# ------------------------------------------------------------- benchmarks.md: the profile's rows
+
+PROFILE = RES / "profile"
+
+
+@table
+def profile_update() -> str:
+    cpu = jsonl(PROFILE / "cpu_ab.jsonl")
+    gpu = jsonl(PROFILE / "gpu_h200_ab.jsonl")
+    names = {
+        "default": "default config",
+        "configs/walker2d.yaml": "paper walker2d",
+        "configs/ppo_walker2d.yaml": "PPO walker2d",
+        "configs/inverted_pendulum.yaml": "paper pendulum",
+        "configs/oc_mujoco.yaml": "`oc_mujoco`",
+    }
+    rs = [r["ratio"] for r in cpu]
+    per = ", ".join(
+        f"{names.get(r['config'], r['config'])} {r['per_minibatch_step_ms_baseline']:.3f} -> "
+        f"{r['per_minibatch_step_ms']:.3f} ms"
+        for r in cpu
+    )
+    cb = [r["update_compile_s"]["baseline"] for r in cpu]
+    cc = [r["update_compile_s"]["current"] for r in cpu]
+    g = ", ".join(f"{r['ratio']:.2f} x ({names.get(r['config'], r['config'])})" for r in gpu)
+    loads = [r["load_average"] for r in cpu]
+    return (
+        f"On the CPU (`profile/cpu_ab.jsonl`: {recorded([describe(r) for r in cpu])}, 1-minute load "
+        f"{min(loads):.1f} to {max(loads):.1f}), keeping each network's parameters and Adam moments flat "
+        "through "
+        f"the minibatch scan made a minibatch step {min(rs):.2f}-{max(rs):.2f} x as long as before ({per}) "
+        "and "
+        f"took the update's compile from {min(cb):.1f}-{max(cb):.1f} s to {min(cc):.1f}-{max(cc):.1f} s. "
+        "On one "
+        f"GPU (`profile/gpu_h200_ab.jsonl`: {recorded([describe(r) for r in gpu])}), with the summed "
+        "metrics as "
+        f"well, a step took {g} as long."
+    )
+
+
+@table
+def profile_compile() -> str:
+    r = next(r for r in jsonl(PROFILE / "cpu_idle.jsonl") if r["config"] == "default")
+    c = r["compile_s"]
+    parts = c["rollout"] + c["update"] + c["prepare"]
+    return (
+        "Where the default run's compile goes (`profile/cpu_idle.jsonl`, `--config default`: the config "
+        "of the "
+        f"time, the `{r['env']}` brax port on MJX; {describe(r)}, 1-minute load {r['load_average']:.1f}; "
+        "each "
+        f"part compiled alone): the rollout (env step, wrappers, the policy step) {c['rollout']:.1f} s, "
+        "the update "
+        f"{c['update']:.1f} s, the targets {c['prepare']:.1f} s, and the whole iteration "
+        f"{c['iteration']:.1f} s, so "
+        f"the metrics and the glue between the parts add about {c['iteration'] - parts:.1f} s. The rollout "
+        "is "
+        f"{100 * c['rollout'] / c['iteration']:.0f} % of it."
+    )
+
+
+def _rollout_share(cfg: str) -> float:
+    r = next(r for r in jsonl(PROFILE / "cpu_idle.jsonl") if r["config"] == cfg)
+    return r["rollout_s"] / (r["rollout_s"] + r["prepare_s"] + r["minibatch_loop_s"])
+
+
+# ------------------------------------------------------------ benchmarks.md: Figure 1 --small timing
+
+
+def _programs(d: dict[str, Any], task: str) -> tuple[float, float] | None:
+    p = d.get(f"{task}_programs")
+    return (float(p[0]["compile_seconds"]), float(p[0]["train_seconds"])) if p else None
+
+
+def _task_walls(d: dict[str, Any], names: dict[str, str]) -> str:
+    out = []
+    for task, name in names.items():
+        if task in d:
+            pr = _programs(d, task)
+            extra = f" (compile {pr[0]:.0f} s, train {pr[1]:.0f} s)" if pr else ""
+            out.append(f"{name} {d[task][0]['wall_seconds']:.1f} s{extra}")
+    return ", ".join(out)
+
+
+V5_NAMES = {
+    "inverted_pendulum": "InvertedPendulum-v5",
+    "walker2d": "Walker2d-v5",
+    "quadx_waypoints": "QuadX twin",
+}
+PORT_NAMES = {
+    "inverted_pendulum": "InvertedPendulum",
+    "walker2d": "Walker2d",
+    "quadx_waypoints": "QuadX twin",
+}
+
+
+@table
+def figure1_small_timing() -> str:
+    t = json.loads((SMALL / "figure1_timing.json").read_text())
+    s = json.loads((SMALL / "figure1_timing_side_by_side.json").read_text())
+    o = json.loads((SMALL / "figure1_timing_one_operand_callbacks.json").read_text())
+    wall = t["elapsed_wall_seconds_of_the_command"]
+    return "\n\n".join(
+        [
+            f"**Under load** (`{t['command']}`; {t['hardware']}; {t['date']}; `figure1_timing.json`): "
+            f"{_task_walls(t, V5_NAMES)}, **{wall:.0f} s** for the command (target <= 8 min: "
+            f"**{'met' if wall <= 480 else 'missed'}** under this load).",
+            "**Tasks side by side** (the default of `--small` on a CPU: each task its own `oc-jax sweep "
+            "--resume` "
+            "process, one per core; `figure1_timing_side_by_side.json`, which records no machine, date or "
+            "load): "
+            f"{_task_walls(s, V5_NAMES)} (each from its process start), "
+            f"**{s['figure'][0]['wall_seconds']:.1f} s** "
+            f"inside the command's own timer (target <= 8 min: "
+            f"{'met' if s['figure'][0]['wall_seconds'] <= 480 else 'missed'}).",
+            "**The same, after the C engine's callbacks moved to one operand, the per-step reset to ended "
+            "envs only "
+            "and the thread pool to Walker2d-v5's 8 envs** (`figure1_timing_one_operand_callbacks.json`, "
+            "which "
+            f"records no machine, date or load either): {_task_walls(o, V5_NAMES)}, "
+            f"**{o['figure'][0]['wall_seconds']:.1f} s** inside the command's own timer.",
+        ]
+    )
+
+
+@table
+def figure1_small_brax_timing() -> str:
+    b = SMALL.with_name("figures_small_brax_ports")
+    t = json.loads((b / "figure1_timing.json").read_text())
+    f = json.loads((b / "figure1_mjx_timing_flat_update.json").read_text())
+    mjx = ("inverted_pendulum", "walker2d")
+    before = sum(t[k][0]["wall_seconds"] for k in mjx)
+    after = sum(f[k][0]["wall_seconds"] for k in mjx)
+    return "\n\n".join(
+        [
+            f"**On brax's ports, earlier (MJX)** (`python -m experiments.paper.figures figure1 --small`; "
+            f"{t['hardware']}; each task one packed program; "
+            "`figures_small_brax_ports/figure1_timing.json`): "
+            f"{_task_walls(t, PORT_NAMES)}: **{t['total_wall_seconds']:.0f} s** for the whole small "
+            "figure. The two "
+            f"MJX panels take {before:.0f} s, against a target of 12 min "
+            f"({'met' if before <= 720 else f'missed by {(before - 720) / 60:.1f} min'}).",
+            f"The two MJX panels again with the flat update ({f['code']}; `{f['command']}`; {f['hardware']}; "
+            f"`figure1_mjx_timing_flat_update.json`): {_task_walls(f, PORT_NAMES)}, **{after:.0f} s** for "
+            "both, "
+            f"against {before:.0f} s before (target 12 min: "
+            f"{'met' if after <= 720 else f'missed by {(after - 720) / 60:.1f} min'}). The walker "
+            "iteration spends "
+            f"{100 * _rollout_share('configs/walker2d.yaml'):.0f} % of its time in the rollout "
+            "(`profile/cpu_idle.jsonl`: rollout over rollout, targets and minibatch loop).",
+        ]
+    )
+
+
 # --------------------------------------------------------------- XLA's CPU instruction-set cap
 
 ISA = RES / "isa" / "isa_cpu.jsonl"
@@ -1745,6 +2164,33 @@ def readme_brax_ports() -> str:
         lines.append(
             f"| `{task}` | 2 options (`oc_mujoco`) vs our PPO, {len(oc2)}, 1M, final IQM | "
             f"{ci(oc2, 'iqm', 0)} vs {ci(ppo, 'iqm', 0)} | {_ovp_hardware()} |"
+        )
+    return "\n".join(lines)
+
+
+@table
+def readme_quadx_transfer() -> str:
+    """quadx_transfer/quadx_transfer.json: each trained agent evaluated in both simulators (mean [95 % CI]
+    as the script recorded them); the training run's steps and machine from its summary.json."""
+    rows = json.loads((RES / "quadx_transfer" / "quadx_transfer.json").read_text())["rows"]
+    lines = [
+        "| trained on (run, as recorded) | episodes | return in PyFlyt | return on the twin "
+        "| waypoints / episode (PyFlyt / twin) |",
+        "|---|---|---|---|---|",
+    ]
+    for run in dict.fromkeys(r["run"] for r in rows):
+        by = {r["eval_env"].startswith("pyflyt:"): r for r in rows if r["run"] == run}
+        s = json.loads((REPO / run / "summary.json").read_text())
+        where = "PyFlyt" if str(s.get("env", "")).startswith("pyflyt:") else "the twin"
+        ret = [
+            f"{num(r['return']['mean'])} [{num(r['return']['ci95'][0])}, {num(r['return']['ci95'][1])}]"
+            for r in (by[True], by[False])
+        ]
+        lines.append(
+            f"| {where}, {int(s['env_steps_per_seed']):,} env steps (`{run.split('/')[-1]}`; "
+            f"{describe(s)}) | "
+            f"{by[True]['episodes']} / {by[False]['episodes']} | {ret[0]} | {ret[1]} | "
+            f"{by[True]['waypoints']['mean']:.2f} / {by[False]['waypoints']['mean']:.2f} |"
         )
     return "\n".join(lines)
 
