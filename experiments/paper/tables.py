@@ -1990,6 +1990,171 @@ def figure1_small_brax_timing() -> str:
     )
 
 
+# ------------------------------------------------- benchmarks.md: GPU throughput, peers' findings
+
+
+def _span(v: list[float], d: int = 2) -> str:
+    lo, hi = min(v), max(v)
+    return f"{lo:.{d}f}" if f"{lo:.{d}f}" == f"{hi:.{d}f}" else f"{lo:.{d}f}–{hi:.{d}f}"
+
+
+@table
+def gpu_pendulum_2opt() -> str:
+    d = RES / "pendulum_2opt_gpu"
+    s = json.loads((d / "gpu_pendulum_2opt_4seeds_summary.json").read_text())
+    fin = list(s["final_return"].values())
+    return (
+        f"On one GPU ({describe(s)}; the file's name and folder say H100), `oc-jax train --seeds "
+        f"{len(s['seeds'])} "
+        "--set num_envs=256 horizon=16384 num_minibatches=32 total_steps=327680` on the "
+        f"`{s['env']}` brax port trained {len(s['seeds'])} vmapped seeds at "
+        f"**{s['steps_per_second'] / 1000:.0f}k env steps/s** (compile {s['compile_seconds']:.0f} s); its "
+        "curve and "
+        "summary are in `experiments/results/pendulum_2opt_gpu/` (20 updates only, so returns "
+        f"{min(fin):.0f}–{max(fin):.0f}: with a 16k-step horizon that is too few updates to balance the "
+        "pole — a "
+        "batch-size point, not a speed one)."
+    )
+
+
+@table
+def bench_h200_peers() -> str:
+    meta, rows = _bench_rows(RES / "bench_h200" / "bench_h200_2026-12-13.json")
+    pend = [r["ours_over_brax"] for r in rows if r["env"] == "inverted_pendulum" and r.get("ours_over_brax")]
+    walk = [r for r in rows if r["env"] == "walker2d" and r.get("ours_over_brax")]
+    ceil = [r["ratio"] for r in rows if r.get("ratio")]
+    envs = sorted(
+        {r["num_envs"] for r in rows if r["env"] == "inverted_pendulum" and r.get("ours_over_brax")}
+    )
+    opts = sorted(
+        {r["num_options"] for r in rows if r["env"] == "inverted_pendulum" and r.get("ours_over_brax")}
+    )
+    return (
+        f"**Against brax's PPO, one GPU** ({_bench_meta(meta)}; `experiments/bench/step.py --rollout-length "
+        f"{meta['rollout_length']} --brax-ppo`; full table, command and caveats in "
+        "`experiments/results/bench_h200/bench_h200_2026-12-13.md`): our OC-PPO trained at "
+        f"{_span(pend, 1)}× brax PPO's steady `training/sps` on the MJX `inverted_pendulum` brax port "
+        f"({' and '.join(map(str, envs))} envs, {'/'.join(map(str, opts))} options) and at "
+        + ", ".join(f"{r['ours_over_brax']:.2f}× on `walker2d` with {r['num_envs']} envs" for r in walk)
+        + f"; ours/ceiling was {_span(ceil)} at these small rollouts. brax PPO needs a small compatibility "
+        "shim on current jax (in `experiments/bench/step.py`)."
+    )
+
+
+@table
+def bench_walker4096_findings() -> str:
+    meta, rows = _bench_rows(RES / "bench_walker4096" / "bench_walker4096.json")
+    brax = json.loads((RES / "bench_walker4096" / "brax_walker4096.json").read_text())["brax_sps"]
+    ours = [r["train_sps"] / r["ceiling_sps"] for r in rows]
+    return (
+        f"At this size both trainers are bound by MJX stepping; we are at {_span(ours)} of the ceiling and "
+        f"brax's PPO at {brax / rows[0]['ceiling_sps']:.2f}, so ours is on par with it rather than ahead "
+        "(the lead over brax PPO above holds at small batches, where its per-epoch overhead dominates). "
+        "brax's "
+        "sps is from one steady epoch (its first two epochs compile)."
+    )
+
+
+def _peer_rows(files: list[str]) -> list[dict[str, Any]]:
+    return [r for f in files for r in _bench_rows(PEERS / f)[1]]
+
+
+@table
+def bench_peers_cpu_findings() -> str:
+    rows = _peer_rows(["cpu_bench_peers.json", "cpu_bench_peers_ppo.json"])
+    by = {(r["num_envs"], r["algo"], r["num_options"]): r for r in rows}
+    sb3 = {r["num_envs"]: r["train_sps"] / r["sb3_sps"] for r in rows if "sb3_sps" in r}
+    ppo, oc2, oc1 = by[(128, "ppo", 1)], by[(128, "oc", 2)], by[(128, "oc", 1)]
+    raw = [r["ceiling_sps"] / r["train_sps"] for r in rows]
+    return (
+        f"Against the CPU peers: {sb3[128]:.1f} × SB3 at 128 envs, {sb3[8]:.1f} × with the 8-env default; "
+        "our "
+        f"PPO runs at {ppo['train_sps'] / ppo['brax_sps']:.2f} × brax PPO, **the option agent at "
+        f"{oc2['train_sps'] / oc2['brax_sps']:.2f} with 2 options and "
+        f"{oc1['train_sps'] / oc1['brax_sps']:.2f} "
+        f"with 1**. What limits it: on the CPU the update dominates (raw stepping is {_span(raw, 1)} × our "
+        "training rate), and the option agent's update does more work per sample than PPO's: every option's "
+        "policy head runs on every sample (the masked all-options loss, `losses.py`), plus the termination "
+        "head "
+        f"and Q_Ω over all options, so with 2 options our training runs at 1 / "
+        f"{ppo['train_sps'] / oc2['train_sps']:.1f} of our PPO's here."
+    )
+
+
+@table
+def bench_peers_flat_findings() -> str:
+    old = {(r["num_envs"], r["algo"], r["num_options"]): r for r in _peer_rows(["cpu_bench_matched.json"])}
+    new = {(r["num_envs"], r["algo"], r["num_options"]): r for r in _peer_rows(["cpu_bench_flat.json"])}
+    rise = {
+        (k, col): new[k][col] / old[k][col] - 1
+        for k in new
+        if k in old
+        for col in ("brax_sps", "ceiling_sps")
+    }
+    both = [v for v in rise.values()]
+    oc2 = [
+        f"{_ksps(old[k]['train_sps'])} -> {_ksps(new[k]['train_sps'])}"
+        for k in sorted(new)
+        if k[1:] == ("oc", 2)
+    ]
+    b8 = [v for (k, c), v in rise.items() if k[0] == 8 and c == "brax_sps"]
+    c8 = [v for (k, c), v in rise.items() if k[0] == 8 and c == "ceiling_sps"]
+    return (
+        "Every column is faster than in the run above, brax's PPO and the raw-stepping ceiling included, "
+        "though "
+        f"neither of those changed: these two rose by {100 * min(both):.0f}-{100 * max(both):.0f} % "
+        "between the runs. "
+        f"So the absolute gains (2 options: {' and '.join(oc2)}) cannot be credited to the update alone, "
+        "and only "
+        f"the ratios inside one run compare. At 8 envs brax's PPO measured {100 * max(b8):.0f} % faster "
+        "than before "
+        f"while the ceiling rose {100 * max(c8):.0f} %, so the 8-env ratios fell. The update's own gain, "
+        "measured "
+        "in one process, is in the profile paragraph below."
+    )
+
+
+@table
+def bench_host_one_rollout_loaded() -> str:
+    from statistics import median
+
+    rows = jsonl(RES / "bench_host_one_rollout" / "rows.jsonl")
+    lines = [
+        "| env | clock | before | after | after / before |",
+        "|---|---|---|---|---|",
+    ]
+    groups = dict.fromkeys((r["env"], r["num_envs"], r["vector"], r["clock"].split()[0]) for r in rows)
+    for env, n, vec, clock in groups:
+        g = [
+            r
+            for r in rows
+            if (r["env"], r["num_envs"], r["vector"], r["clock"].split()[0]) == (env, n, vec, clock)
+        ]
+        side = {sd: [r for r in g if r["side"] == sd] for sd in ("before", "after")}
+        reps = min(len(v) for v in side.values())
+        if reps == 1:
+            cells = [
+                f"{v[0]['training_steps_per_s']:.1f} "
+                f"({100 * v[0]['training_steps_per_s'] / v[0]['raw_steps_per_s']:.0f} "
+                "% of raw)"
+                for v in side.values()
+            ]
+            ratio = side["after"][0]["training_steps_per_s"] / side["before"][0]["training_steps_per_s"]
+            how = "1 rep"
+        else:
+            agg, word = (median, "median") if clock == "wall" else (lambda x: float(np.mean(x)), "mean")
+            vals = {sd: agg([r["training_steps_per_s"] for r in v]) for sd, v in side.items()}
+            cells = [f"{word} {vals[sd]:.0f}" for sd in ("before", "after")]
+            ratio = vals["after"] / vals["before"]
+            how = f"{reps} reps" + (" (ABBA)" if clock == "wall" else "")
+        label = "wall" if clock == "wall" else "CPU seconds"
+        lines.append(
+            f"| {env}, {n} {vec} env{'s' if n != 1 else ''} | {label}, {how} | {cells[0]} | {cells[1]} | "
+            f"{ratio:.2f} |"
+        )
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------- XLA's CPU instruction-set cap
 
 ISA = RES / "isa" / "isa_cpu.jsonl"
