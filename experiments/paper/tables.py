@@ -1056,6 +1056,55 @@ def option_search_programs() -> str:
     )
 
 
+def _search_settings() -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    d = json.loads((OPTION_SEARCH / "search.json").read_text())
+    task = d["tasks"][0]
+    return d, {k: v[task] for k, v in d["settings"].items()}
+
+
+@table
+def option_search_result() -> str:
+    """The search's outcome in words, from search.json (AUC, final and keeping count per setting)."""
+    d, st = _search_settings()
+    best = st[d["best"]]
+    top = max(v["auc"] for v in st.values())
+    keep_all = [k for k, v in st.items() if v["keeps_all"]]
+    cost = [v["auc"] for k, v in st.items() if "deliberation_cost=0.1" in k and "eta=0.01" in k]
+    below = sorted(v["final"] for v in st.values() if v["final"] < 1000)
+    n = len(best["seeds"])
+    return (
+        f"{'Only one setting' if len(keep_all) == 1 else f'{len(keep_all)} settings'} kept its options in "
+        "all "
+        f"{n} seeds, so the rule selects {_setting_label(d['best'])}. Its AUC, {best['auc']:.0f}, is within "
+        f"{100 * (1 - best['auc'] / top):.1f} % of the best setting's ({top:.0f}). A deliberation cost of "
+        "0.1 hurts "
+        f"(AUC {_span(cost, 0)} at η 0.01). The pendulum cannot tell these settings apart on return: every "
+        f"setting but {len(below)} ends at 1000 (the {len(below)}: {below[0]:.0f} to {below[-1]:.0f})."
+    )
+
+
+@table
+def option_search_validation() -> str:
+    d, st = _search_settings()
+    best = st[d["best"]]
+    v = OPTION_SEARCH / "validate_seeds100-103"
+    with open(v / "cells.csv") as f:
+        cells = list(csv.DictReader(f))
+    row = next(ln for ln in (v / "search.md").read_text().splitlines() if "(selected)" in ln)
+    auc, _, keeps = (x.strip() for x in row.rstrip("|").split("|")[-1].split(" / "))
+    fins = [float(c["final_return"]) for c in cells]
+    seeds = [c["seed"] for c in cells]
+    return (
+        f"**Validation on fresh seeds.** We ran the selected setting with 2 options and "
+        f"{int(cells[0]['env_steps']) // 1000}k steps on seeds {seeds[0]}–{seeds[-1]}, which were not used "
+        "to "
+        "select it (`experiments/results/option_search/validate_seeds100-103/`): AUC "
+        f"{auc} and final {_span(fins, 0)} in all {len(fins)} seeds, against {best['auc']:.0f} / "
+        f"{best['final']:.0f} in the search; the options stayed distinct in {keeps.split('/')[0]} of the "
+        f"{keeps.split('/')[1]} seeds."
+    )
+
+
 # ------------------------------------------------------- options.md: the targets, against the runs
 
 
@@ -2331,6 +2380,26 @@ def readme_brax_ports() -> str:
             f"{ci(oc2, 'iqm', 0)} vs {ci(ppo, 'iqm', 0)} | {_ovp_hardware()} |"
         )
     return "\n".join(lines)
+
+
+@table
+def readme_engines() -> str:
+    """The README's engine sentence: the idle runs of `bench engines` (engines_cpu.jsonl)."""
+    raw = [
+        r[-1]["native_1thread_over_mjx"] for r in _engine_runs("raw") if "native_1thread_over_mjx" in r[-1]
+    ]
+    tr = [next(r for r in run if "ratio" in r) for run in _engine_runs("train")]
+    nm = [r["native_over_mjx"] for r in tr if r.get("native_over_mjx")]
+    nh = [r["native_over_host"] for r in tr if r.get("native_over_host")]
+    return (
+        "On a CPU, `physics: auto` steps Gymnasium's tasks with MuJoCo's C engine from inside the compiled "
+        "program (one batched callback, the float64 state carried losslessly): in the idle runs of "
+        f"`python -m experiments.bench engines` on a 2-core CPU, Walker2d-v5 steps {_span(raw, 1)}x faster "
+        "than "
+        f"on MJX and 2-option training runs {_span(nm, 1)}x the MJX path and {_span(nh, 1)}x the host "
+        "gymnasium "
+        "path, which steps the same physics ([docs/benchmarks.md](docs/benchmarks.md#physics-engines))."
+    )
 
 
 @table
