@@ -310,6 +310,66 @@ def figure1_h200_quadx() -> str:
     return "\n".join(lines)
 
 
+def _cells_finals(path: Path) -> dict[str, str]:
+    with open(path) as f:
+        return {r["cell"]: r["final_return"] for r in csv.DictReader(f) if r["status"] == "done"}
+
+
+@table
+def figure1_h200_walls() -> str:
+    """The packed Figure 1's walls (timing.jsonl, overlap/figure1_overlap.jsonl) and how many cells of the
+    overlap run ended bit-identical to the sequential run's (each sweep's cells.csv)."""
+    seq = {r["task"]: r for r in _h200_timing()}
+    ov = {r["task"]: r for r in jsonl(H200 / "overlap" / "figure1_overlap.jsonl")}
+    same = []
+    for task, name in (("inverted_pendulum", "pendulum"), ("walker2d", "walker")):
+        a, b = _cells_finals(H200 / task / "cells.csv"), _cells_finals(H200 / "overlap" / f"cells_{task}.csv")
+        same.append(f"{sum(a[c] == b.get(c) for c in a)} of {len(a)} {name} cells")
+    return (
+        f"The MJX part of Figure 1 at {int(seq['walker2d']['seeds_per_count'])} seeds takes "
+        f"{sum(seq[t]['wall_s'] for t in ('inverted_pendulum', 'walker2d')):.0f} s wall with one task "
+        "after the "
+        f"other, and **{ov['both']['wall_s']:.0f} s** with the two task programs started at once on the "
+        "one GPU "
+        "(`OUT=DIR bash experiments/gpu/sweep_bench.sh figure1_overlap`: one program compiles on the host "
+        "while "
+        f"the other trains; {recorded([describe(r) for r in ov.values()])}). The overlap run's final "
+        "returns are "
+        f"not bit-identical to the sequential run's ({', '.join(same)} equal, as each sweep's `cells.csv` "
+        "recorded them)."
+    )
+
+
+@table
+def quadx_twin_finding() -> str:
+    """Finding (3) on the twin, from the H200 run's summary curves (figure1_curves.csv: mean and CI per bin,
+    as the run recorded them) and finals."""
+    c1, c2 = _h200_curve("quadx_waypoints", "1 option"), _h200_curve("quadx_waypoints", "2 options")
+    f1, f2 = (float(_h200_final("quadx_waypoints", c)["mean"]) for c in ("1 option", "2 options"))
+
+    def first_pos(c: dict[int, tuple[float, float, float]]) -> int:
+        return next(s for s in sorted(c) if c[s][0] > 0)
+
+    m, last = 1_000_000, max(c1)
+    ov = min(c1[m][2], c2[m][2]) - max(c1[m][1], c2[m][1])
+    ovl = min(c1[last][2], c2[last][2]) - max(c1[last][1], c2[last][1])
+    lo, hi = sorted([first_pos(c1), first_pos(c2)])
+    return (
+        "Finding (3), *2 options learn faster than 1 on QuadX-Waypoints*, restated from "
+        f"{_h200_final('quadx_waypoints', '1 option')['n']} seeds on the twin (the run's summary curves, "
+        "`figure1_curves.csv`): the mean return first turns positive at "
+        f"{first_pos(c1) // 1000}k steps with 1 option and {first_pos(c2) // 1000}k with 2"
+        f"{' (between ' + str(lo // 1000) + 'k and ' + str(hi // 1000) + 'k)' if lo != hi else ''}; at 1M "
+        f"2 options lead ({c2[m][0]:.0f} vs {c1[m][0]:.0f}, CIs [{num(c2[m][1])}, {num(c2[m][2])}] and "
+        f"[{num(c1[m][1])}, {num(c1[m][2])}], "
+        + (f"overlapping by {ov:.0f} points" if ov > 0 else "not overlapping")
+        + f"), and at the last bin ({last / 1e6:g}M) the lead is {c2[last][0] - c1[last][0]:.0f} points "
+        + (f"with CIs overlapping by {ovl:.0f}" if ovl > 0 else "with CIs apart")
+        + f" (finals, last 10 %: {f2:.1f} vs {f1:.1f}). At 500k: {num(c2[500_000][0], 0)} (2 options) vs "
+        f"{num(c1[500_000][0], 0)} (1 option)."
+    )
+
+
 # ---------------------------------------------------------------------- Figures 1 and 2, H100 era
 
 FIGS = RES / "figures_brax_ports"  # the brax-port Figures 1 and 2 (seeds, cells, timing)
@@ -405,6 +465,201 @@ def figure2_quadx() -> str:
             f"{num(curve_at(f2, 'quadx_waypoints', c, 200_000), 0)} | {hw} |"
         )
     return "\n".join(lines)
+
+
+def _waypoints_late(run: Path, window: int = 150_000) -> float:
+    """Mean waypoints reached per episode over a one-seed host run's last `window` env steps."""
+    rows = _rows_gz(run / "metrics.jsonl.gz")
+    total = max(r["env_steps"] for r in rows)
+    return float(np.mean([r["episode_num_targets_reached"] for r in rows if r["env_steps"] > total - window]))
+
+
+def _first_positive(path: Path, task: str, curve: str) -> str:
+    _, y = seeds_csv(path)[(task, curve)]
+    hit = np.flatnonzero(np.nan_to_num(y[0], nan=-np.inf) > 0)
+    return f"{(hit[0] + 1) * stats.BIN_STEPS // 1000}k" if len(hit) else "never"
+
+
+def _all_at_from(y: np.ndarray, v: float = 1000.0) -> str:
+    """The first bin end from which every seed's binned return is >= v to the end ('never')."""
+    ok = [i for i in range(y.shape[1]) if np.all(y[:, i:] >= v)]
+    return f"{(ok[0] + 1) * stats.BIN_STEPS // 1000}k" if ok else "never"
+
+
+def _overlap(a: list[float], b: list[float]) -> bool:
+    (_, alo, ahi), (_, blo, bhi) = ci_ends(a, "mean", 1), ci_ends(b, "mean", 1)
+    return alo <= bhi and blo <= ahi
+
+
+@table
+def paper_findings() -> str:
+    """docs/results.md's four findings on brax's ports, every number from figureK_seeds.csv (16 seeds), the
+    H200 twin run's summary, the one-seed PyFlyt runs and the ablation."""
+    f1, f2 = FIGS / "figure1_seeds.csv", FIGS / "figure2_seeds.csv"
+    counts = ("1 option", "2 options", "4 options")
+    pend = {c: finals_of(f1, "inverted_pendulum", c) for c in counts}
+    walk = {c: finals_of(f1, "walker2d", c) for c in counts}
+    first = {c: late_dips_cells(seeds_csv(f1)[("inverted_pendulum", c)][1])[0] for c in counts}
+    p4 = pend["4 options"]
+    wm = [point(walk[c]) for c in counts]
+    w_overlap = all(_overlap(walk[a], walk[b]) for a in counts for b in counts if a < b)
+    at100 = [num(curve_at(f1, "walker2d", c, 100_000), 0) for c in counts]
+    q1, q2 = (f1, "quadx_waypoints", "1 option"), (f1, "quadx_waypoints", "2 options")
+    qf = [finals_of(*q)[0] for q in (q1, q2)]
+    ppo_p_seeds, ppo_p = seeds_csv(f2)[("inverted_pendulum", "ours: PPO")]
+    ppo_p_fin = finals_of(f2, "inverted_pendulum", "ours: PPO")
+    falls = first_falls(ppo_p, ppo_p_seeds)
+    fall_txt = "; ".join(
+        f"one PPO seed, seed {sd}, falls at {(st + stats.BIN_STEPS) // 1000}k steps, its last bin ≥ 950 "
+        "ending at "
+        f"{st // 1000}k, and ends at {ppo_p_fin[ppo_p_seeds.index(sd)]:.0f}"
+        for sd, st in falls.items()
+    )
+    sb3_p = seeds_csv(f2)[("inverted_pendulum", "SB3 PPO")][1]
+    sb3_p_fin = finals_of(f2, "inverted_pendulum", "SB3 PPO")
+    ppo_w = finals_of(f2, "walker2d", "ours: PPO")
+    sb3_w = finals_of(f2, "walker2d", "SB3 PPO")
+    a = json.loads((ABL / "ablation.json").read_text())
+    arow = {r["label"]: r["final"] for r in a["rows"]}
+    twin = finals_of(f2, "quadx_waypoints", "ours: PPO")
+    _, twin_y = seeds_csv(f2)[("quadx_waypoints", "ours: PPO")]
+    twin200 = [float(v) for v in twin_y[:, 200_000 // stats.BIN_STEPS - 1]]
+    pyf = finals_of(f2, "quadx_waypoints", "ours: PPO (PyFlyt)")[0]
+    sb3_q = finals_of(f2, "quadx_waypoints", "SB3 PPO")[0]
+    wp = {k: _waypoints_late(RES / f"quadx_waypoints_{k}") for k in ("ppo", "1opt", "2opt")}
+    h200 = [float(_h200_final("quadx_waypoints", c)["mean"]) for c in ("1 option", "2 options")]
+    best_first = min(first.values(), key=lambda v: int(v[:-1]))
+    ppo_first = late_dips_cells(ppo_p)[0]
+    return "\n".join(
+        [
+            "The numbers behind each finding:",
+            "1. *InvertedPendulum: 1 option ≥ 2 options ≫ 4 options; 1 and 2 reach ~1000.* With 16 seeds the "
+            f"means are {' / '.join(num(point(pend[c]), 0) for c in counts)} for 1 / 2 / 4 options; 4 "
+            "options is "
+            f"worse (mean {point(p4):.0f}, {_below(p4)} of {len(p4)} seeds end below 900, slower to learn: "
+            f"{curve_at(f1, 'inverted_pendulum', '4 options', 200_000):.0f} vs "
+            f"{curve_at(f1, 'inverted_pendulum', '1 option', 200_000):.0f} at 200k steps) but its IQM is "
+            f'{point(p4, "iqm"):.0f}, so "much worse" holds for a minority of seeds, not for the typical '
+            "one. "
+            f"The median seed first reaches ≥ 950 at {' / '.join(first.values())} steps for 1 / 2 / 4 "
+            "options.",
+            "2. *Walker2d: all option counts near ~200; fewer options learn faster.* All three end at "
+            f"{min(wm):.0f}–{max(wm):.0f} with {'overlapping' if w_overlap else 'not all overlapping'} CIs "
+            "(a bit "
+            "above the paper's ~200; brax's MJX walker is a v4-like port, not gymnasium's v5), and early "
+            "learning "
+            f"is {' / '.join(at100)} at 100k steps for 1 / 2 / 4 options.",
+            "3. *QuadX-Waypoints: 2 options learn faster than 1 early.* With 16 seeds on the twin: see "
+            "above. With "
+            "the host-stepped PyFlyt runs alone (one seed per option count, 1.5M steps on the CPU; "
+            '"QuadX-Waypoints" below): 1 option left the crash regime (return > 0) at '
+            f"{_first_positive(*q1)} steps and 2 options at {_first_positive(*q2)}, and they ended at "
+            f"{qf[0]:.0f} vs {qf[1]:.0f} (last 10 %). With one seed each the early difference may be seed "
+            "luck "
+            "either way.",
+            "4. *PPO ahead on all three.* Our PPO (`configs/ppo_inverted_pendulum.yaml`, 16 seeds, Figure "
+            "2's "
+            f"left panel) has its median first ≥ 950 at {ppo_first}, vs {best_first} for the best option "
+            "agent, "
+            f"but ends no higher (IQM {point(ppo_p_fin, 'iqm'):.0f} against "
+            f"{max(point(pend[c], 'iqm') for c in counts):.0f}; {fall_txt}). SB3's PPO (16 seeds, its "
+            "defaults, "
+            "gymnasium's `InvertedPendulum-v5`) is faster still: median first ≥ 950 at "
+            f"{late_dips_cells(sb3_p)[0]} steps, all {len(sb3_p)} seeds at 1000 from the bin ending at "
+            f"{_all_at_from(sb3_p)} steps to the end (final {ci(sb3_p_fin)}). On Walker2d (Figure 2's middle "
+            f"panel, 16 seeds × 500k, `configs/ppo_walker2d.yaml` at 128 envs × 16 steps) our PPO ends at "
+            f"**{ci(ppo_w)}** against {min(wm):.0f}–{max(wm):.0f} for the paper-setting option agents (at "
+            "1M steps, "
+            f"{point(arow['PPO']):.0f} vs {point(arow['paper OC']):.0f} in the ablation below). SB3's PPO "
+            "(16 seeds "
+            f"× 500k, its defaults, gymnasium's `Walker2d-v5`, CPU) ends at **{ci(sb3_w)}** (IQM "
+            f"{point(sb3_w, 'iqm'):.0f}), {curve_at(f2, 'walker2d', 'SB3 PPO', 200_000):.0f} vs our "
+            f"{curve_at(f2, 'walker2d', 'ours: PPO', 200_000):.0f} at 200k steps. On QuadX-Waypoints "
+            "(right panel) "
+            f"our PPO on the JAX twin, 16 seeds × 1.5M steps, ends at **{ci(twin)}** (IQM "
+            f"{point(twin, 'iqm'):.1f}); "
+            f"at 200k steps it is at {ci(twin200)}. The host-stepped runs (one seed each, 1.5M steps, "
+            "CPU): our "
+            f"PPO on PyFlyt ends at **{pyf:.0f}** (last 10 %; "
+            f"{curve_at(f2, 'quadx_waypoints', 'ours: PPO (PyFlyt)', 200_000):.0f} "
+            f"at 200k) and passes **{wp['ppo']:.1f} of the 4 waypoints per episode** over the last 150k "
+            "steps; "
+            f"SB3's PPO ends at {sb3_q:.0f}; the paper-setting option agents end at {qf[0]:.0f} / "
+            f"{qf[1]:.0f} "
+            f"with {wp['1opt']:.2f} / {wp['2opt']:.2f} waypoints per episode. On the twin the option "
+            "agents end at "
+            f"{h200[0]:.0f} / {h200[1]:.0f} (Figure 1, its run's summary) against PPO's {point(twin):.0f}.",
+        ]
+    )
+
+
+def _prog_span(d: dict[str, Any], task: str, key: str) -> str:
+    return _span([float(p[key]) for p in d[f"{task}_programs"]], 0)
+
+
+def _figures_brax_timing() -> list[str]:
+    """The 16-seed Figure 1 and Figure 2 on brax's ports: walls and program seconds as the figure script's
+    timing files recorded them; SB3 and the host runs from their summary.json."""
+    t1 = json.loads((FIGS / "figure1_timing.json").read_text())
+    t2 = json.loads((FIGS / "figure2_timing.json").read_text())
+    pend = t1["inverted_pendulum"][0]["wall_seconds"]
+    w = t1["walker2d"]
+    wp = t1["walker2d_programs"]
+    sb3 = {
+        task: [cells_of(d)[0][0] for d in sorted((FIG2_V5 / "sb3" / task).glob("seed=*"))]
+        for task in ("inverted_pendulum", "walker2d", "quadx_waypoints")
+    }
+    sb3w = sb3["walker2d"]
+    q_ours = json.loads((RES / "quadx_waypoints_ppo" / "summary.json").read_text())
+    q_sb3 = sb3["quadx_waypoints"][0]
+    qp = t2["quadx_waypoints_programs"][0]
+    f2 = FIGS / "figure2_seeds.csv"
+    return [
+        f"Figure 1 (`figure1_timing.json`): InvertedPendulum, {len(t1['inverted_pendulum_programs'])} × "
+        f"{t1['inverted_pendulum_programs'][0]['runs']} runs, **{pend:.0f} s** wall (compile "
+        f"{_prog_span(t1, 'inverted_pendulum', 'compile_seconds')} s per program, training "
+        f"{_prog_span(t1, 'inverted_pendulum', 'train_seconds')} s, in parallel); Walker2d 1 and 2 "
+        "options, "
+        f"2 × {wp[0]['runs']} runs, **{w[0]['wall_seconds']:.0f} s** (compile "
+        f"{_span([float(p['compile_seconds']) for p in wp[:2]], 0)} s, training "
+        f"{_span([float(p['train_seconds']) for p in wp[:2]], 0)} s); Walker2d 4 options "
+        f"{w[1]['wall_seconds']:.0f} s (compile {float(wp[2]['compile_seconds']):.0f} s, training "
+        f"{float(wp[2]['train_seconds']):.0f} s) in a later call. So the MJX part of Figure 1 at 16 "
+        "seeds "
+        f"takes about {(pend + sum(r['wall_seconds'] for r in w)) / 60:.0f} GPU-minutes.",
+        f"Figure 2 (`figure2_timing.json` and each run's `summary.json`): our PPO, Walker2d: "
+        f"{t2['walker2d'][0]['ours_wall_seconds']:.0f} s wall, compile "
+        f"{float(t2['walker2d_programs'][0]['compile_seconds']):.0f} s, training "
+        f"{float(t2['walker2d_programs'][0]['train_seconds']):.0f} s for "
+        f"{t2['walker2d_programs'][0]['runs']} "
+        f"× 500k steps ({t2['hardware']['walker2d']}); InvertedPendulum: compile "
+        f"{float(t2['inverted_pendulum_programs'][0]['compile_seconds']):.0f} s, training "
+        f"{float(t2['inverted_pendulum_programs'][0]['train_seconds']):.0f} s "
+        f"({t2['hardware']['inverted_pendulum']}); the twin's {qp['runs']} seeds: compile "
+        f"{float(qp['compile_seconds']):.0f} s, training {float(qp['train_seconds']):.0f} s "
+        f"({t2['hardware']['quadx_waypoints']}). SB3 PPO per seed "
+        f"({recorded([str(x['device']) for v in sb3.values() for x in v])}): "
+        f"InvertedPendulum {_span([x['steps_per_second'] for x in sb3['inverted_pendulum']], 0)} "
+        "steps/s; "
+        f"Walker2d {_span([x['steps_per_second'] for x in sb3w], 0)} steps/s, "
+        f"{_span([x['train_seconds'] / 60 for x in sb3w], 0)} min per seed. QuadX-Waypoints on PyFlyt, "
+        "seed 0, "
+        f"{q_ours['env_steps_per_seed'] / 1e6:.1f}M steps: ours {q_ours['train_seconds']:.0f} s "
+        f"({q_ours['steps_per_second']:.0f} steps/s; first binned return > 0 at "
+        f"{_first_positive(f2, 'quadx_waypoints', 'ours: PPO (PyFlyt)')} steps), SB3's "
+        f"{q_sb3['train_seconds']:.0f} s ({q_sb3['steps_per_second']:.0f} steps/s; first binned > 0 at "
+        f"{_first_positive(f2, 'quadx_waypoints', 'SB3 PPO')}).",
+    ]
+
+
+@table
+def figure1_brax_timing() -> str:
+    return _figures_brax_timing()[0]
+
+
+@table
+def figure2_brax_timing() -> str:
+    return _figures_brax_timing()[1]
 
 
 # ------------------------------------------------------------- Figures 1 and 2, full size, v5 tasks
