@@ -914,6 +914,26 @@ def quadx_pyflyt() -> str:
 
 
 @table
+def quadx_pyflyt_runs() -> str:
+    """The two PyFlyt runs' cost and versions, as each summary.json recorded them."""
+    out, vers = [], []
+    for k in (1, 2):
+        s = json.loads((RES / f"quadx_waypoints_{k}opt" / "summary.json").read_text())
+        h = s.get("host", {})
+        vers.append(", ".join(f"{n} {v}" for n, v in (h.get("env_versions") or {}).items() if n != "mujoco"))
+        resumed = s.get("resumed_from_update")
+        out.append(
+            f"{k} option{'s' if k > 1 else ''}: {s['steps_per_second']:.0f} env steps/s over "
+            f"{s['train_seconds'] / 60:.0f} min of training"
+            + (f" after resuming at update {resumed}" if resumed else "")
+            + f", compile {s['compile_seconds']:.0f} s, the learner's updates "
+            f"{h.get('update_seconds', 0):.0f} s of it "
+            f"({describe(s)})"
+        )
+    return f"As each run's `summary.json` recorded it ({recorded(vers)}): " + "; ".join(out) + "."
+
+
+@table
 def paper_pendulum_cpu() -> str:
     lines = [
         "| options | env (recorded) | first update with return 1000 (seed 0 / seed 1) | return at 100k steps "
@@ -937,6 +957,121 @@ def paper_pendulum_cpu() -> str:
             f"{s['steps_per_second'] / 1000:.1f}k/s | {describe(s)} |"
         )
     return "\n".join(lines)
+
+
+def _eval(path: Path) -> dict[str, Any]:
+    return json.loads(path.read_text())
+
+
+def _pm(e: dict[str, Any], d: int = 0) -> str:
+    return f"{num(e['return_mean'], d)} ± {num(e['return_std'], d)}"
+
+
+@table
+def options_pendulum_eval() -> str:
+    d = RES / "options_pendulum"
+    st, det = (
+        _eval(d / "options_pendulum_2opt_eval.json"),
+        _eval(d / "options_pendulum_2opt_eval_deterministic.json"),
+    )
+    o = st["option_stats"]
+    return (
+        f"Stochastic evaluation ({st['episodes']} episodes, `options_pendulum_2opt_eval.json`): {_pm(st)}; "
+        "usage "
+        f"{' / '.join(f'{u:.2f}' for u in o['option_usage'])}, β "
+        f"{' / '.join(f'{b:.2g}' for b in o['option_beta'])} "
+        f"(option 0 / 1), `option_collapse` = {o['option_collapse']:.0f}. Deterministic evaluation: "
+        f"**{_pm(det)}** (episodes of {_span(det['lengths'], 0)} steps), because the greedy choice "
+        "re-picks the "
+        "one-step option 1 at every step and never reaches option 0, the one that balances the pole — a "
+        "failure "
+        "the return curve alone does not show."
+    )
+
+
+@table
+def options_walker2d_50k() -> str:
+    d = RES / "options_walker2d"
+    s = json.loads((d / "options_walker2d_2opt_50k_summary.json").read_text())
+    st = _eval(d / "options_walker2d_2opt_50k_eval.json")
+    det = _eval(d / "options_walker2d_2opt_50k_eval_deterministic.json")
+    o = st["option_stats"]
+    return (
+        f"{s['env_steps_per_seed'] // 1000}k steps: compile {s['compile_seconds']:.0f} s and "
+        f"{s['steps_per_second']:.0f} env steps/s ({describe(s)}, on a CPU shared with other jobs); final "
+        "training "
+        f"return {list(s['final_return'].values())[0]:.0f}; evaluation {_pm(st)} stochastic (episodes of "
+        f"{_span(st['lengths'], 0)} steps, the walker falls), {_pm(det)} deterministic. Both options are "
+        "still "
+        f"near-primitive (β {' / '.join(f'{b:.2f}' for b in o['option_beta'])}, mean duration "
+        f"{o['option_duration']:.1f} steps, switch rate {o['switch_rate']:.2f})."
+    )
+
+
+@table
+def walker2d_tuned_eval() -> str:
+    d = RES / "walker2d_2opt_tuned"
+    st, det = _eval(d / "eval" / "eval.json"), _eval(d / "eval-det" / "eval.json")
+    r, ln = np.asarray(st["returns"]), np.asarray(st["lengths"])
+    full = ln >= 1000
+    short = ln <= 200
+    mid = ~full & ~short
+    o = st["option_stats"]
+    mids = "; ".join(f"{int(a)} steps ({b:.0f})" for a, b in sorted(zip(ln[mid], r[mid]), reverse=True))
+    return (
+        f"* Evaluation (stochastic, {st['episodes']} episodes, at {st['checkpoint_env_steps']:,} steps): "
+        "return "
+        f"{_pm(st)}; {int(full.sum())} of {len(r)} episodes run the full 1000 steps (return "
+        f"{_span(list(r[full]), 0)}), {int(short.sum())} fall within {_span(list(ln[short]), 0)} steps "
+        "(return "
+        f"{_span(list(r[short]), 0)}), the others last {mids}. Deterministic: {_pm(det)} "
+        f"({int(np.sum(np.asarray(det['returns']) > 2000))} of {det['episodes']} above 2000).\n"
+        f"* The options did not collapse: usage {' / '.join(f'{u:.2f}' for u in o['option_usage'])}, β "
+        f"{' / '.join(f'{b:.2f}' for b in o['option_beta'])}, mean duration "
+        f"{' / '.join(f'{x:.0f}' for x in o['option_duration_by_option'])} steps, switch rate "
+        f"{o['switch_rate']:.2f} per step (the stochastic evaluation's `option_stats`)."
+    )
+
+
+@table
+def ppo_pendulum_cpu_text() -> str:
+    d = RES / "ppo_pendulum_cpu"
+    s = json.loads((d / "cpu_ppo_pendulum_10seeds_summary.json").read_text())
+    rows = _rows_gz(d / "cpu_ppo_pendulum_10seeds_metrics.jsonl.gz")
+    seeds = sorted({r["seed"] for r in rows})
+    first = [
+        next(
+            (r["env_steps"] for r in rows if r["seed"] == sd and (r["episode_return"] or -np.inf) >= 950),
+            None,
+        )
+        for sd in seeds
+    ]
+    hit = [f for f in first if f is not None]
+    fin = list(s["final_return"].values())
+    return (
+        f"**{len(hit)} of {len(seeds)} seeds** first reached ≥ 950 (a logged episode return) between "
+        f"{min(hit) / 1000:.0f}k and {max(hit) / 1000:.0f}k steps, and the finals are {_span(fin, 0)}. "
+        f"{s['steps_per_second'] / 1000:.1f}k steps/s for {len(seeds)} vmapped seeds, compile "
+        f"{s['compile_seconds']:.0f} s ({describe(s)}, on a CPU shared with other jobs)."
+    )
+
+
+@table
+def learning_check_hopper_text() -> str:
+    r = json.loads((RES / "learning_check_hopper" / "result.json").read_text())
+    fl = r["first_last_return"]
+    first, last = [v[0] for v in fl.values()], [v[1] for v in fl.values()]
+    return (
+        f"As `result.json` recorded it ({r['machine']}, {r['device']}): compile "
+        f"{r['compile_seconds']:,.0f} s and "
+        f"{r['steps_per_second']:.0f} env steps/s (the 2-core CPU at a load average of about 15 from other "
+        "jobs, noted then and not recorded, so far slower than a quiet machine's). Both seeds learn: the "
+        "episode return rises from "
+        f"{_span(first, 0)} at the first update to **{'** and **'.join(f'{v:.0f}' for v in last)}** at the "
+        "last, the "
+        f"seed mean from {np.mean(first):.0f} to {np.mean(last):.0f} (still rising at the end of this "
+        "budget)."
+    )
 
 
 # ---------------------------------------------------------------------------------------- ablation
@@ -971,6 +1106,29 @@ def ablation() -> str:
             m = f"**{head}** {rest}"
         lines.append(f"| {names.get(r['label'], r['label'])} | {m} | {ci(r['final'], 'iqm', 0)} |")
     return "\n".join(lines)
+
+
+@table
+def ablation_findings() -> str:
+    a = json.loads((ABL / "ablation.json").read_text())
+    m = {r["label"]: point(r["final"]) for r in a["rows"]}
+    labels = [r["label"] for r in a["rows"]]
+    prev = {b: labels[i - 1] for i, b in enumerate(labels) if i and b.startswith("+")}
+    progs = a.get("programs") or []
+    comp = _span([p["compile_s"] for p in progs], 0)
+    runs = " + ".join(f"{p['run_s']:.0f}" for p in progs)
+    return (
+        f"The programs ({len(progs)}, compiled in parallel threads in {comp} s each, then "
+        f"{runs} s of training: `ablation.json` `programs`; "
+        f'{a["device"]}, jax {a.get("jax", NOT_RECORDED)}). The paper\'s "PPO massively outperformed" gap '
+        f"({m['paper OC']:.0f} vs {m['PPO']:.0f} here) is the missing PPO machinery, not options: GAE "
+        "multiplies "
+        f"the mean final return by {m['+ GAE(0.95)'] / m[prev['+ GAE(0.95)']]:.1f} and reward scaling adds "
+        f"{m['+ reward norm'] - m[prev['+ reward norm']]:.0f}; with every PPO technique the 2-option agent "
+        "reaches "
+        f"{m['+ global clip, anneal']:.0f}, **{100 * m['+ global clip, anneal'] / m['PPO']:.0f} % of our "
+        "PPO**."
+    )
 
 
 # ------------------------------------------------------------------------------ options against PPO
