@@ -84,10 +84,10 @@ def tree_hash(root: Path) -> dict[str, str]:
 def old_run(path: Path) -> dict[str, str]:
     """A finished run folder to be replaced (marker, config.yaml + metrics.jsonl + checkpoints/)."""
     (path / "checkpoints" / "3").mkdir(parents=True)
-    folders.write_marker(path, "run")
-    (path / "config.yaml").write_text("env: probe_counter\n")
-    (path / "metrics.jsonl").write_text('{"seed": 0, "env_steps": 8}\n')
-    (path / "checkpoints" / "3" / "blob").write_bytes(os.urandom(64))
+    folders.write_marker(path, "run")  # and what oc-jax wrote, recorded in its manifest
+    folders.write_text(path / "config.yaml", "env: probe_counter\n")
+    folders.write_text(path / "metrics.jsonl", '{"seed": 0, "env_steps": 8}\n')
+    folders.write_bytes(path / "checkpoints" / "3" / "blob", os.urandom(64))
     return tree_hash(path)
 
 

@@ -5,7 +5,7 @@ import json
 import yaml
 
 from oc_jax.cli import main
-from oc_jax.run.folders import write_marker
+from oc_jax.run.folders import write_marker, write_text
 
 
 def test_train_cli_writes_run_folder(tmp_path):
@@ -71,9 +71,9 @@ def test_sigterm_during_a_sweep_compile_exits_143_and_puts_the_old_sweep_back(tm
 
     out = tmp_path / "sweep"
     out.mkdir()
-    (out / "sweep.yaml").write_text("base: {}\n")  # an old sweep folder, to be replaced
-    (out / "cells.csv").write_text("cell,status\n")
-    write_marker(out, "sweep")
+    write_marker(out, "sweep")  # an old sweep folder, to be replaced
+    write_text(out / "sweep.yaml", "base: {}\n")
+    write_text(out / "cells.csv", "cell,status\n")
     before = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in out.iterdir()}
     rc, err = _interrupt_while_compiling(
         tmp_path, ["sweep", "--options", "1", "2", "--set", *TINY, "--out", str(out), "--overwrite",

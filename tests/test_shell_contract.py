@@ -66,10 +66,11 @@ def stand_in_run(d: Path, marked: bool = True, rows: int = 4) -> Path:
     """A run folder as `oc-jax train` leaves it, with a tiny stand-in checkpoint after 4 rows."""
     c = Config(**{k: yaml.safe_load(v) for k, v in (s.split("=", 1) for s in TINY)}, num_seeds=2)
     d.mkdir(parents=True)
+    write = folders.write_text if marked else (lambda p, text: p.write_text(text))
     if marked:
         folders.write_marker(d, "run")
-    (d / "config.yaml").write_text(yaml.safe_dump(to_dict(c), sort_keys=False))
-    (d / "metrics.jsonl").write_text("".join(
+    write(d / "config.yaml", yaml.safe_dump(to_dict(c), sort_keys=False))
+    write(d / "metrics.jsonl", "".join(
         json.dumps({"seed": s, "env_steps": 64 * (t + 1), "episode_return": float(t)}) + "\n"
         for t in range(2) for s in range(2))[: None if rows >= 4 else 0])
     checkpoint.save(d, 2, {"a": np.arange(3.0)},
@@ -115,7 +116,8 @@ def test_plot_replaces_its_own_figure_only_with_overwrite(tmp_path, capsys):
     one_line_exit_2(["plot", str(run), "--out", str(out)], capsys, "already exists")
     assert main(["plot", str(run), "--out", str(out), "--overwrite", "--title", "again"]) == 0
     assert "again" in out.read_text()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig.svg", "run"]  # no temporaries
+    # no temporaries; the manifest of the folder records the figure
+    assert sorted(p.name for p in tmp_path.iterdir()) == [folders.MANIFEST, "fig.svg", "run"]
 
 
 def test_folders_from_before_the_marker_still_resume_eval_and_plot(tmp_path, capsys):
@@ -179,10 +181,10 @@ STAGED = textwrap.dedent("""
     signals.install_exit_handlers()
     out, how = Path(sys.argv[1]), sys.argv[2]
     with folders.staged_folder(out, "eval", overwrite=True) as tmp:
-        (tmp / "eval.json").write_text('{"new": 1}')
-        (tmp / "trace.csv").write_text("half")
+        folders.write_text(tmp / "eval.json", '{"new": 1}')
+        (tmp / ".trace.csv.tmp-1-0123abcd.csv").write_text("half")  # an atomic write, cut
         os.kill(os.getpid(), signal.SIGKILL if how == "kill" else signal.SIGTERM)
-        (tmp / "trace.csv").write_text("whole")
+        folders.write_text(tmp / "trace.csv", "whole")
 """)
 
 
@@ -191,7 +193,7 @@ def test_a_replace_cut_by_a_signal_leaves_the_old_evaluation(how, tmp_path):
     out = tmp_path / "eval"
     out.mkdir()
     folders.write_marker(out, "eval")
-    (out / "eval.json").write_text('{"old": 1}')
+    folders.write_text(out / "eval.json", '{"old": 1}')
     r = subprocess.run([sys.executable, "-c", STAGED, str(out), how], capture_output=True, text=True,
                        env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=120)
     assert r.returncode == (143 if how == "term" else -9), r.stderr
@@ -203,7 +205,7 @@ def test_a_replace_cut_by_a_signal_leaves_the_old_evaluation(how, tmp_path):
     else:  # kill -9: no handler ran, a stale temporary is left ...
         assert left[1] == "eval" and left[0].startswith(".eval.staged-"), left
     with folders.staged_folder(out, "eval", overwrite=True) as tmp:  # ... the next writer removes
-        (tmp / "eval.json").write_text('{"new": 2}')
+        folders.write_text(tmp / "eval.json", '{"new": 2}')
     assert json.loads((out / "eval.json").read_text()) == {"new": 2}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["eval"]
 
@@ -489,7 +491,8 @@ def test_any_command_line_exits_0_or_2_with_one_line_and_the_tree_unchanged(case
         if argv[0] == "plot":  # its one output (and the folders to it), nothing else
             new = set(snapshot(grammar_world)) - set(before)
             target = Path(os.path.normpath(argv[3]))
-            assert new <= {str(target), *map(str, target.parents)}, new
+            assert new <= {str(target), *map(str, target.parents),  # and the manifest beside it
+                           str(target.parent / folders.MANIFEST)}, new
             for n in sorted(new, key=len, reverse=True):  # the next example sees the same world
                 q = grammar_world / n
                 q.rmdir() if q.is_dir() else q.unlink()

@@ -27,6 +27,7 @@ import numpy as np
 
 from oc_jax.core.analysis import option_stats
 from oc_jax.report.agent import Agent
+from oc_jax.run.folders import open_output, save_npz, write_text
 
 # Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
 STATE_QUANTITIES: dict[str, dict[str, tuple[str, int]]] = {
@@ -84,13 +85,13 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
 
 def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
     """Write returns.csv, trace.csv, physics.npz (MJX) and eval.json into `out` (already prepared)."""
-    with open(out / "returns.csv", "w", newline="") as f:
+    with open_output(out / "returns.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["episode", "return", "length"])
         for e, (r, n) in enumerate(zip(trace.episode_return, trace.episode_length)):
             w.writerow([e, f"{float(r):.6g}", int(n)])
     extra = state_columns(agent.config.env, trace)
-    with open(out / "trace.csv", "w", newline="") as f:
+    with open_output(out / "trace.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["episode", "step", "option", "beta", "option_terminated", "reward", "done",
                     *extra])
@@ -100,7 +101,7 @@ def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) 
                             int(trace.option_terminated[t, e]), f"{float(trace.reward[t, e]):.6g}",
                             int(trace.done[t, e]), *(f"{float(v[t, e]):.6g}" for v in extra.values())])
     if trace.physics:
-        np.savez_compressed(out / "physics.npz", valid=trace.valid, **trace.physics)
+        save_npz(out / "physics.npz", compressed=True, valid=trace.valid, **trace.physics)
     returns = trace.episode_return.astype(float)
     summary = {
         **info, "env": agent.config.env, "num_options": agent.config.num_options,
@@ -109,7 +110,7 @@ def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) 
         "return_std": float(returns.std()), "returns": [float(r) for r in returns],
         "lengths": [int(n) for n in trace.episode_length], "option_stats": trace_stats(trace),
     }
-    (out / "eval.json").write_text(json.dumps(summary, indent=2))
+    write_text(out / "eval.json", json.dumps(summary, indent=2))
     return summary
 
 

@@ -37,7 +37,8 @@ import yaml
 from oc_jax.core.analysis import COLLAPSE_USAGE, duration_bin_labels, option_segments
 from oc_jax.report.agent import EvalError
 from oc_jax.report.eval_files import read_trace
-from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, atomic_file, open_folder
+from oc_jax.run import folders
+from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, open_folder
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
 
 # State quantities plotted per env (columns of trace.csv, see oc_jax/report/eval_files.py STATE_QUANTITIES).
@@ -60,8 +61,7 @@ def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
     metadata, so a later `--overwrite` knows the file is oc-jax's; closes nothing."""
     path = Path(path)
     key = {".png": "Software", ".pdf": "Creator", ".svg": "Creator"}.get(path.suffix.lower())
-    with atomic_file(path) as tmp:
-        fig.savefig(tmp, dpi=dpi, **({"metadata": {key: OUTPUT_TAG}} if key else {}))
+    folders.save_figure(fig, path, dpi=dpi, **({"metadata": {key: OUTPUT_TAG}} if key else {}))
     return path
 
 
@@ -413,7 +413,7 @@ def plot_diagnostics(rows: list[dict[str, Any]], num_options: int, path: Path, t
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path
 

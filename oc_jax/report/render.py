@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from oc_jax.run.folders import OUTPUT_TAG, atomic_file
+from oc_jax.run.folders import OUTPUT_TAG, atomic_file, save_npz
 
 GL_BACKENDS = ("egl", "osmesa")
 GL_OFF = ("disable", "disabled", "off", "false", "0")  # MuJoCo's values for "no GL context"
@@ -121,7 +121,7 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
     idx = np.arange(0, len(qpos), stride)[:max_frames]
     with tempfile.TemporaryDirectory() as tmp, atomic_file(out) as part:  # renamed into place at the end
         mujoco.mj_saveModel(model, str(Path(tmp) / "model.mjb"), None)
-        np.savez(Path(tmp) / "frames.npz", qpos=qpos[idx], option=option[idx], beta=beta[idx],
+        save_npz(Path(tmp) / "frames.npz", qpos=qpos[idx], option=option[idx], beta=beta[idx],
                  step=idx)
         spec = {"model": str(Path(tmp) / "model.mjb"), "frames": str(Path(tmp) / "frames.npz"),
                 "out": str(part), "fps": fps, "size": list(size), "camera": CAMERAS.get(env_name, {})}

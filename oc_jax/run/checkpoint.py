@@ -12,6 +12,7 @@ compile needed): the pre-flight check of `--resume`.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -27,6 +28,7 @@ import numpy as np
 
 from oc_jax.core.config import ConfigError, from_dict, to_dict
 from oc_jax.quiet import silenced
+from oc_jax.run import folders
 from oc_jax.run.metrics import METRICS_FILE
 
 CKPT_DIR = "checkpoints"
@@ -37,13 +39,22 @@ class CheckpointError(ValueError):
     pass
 
 
+@contextlib.contextmanager
 def _manager(run_dir: Path, create: bool):
+    """orbax's manager of `run_dir`/checkpoints, handed the folder as `folders.library_path` names
+    it (a descriptor's /proc name: orbax globs `[ ]` and splits at `\\` in a plain path, and
+    recreated a renamed folder's old path). Several processes share one plain absolute path."""
     import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
-    return ocp.CheckpointManager(
-        (Path(run_dir) / CKPT_DIR).absolute(),
-        options=ocp.CheckpointManagerOptions(max_to_keep=2, create=create,
-                                             enable_async_checkpointing=False))
+    options = ocp.CheckpointManagerOptions(max_to_keep=2, create=create,
+                                           enable_async_checkpointing=False)
+    if jax.process_count() > 1:
+        with ocp.CheckpointManager((Path(run_dir) / CKPT_DIR).absolute(), options=options) as m:
+            yield m
+        return
+    with folders.library_path(run_dir) as base, \
+            ocp.CheckpointManager(base / CKPT_DIR, options=options) as m:
+        yield m
 
 
 def _leaves(tree: Any) -> dict[str, Any]:
@@ -72,12 +83,18 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
     absl = logging.getLogger("absl")
     level = absl.level
     absl.setLevel(logging.CRITICAL + 1)
+    record = jax.process_index() == 0
     with silenced(drop_all=True):
         try:
+            if record:  # all in checkpoints/ is ours until the write is recorded file by file
+                folders.record_open_folder(Path(run_dir) / CKPT_DIR)
             with _manager(run_dir, create=True) as mngr:
                 mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
                                                          meta=ocp.args.JsonSave(meta)))
                 mngr.wait_until_finished()
+            if record:
+                folders.record_tree(Path(run_dir) / CKPT_DIR / str(chunk))
+                folders.record_open_folder(Path(run_dir) / CKPT_DIR, closed=True)
         except Exception as e:  # noqa: BLE001 - turned into one OSError line below
             failure = e
             _settle()
@@ -248,6 +265,14 @@ def check_metrics(run_dir: Path, meta: dict[str, Any], seeds: list[int]) -> None
         raise CheckpointError(f"'{path}' holds {len(rows)} rows but {where} was written after {want}: "
                               f"{want - len(rows)} rows are missing, so resuming would leave a gap in "
                               "the curve; put the lost rows back or start the run again")
+    last: dict[int, tuple[int, int]] = {}  # seed -> (its last env step, line)
+    for i, (s, t) in enumerate(rows):
+        if s in last and t <= last[s][0]:
+            raise CheckpointError(
+                f"'{path}' line {i + 1}: seed {s} at env step {t} after line {last[s][1] + 1} at env "
+                f"step {last[s][0]}: a row was duplicated, reordered or lost, so resuming would leave "
+                "a gap in the curve; put the lost rows back or start the run again")
+        last[s] = (t, i)
     stray = sorted({s for s, _ in rows} - set(seeds))
     if stray:
         raise CheckpointError(f"'{path}' has rows of seed(s) {stray} that the run (seeds {seeds}) does "

@@ -31,13 +31,15 @@ import contextlib
 import ctypes
 import errno
 import fcntl
+import hashlib
 import json
 import os
+import re
 import secrets
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from oc_jax.run import signals
 from oc_jax.run.metrics import METRICS_FILE
@@ -48,6 +50,7 @@ EVAL_DIR = "eval"  # RUN_DIR/eval: the default evaluation folder
 PLOT_DIR = "plots"  # RUN_DIR/plots: plot-options' figures
 MARKER = ".oc-jax"
 LOCK = ".oc-jax.lock"
+MANIFEST = ".oc-jax.files"  # the files oc-jax wrote in a folder: one JSON record per line
 MARKER_FORMAT = 1
 KINDS = ("run", "sweep", "eval", "plots")
 OUTPUT_TAG = "oc-jax output"  # embedded in the metadata of the figures oc-jax writes
@@ -101,20 +104,15 @@ def write_marker(path: str | Path, kind: str) -> str:
     """Mark `path` (a folder oc-jax created) as an oc-jax folder of `kind`; -> its random id."""
     assert kind in KINDS, kind
     mid = secrets.token_hex(16)
+    _append(Path(path), [], create=True)  # the manifest first: a marked folder of this version always has one
     write_text(Path(path) / MARKER, json.dumps({"kind": kind, "format": MARKER_FORMAT, "id": mid}) + "\n")
     return mid
 
 
 def owns_file(path: str | Path) -> bool:
-    """Is `path` (an existing file) oc-jax's: inside a marked folder, or carrying `OUTPUT_TAG`?"""
-    p = Path(path)
-    if folder_kind(p.parent) is not None:
-        return True
-    try:
-        with open(p, "rb") as f:
-            return OUTPUT_TAG.encode() in f.read(_TAG_SCAN_BYTES)
-    except OSError:
-        return False
+    """Is `path` (an existing file) oc-jax's: in its folder's manifest and unchanged
+    (`file_status`)?"""
+    return file_status(path) is None
 
 
 def check_output_file(path: str | Path, overwrite: bool, flag: str = "--out",
@@ -127,8 +125,9 @@ def check_output_file(path: str | Path, overwrite: bool, flag: str = "--out",
         raise error(f"{flag} '{p}': is a folder, not a file")
     if not overwrite:
         raise error(f"{flag} '{p}': already exists: choose another {flag} or pass --overwrite")
-    if p.is_symlink() or not owns_file(p):
-        raise error(f"--overwrite: '{p}' was not written by oc-jax (no marker): not replacing it, "
+    why = "a symbolic link" if p.is_symlink() else file_status(p)
+    if why is not None:
+        raise error(f"--overwrite: '{p}' is {why}: not replacing it (nothing changed), "
                     f"choose another {flag}")
 
 
@@ -137,11 +136,16 @@ def check_replaceable(out: str | Path, kinds: tuple[str, ...], what: str = "run 
     """An existing non-empty `out` may be replaced: a marked oc-jax folder of one of `kinds` that
     no other process is writing. Else one line saying what it is and how to get past it."""
     p = Path(out)
+    here = Path.cwd()
+    if Path(os.path.abspath(p)) in (here, *here.parents):
+        raise error(f"--overwrite: '{p}' is the current folder or holds it: it cannot be replaced "
+                    f"from inside; run the command from outside it, or choose another {flag}")
     kind = folder_kind(p)
     if kind in kinds:
         holder = lock_holder(p)
         if holder is not None:
             raise error(f"{what} '{p}' is being written by process {holder}: not replacing it")
+        check_owned(p, what, flag, error)
         return
     if not p.is_dir():
         raise error(f"--overwrite: '{p}' is a file, not an oc-jax {' or '.join(kinds)} folder; "
@@ -153,6 +157,344 @@ def check_replaceable(out: str | Path, kinds: tuple[str, ...], what: str = "run 
         if legacy_kind(p) else ""
     raise error(f"--overwrite: '{p}' is not an oc-jax {' or '.join(kinds)} folder (no {MARKER} "
                 f"marker{old}); not replacing it, choose another {flag}")
+
+
+# --- the manifest: which files of a folder oc-jax wrote --------------------------------------------
+OWN_NAMES = (MARKER, LOCK, MANIFEST)  # a marked folder's own bookkeeping, never listed
+_TEMP_NAME = re.compile(r"^\..+\.(tmp|staged|old)-\d+-[0-9a-f]{8}")  # `_tmp_sibling`'s names
+_HASH_BLOCK = 1 << 20
+# what a marked folder written before manifests holds (the only names replaced in one)
+_LEGACY_NAMES = {"config.yaml", "metrics.jsonl", "summary.json", "reward_curve.png", "checkpoints",
+                 "logs", "tb", "eval", "plots", "sweep.yaml", "cells.csv", "curves.png", "cells",
+                 "eval.json", "returns.csv", "trace.csv", "physics.npz"}
+_LEGACY_SUFFIXES = (".gif", ".mp4", ".png", ".pdf", ".svg")  # figures and renders
+
+
+class ForeignFileError(RunDirError):
+    """A file oc-jax would delete or replace is not one it wrote, or changed since (one line)."""
+
+
+def manifest_root(path: str | Path) -> Path:
+    """The folder whose manifest records file `path`: its nearest ancestor holding `MARKER` (an
+    oc-jax folder), else its own parent (a folder of the user's that got an oc-jax output)."""
+    parent = Path(os.path.abspath(path)).parent
+    for d in (parent, *parent.parents):
+        if os.path.lexists(d / MARKER):
+            return d
+    return parent
+
+
+def _marked_root(folder: Path) -> Path | None:
+    """The nearest folder at or above `folder` that holds `MARKER`, or None."""
+    f = Path(os.path.abspath(folder))
+    return next((d for d in (f, *f.parents) if os.path.lexists(d / MARKER)), None)
+
+
+def read_manifest(root: str | Path) -> dict[str, dict[str, Any]] | None:
+    """The records of `root`'s manifest, {relative posix path: latest record}, or None if it has
+    none. A record: {"p", "n": size, "h": sha256} of a closed file; "o": 1 a file being appended to
+    (its first "n" bytes hash to "h"), or with "d": 1 a folder being written (all in it is ours);
+    "d": 1 alone a folder; "gone": 1 a file oc-jax removed. Lines that do not parse (a write cut
+    by `kill -9`) are skipped."""
+    try:
+        text = (Path(root) / MANIFEST).read_bytes().decode("utf-8", "replace")
+    except FileNotFoundError:
+        return None
+    except OSError as e:
+        raise RunDirError(f"'{Path(root) / MANIFEST}': cannot be read ({e.strerror})") from None
+    out: dict[str, dict[str, Any]] = {}
+    for line in text.split("\n"):
+        try:
+            r = json.loads(line) if line.strip() else None
+        except ValueError:
+            continue
+        if isinstance(r, dict) and isinstance(r.get("p"), str):
+            out[r["p"]] = r
+    return out
+
+
+def _append(root: Path, records: list[dict[str, Any]], create: bool = False) -> None:
+    """Append `records` to `root`'s manifest (O_APPEND: concurrent appenders do not interleave
+    lines; each batch starts on a fresh line, so one cut by a kill spoils no other record). A
+    folder written before manifests (marked, or a run or sweep by its names) gets none: it keeps
+    the rules it had (`file_status`), unless `create` (a folder oc-jax has just made)."""
+    if not create and not os.path.lexists(root / MANIFEST) and (
+            os.path.lexists(root / MARKER) or legacy_kind(root) is not None):
+        return
+    data = ("\n" + "".join(json.dumps(r, separators=(",", ":")) + "\n" for r in records)).encode()
+    fd = os.open(root / MANIFEST, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, data)
+    finally:
+        os.close(fd)
+
+
+def _rel(path: str | Path, root: Path) -> str:
+    return Path(os.path.relpath(os.path.abspath(path), os.path.abspath(root))).as_posix()
+
+
+def digest(path: str | Path, size: int | None = None) -> str:
+    """sha256 of file `path` (of its first `size` bytes if given)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        left = size
+        while left is None or left > 0:
+            b = f.read(_HASH_BLOCK if left is None else min(_HASH_BLOCK, left))
+            if not b:
+                break
+            h.update(b)
+            if left is not None:
+                left -= len(b)
+    return h.hexdigest()
+
+
+def record_file(path: str | Path, root: Path | None = None) -> None:
+    """Record file `path` (just written, closed) in its folder's manifest: size and hash."""
+    p = Path(path)
+    if p.name in OWN_NAMES:
+        return
+    root = manifest_root(p) if root is None else root
+    _append(root, [{"p": _rel(p, root), "n": p.stat().st_size, "h": digest(p)}])
+
+
+def record_tree(path: str | Path, root: Path | None = None) -> None:
+    """Record folder `path` and every file and folder under it (written, closed), e.g. a
+    checkpoint the checkpoint library just wrote."""
+    p = Path(path)
+    root = _marked_root(p) if root is None else root
+    if root is None:  # not inside an oc-jax folder: nothing keeps a record of it
+        return
+    recs = [{"p": _rel(p, root), "d": 1}]
+    for d, dirs, files in os.walk(p):
+        dirs.sort()
+        recs += [{"p": _rel(Path(d) / n, root), "d": 1} for n in dirs]
+        for n in sorted(files):
+            f = Path(d) / n
+            recs.append({"p": _rel(f, root), "n": f.stat().st_size, "h": digest(f)})
+    _append(root, recs)
+
+
+def record_open_folder(path: str | Path, root: Path | None = None, closed: bool = False) -> None:
+    """Record folder `path` as being written by oc-jax through a library (all in it is ours until
+    a later record with `closed`, after `record_tree` of what it wrote)."""
+    p = Path(path)
+    root = _marked_root(p) if root is None else root
+    if root is None:
+        return
+    _append(root, [{"p": _rel(p, root), "d": 1} if closed else {"p": _rel(p, root), "d": 1, "o": 1}])
+
+
+def _matches(p: Path, rec: dict[str, Any]) -> bool:
+    """File `p` is what `rec` recorded: the same size and hash (an open record: at least its
+    size, and its first bytes hash the same)."""
+    try:
+        st = os.lstat(p)
+        if not os.path.isfile(p) or os.path.islink(p) or rec.get("d") or rec.get("gone"):
+            return False
+        n = int(rec["n"])
+        if (st.st_size < n) if rec.get("o") else (st.st_size != n):
+            return False
+        return digest(p, n if rec.get("o") else None) == rec["h"]
+    except (OSError, KeyError, TypeError, ValueError):
+        return False
+
+
+def _covered(rel: str, records: dict[str, dict[str, Any]]) -> bool:
+    """`rel` lies in a folder recorded as being written (an open folder record)."""
+    parts = rel.split("/")
+    return any((r := records.get("/".join(parts[:i]))) is not None and r.get("d") and r.get("o")
+               for i in range(1, len(parts)))
+
+
+def file_status(path: str | Path) -> str | None:
+    """None if file `path` is oc-jax's own (in its folder's manifest and unchanged), else why not:
+    'not in the manifest' or 'changed since oc-jax wrote it'. A folder with no manifest follows
+    the rules from before manifests: a file in a marked folder, in a run or sweep folder written
+    before markers, or carrying `OUTPUT_TAG` is oc-jax's."""
+    p = Path(path)
+    root = manifest_root(p)
+    records = read_manifest(root)
+    if records is None:
+        if os.path.lexists(root / MARKER) or legacy_kind(root) in ("run", "sweep"):
+            return None
+        try:
+            with open(p, "rb") as f:
+                return None if OUTPUT_TAG.encode() in f.read(_TAG_SCAN_BYTES) else \
+                    f"not written by oc-jax (no {MANIFEST} in '{root}' and no oc-jax tag)"
+        except OSError:
+            return "not readable"
+    rel = _rel(p, root)
+    if _covered(rel, records) or (p.parent == root and _TEMP_NAME.match(p.name)):
+        return None
+    rec = records.get(rel)
+    if rec is None or rec.get("gone") or rec.get("d"):
+        return f"not written by oc-jax (not in '{root / MANIFEST}')"
+    return None if _matches(p, rec) else "changed since oc-jax wrote it"
+
+
+def first_foreign(folder: str | Path, only: tuple[str, ...] | None = None) -> tuple[Path, str] | None:
+    """The first thing (sorted walk) in marked folder `folder` that oc-jax did not write or that
+    changed since, with why; None if every file in it (and in the marked folders inside it) is
+    in its manifest and unchanged. A marked folder written before manifests: only the names
+    oc-jax writes count as its own. `only`: look at these top-level names alone."""
+    root = Path(folder)
+    records = read_manifest(root)
+    if records is None:
+        for c in sorted(os.listdir(root)):
+            if only is not None and c not in only:
+                continue
+            if c not in OWN_NAMES and c not in _LEGACY_NAMES and not _TEMP_NAME.match(c) \
+                    and not c.endswith(_LEGACY_SUFFIXES):
+                return root / c, f"not written by oc-jax (a folder from before {MANIFEST})"
+        return None
+
+    def walk(d: Path, rel: str) -> tuple[Path, str] | None:
+        for name in sorted(os.listdir(d)):
+            q, r = d / name, f"{rel}{name}"
+            if (not rel and (name in OWN_NAMES or (only is not None and name not in only))) \
+                    or _TEMP_NAME.match(name) or _covered(r, records):
+                continue
+            if os.path.isdir(q) and not os.path.islink(q):
+                if os.path.lexists(q / MARKER):
+                    found = first_foreign(q)
+                elif not os.listdir(q) and not (records.get(r) or {}).get("d"):
+                    found = (q, "an empty folder oc-jax did not make")
+                else:
+                    found = walk(q, r + "/")
+                if found:
+                    return found
+                continue
+            rec = records.get(r)
+            if rec is None or rec.get("gone") or rec.get("d"):
+                return q, f"not written by oc-jax (not in '{root / MANIFEST}')"
+            if not _matches(q, rec):
+                return q, "changed since oc-jax wrote it"
+        return None
+
+    return walk(root, "")
+
+
+def check_owned(folder: str | Path, what: str = "run folder", flag: str = "--out",
+                error: type[Exception] = ForeignFileError, action: str = "replacing") -> None:
+    """Every file in marked folder `folder` is oc-jax's and unchanged (`first_foreign`), else one
+    line naming the first that is not: nothing is changed."""
+    found = first_foreign(folder)
+    if found is not None:
+        q, why = found
+        raise error(f"{flag}: '{q}' is {why}: not {action} {what} '{folder}' (nothing changed); "
+                    f"move it out of the folder, or choose another {flag}")
+
+
+RESUMED = ("metrics.jsonl", "checkpoints", "logs", "tb")  # what `--resume` rewrites in a run folder
+
+
+def check_resumable(run_dir: str | Path, error: type[Exception] = ForeignFileError) -> None:
+    """The files `--resume` rewrites or deletes in `run_dir` (metrics.jsonl, checkpoints, logs) are
+    oc-jax's and unchanged, else one line naming the first that is not (a folder written before
+    manifests: nothing to check). Other files in the folder are left alone and not looked at."""
+    p = Path(run_dir)
+    if read_manifest(p) is None:
+        return
+    found = first_foreign(p, only=RESUMED)
+    if found is not None:
+        q, why = found
+        raise error(f"--resume: '{q}' is {why}: not resuming '{p}' (nothing changed); put the "
+                    "file back as oc-jax wrote it, or start the run again elsewhere")
+
+
+def check_file_owned(path: str | Path, flag: str = "--out", error: type[Exception] = ForeignFileError,
+                     action: str = "replacing") -> None:
+    """Existing file `path` may be replaced or deleted by oc-jax (`file_status`), else one line."""
+    p = Path(path)
+    if not os.path.lexists(p):
+        return
+    if os.path.isdir(p) and not os.path.islink(p):
+        raise error(f"{flag} '{p}': is a folder, not a file")
+    why = file_status(p)
+    if why is not None:
+        raise error(f"{flag + ': ' if flag else ''}'{p}' is {why}: not {action} it (nothing "
+                    f"changed); move it away{', or choose another ' + flag if flag else ''}")
+
+
+def remove_owned(folder: str | Path) -> Path | None:
+    """Delete marked folder `folder` file by file: only files oc-jax wrote that are unchanged
+    (`first_foreign`'s rules; marked folders inside by their own manifests), and the folders left
+    empty; its marker goes last. -> the first thing kept (None: the folder is gone)."""
+    root = Path(folder)
+    try:
+        records = read_manifest(root)
+    except RunDirError:
+        return root
+    kept: list[Path] = []
+
+    def is_ours(q: Path, r: str, top: bool) -> bool:
+        if _TEMP_NAME.match(q.name):
+            return True
+        if records is None:  # a marked folder from before manifests: the names oc-jax writes
+            return not top or q.name in _LEGACY_NAMES or q.name.endswith(_LEGACY_SUFFIXES)
+        return _covered(r, records) or (r in records and _matches(q, records[r]))
+
+    def walk(d: Path, rel: str) -> None:
+        for name in sorted(os.listdir(d)):
+            q, r, top = d / name, f"{rel}{name}", not rel
+            if top and name in OWN_NAMES:
+                continue
+            if os.path.isdir(q) and not os.path.islink(q):
+                if os.path.lexists(q / MARKER):
+                    if remove_owned(q) is not None:
+                        kept.append(q)
+                elif records is None and top and name not in _LEGACY_NAMES:
+                    kept.append(q)
+                else:
+                    walk(q, r + "/")
+                    try:
+                        q.rmdir()
+                    except OSError:
+                        kept.append(q)
+            elif is_ours(q, r, top):
+                with contextlib.suppress(FileNotFoundError):
+                    q.unlink()
+            else:
+                kept.append(q)
+
+    try:
+        walk(root, "")
+        if kept:
+            return kept[0]
+        for n in (MANIFEST, LOCK, MARKER):  # the marker last: a cut leaves a marked folder
+            with contextlib.suppress(FileNotFoundError):
+                (root / n).unlink()
+        root.rmdir()
+    except OSError:
+        return root
+    return None
+
+
+# --- paths every library can take ------------------------------------------------------------------
+_MISREAD = re.compile(r"[\[\]*?\\]")  # glob characters and the backslash (orbax, etils, tensorstore)
+
+
+@contextlib.contextmanager
+def library_path(path: str | Path, error: type[Exception] = RunDirError) -> Iterator[Path]:
+    """Existing folder `path` under a name no library misreads: `/proc/self/fd/<fd>` of a descriptor
+    of it, held for the block (no glob character, no backslash, whatever `path` holds; it names the
+    folder it was opened on even if that is renamed meanwhile, so a library never recreates the
+    old path). Where /proc is absent, the plain absolute path, refused if it holds [ ] * ? or \\."""
+    p = Path(path)
+    if not os.path.isdir("/proc/self/fd"):
+        if _MISREAD.search(os.path.abspath(p)):
+            raise error(f"'{p}': the checkpoint library cannot take a path holding [ ] * ? or \\ "
+                        "here (no /proc); choose another name")
+        yield Path(os.path.abspath(p))
+        return
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError as e:
+        raise OSError(e.errno, e.strerror, str(p)) from None
+    try:
+        yield Path(f"/proc/self/fd/{fd}")
+    finally:
+        os.close(fd)
 
 
 # --- one writer -----------------------------------------------------------------------------------
@@ -241,15 +583,19 @@ def _remove(p: Path) -> None:
 @contextlib.contextmanager
 def atomic_file(path: str | Path) -> Iterator[Path]:
     """Yield a temporary sibling of `path` (same suffix) to write; on success it is renamed over
-    `path` in one step, on any failure or signal it is removed. Ownership is the caller's check
-    (`check_output_file`)."""
+    `path` in one step and recorded in its folder's manifest (`record_file`), on any failure or
+    signal it is removed. An existing `path` must be oc-jax's own (`file_status`), else
+    `ForeignFileError` before anything is written (callers check earlier too, in one line)."""
     p = Path(path)
+    if p.name not in OWN_NAMES:
+        check_file_owned(p, flag="")
     tmp = _tmp_sibling(p, "tmp")
     with signals.cleanup_on_signal(lambda: _remove(tmp)):
         try:
             yield tmp
             with signals.deferred():
                 os.replace(tmp, p)
+                record_file(p)
         except OSError as e:
             _remove(tmp)
             raise _naming(e, p) from None
@@ -265,9 +611,141 @@ def _naming(e: OSError, path: Path) -> OSError:
 
 
 def write_text(path: str | Path, text: str) -> None:
-    """Write a text file atomically (temporary sibling, then rename)."""
+    """Write a text file atomically (temporary sibling, then rename), recorded in the manifest."""
     with atomic_file(path) as tmp:
         tmp.write_text(text)
+
+
+def write_bytes(path: str | Path, data: bytes) -> None:
+    """`write_text` for bytes."""
+    with atomic_file(path) as tmp:
+        tmp.write_bytes(data)
+
+
+@contextlib.contextmanager
+def open_output(path: str | Path, binary: bool = False, newline: str | None = None) -> Iterator[IO[Any]]:
+    """A file object writing `path` atomically (`atomic_file`): closed, renamed into place and
+    recorded when the block ends; nothing at `path` changes if it fails."""
+    with atomic_file(path) as tmp, open(tmp, "wb" if binary else "w", newline=newline) as f:
+        yield f
+
+
+def save_npz(path: str | Path, compressed: bool = False, **arrays: Any) -> None:
+    """`numpy.savez` (`compressed`: `savez_compressed`) of `arrays` to `path` (.npz), atomically."""
+    import numpy as np  # start-up: numpy is loaded by every caller already; kept off this module's imports
+
+    with atomic_file(path) as tmp:
+        (np.savez_compressed if compressed else np.savez)(tmp, **arrays)
+
+
+def save_figure(fig: Any, path: str | Path, **savefig: Any) -> Path:
+    """matplotlib's `fig.savefig(path, **savefig)`, atomically (`atomic_file`); -> `path`."""
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, **savefig)
+    return Path(path)
+
+
+class TrackedFile:
+    """A text file oc-jax appends to as it goes (metrics.jsonl, a log), kept provably its own
+    without rehashing it: the running sha256 of what it holds is kept in memory. Its manifest
+    record is open (the file may have grown past it) from opening to `close()`, and `mark()` (at
+    each checkpoint) records the size and hash of everything written so far; `close()` records
+    the final ones. An existing file is appended to (`append=True`: hashed once, here) or
+    replaced (`append=False`); either way it must be oc-jax's own (`ForeignFileError`)."""
+
+    def __init__(self, path: str | Path, append: bool = True):
+        self.path = Path(path)
+        check_file_owned(self.path, flag="")
+        self._root = manifest_root(self.path)
+        self._rel = _rel(self.path, self._root)
+        self._hash = hashlib.sha256()
+        self._size = 0
+        if append and self.path.is_file():
+            with open(self.path, "rb") as f:
+                while b := f.read(_HASH_BLOCK):
+                    self._hash.update(b)
+                    self._size += len(b)
+        self._f = open(self.path, "ab" if append else "wb")  # noqa: SIM115 - closed by close()
+        self._broken = False
+        self.mark()
+
+    def write(self, text: str) -> None:
+        b = text.encode()
+        try:
+            self._f.write(b)
+        except BaseException:
+            self._broken = True  # how much reached the file is unknown: the last mark stands
+            raise
+        self._hash.update(b)
+        self._size += len(b)
+
+    def flush(self) -> None:
+        try:
+            self._f.flush()
+        except BaseException:
+            self._broken = True
+            raise
+
+    def _record(self, open_: bool) -> None:
+        rec = {"p": self._rel, "n": self._size, "h": self._hash.copy().hexdigest()}
+        _append(self._root, [{**rec, "o": 1} if open_ else rec])
+
+    def mark(self) -> None:
+        """Record what the file holds now (it stays open: it may grow past this); closed: nothing."""
+        if self._f.closed:
+            return
+        self.flush()
+        if not self._broken:
+            self._record(True)
+
+    def close(self, final: bool = True) -> None:
+        """Close the file and record it: as finished (`final`), or as still open (it will be
+        appended to again: an interrupted run's metrics.jsonl, which its resume continues)."""
+        if self._f.closed:
+            return
+        try:
+            self._f.close()
+        except OSError:
+            self._broken = True
+        if not self._broken:
+            with contextlib.suppress(OSError):
+                self._record(not final)
+
+    def __enter__(self) -> TrackedFile:
+        return self
+
+    def __exit__(self, kind: object, *exc: object) -> None:
+        self.close(final=kind is None)
+
+
+def remove_tree(path: str | Path) -> None:
+    """Delete `path`, a folder inside an oc-jax folder (not marked itself; e.g. a sweep's group
+    checkpoints), file by file: only the files oc-jax wrote that are unchanged (`file_status`),
+    then the folders left empty; anything else stays."""
+    p = Path(path)
+    if not p.is_dir() or p.is_symlink():
+        return
+    for d, _, files in os.walk(p, topdown=False):
+        for n in files:
+            f = Path(d) / n
+            if file_status(f) is None:
+                with contextlib.suppress(FileNotFoundError):
+                    f.unlink()
+        with contextlib.suppress(OSError):
+            Path(d).rmdir()
+
+
+def clear_folder(folder: str | Path, what: str = "run folder", error: type[Exception] = ForeignFileError
+                 ) -> None:
+    """Delete marked folder `folder` to write it again (a sweep cell rerun from scratch): only if
+    every file in it is oc-jax's own and unchanged (`check_owned`), else one line, nothing changed."""
+    p = Path(folder)
+    if not os.path.lexists(p):
+        return
+    check_owned(p, what, "folder", error, action="rerunning")
+    kept = remove_owned(p)
+    if kept is not None:
+        raise error(f"{what} '{p}': '{kept}' could not be removed; nothing else was changed")
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -292,7 +770,7 @@ def remove_stale(path: str | Path) -> None:
     with contextlib.suppress(OSError):
         for q in p.parent.glob(f".{p.name}.staged-*"):
             if folder_kind(q) is not None and lock_holder(q) is None:
-                shutil.rmtree(q, ignore_errors=True)
+                remove_owned(q)
 
 
 @contextlib.contextmanager
@@ -324,12 +802,12 @@ def staged_folder(out: str | Path, kind: str, overwrite: bool, what: str = "eval
                 if p.exists() and not (p.is_dir() and not any(p.iterdir())):
                     check_replaceable(p, (kind,), what, error=error)
                     if _exchange(tmp, p):
-                        _remove(tmp)  # now the old folder
+                        remove_owned(tmp)  # now the old folder
                     else:
                         old = _tmp_sibling(p, "old")
                         os.rename(p, old)
                         os.rename(tmp, p)
-                        _remove(old)
+                        remove_owned(old)
                 else:
                     if p.is_dir():
                         p.rmdir()
@@ -369,7 +847,7 @@ class Claim:
         with signals.deferred():
             if self.aside is not None:
                 self._release_aside()
-                shutil.rmtree(self.aside, ignore_errors=True)
+                remove_owned(self.aside)  # what oc-jax wrote; anything else stays, hidden there
 
     def rollback(self) -> None:
         if self.done:
@@ -377,11 +855,18 @@ class Claim:
         self.done = True
         with signals.deferred():
             if self.still_there():
-                if self._created is not None:
-                    shutil.rmtree(self._created, ignore_errors=True)
-                elif self.path.is_dir():  # an empty folder that existed: empty it again
-                    for child in self.path.iterdir():
-                        _remove(child)
+                if self.lock is not None:
+                    self.lock.release()
+                if remove_owned(self.path) is None:
+                    if self._created is None:  # an empty folder that existed: empty again
+                        with contextlib.suppress(OSError):
+                            self.path.mkdir()
+                    else:  # and the parents this command created
+                        with contextlib.suppress(OSError):
+                            for q in self.path.parents:
+                                if not q.is_relative_to(self._created):
+                                    break
+                                q.rmdir()
             if self.aside is not None:
                 self._release_aside()
                 if not self.path.exists():
@@ -452,8 +937,8 @@ def claim_folder(out_dir: str | Path, overwrite: bool = False, kinds: tuple[str,
             lock.release()
         if created is not None:
             shutil.rmtree(created, ignore_errors=True)
-        elif lock is not None and out.is_dir() and all(c.name in (LOCK, MARKER) for c in out.iterdir()):
-            for n in (LOCK, MARKER):
+        elif lock is not None and out.is_dir() and all(c.name in OWN_NAMES for c in out.iterdir()):
+            for n in OWN_NAMES:
                 with contextlib.suppress(OSError):
                     (out / n).unlink()
         if aside is not None:

@@ -29,6 +29,7 @@ in this order:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import threading
@@ -45,7 +46,19 @@ from tqdm import tqdm
 
 from oc_jax.core.config import Config, to_dict
 from oc_jax.run import checkpoint, provenance, sharding
-from oc_jax.run.folders import CONFIG_FILE, Claim, RunDirError, claim_folder, lock_existing, write_text
+from oc_jax.run.folders import (
+    CONFIG_FILE,
+    Claim,
+    RunDirError,
+    TrackedFile,
+    check_resumable,
+    claim_folder,
+    lock_existing,
+    read_marker,
+    record_open_folder,
+    record_tree,
+    write_text,
+)
 from oc_jax.run.metrics import METRICS_FILE, final_returns, metric_rows, read_metrics
 from oc_jax.run.signals import StopSignal
 
@@ -238,14 +251,31 @@ class _ProcessLog:
     def __init__(self, out: Path):
         path = out / "logs" / f"process_{jax.process_index()}.log"
         path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(path, "a")
+        self._f = TrackedFile(path)
 
     def write(self, line: str) -> None:
         self._f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}\n")
         self._f.flush()
 
+    def mark(self) -> None:
+        self._f.mark()
+
     def close(self) -> None:
         self._f.close()
+
+
+class _NullFile:
+    """metrics.jsonl of a process other than 0: rows go nowhere."""
+
+    def write(self, text: str) -> None: ...
+    def flush(self) -> None: ...
+    def mark(self) -> None: ...
+    def close(self, final: bool = True) -> None: ...
+
+    def __enter__(self) -> _NullFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None: ...
 
 
 def _claim_collectively(out: Path, overwrite: bool, config: Config) -> Claim | None:
@@ -289,6 +319,7 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
                     raise Finished(f"run '{out}' already finished ({last * driver.steps_per_chunk} env "
                                    f"steps per seed, {driver.unit} {last} of {driver.n_chunks}); "
                                    "nothing to resume, nothing changed")
+                check_resumable(out)
                 driver.check(out)
             else:
                 driver.check(None)
@@ -345,11 +376,13 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
         state = wait_for(driver.start, stop, what)
     if stop.signum is not None:
         raise Interrupted(stop.signum, what)
-    ident = _identity(out)
+    ident, marker = _identity(out), read_marker(out)
 
     def folder_ok(done: int) -> None:
-        """The run folder is still the one this run writes: else stop with one line."""
-        if main_process and (_identity(out) != ident or not os.access(out, os.W_OK | os.X_OK)):
+        """The run folder is still the one this run writes (same inode, same marker: an `rm -rf`
+        that lost a race with a write leaves the folder but not its marker): else one line."""
+        if main_process and (_identity(out) != ident or read_marker(out) != marker
+                             or not os.access(out, os.W_OK | os.X_OK)):
             if claim is not None:
                 claim.done = True  # nothing of ours is left to roll back
             raise RunDirError(f"run folder '{out}' was deleted, replaced or made unwritable during "
@@ -366,13 +399,22 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
     if config.tensorboard and main_process:
         from tensorboardX import SummaryWriter  # optional: tensorboardX, only when asked for
 
+        record_open_folder(out / "tb", root=out)  # its files are recorded when it closes
         writer = SummaryWriter(str(out / "tb"))
     seeds, steps = driver.seeds, driver.steps_per_chunk
     written = [rows_written]
 
+    tracked: list[Any] = [log]  # files appended to: their manifest records follow each checkpoint
+
     def save(done: int, state: Any) -> None:
         folder_ok(done)
-        driver.save(out, done, state, {"metric_rows": written[0], "config": to_dict(config)})
+        try:
+            driver.save(out, done, state, {"metric_rows": written[0], "config": to_dict(config)})
+        except Exception:
+            folder_ok(done)  # the folder went during the write: that is the one line
+            raise
+        for t in tracked:
+            t.mark()
         if claim is not None and main_process:
             claim.commit()  # the new run is resumable now: the replaced one goes
 
@@ -382,7 +424,8 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
             if metrics_path.exists() else []
         write_text(metrics_path, "".join(kept))
     try:
-        with open(metrics_path, "a") if main_process else open(os.devnull, "w") as f:
+        with TrackedFile(metrics_path) if main_process else _NullFile() as f:
+            tracked.append(f)
             def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
                 check_finite(finite, seeds, done * steps, out, unit=driver.unit)
                 folder_ok(done)
@@ -405,11 +448,16 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
 
             loop = drive(driver, state, stop, on_chunk=on_chunk, start=start, save=save,
                          progress=progress, stop_after=stop_after)
+            if loop.interrupted is not None and isinstance(f, TrackedFile):
+                f.close(final=False)  # the resume appends to it
         log.write(f"{'stopped' if loop.interrupted is not None else 'done'} after {driver.unit} "
                   f"{loop.done}, {loop.train_seconds:.1f} s of training")
     finally:
         if writer is not None:
             writer.close()
+            with contextlib.suppress(OSError):
+                record_tree(out / "tb", root=out)
+                record_open_folder(out / "tb", root=out, closed=True)
         log.close()
     done, train_s = loop.done, loop.train_seconds
     extra = driver.summary(start, resume)

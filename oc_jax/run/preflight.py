@@ -37,6 +37,7 @@ from oc_jax.run.folders import (
     check_not_locked,
     check_output_file,
     check_replaceable,
+    check_resumable,
 )
 
 
@@ -194,6 +195,7 @@ def check_devices(config: Config) -> None:
 
 def check_resume(run_dir: str | Path, config: Config) -> dict[str, Any]:
     """`run_dir` holds a readable checkpoint written with `config` -> its meta (CheckpointError)."""
+    check_resumable(run_dir, InputError)
     meta = checkpoint.verify(Path(run_dir))
     checkpoint.check_config(meta, config, Path(run_dir))
     checkpoint.check_metrics(Path(run_dir), meta, list(range(config.seed, config.seed + config.num_seeds)))

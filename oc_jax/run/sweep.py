@@ -30,7 +30,6 @@ from __future__ import annotations
 import concurrent.futures as futures
 import json
 import os
-import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -47,7 +46,7 @@ from oc_jax.envs.registry import is_host_env
 from oc_jax.quiet import configure_runtime
 from oc_jax.run import checkpoint, provenance
 from oc_jax.run.drivers import DeviceDriver
-from oc_jax.run.folders import Claim, claim_folder, lock_existing, write_text
+from oc_jax.run.folders import Claim, TrackedFile, claim_folder, clear_folder, lock_existing, write_text
 from oc_jax.run.loop import Finished, Interrupted, NumericalError, drive, nonfinite_seeds, wait_for
 from oc_jax.run.metrics import final_returns, metric_rows, read_metrics
 from oc_jax.run.runner import run
@@ -56,6 +55,7 @@ from oc_jax.run.sweep_folder import (  # noqa: F401  (re-exported: the sweep API
     SWEEP_FILE,
     cell_dir,
     cell_status,
+    check_rerun,
     cut_groups,
     group_dir,
     open_spec_folder,
@@ -141,7 +141,7 @@ def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: St
         dirs = [start_cell(sweep_dir, c) for c in cs]
         written = [0] * len(cs)
         live = np.ones(len(cs), dtype=bool)
-    files = [open(d / "metrics.jsonl", "a") for d in dirs]
+    files = [TrackedFile(d / "metrics.jsonl") for d in dirs]  # recorded in the cell's manifest
     steps_per_chunk = driver.steps_per_chunk
     timing = {"compile_seconds": round(driver.compile_seconds, 2), "group_size": len(cs),
               "device": str(jax.devices()[0]), "runtime": provenance.record()}
@@ -182,6 +182,8 @@ def _run_group(sweep_dir: Path, cs: list[Cell], driver, progress: bool, stop: St
         driver.save(gdir, done, state, {
             "metric_rows": list(written), "config": to_dict(cfg), "cells": [c.name for c in cs],
             "train_seconds": before_s + time.perf_counter() - t_session})
+        for f in files:
+            f.mark()  # the rows up to this checkpoint, provably oc-jax's
         on_checkpoint()
 
     try:
@@ -214,10 +216,10 @@ def _run_host_cell(sweep_dir: Path, c: Cell, progress: bool) -> int | None:
     try:
         try:
             if not resume and d.exists():
-                shutil.rmtree(d)  # this sweep's own cut-off cell: rerun from scratch
+                clear_folder(d, "sweep cell")  # this sweep's own cut-off cell: rerun from scratch
             s = run(c.config, d, progress=progress, resume=resume)
         except Finished:  # trained to the end, stopped before its summary: rerun from scratch
-            shutil.rmtree(d)
+            clear_folder(d, "sweep cell")
             s = run(c.config, d, progress=progress)
     except NumericalError as e:
         d.mkdir(parents=True, exist_ok=True)
@@ -267,6 +269,7 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
             raise Interrupted(stop.signum, "before the sweep folder was created")
         claim = lock = None
         if resume:
+            check_rerun(out, [c for c in chosen if cell_status(out, c) == "pending"])  # else one line
             lock = lock_existing(out, "sweep folder")
         else:
             claim = claim_folder(out, overwrite, what="sweep folder", kind="sweep")

@@ -18,14 +18,14 @@ from __future__ import annotations
 
 import hashlib
 import json
-import shutil
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from oc_jax.core.config import read_yaml, to_dict
-from oc_jax.run.folders import SWEEP_FILE, write_marker, write_text
+from oc_jax.envs.registry import is_host_env
+from oc_jax.run.folders import SWEEP_FILE, check_owned, clear_folder, remove_tree, write_marker, write_text
 from oc_jax.run.sweep_spec import Cell, SweepError, SweepSpec, cells
 
 
@@ -78,10 +78,22 @@ def cell_status(sweep_dir: Path, cell: Cell) -> str:
         return "pending"
 
 
+def check_rerun(sweep_dir: Path, pending: list[Cell]) -> None:
+    """Before a sweep runs anything: every pending cell that will be rerun from scratch holds only
+    files oc-jax wrote (`folders.check_owned`), else one line naming the first other one (a cut-off
+    host cell with a checkpoint resumes instead, and leaves other files alone)."""
+    resumed = {n for _, names in cut_groups(sweep_dir) for n in names}  # their groups resume them
+    for c in pending:
+        d = cell_dir(sweep_dir, c)
+        if c.name in resumed:
+            continue
+        if d.is_dir() and not (is_host_env(c.config.env) and (d / "checkpoints").is_dir()):
+            check_owned(d, "sweep cell", "folder", action="rerunning")
+
+
 def start_cell(sweep_dir: Path, cell: Cell) -> Path:
     d = cell_dir(sweep_dir, cell)
-    if d.exists():
-        shutil.rmtree(d)
+    clear_folder(d, "sweep cell")  # a cut-off cell: only files oc-jax wrote (else one line)
     d.mkdir(parents=True)
     write_marker(d, "run")
     write_text(d / "config.yaml", yaml.safe_dump(to_dict(cell.config), sort_keys=False))
@@ -105,8 +117,7 @@ def group_dir(sweep_dir: Path, names: list[str]) -> Path:
 def start_group(sweep_dir: Path, cs: list[Cell]) -> Path:
     """A fresh group folder holding the list of its cells (a cut-off one of the same cells goes)."""
     d = group_dir(sweep_dir, [c.name for c in cs])
-    if d.exists():
-        shutil.rmtree(d)
+    remove_tree(d)
     d.mkdir(parents=True)
     write_text(d / GROUP_CELLS, json.dumps([c.name for c in cs]))
     return d
@@ -138,7 +149,7 @@ def cut_groups(sweep_dir: Path) -> list[tuple[Path, list[str]]]:
 
 def remove_group(d: Path) -> None:
     """A finished group's folder (its checkpoints); the groups/ folder too once it is empty."""
-    shutil.rmtree(d, ignore_errors=True)
+    remove_tree(d)
     try:
         d.parent.rmdir()
     except OSError:
