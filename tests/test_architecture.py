@@ -138,3 +138,71 @@ def test_every_function_local_import_says_why_it_is_local():
     local = _local_imports()
     bad = [f"{m}:{line}: {src.strip()}" for m, line, src in local if not any(w in src for w in WHY_LOCAL)]
     assert local and not bad, "\n".join(bad)
+
+
+# --- one writer module -----------------------------------------------------------------------------
+WRITER = ROOT / "run" / "folders.py"  # the one module that writes files (ownership manifests)
+EXPERIMENTS = ROOT.parent / "experiments"
+_SAVES = {"save", "savez", "savez_compressed", "savetxt"}  # numpy's writers
+_WRITE_METHODS = {"savefig", "write_text", "write_bytes", "rename", "tofile"}
+_MOVES = {("os", "rename"), ("os", "replace"), ("os", "renames"), ("shutil", "move"),
+          ("shutil", "copy"), ("shutil", "copy2"), ("shutil", "copyfile"), ("shutil", "copytree")}
+
+
+def _writes_mode(call: ast.Call, mode_at: int) -> bool:
+    """`open`'s mode argument (position `mode_at` or `mode=`) writes, or cannot be read."""
+    mode = call.args[mode_at] if len(call.args) > mode_at else next(
+        (k.value for k in call.keywords if k.arg == "mode"), None)
+    if mode is None:
+        return False
+    if not (isinstance(mode, ast.Constant) and isinstance(mode.value, str)):
+        return True
+    return any(c in mode.value for c in "wax+")
+
+
+def bare_writes(source: str) -> list[tuple[int, str]]:
+    """(line, what) of every file write in `source` that bypasses the writer module: `open` in a
+    writing mode (builtin or `Path.open`), matplotlib's `savefig`, numpy's `save*`, `Path.write_*`,
+    renames and moves (`os.rename/replace`, `Path.rename`, `Path.replace(target)`, `shutil`)."""
+    out = []
+    for n in ast.walk(ast.parse(source)):
+        if not isinstance(n, ast.Call):
+            continue
+        f = n.func
+        if isinstance(f, ast.Name) and f.id == "open" and _writes_mode(n, 1):
+            out.append((n.lineno, "open(..., write mode)"))
+        elif isinstance(f, ast.Attribute):
+            owner = f.value.id if isinstance(f.value, ast.Name) else None
+            if owner == "folders":  # the writer module's own functions
+                continue
+            if f.attr == "open" and owner not in ("os", "gzip", "tarfile", "zipfile") and _writes_mode(n, 0):
+                out.append((n.lineno, ".open(write mode)"))
+            elif f.attr in _WRITE_METHODS:
+                out.append((n.lineno, f".{f.attr}()"))
+            elif owner in ("np", "numpy") and f.attr in _SAVES:
+                out.append((n.lineno, f"np.{f.attr}()"))
+            elif (owner, f.attr) in _MOVES:
+                out.append((n.lineno, f"{owner}.{f.attr}()"))
+            elif f.attr == "replace" and len(n.args) == 1 and not n.keywords:  # Path.replace(target)
+                out.append((n.lineno, ".replace(target)"))
+    return out
+
+
+def test_the_write_finder_finds_writes():
+    src = ("open(p, 'w')\nopen(p, mode='ab')\nopen(p, m)\np.open('w')\nfig.savefig(p)\n"
+           "np.save(p, a)\nnp.savez_compressed(p, a=a)\np.write_text(t)\nos.replace(a, b)\n"
+           "p.rename(q)\np.replace(q)\nshutil.copy(a, b)\n")
+    assert len(bare_writes(src)) == 12
+    assert bare_writes("open(p)\nopen(p, 'rb')\ns.replace('a', 'b')\nc.replace(x=1)\n"
+                       "os.open(p, os.O_RDONLY)\np.read_text()\n") == []
+
+
+def test_every_file_write_goes_through_the_writer_module():
+    """Only oc_jax/run/folders.py writes files, in oc_jax/ and experiments/: everything else calls
+    its writers (`write_text`, `open_output`, `save_figure`, `save_npz`, `TrackedFile`,
+    `atomic_file`), which record each file in its folder's manifest and never replace a file
+    oc-jax did not write."""
+    files = [p for p in (*ROOT.rglob("*.py"), *EXPERIMENTS.rglob("*.py")) if p != WRITER]
+    bad = [f"{p.relative_to(ROOT.parent)}:{line}: {what}" for p in sorted(files)
+           for line, what in bare_writes(p.read_text())]
+    assert len(files) > 40 and not bad, "\n".join(bad)

@@ -22,6 +22,7 @@ import jax
 from experiments.bench.step import raw_steps_per_second
 from oc_jax.envs import make_env
 from oc_jax.envs.base import AutoReset
+from oc_jax.run import folders
 
 
 def without_autoreset(env):
@@ -59,7 +60,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{c_full:.1f} s), reset_pool {pool:,.0f} ({c_pool:.1f} s), no AutoReset {bare:,.0f} "
               f"({c_bare:.1f} s): {full / bare:.2f} / {pool / bare:.2f} of the last", flush=True)
         if a.out:
-            with open(a.out, "w") as f:
+            with folders.open_output(a.out) as f:
                 json.dump(rows, f, indent=2)
     return 0
 

@@ -30,7 +30,7 @@ import numpy as np
 from oc_jax.core.config import load, parse_overrides, to_dict
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import is_host_env
-from oc_jax.run import checkpoint
+from oc_jax.run import checkpoint, folders
 
 TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
         "iters_per_chunk=5", "hidden_sizes=[64,64]"]
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> None:
            "device": str(jax.devices()[0]), "platform": platform.platform()}
     print(json.dumps(row, indent=2))
     if a.out:
-        Path(a.out).write_text(json.dumps(row, indent=2) + "\n")
+        folders.write_text(Path(a.out), json.dumps(row, indent=2) + "\n")
 
 
 if __name__ == "__main__":  # inside the error boundary: signals, one line per failure

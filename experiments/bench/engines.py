@@ -38,6 +38,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from oc_jax.run import folders
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -58,7 +60,7 @@ def write(out: Path, row: dict, note: str) -> None:
            "jax": jax.__version__, "note": note,
            "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds")}
     out.parent.mkdir(parents=True, exist_ok=True)
-    with out.open("a") as f:
+    with folders.TrackedFile(out) as f:
         f.write(json.dumps(row) + "\n")
     print(json.dumps(row), flush=True)
 

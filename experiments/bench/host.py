@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from oc_jax.core.config import load, parse_overrides
+from oc_jax.run import folders
 
 
 def bench(config, raw_steps: int, iterations: int) -> dict:
@@ -85,7 +86,7 @@ def main(argv: list[str] | None = None) -> None:
             rows.append(row)
             print(json.dumps(row), flush=True)
             if a.out:
-                Path(a.out).write_text(json.dumps(rows, indent=2) + "\n")
+                folders.write_text(Path(a.out), json.dumps(rows, indent=2) + "\n")
 
 
 if __name__ == "__main__":  # inside the error boundary: signals, one line per failure

@@ -32,6 +32,7 @@ from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.learner import prepare, sgd_step, update
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
+from oc_jax.run import folders
 
 
 def _compile(f, *args):
@@ -148,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = load(None if c == "default" else c, parse_overrides(a.set))  # default: oc-jax train's
         res = compare(cfg, a.baseline, a.reps) if a.baseline else profile(cfg, a.reps)
         row = {"config": c, "load_average": __import__("os").getloadavg()[0], **res}
-        with open(out, "a") as f:
+        with folders.TrackedFile(out) as f:
             f.write(json.dumps(row) + "\n")
         print(json.dumps(row), flush=True)
     return 0

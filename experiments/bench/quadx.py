@@ -30,6 +30,7 @@ import jax
 from experiments.bench import host
 from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
+from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(row), flush=True)
         if args.out:
             Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-            Path(args.out).write_text(json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
+            folders.write_text(Path(args.out), json.dumps({"meta": meta, "rows": rows}, indent=1) + "\n")
 
     if not args.skip_host:
         r = host.bench(load(str(ROOT / "configs/quadx_waypoints.yaml")), args.host_raw_steps,

@@ -42,7 +42,7 @@ import numpy as np
 
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.run import sharding
+from oc_jax.run import folders, sharding
 
 A = argparse.Namespace()  # the parsed arguments, set by `main`
 
@@ -170,7 +170,7 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
         os.makedirs(os.path.dirname(out) or ".", exist_ok=True)
-        with open(out, "w") as f:
+        with folders.open_output(out) as f:
             json.dump(dict(meta=meta, rows=rows), f, indent=2)
         if A.md:
             write_md(A.md, rows, meta)
@@ -244,8 +244,7 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
                          f"{r['seeds']} | {r['num_envs']} | {r['sps']:,.0f} | {r['speedup']:.2f} | "
                          f"{r['efficiency']:.2f} | {'-' if fl is None else f'{fl:.2f}'} | "
                          f"{'-' if diff is None else f'{diff:.1e}'} |")
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    folders.write_text(path, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":  # inside the error boundary: signals, one line per failure

@@ -42,6 +42,7 @@ from experiments.paper import sb3_ppo as sb3
 from oc_jax.core.config import Config, load
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
+from oc_jax.run import folders
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
 
@@ -93,8 +94,7 @@ def device_lock():
     if _LOCK_PATH is None:
         yield
         return
-    with open(_LOCK_PATH, "a") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
+    with folders.exclusive_lock(_LOCK_PATH) as f:
         try:
             yield
         finally:
@@ -283,8 +283,7 @@ def write_md(path: str, rows: list[dict], meta: dict) -> None:
                      f"{_fmt(r.get('ours_over_brax'), '.2f')} | {_fmt(r.get('sb3_sps'), ',.0f')} | "
                      f"{_fmt(r.get('ours_over_sb3'), '.1f')} | {_fmt(r['compile_s'], '.1f')} | "
                      f"{_fmt(r.get('brax_wall_s'), '.1f')} | {_fmt(pk, ',.0f')} |")
-    with open(path, "w") as f:
-        f.write("\n".join(lines) + "\n")
+    folders.write_text(path, "\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -336,7 +335,7 @@ def main(argv: list[str] | None = None) -> None:
 
     def rewrite():
         if a.out:
-            with open(a.out, "w") as f:
+            with folders.open_output(a.out) as f:
                 json.dump(dict(meta=meta, rows=rows), f, indent=2)
         if a.md:
             write_md(a.md, rows, meta)

@@ -36,6 +36,7 @@ from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
+from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
 AGENT_STEPS = 500_000  # the paper's steps per agent
@@ -128,7 +129,7 @@ def write_md(path: Path, rows: list[dict], meta: dict) -> None:
             f"{f(r.get('wrapped_over_raw'), '.2f')} | {f(r['compile_s'], '.1f')} | "
             f"{f(r['s_per_agent'], '.2f')} | {f(r['s_per_agent_with_compile'], '.2f')} | "
             f"{f(None if pk is None else pk / 2**20, '.0f')} |")
-    path.write_text("\n".join(lines) + "\n")
+    folders.write_text(path, "\n".join(lines) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -172,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
                 row["wrapped_over_raw"] = row["wrapped_sps"] / row["brax_raw_sps"]
             row["peak_bytes"] = bench.peak_bytes()
             rows.append(row)
-            with open(out.with_suffix(".jsonl"), "a") as f:
+            with folders.TrackedFile(out.with_suffix(".jsonl")) as f:
                 f.write(json.dumps({**row, "meta": meta}) + "\n")
             write_md(out.with_suffix(".md"), rows, meta)
             print(json.dumps({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()}),

@@ -58,6 +58,7 @@ import numpy as np
 from oc_jax.core.config import ConfigError, parse_overrides
 from oc_jax.report import stats
 from oc_jax.report import sweeps as sweep_report
+from oc_jax.run import folders
 from oc_jax.run import sweep as sw
 from oc_jax.run.metrics import has_metrics
 
@@ -320,14 +321,14 @@ def draw(panels: list[Panel], fig_name: str, suptitle: str, small_note: str | No
                  weight="bold")
     fig.tight_layout(rect=(0, 0.04 if small_note else 0, 1, 0.93))
     for ext in ("png", "pdf"):
-        fig.savefig(out / f"{fig_name}.{ext}", dpi=130)
+        folders.save_figure(fig, out / f"{fig_name}.{ext}", dpi=130)
     plt.close(fig)
 
 
 def write_tables(panels: list[Panel], fig_name: str, out: Path) -> list[dict[str, Any]]:
     finals = []
-    with open(out / f"{fig_name}_curves.csv", "w", newline="") as fc, \
-            open(out / f"{fig_name}_seeds.csv", "w", newline="") as fs:
+    with folders.open_output(out / f"{fig_name}_curves.csv", newline="") as fc, \
+            folders.open_output(out / f"{fig_name}_seeds.csv", newline="") as fs:
         wc, ws = csv.writer(fc), csv.writer(fs)
         wc.writerow(["task", "curve", "env_steps", "mean", "ci_low", "ci_high", "n_seeds"])
         ws.writerow(["task", "curve", "seed", "env_steps", "return"])
@@ -344,7 +345,7 @@ def write_tables(panels: list[Panel], fig_name: str, out: Path) -> list[dict[str
                                **stats.summarize(last)})
     keys = ["task", "curve", "n", "mean", "mean_lo", "mean_hi", "iqm", "iqm_lo", "iqm_hi",
             "final_window_steps"]
-    with open(out / f"{fig_name}_final.csv", "w", newline="") as f:
+    with folders.open_output(out / f"{fig_name}_final.csv", newline="") as f:
         w = csv.DictWriter(f, keys)
         w.writeheader()
         w.writerows({k: _num(r[k]) if isinstance(r[k], float) else r[k] for k in keys} for r in finals)
@@ -355,7 +356,7 @@ def write_tables(panels: list[Panel], fig_name: str, out: Path) -> list[dict[str
     lines.append("")
     lines.append("Final return: each seed's mean 5000-step-binned episode return over the last 10 % of "
                  "training; CIs: percentile bootstrap over seeds (2000 resamples).")
-    (out / f"{fig_name}_final.md").write_text("\n".join(lines) + "\n")
+    folders.write_text(out / f"{fig_name}_final.md", "\n".join(lines) + "\n")
     return finals
 
 
@@ -584,7 +585,7 @@ def main(argv: list[str] | None = None) -> int:
                 timing[f"{t.name}_programs"] = [
                     {"num_options": k, "compile_seconds": c, "train_seconds": tr, "runs": n}
                     for k, c, tr, n in sorted(progs)]
-        timing_path.write_text(json.dumps(timing, indent=2))
+        folders.write_text(timing_path, json.dumps(timing, indent=2))
 
     import importlib.util
 

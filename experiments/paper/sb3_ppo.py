@@ -35,6 +35,8 @@ from typing import Any
 
 import yaml
 
+from oc_jax.run import folders
+
 
 def _versions() -> dict[str, str]:
     from importlib.metadata import PackageNotFoundError, version
@@ -79,15 +81,16 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
                                          "ent_coef", "vf_coef", "max_grad_norm")}
     hp["learning_rate"] = model.learning_rate
     hp["clip_range"] = model.clip_range(1.0)
-    (out / "config.yaml").write_text(yaml.safe_dump(
+    folders.write_text(out / "config.yaml", yaml.safe_dump(
         {"algo": "sb3_ppo", "env": env, "total_steps": total_steps, "seed": seed,
          "sb3_hparams": hp, "versions": _versions()}, sort_keys=False))
     rows = []
     if done and (out / "metrics.jsonl").exists():  # keep the rows up to the checkpoint
         rows = [r for r in (out / "metrics.jsonl").read_text().splitlines()
                 if r.strip() and json.loads(r)["env_steps"] <= done]
-    f = open(out / "metrics.jsonl", "w")
-    f.writelines(r + "\n" for r in rows)
+    f = folders.TrackedFile(out / "metrics.jsonl", append=False)
+    for r in rows:
+        f.write(r + "\n")
 
     class Log(BaseCallback):
         def _on_rollout_start(self) -> None:
@@ -109,8 +112,9 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
             f.flush()
             self.rollouts = getattr(self, "rollouts", 0) + 1
             if self.rollouts % save_every == 0:  # atomic: a kill mid-save keeps the last file
-                self.model.save(out / "checkpoint.tmp.zip")
-                (out / "checkpoint.tmp.zip").replace(ckpt)
+                with folders.atomic_file(ckpt) as tmp:
+                    self.model.save(tmp)
+                f.mark()
 
     t0 = time.perf_counter()
     try:
@@ -120,7 +124,8 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
         f.close()
         vec.close()
     wall = time.perf_counter() - t0
-    model.save(ckpt)
+    with folders.atomic_file(ckpt) as tmp:
+        model.save(tmp)
     from oc_jax.run.metrics import final_returns, read_metrics
 
     final = final_returns(read_metrics(out), [seed])[seed]
@@ -130,7 +135,7 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
                "resumed_from_step": done or None,
                "final_return": {str(seed): None if final is None or not math.isfinite(final) else final},
                "device": "cpu (torch, 1 thread)"}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    folders.write_text(out / "summary.json", json.dumps(summary, indent=2))
     return summary
 
 

@@ -42,6 +42,7 @@ import numpy as np
 from oc_jax.core.config import HParams, load
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.report import stats
+from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -114,7 +115,7 @@ def row_stats(curves: np.ndarray, horizon: int, total: int) -> dict:
 
 
 def write(out: Path, results: dict) -> None:
-    (out / "ablation.json").write_text(json.dumps(results, indent=1))
+    folders.write_text(out / "ablation.json", json.dumps(results, indent=1))
     n = results["seeds"]
     lines = [f"| row | final return: mean [95% CI] | IQM [95% CI] | per seed ({n} seeds) |",
              "|---|---|---|---|"]
@@ -126,7 +127,7 @@ def write(out: Path, results: dict) -> None:
             f"{results['num_envs']} envs x rollout {results['rollout']} per seed; final return = each "
             f"seed's mean 5000-step-binned return over the last 10% of training; device "
             f"{results['device']}; jax {results['jax']}.\n")
-    (out / "ablation.md").write_text("\n".join(lines) + meta + "\n" + "\n".join(
+    folders.write_text(out / "ablation.md", "\n".join(lines) + meta + "\n" + "\n".join(
         f"- program `{p['rows'][0]}`..: {len(p['rows'])} rows x {n} seeds, compile "
         f"{p['compile_s']:.0f} s (programs compiled in parallel threads), run {p['run_s']:.0f} s "
         f"({p['sps']:,.0f} env steps/s)" for p in results["programs"]) + "\n")
@@ -156,7 +157,7 @@ def write(out: Path, results: dict) -> None:
     fig.suptitle(f"{results['env']} (MJX): paper option-critic -> PPO, one technique at a time "
                  f"({n} seeds, {results['device']})")
     fig.tight_layout()
-    fig.savefig(out / "ablation.png", dpi=110)
+    folders.save_figure(fig, out / "ablation.png", dpi=110)
     plt.close(fig)
 
 

@@ -15,12 +15,12 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import shutil
 import sys
 from pathlib import Path
 
 from oc_jax.core import config as cfg
 from oc_jax.report.plots import plot_curve
+from oc_jax.run import folders
 from oc_jax.run.metrics import read_metrics
 from oc_jax.run.runner import run
 
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = read_metrics(out / "run")
     seeds = list(range(config.seed, config.seed + config.num_seeds))
     for name in ("reward_curve.png", "metrics.jsonl", "config.yaml", "summary.json"):
-        shutil.copy(out / "run" / name, out / name)
+        folders.write_bytes(out / name, (out / "run" / name).read_bytes())
     fl = {s: first_last(rows, s) for s in seeds}
     result = {"config": a.config, "env": config.env, "algo": config.algo, "total_steps": config.total_steps,
               "seeds": seeds, "first_last_return": {str(s): v for s, v in fl.items()},
@@ -59,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
               "train_seconds": summary["train_seconds"], "device": summary["device"],
               "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}",
               "command": "python -m experiments.studies.learning_check " + " ".join(argv or sys.argv[1:])}
-    (out / "result.json").write_text(json.dumps(result, indent=1) + "\n")
+    folders.write_text(out / "result.json", json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
     return 0 if all(v is not None and v[1] > v[0] for v in fl.values()) else 1
 

@@ -63,6 +63,7 @@ import numpy as np
 
 from oc_jax.report import stats
 from oc_jax.report import sweeps as sweep_report
+from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -158,8 +159,8 @@ def write_remedy_selection(out: Path, sel: dict[str, Any]) -> str:
         lines.append(f"\nNo setting had distinct options in >= {DISTINCT_SHARE:.0%} of the seeds on "
                      "every task; the best normalised IQM is marked.")
     md = "\n".join(lines) + "\n"
-    (out / "remedies.md").write_text(md)
-    (out / "remedies.json").write_text(json.dumps(sel, indent=1, default=float) + "\n")
+    folders.write_text(out / "remedies.md", md)
+    folders.write_text(out / "remedies.json", json.dumps(sel, indent=1, default=float) + "\n")
     return md
 
 
@@ -203,8 +204,8 @@ def write_selection(out: Path, sel: dict[str, Any]) -> str:
     if sel["rule_fallback"]:
         lines.append("\nNo setting kept its options in every seed; the best-ranked one is shown.")
     md = "\n".join(lines) + "\n"
-    (out / "search.md").write_text(md)
-    (out / "search.json").write_text(json.dumps(sel, indent=1, default=float) + "\n")
+    folders.write_text(out / "search.md", md)
+    folders.write_text(out / "search.json", json.dumps(sel, indent=1, default=float) + "\n")
     return md
 
 
@@ -272,8 +273,8 @@ def write_diagnosis(groups: dict[str, dict[str, Any]], out: Path) -> str:
                 f"{_f(p.get('episode_return'), 0)} |")
     md = "\n".join(lines) + "\n"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.with_suffix(".md").write_text(md)
-    out.with_suffix(".json").write_text(json.dumps(groups, indent=1, default=float) + "\n")
+    folders.write_text(out.with_suffix(".md"), md)
+    folders.write_text(out.with_suffix(".json"), json.dumps(groups, indent=1, default=float) + "\n")
     return md
 
 

@@ -59,6 +59,7 @@ import numpy as np
 
 from oc_jax.report import stats
 from oc_jax.report import sweeps as sweep_report
+from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -155,9 +156,7 @@ def agent_result(rows: list[dict[str, Any]], total_steps: int, ppo_final: np.nda
 
 def _write(path: Path, text: str) -> None:
     """Atomic write (tasks running in parallel processes redraw the same report)."""
-    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    folders.write_text(path, text)
 
 
 def _list(a: np.ndarray) -> list[float | None]:
@@ -359,9 +358,7 @@ def report(out: Path) -> dict[str, Any]:
     _write(out / "options_vs_ppo.md", md)
     _write(out / "options_vs_ppo.json", json.dumps(results, indent=1) + "\n")
     if results:
-        tmp = out / f"options_vs_ppo.{os.getpid()}.tmp.png"
-        _figure(results, tmp)
-        os.replace(tmp, out / "options_vs_ppo.png")
+        _figure(results, out / "options_vs_ppo.png")  # atomic (folders.save_figure)
     return results
 
 
@@ -390,7 +387,7 @@ def _figure(results: dict[str, Any], path: Path) -> None:
     fig.text(0.995, 0.005, "5000-step bins; band: 95 % bootstrap CI of the mean over seeds",
              ha="right", va="bottom", fontsize=7, alpha=0.7)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    folders.save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from oc_jax.report.stats import binned_seeds, final_returns, iqm
+from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -126,12 +127,12 @@ def main(argv: list[str] | None = None) -> int:
             for label, rs in groups_of(f).items():
                 lines = "".join(json.dumps({k: r.get(k) for k in KEEP}) + "\n" for r in rs)
                 name = label.replace(" ", "_").replace(",", "").replace("=", "-")
-                (a.export / f"{name}.jsonl.gz").write_bytes(gzip.compress(lines.encode(), mtime=0))
+                folders.write_bytes(a.export / f"{name}.jsonl.gz", gzip.compress(lines.encode(), mtime=0))
     md, rows = table(a.dirs, a.threshold)
     print(md)
     if a.out:
-        a.out.write_text(md + "\n")
-        a.out.with_suffix(".json").write_text(json.dumps(rows, indent=1, default=str) + "\n")
+        folders.write_text(a.out, md + "\n")
+        folders.write_text(a.out.with_suffix(".json"), json.dumps(rows, indent=1, default=str) + "\n")
     return 0
 
 

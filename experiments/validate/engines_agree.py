@@ -24,6 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oc_jax.run import folders
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -130,7 +132,7 @@ def main() -> int:
                      "random_policy": episodes(t, a.episodes, a.episode_length, a.seed),
                      "episode_length_limit": a.episode_length}
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(result, indent=1) + "\n")
+        folders.write_text(a.out, json.dumps(result, indent=1) + "\n")
         print(t, json.dumps(result[t]), flush=True)
     return 0
 

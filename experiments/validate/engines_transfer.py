@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oc_jax.run import folders
+
 ROOT = Path(__file__).resolve().parents[2]
 # the built-in configs trained: the default run (2 options, lr 3e-4, horizon 2048: InvertedPendulum-v5
 # reaches 1000 in 150k steps) and the paper setting on Walker2d-v5
@@ -94,7 +96,7 @@ def main() -> int:
                 "task": task, "trained_on": trained, "train_steps": summary["env_steps_per_seed"],
                 "train_final_return": summary["final_return"], "eval": evaluate_on(run, a.episodes, a.seed,
                                                                                    limit)}
-            result_file.write_text(json.dumps(result, indent=1) + "\n")
+            folders.write_text(result_file, json.dumps(result, indent=1) + "\n")
             print(json.dumps(result[f"{task} trained on {trained}"]), flush=True)
     lines = ["| task | trained on | steps | eval: native | eval: mjx | eval: gymnasium (host) |",
              "|---|---|---|---|---|---|"]
@@ -104,7 +106,7 @@ def main() -> int:
         cells = [f"{r['eval'][k]['return_mean']:.1f} ± {r['eval'][k]['return_se']:.1f} "
                  f"(len {r['eval'][k]['length_mean']:.0f})" for k in ("native", "mjx", "gymnasium")]
         lines.append(f"| {r['task']} | {r['trained_on']} | {r['train_steps']} | " + " | ".join(cells) + " |")
-    (a.out / "transfer.md").write_text("\n".join(lines) + "\n")
+    folders.write_text(a.out / "transfer.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
 

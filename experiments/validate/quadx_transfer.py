@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oc_jax.run import folders
+
 ROOT = Path(__file__).resolve().parents[2]
 
 TWIN, PYFLYT = "quadx_waypoints", "pyflyt:QuadX-Waypoints-v4"
@@ -72,7 +74,7 @@ def main(argv=None) -> int:
             rows.append(row)
             print(json.dumps(row), flush=True)
             if args.out:
-                Path(args.out).write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+                folders.write_text(Path(args.out), json.dumps({"rows": rows}, indent=1) + "\n")
     return 0
 
 

@@ -32,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from oc_jax.run import folders
+
 ROOT = Path(__file__).resolve().parents[2]
 
 SEQUENCES = ("hover", "aggressive", "random", "waypoints")
@@ -326,7 +328,7 @@ def main(argv=None) -> int:
         print(json.dumps(row))
         if out:
             out.parent.mkdir(parents=True, exist_ok=True)
-            out.write_text(json.dumps({"rows": rows}, indent=1) + "\n")
+            folders.write_text(out, json.dumps({"rows": rows}, indent=1) + "\n")
 
     if args.contact:
         emit(contact_threshold())

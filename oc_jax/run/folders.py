@@ -446,7 +446,11 @@ def remove_owned(folder: str | Path) -> Path | None:
                 elif records is None and top and name not in _LEGACY_NAMES:
                     kept.append(q)
                 else:
+                    made = records is None or bool(os.listdir(q)) or (records.get(r) or {}).get("d")
                     walk(q, r + "/")
+                    if not made:  # an empty folder oc-jax did not make
+                        kept.append(q)
+                        continue
                     try:
                         q.rmdir()
                     except OSError:
@@ -565,6 +569,18 @@ class FolderLock:
                 fcntl.flock(self._fd, fcntl.LOCK_UN)
                 os.close(self._fd)
             self._fd = None
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | Path) -> Iterator[int]:
+    """Hold an exclusive `fcntl.flock` on lock file `path` (created empty if absent; its bytes
+    are never written) for the block, waiting for another holder; -> the descriptor."""
+    fd = os.open(path, os.O_RDONLY | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield fd
+    finally:
+        os.close(fd)
 
 
 # --- atomic outputs -------------------------------------------------------------------------------
