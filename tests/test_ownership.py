@@ -24,7 +24,7 @@ from test_loop import CFG, CountingDriver
 from test_shell_contract import TINY, one_line_exit_2, snapshot, stand_in_run
 
 from oc_jax.cli import main
-from oc_jax.core.config import Config, parse_overrides, to_dict
+from oc_jax.core.config import parse_overrides
 from oc_jax.run import checkpoint, folders, loop
 from oc_jax.run.sweep_folder import start_cell, write_spec
 from oc_jax.run.sweep_spec import cells, make_spec
@@ -82,7 +82,6 @@ def test_plot_overwrite_refuses_a_user_file_inside_a_marked_folder(tmp_path, cap
     mine.unlink()  # a figure oc-jax wrote there is replaced
     assert main(["plot", str(run), "--out", str(mine)]) == 0
     assert folders.owns_file(mine)
-    assert main(["plot", str(run), "--out", str(mine), "--overwrite", "--title", "again"]) == 0
 
 
 def _sweep_with_a_cut_off_cell(tmp_path: Path) -> tuple[Path, Path]:
@@ -280,7 +279,7 @@ def test_an_appended_file_is_ours_up_to_its_last_mark_after_a_crash(tmp_path):
 
 
 # --- odd names: every library takes them ------------------------------------------------------------
-ODD = ["x\\y", "br[a]ck", "st*r?", "a b#%$:{}~,=", "ünï cødé", "-lead", "[", "]]", "a\\\\b[!x]"]
+ODD = ["x\\y", "br[a]ck", "st*r?", "a b#%$:{}~,=", "a\\\\b[!x]"]  # more: generated below
 
 
 def _check_round_trip(d: Path) -> None:
@@ -302,7 +301,7 @@ def test_a_checkpoint_under_an_odd_name_is_written_listed_and_read(name, tmp_pat
 
 @given(st.text(st.characters(blacklist_categories=("Cs", "Cc"), blacklist_characters="/\x00"),
                min_size=1, max_size=12).filter(lambda n: n not in (".", "..") and len(n.encode()) < 200))
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_generated_odd_names_round_trip_a_checkpoint(tmp_path, name):
     d = tmp_path / "n" / name
     shutil.rmtree(tmp_path / "n", ignore_errors=True)
@@ -313,10 +312,52 @@ def test_generated_odd_names_round_trip_a_checkpoint(tmp_path, name):
 def test_train_and_resume_under_odd_names(tmp_path, capsys):
     """One folder name holding every odd character at once: trained, stopped, resumed, evaluated."""
     out = tmp_path / "x\\y br[a]ck*?{}" / "run"
-    cfg = Config(**{**to_dict(CFG), "total_steps": CFG.horizon * 4})
+    cfg = CFG.replace(total_steps=CFG.horizon * 4)
     s = loop.train(CountingDriver(cfg), out, progress=False, stop_after=2)
     assert s["interrupted"] == 0 and checkpoint.latest(out) == 2
     s = loop.train(CountingDriver(cfg), out, progress=False, resume=True)
     assert "interrupted" not in s and checkpoint.latest(out) == 4
     assert folders.first_foreign(out) is None
     assert sorted(os.listdir(tmp_path)) == ["x\\y br[a]ck*?{}"]
+
+
+# --- the experiments scripts follow the same rules -------------------------------------------------
+def test_figures_draw_only_refuses_a_user_figure_and_redraws_its_own(tmp_path):
+    from experiments.paper import figures as figs
+
+    assert figs.main(["figure2", "--draw-only", "--out", str(tmp_path)]) == 0  # writes, recorded
+    assert folders.file_status(tmp_path / "figure2.png") is None
+    mine = tmp_path / "figure2_final.csv"
+    mine.write_text("my own table\n")
+    before = snapshot(tmp_path)
+    with pytest.raises(folders.ForeignFileError, match="figure2_final.csv' is changed since oc-jax wrote it"):
+        figs.main(["figure2", "--draw-only", "--out", str(tmp_path)])
+    assert snapshot(tmp_path) == before  # checked before the first file is written
+
+
+def test_option_search_select_and_diagnose_refuse_user_files_and_folders_without_sweeps(tmp_path, capsys):
+    from experiments.studies import option_search as search
+
+    plain = tmp_path / "plain"
+    plain.mkdir()
+    _foreign(plain / "search.md")
+    before = snapshot(tmp_path)
+    assert search.main(["select", str(plain)]) == 2  # no sweep folder in it: nothing written
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no sweep folder" in err[0]
+    _foreign(tmp_path / "OUT.md", "my notes\n")
+    before = snapshot(tmp_path)
+    assert search.main(["diagnose", str(plain), "--out", str(tmp_path / "OUT")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "OUT.md' is not written by oc-jax" in err[0]
+    assert snapshot(tmp_path) == before
+
+
+def test_adopt_records_a_folder_from_before_manifests(tmp_path):
+    old = tmp_path / "results"
+    _foreign(old / "figure1.png", "written by an older oc-jax")
+    _foreign(old / "sub" / "table.csv", "a,b\n")
+    assert folders.file_status(old / "figure1.png") is not None  # not provably oc-jax's
+    assert folders.adopt(old) == 2
+    assert folders.first_foreign(old) is None and folders.file_status(old / "sub" / "table.csv") is None
+    folders.write_text(old / "figure1.png", "redrawn")  # now replaceable

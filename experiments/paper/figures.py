@@ -293,6 +293,8 @@ class Panel:
 
 
 def draw(panels: list[Panel], fig_name: str, suptitle: str, small_note: str | None, out: Path) -> None:
+    folders.check_outputs([out / f"{fig_name}{x}" for x in (".png", ".pdf", "_curves.csv",
+                                                           "_seeds.csv", "_final.csv", "_final.md")])
     import matplotlib
 
     matplotlib.use("Agg")

@@ -359,7 +359,16 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--out", type=Path, required=True, help="OUT.md, OUT.json, OUT_<group>.png")
     g.add_argument("--by", nargs="+", help="group the cells by these keys (default: the setting)")
     a = p.parse_args(argv)
+    try:
+        return _command(a)
+    except folders.RunDirError as e:  # an output file that is not oc-jax's (nothing written)
+        print(f"option_search: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _command(a: argparse.Namespace) -> int:
     if a.cmd == "diagnose":
+        folders.check_outputs([a.out.with_suffix(".md"), a.out.with_suffix(".json")])
         print(diagnose(a.dirs, a.out, a.by))
         return 0
     if a.cmd == "select":
@@ -368,7 +377,12 @@ def main(argv: list[str] | None = None) -> int:
         dirs = [q for d in a.dirs for q in ([d] if (d / sw.SWEEP_FILE).is_file()
                                              else sorted(x for x in d.iterdir()
                                                          if (x / sw.SWEEP_FILE).is_file()))]
+        if not dirs:
+            raise folders.RunDirError(f"select: {', '.join(map(str, a.dirs))}: no sweep folder (with "
+                                      f"{sw.SWEEP_FILE}) there: nothing to select from, nothing written")
         out = a.dirs[0] if len(a.dirs) == 1 and not (a.dirs[0] / sw.SWEEP_FILE).is_file() else dirs[0]
+        folders.check_outputs([out / f"{'search' if a.search == 'policy' else 'remedies'}.{x}"
+                               for x in ("md", "json")])
         print(write_selection(out, select(dirs)) if a.search == "policy"
               else write_remedy_selection(out, select_remedies(dirs)))
         return 0

@@ -52,7 +52,7 @@ MARKER = ".oc-jax"
 LOCK = ".oc-jax.lock"
 MANIFEST = ".oc-jax.files"  # the files oc-jax wrote in a folder: one JSON record per line
 MARKER_FORMAT = 1
-KINDS = ("run", "sweep", "eval", "plots")
+KINDS = ("run", "sweep", "eval", "plots", "results")  # results: an experiments script's outputs
 OUTPUT_TAG = "oc-jax output"  # embedded in the metadata of the figures oc-jax writes
 _TAG_SCAN_BYTES = 1 << 22
 
@@ -319,10 +319,13 @@ def file_status(path: str | Path) -> str | None:
             return None
         try:
             with open(p, "rb") as f:
-                return None if OUTPUT_TAG.encode() in f.read(_TAG_SCAN_BYTES) else \
-                    f"not written by oc-jax (no {MANIFEST} in '{root}' and no oc-jax tag)"
+                if OUTPUT_TAG.encode() in f.read(_TAG_SCAN_BYTES):
+                    return None
         except OSError:
             return "not readable"
+        return (f"not written by oc-jax (no {MANIFEST} in '{root}' and no oc-jax tag; if oc-jax "
+                "wrote it before manifests, record the folder: python -c \"from "
+                f"oc_jax.run.folders import adopt; adopt('{root}')\")")
     rel = _rel(p, root)
     if _covered(rel, records) or (p.parent == root and _TEMP_NAME.match(p.name)):
         return None
@@ -749,6 +752,35 @@ def remove_tree(path: str | Path) -> None:
                     f.unlink()
         with contextlib.suppress(OSError):
             Path(d).rmdir()
+
+
+def adopt(folder: str | Path) -> int:
+    """Record the files now in `folder` as oc-jax's own (marking it as a "results" folder if it
+    is not marked): for output folders that oc-jax or an experiments script wrote before
+    manifests existed, so they can be written again; marked folders inside it keep their own
+    rules. Whoever calls it vouches for what is there. -> how many files were recorded."""
+    root = Path(folder)
+    if not os.path.lexists(root / MARKER):
+        write_marker(root, "results")
+    elif read_manifest(root) is None:
+        _append(root, [], create=True)
+    recs: list[dict[str, Any]] = []
+    for d, dirs, files in os.walk(root):
+        dirs[:] = sorted(n for n in dirs if not os.path.lexists(Path(d) / n / MARKER))
+        for n in sorted(files):
+            f = Path(d) / n
+            if (Path(d) == root and n in OWN_NAMES) or f.is_symlink():
+                continue
+            recs.append({"p": _rel(f, root), "n": f.stat().st_size, "h": digest(f)})
+    _append(root, recs)
+    return len(recs)
+
+
+def check_outputs(paths: list[str | Path], error: type[Exception] = ForeignFileError) -> None:
+    """Before a command writes `paths`: each is absent or oc-jax's own and unchanged
+    (`file_status`), else one line naming the first that is not; nothing is written."""
+    for p in paths:
+        check_file_owned(p, flag="", error=error)
 
 
 def clear_folder(folder: str | Path, what: str = "run folder", error: type[Exception] = ForeignFileError
