@@ -16,7 +16,7 @@ import pytest
 from oc_jax.cli import main
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.run import checkpoint, drivers, runner
+from oc_jax.run import checkpoint, drivers, folders, runner
 from oc_jax.run.loop import NumericalError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,6 +67,12 @@ def test_resume_without_checkpoint_and_with_corrupt_checkpoint_fail_clearly(tmp_
     for f in (tmp_path / "c" / checkpoint.CKPT_DIR).rglob("*"):
         if f.is_file() and "state" in f.parts and f.stat().st_size > 0:
             f.write_bytes(b"garbage")
+    # its manifest's hashes catch the corruption before the checkpoint library reads a byte
+    with pytest.raises(folders.ForeignFileError, match="changed since oc-jax wrote it"):
+        runner.run(cfg, tmp_path / "c", progress=False, resume=True)
+    for f in (tmp_path / "c" / checkpoint.CKPT_DIR).rglob("*"):  # the garbage recorded as oc-jax's:
+        if f.is_file():
+            folders.record_file(f)
     with pytest.raises(checkpoint.CheckpointError, match="cannot be restored"):
         runner.run(cfg, tmp_path / "c", progress=False, resume=True)
 

@@ -13,7 +13,7 @@ from oc_jax.cli import main
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import seed_keys
 from oc_jax.report import sweeps as sweep_report
-from oc_jax.run import sweep
+from oc_jax.run import folders, sweep
 
 pytestmark = pytest.mark.xdist_group("sweep")  # one worker: the `swept` fixture runs once
 
@@ -90,7 +90,7 @@ def test_resume_skips_finished_cells_and_reruns_cut_off_ones(swept):
     before = _rows(cut)
     stamp = [(done / f).stat().st_mtime_ns for f in ("metrics.jsonl", "summary.json")]
     (cut / "summary.json").unlink()  # as if the sweep was stopped while this cell ran
-    (cut / "metrics.jsonl").write_text("")
+    folders.write_text(cut / "metrics.jsonl", "")  # (oc-jax's own truncation: a cell cut off early)
     with pytest.raises(sweep.SweepError, match="matches no cell"):
         sweep.run_sweep(None, swept, resume=True, only={"lr": "5e-3"})
     rc = main(["sweep", "--resume", str(swept), "--no-progress", "--only", "lr=1e-3"])
@@ -321,8 +321,9 @@ def test_sb3_ppo_resumes_an_unfinished_run_from_its_checkpoint(tmp_path):
     sb3.run_sb3("gym:InvertedPendulum-v5", 2048, 0, d, save_every=1)
     assert sb3.run_sb3("gym:InvertedPendulum-v5", 4096, 0, d)["env_steps_per_seed"] == 2048  # done: kept
     (d / "summary.json").unlink()  # as if killed after the first rollout's checkpoint
-    with open(d / "metrics.jsonl", "a") as f:  # a row written after the checkpoint: re-collected
-        f.write('{"seed": 0, "env_steps": 3000, "episode_return": 1.0, "episodes": 1}\n')
+    f = folders.TrackedFile(d / "metrics.jsonl")  # a row after the checkpoint, then killed: re-collected
+    f.write('{"seed": 0, "env_steps": 3000, "episode_return": 1.0, "episodes": 1}\n')
+    f.flush()
     s = sb3.run_sb3("gym:InvertedPendulum-v5", 4096, 0, d)
     assert s["status"] == "done" and s["resumed_from_step"] == 2048 and s["env_steps_per_seed"] == 4096
     assert [r["env_steps"] for r in _rows(d)] == [2048, 4096]

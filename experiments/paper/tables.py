@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from oc_jax.report import stats
-from oc_jax.run import provenance
+from oc_jax.run import folders, provenance
 
 REPO = Path(__file__).resolve().parents[2]
 RES = REPO / "experiments" / "results"
@@ -2920,9 +2920,7 @@ def main(argv: list[str] | None = None) -> int:
     for doc in diffs:
         path = REPO / doc
         new, _ = render(path.read_text())
-        tmp = path.with_name(f".{path.name}.tables-tmp")
-        tmp.write_text(new)
-        tmp.replace(path)
+        folders.rewrite_tracked(path, new)  # a doc under version control, edited in place
         print(f"rewrote {doc}")
     return 0
 

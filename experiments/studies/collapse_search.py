@@ -48,6 +48,7 @@ from experiments.studies.option_search import DISTINCT_SHARE, setting_scores
 from experiments.studies.options_vs_ppo import option_summary
 from oc_jax.report import stats
 from oc_jax.report import sweeps as sweep_report
+from oc_jax.run import folders
 
 SPECS = ("collapse_search_hopper", "collapse_search_walker2d")  # configs/sweeps/<name>.yaml
 BASELINE = {"eta": 0.1, "beta_target_duration": 0.0, "beta_floor": 0.0}
@@ -150,8 +151,8 @@ def write_table(out: Path, sel: dict[str, Any]) -> str:
         lines.append(f"\nSelected: `{' '.join(overrides(sel['best']))}`")
     md = "\n".join(lines) + "\n"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "collapse_search.md").write_text(md)
-    (out / "collapse_search.json").write_text(json.dumps(sel, indent=1, default=float) + "\n")
+    folders.write_text(out / "collapse_search.md", md)
+    folders.write_text(out / "collapse_search.json", json.dumps(sel, indent=1, default=float) + "\n")
     return md
 
 
@@ -287,7 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     print(write_table(out, sel))
     if a.config_out is not None and sel["best"] is not None:
         change = config_change(SHIPPED, chosen_keys(dirs[0], sel["best"]))
-        a.config_out.write_text(shipped_config_text(
+        folders.rewrite_tracked(a.config_out, shipped_config_text(
             SHIPPED.read_text(), change, "the termination-remedy search's pick (docs/options.md)"))
         print(f"collapse_search: {a.config_out}: oc_mujoco with "
               f"{' '.join(f'{k}={v}' for k, v in change.items()) or 'no change'}")

@@ -635,6 +635,22 @@ def write_text(path: str | Path, text: str) -> None:
         tmp.write_text(text)
 
 
+def rewrite_tracked(path: str | Path, text: str) -> None:
+    """Rewrite `path`, a file under version control that a tool edits in place (the generated
+    tables of a doc, a shipped config), atomically. Not an output: its history is its record, so
+    it is neither checked against nor added to a manifest. Use for nothing else."""
+    p = Path(path)
+    tmp = _tmp_sibling(p, "tmp")
+    with signals.cleanup_on_signal(lambda: _remove(tmp)):
+        try:
+            tmp.write_text(text)
+            with signals.deferred():
+                os.replace(tmp, p)
+        except BaseException:
+            _remove(tmp)
+            raise
+
+
 def write_bytes(path: str | Path, data: bytes) -> None:
     """`write_text` for bytes."""
     with atomic_file(path) as tmp:
