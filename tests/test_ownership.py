@@ -166,7 +166,7 @@ def _during_checkpoint(monkeypatch, action):
     def hooked(path, root=None, closed=False):
         if not closed and not fired:
             fired.append(1)
-            action(Path(root))
+            action(Path(path).parent)  # the run folder of its checkpoints/ folder
         return real(path, root=root, closed=closed)
 
     monkeypatch.setattr(checkpoint.folders, "record_open_folder", hooked)

@@ -23,7 +23,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from oc_jax.run import provenance
+from oc_jax.run import folders, provenance
 from oc_jax.run.folders import write_text
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
                     r = {**one(name, isa, Path(d) / str(rep)), "repeat": rep,
                          "machine": provenance.describe(provenance.record())}
                     rows.append(r)
-                    with open(out / "isa_cpu.jsonl", "a") as f:
+                    with folders.TrackedFile(out / "isa_cpu.jsonl") as f:
                         f.write(json.dumps(r) + "\n")
                     print(json.dumps({k: r[k] for k in ("run", "isa", "train_seconds",
                                                         "metrics_sha256")}), flush=True)

@@ -229,7 +229,7 @@ def compare(task: str, ppo: Path, agents: dict[str, Path], out: Path) -> dict[st
     for k in agents:
         res["agents"][k] = ovp.agent_result(rows[k], total, ppo_final)
     (out / task).mkdir(parents=True, exist_ok=True)
-    (out / task / "result.json").write_text(json.dumps(res, indent=1) + "\n")
+    folders.write_text(out / task / "result.json", json.dumps(res, indent=1) + "\n")
     ovp.report(out)
     return res
 
