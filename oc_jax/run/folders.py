@@ -1,15 +1,27 @@
-"""Output folders and files: ownership markers, one writer per folder, atomic outputs.
+"""Output folders and files: ownership markers and manifests, one writer per folder, atomic
+outputs, and the paths handed to libraries. The one module that writes files: everything else in
+oc_jax/ and experiments/ writes through it (tests/test_architecture.py checks).
 
-Three mechanisms, used by every command that writes (train, sweep, eval, plot, plot-options,
-render):
+Five mechanisms, used by every command that writes (train, sweep, eval, plot, plot-options,
+render) and by the experiments scripts:
 
-- **Ownership.** Every folder oc-jax creates (run, sweep, eval, plots, a sweep's cells) holds
-  `MARKER` (`.oc-jax`), a small JSON file only oc-jax writes: `{"kind", "format", "id"}` (a random
-  id). `--overwrite`, and every other replace, acts only on a folder whose marker is valid and of an
-  allowed kind (`folder_kind`); anything else is refused with one line and not touched. Folders
-  written before the marker existed (`legacy_kind`: recognised by their file names) still work for
-  `--resume`, `eval` and `plot`, but are never replaced (remove or move them yourself). A file is
-  oc-jax's if it lies in a marked folder or embeds `OUTPUT_TAG` (the plots' metadata does).
+- **Per-file ownership.** A folder oc-jax writes keeps `MANIFEST` (`.oc-jax.files`): one JSON
+  record per line, appended, of each file written (size, sha256; `record_file`, `record_tree`).
+  Files appended to as a run goes (`TrackedFile`: metrics.jsonl, logs) keep a running hash and
+  an open record, renewed at each checkpoint (`mark`), so they are never rehashed per append and a
+  crash leaves them provably oc-jax's up to the last checkpoint. A folder a library writes into
+  (orbax's checkpoints/) is recorded as open, then file by file. Deleting or replacing acts only on
+  files listed and unchanged (`file_status`, `first_foreign`, `check_owned`, `remove_owned`);
+  anything else is one line naming the first such file. `adopt` records an older output folder.
+- **Paths.** `library_path` names a folder as `/proc/self/fd/<fd>`: no character a library
+  misreads (orbax globs `[ ]` and splits at a backslash), and it follows the folder if renamed.
+
+- **Ownership of folders.** Every folder oc-jax creates (run, sweep, eval, plots, a sweep's
+  cells) holds `MARKER` (`.oc-jax`), a small JSON file only oc-jax writes: `{"kind", "format",
+  "id"}` (a random id). `--overwrite`, and every other replace, acts only on a folder whose marker
+  is valid and of an allowed kind (`folder_kind`), and whose files are all oc-jax's (above).
+  Folders written before the marker existed (`legacy_kind`: recognised by their file names) still
+  work for `--resume`, `eval` and `plot`, but are never replaced (remove or move them yourself).
 - **One writer.** The writer of a folder holds an exclusive `fcntl.flock` on `LOCK` inside it, from
   the folder's creation to the end of the command (`FolderLock`); the file holds the writer's pid,
   and a second writer is refused with one line naming it. Readers take no lock.
