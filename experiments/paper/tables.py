@@ -43,7 +43,14 @@ from oc_jax.run import folders, provenance
 
 REPO = Path(__file__).resolve().parents[2]
 RES = REPO / "experiments" / "results"
-DOCS = ("README.md", "docs/results.md", "docs/options.md", "docs/benchmarks.md")
+DOCS = (
+    "README.md",
+    "docs/results.md",
+    "docs/options.md",
+    "docs/benchmarks.md",
+    "docs/quadx.md",
+    "docs/guide.md",
+)
 N_RESAMPLES = 20_000
 DRAWS = 8
 NOT_RECORDED = "not recorded"
@@ -2681,6 +2688,197 @@ def isa_table(path: Path = ISA) -> str:
 
 
 TABLES["xla-cpu-instruction-set"] = isa_table  # benchmarks.md#xla-cpu-instruction-set
+
+
+# -------------------------------------------------------------------- docs/quadx.md: the twin vs PyFlyt
+
+QUADX_VAL = RES / "quadx_validation" / "quadx_validation.json"
+
+
+def _vmax(rows: list[dict[str, Any]], key: str) -> float | None:
+    v = [r[key] for r in rows if r.get(key) is not None]
+    return max(v) if v else None
+
+
+@table
+def quadx_replay() -> str:
+    rows = [r for r in json.loads(QUADX_VAL.read_text())["rows"] if r["check"] == "replay"]
+    seqs = list(dict.fromkeys(r["sequence"] for r in rows))
+    vel = ", ".join(
+        f"{_e(_vmax([r for r in rows if r['sequence'] == q], 'lin_vel_err_max_before_end'))} ({q})"
+        for q in seqs
+    )
+    flags = all(r["first_flag_mismatch"] == -1 for r in rows)
+    reach = all(r["reached_pyflyt"] == r["reached_twin"] for r in rows)
+    wp = [r["reached_twin"] for r in rows if r["sequence"] == "waypoints"]
+    lines = [
+        f"| quantity (max over the {len(rows)} episodes) | after 1 s (30 steps) | after 5 s (150 steps) "
+        "| any step before the end |",
+        "|---|---|---|---|",
+        f"| position error (m) | {_e(_vmax(rows, 'pos_err_1s'))} | {_e(_vmax(rows, 'pos_err_5s'))} | "
+        f"{_e(_vmax(rows, 'pos_err_max_before_end'))} |",
+        f"| quaternion error | | | {_e(_vmax(rows, 'quat_err_max_before_end'))} |",
+        f"| body velocity error (m/s) | | | {vel} |",
+        f"| body rate error (rad/s) | | | {_e(_vmax(rows, 'ang_vel_err_max_before_end'))} |",
+        f"| reward error | | | {_e(_vmax(rows, 'reward_err_max_before_end'))} (end step: "
+        f"{_e(_vmax(rows, 'reward_err_terminal'))}) |",
+        "| terminated / truncated flags | "
+        f"{'identical at every step of all' if flags else 'differ in some of the'} "
+        f"{len(rows)} episodes | | |",
+        f"| waypoints reached | {'identical' if reach else 'differ'}"
+        + (f" ({max(wp)} of 4 in `waypoints`)" if wp else "")
+        + " | | |",
+    ]
+    return "\n".join(lines)
+
+
+@table
+def quadx_noise_distribution() -> str:
+    r = next(r for r in json.loads(QUADX_VAL.read_text())["rows"] if r["check"] == "distribution")
+
+    def c(x: dict[str, Any], d: int) -> str:
+        return f"{num(x['mean'], d)} [{num(x['ci95'][0], d)}, {num(x['ci95'][1], d)}]"
+
+    lines = [f"| {r['policy']} policy, {r['episodes']} episodes each | PyFlyt | twin |", "|---|---|---|"]
+    for key, name, d in (
+        ("length", "episode length", 1),
+        ("return", "return", 1),
+        ("reached", "waypoints reached", 3),
+    ):
+        lines.append(f"| {name} | {c(r['pyflyt'][key], d)} | {c(r['twin'][key], d)} |")
+    return "\n".join(lines)
+
+
+@table
+def quadx_transfer_full() -> str:
+    rows = json.loads((RES / "quadx_transfer" / "quadx_transfer.json").read_text())["rows"]
+    lines = [
+        "| agent (trained on) | evaluated in | episodes | return, mean [95 % CI] | waypoints / episode | "
+        "all 4 reached "
+        "| length |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    last = None
+    for r in rows:
+        s = json.loads((REPO / r["run"] / "summary.json").read_text())
+        where = "host PyFlyt" if str(s.get("env", "")).startswith("pyflyt:") else "the twin"
+        agent = (
+            "same"
+            if r["run"] == last
+            else f"our PPO, {s['env_steps_per_seed']:,} steps on {where} ({r['run']}, seed {r['agent_seed']})"
+        )
+        last = r["run"]
+        ev = "PyFlyt" if r["eval_env"].startswith("pyflyt:") else "twin"
+        lines.append(
+            f"| {agent} | {ev} | {r['episodes']} | {num(r['return']['mean'])} "
+            f"[{num(r['return']['ci95'][0])}, "
+            f"{num(r['return']['ci95'][1])}] | {r['waypoints']['mean']:.2f} "
+            f"[{r['waypoints']['ci95'][0]:.2f}, "
+            f"{r['waypoints']['ci95'][1]:.2f}] | {100 * r['all_4_reached']:.0f} % | "
+            f"{r['length']['mean']:.0f} |"
+        )
+    return "\n".join(lines)
+
+
+@table
+def quadx_learning_windows() -> str:
+    """Mean training episode return in a ±60k-step window of each one-seed run's metrics.jsonl."""
+    lines = ["| env steps | 100k | 200k | 300k | 400k |", "|---|---|---|---|---|"]
+    for run, name in (("quadx_waypoints_ppo", "host PyFlyt"), ("quadx_twin_ppo_400k", "twin")):
+        rows = _rows_gz(RES / run / "metrics.jsonl.gz")
+        cells = []
+        for at in (100_000, 200_000, 300_000, 400_000):
+            v = [
+                r["episode_return"]
+                for r in rows
+                if abs(r["env_steps"] - at) <= 60_000
+                and r["episode_return"] is not None
+                and np.isfinite(r["episode_return"])
+            ]
+            cells.append(f"{np.mean(v):.0f}" if v else "–")
+        lines.append(f"| {name} ({run}) | {' | '.join(cells)} |")
+    return "\n".join(lines)
+
+
+@table
+def quadx_twin_vs_pyflyt_16() -> str:
+    f2 = FIGS / "figure2_seeds.csv"
+    _, y = seeds_csv(f2)[("quadx_waypoints", "ours: PPO")]
+    at = {k: [float(v) for v in y[:, k // stats.BIN_STEPS - 1]] for k in (100_000, 200_000)}
+    twin = finals_of(f2, "quadx_waypoints", "ours: PPO")
+    pyf = finals_of(f2, "quadx_waypoints", "ours: PPO (PyFlyt)")[0]
+    hs = json.loads((RES / "quadx_waypoints_ppo" / "summary.json").read_text())
+    py_at = [curve_at(f2, "quadx_waypoints", "ours: PPO (PyFlyt)", k) for k in (100_000, 200_000)]
+    return (
+        f"With {len(twin)} seeds on the twin (Figure 2's panel, 1.5M steps; `figure2_seeds.csv`, 5000-step "
+        "bins) "
+        f"the twin's PPO is at {ci(at[100_000])} / {ci(at[200_000])} at 100k / 200k steps, against the "
+        "PyFlyt "
+        f"seed's {py_at[0]:.0f} / {py_at[1]:.0f}, and ends level with it (last 10 %: {ci(twin)} vs "
+        f"{pyf:.1f}). The twin's learning is slower early in these runs and reaches the same final return; "
+        f"whether the single PyFlyt seed was a fast one, {len(twin)} host seeds (about "
+        f"{len(twin) * hs['train_seconds'] / 3600:.0f} h of this CPU at its one seed's speed) would tell."
+    )
+
+
+@table
+def quadx_figure_panels() -> str:
+    q = json.loads((H200 / "quadx_timing.json").read_text())
+    t2 = json.loads((FIGS / "figure2_timing.json").read_text())["quadx_waypoints_programs"][0]
+    f2 = FIGS / "figure2_seeds.csv"
+    runs = int(q["quadx_waypoints_programs"][0]["runs"])
+    lines = [
+        f"Figure 1's panel ran on one H200 ({q['quadx_waypoints'][0]['wall_seconds']:.0f} s for {runs} "
+        "agents, "
+        "`figure1_gpu_h200/quadx_timing.json`; docs/results.md). Figure 2's panel (our PPO, 16 seeds, 1 "
+        "env per "
+        "seed) is one resumable `oc-jax train`; with one env per seed it is bound by 1.5M sequential "
+        "steps, so it "
+        f"ran on the 2-core CPU: compile {float(t2['compile_seconds']):.0f} s, training "
+        f"{float(t2['train_seconds']):.0f} s (`figures_brax_ports/figure2_timing.json`).",
+        "",
+        "| Figure 2, QuadX-Waypoints | seeds | final return, mean [95 % CI] | IQM [95 % CI] |",
+        "|---|---|---|---|",
+    ]
+    for c, label in (
+        ("ours: PPO", "our PPO on the twin"),
+        ("ours: PPO (PyFlyt)", "our PPO on PyFlyt (host)"),
+        ("SB3 PPO", "SB3 PPO on PyFlyt (host)"),
+    ):
+        fin = finals_of(f2, "quadx_waypoints", c)
+        lines.append(f"| {label} | {len(fin)} | {ci(fin)} | {ci(fin, 'iqm')} |")
+    return "\n".join(lines)
+
+
+@table
+def quadx_speed() -> str:
+    d = json.loads((RES / "bench_quadx_twin_cpu" / "cpu_bench_quadx_twin_idle.json").read_text())
+    m, rows = d["meta"], d["rows"]
+    host = next(r for r in rows if r["kind"] == "host")
+    lines = [
+        f"| row ({m['device']}, jax {m['jax']}, {m['started'][:10]}) | steps/s | compile s | vs host "
+        "training "
+        "(same run) |",
+        "|---|---|---|---|",
+        f"| host PyFlyt, {host['num_envs']} env: raw / training | {host['raw_steps_per_s']:.0f} / "
+        f"{host['training_steps_per_s']:.0f} | | 1 |",
+    ]
+    for r in rows:
+        if r["kind"] == "twin-raw":
+            lines.append(
+                f"| twin, raw stepping, {r['seeds']} seeds x {r['num_envs']} envs (fresh per-step resets) | "
+                f"{r['raw_sps']:,} | {r['compile_s']:.1f} | {r['x_host_train']:.0f} x |"
+            )
+        elif r["kind"] == "twin-train":
+            agent = "our PPO" if r["algo"] == "ppo" else f"Option-Critic ({r['num_options']} options)"
+            lines.append(
+                f"| twin, {agent} training (`{r['config']}`), {r['seeds']} seeds x {r['num_envs']} "
+                f"env{'s' if r['num_envs'] != 1 else ''}, "
+                f"T = {r['horizon']}, minibatches of {r['minibatch']} | {r['train_sps']:,} | "
+                f"{r['compile_s']:.1f} | "
+                f"{r['x_host_train']:.0f} x |"
+            )
+    return "\n".join(lines)
 
 
 # ------------------------------------------------------------------------------------------ README
