@@ -361,3 +361,18 @@ def test_adopt_records_a_folder_from_before_manifests(tmp_path):
     assert folders.adopt(old) == 2
     assert folders.first_foreign(old) is None and folders.file_status(old / "sub" / "table.csv") is None
     folders.write_text(old / "figure1.png", "redrawn")  # now replaceable
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ODD)
+def test_the_cli_trains_resumes_and_evaluates_under_an_odd_name(name, tmp_path, capsys):
+    """`oc-jax train`, a `--resume` of the stopped run and `eval`, each under an odd --out."""
+    out = tmp_path / name
+    small = [*TINY, "total_steps=256", "checkpoint_every=1"]
+    assert main(["train", "--out", str(out), "--no-progress", "--set", *small]) == 0
+    shutil.rmtree(out / checkpoint.CKPT_DIR / "4")  # as if stopped after chunk 3
+    (out / "summary.json").unlink()
+    assert main(["train", "--resume", str(out), "--no-progress"]) == 0
+    assert checkpoint.latest(out) == 4
+    assert main(["eval", str(out), "--episodes", "2"]) == 0
+    assert folders.first_foreign(out) is None and sorted(os.listdir(tmp_path)) == [name]
