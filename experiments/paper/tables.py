@@ -1202,6 +1202,74 @@ def options_vs_ppo_brax_ports() -> str:
 
 
 @table
+def options_vs_ppo_brax_walls() -> str:
+    walls = {}
+    for task in ("inverted_pendulum", "hopper", "walker2d"):
+        walls[task] = json.loads((OVP / f"timing_{task}.json").read_text())
+    tot = {t: sum(v["wall_seconds"] for v in w.values()) for t, w in walls.items()}
+    oc = walls["walker2d"]["walker2d/oc"]["wall_seconds"]
+    return (
+        f"Three of the five tasks have run, one task per command on one GPU ({_ovp_hardware()}). Wall times, "
+        f"compiles included: {', '.join(f'{t} {v:.0f} s' for t, v in tot.items())} (PPO and option sweeps; "
+        "`experiments/results/options_vs_ppo/timing_*.json`). halfcheetah and ant have not run. The option "
+        "sweep "
+        f"of a task is one padded program for 1, 2 and 4 options (walker2d: {oc:.0f} s of the "
+        f"{tot['walker2d']:.0f}); `--no-pack` runs one program per option count instead, so each finishes "
+        "and is "
+        "kept on its own where one command has a time limit."
+    )
+
+
+@table
+def options_vs_ppo_brax_findings() -> str:
+    tasks = ("walker2d", "hopper", "inverted_pendulum")
+    cells = _target_cells(OVP, list(tasks), ["OC 1", "OC 2", "OC 4"])
+    miss = [(a, t) for a in cells for t in tasks if not cells[a][t]["ok"]]
+    miss_txt = "; ".join(
+        f"{a} misses it on {t}: its interval {cells[a][t]['ci']} lies below PPO's {cells[a][t]['ppo_ci']}"
+        for a, t in miss
+    )
+    ok_all = [a for a in cells if all(cells[a][t]["ok"] for t in tasks)]
+    ag = {t: _agents(OVP, t) for t in tasks}
+    poi_hi = max(float(ag[t][a]["poi_hi"]) for t in tasks for a in ("OC 1", "OC 2", "OC 4"))
+    dist = {t: ag[t]["OC 2"]["options"] for t in tasks}
+    durs = [ag[t][a]["options"]["duration"] for t in tasks for a in ("OC 1", "OC 2", "OC 4")]
+    p1 = agent_finals(ag["inverted_pendulum"]["OC 1"])
+    low = [f for f in p1 if f < 100]
+    pp = agent_finals(ag["inverted_pendulum"]["PPO"])
+    w = cells["OC 1"]["walker2d"]["ratio"], cells["OC 2"]["walker2d"]["ratio"]
+    return "\n".join(
+        [
+            f"* **CI not below PPO's.** {' and '.join(ok_all)} meet it on all three tasks. "
+            + (miss_txt + "." if miss else ""),
+            f"* **IQM ≥ 1.1 × PPO on walker2d: {'missed' if max(w) < 1.1 else 'met'}.** The best option "
+            "agents "
+            f"reach {w[0]:.2f} × (OC 1) and {w[1]:.2f} × (OC 2). "
+            + (
+                "No agent's P(> PPO) interval lies above 0.5 on any task"
+                if all(float(ag[t][a]["poi_lo"]) <= 0.5 for t in tasks for a in ("OC 1", "OC 2", "OC 4"))
+                else "Some agent's P(> PPO) interval lies above 0.5"
+            )
+            + f" (the highest upper end is {poi_hi:.2f}, as the comparison's script recorded it).",
+            "* **Options stay distinct: partly.** Over the last 10 % of training, both options of OC 2 are "
+            "used "
+            "by more than 10 % in "
+            + ", ".join(
+                f"{dist[t]['distinct_seeds']}/{dist[t]['seeds']} {TASK_SHORT[t]} seeds" for t in tasks
+            )
+            + f" (walker2d usage {' / '.join(f'{u:.2f}' for u in dist['walker2d']['usage'])} on average). "
+            "The mean "
+            f"durations are long ({min(durs):.0f}–{max(durs):.0f} steps), so options rarely switch within an "
+            "episode: they split episodes, not phases of the gait.",
+            f"* **OC 1 on the pendulum:** {len(low)} of {len(p1)} seeds end at a return of "
+            f"{_span(low, 0) if low else '–'}, against PPO's lowest seed at {min(pp):.0f}. The IQM hides "
+            "them and "
+            f"the mean ({point(p1):.0f}) shows them.",
+        ]
+    )
+
+
+@table
 def options_vs_ppo_v5_cpu() -> str:
     return "\n".join(
         _ovp_rows(
