@@ -1515,6 +1515,78 @@ def collapse_diagnostics() -> str:
     return "\n".join(lines)
 
 
+@table
+def remedy_choice() -> str:
+    r = json.loads((REMEDY / "remedies.json").read_text())
+    b, base, tasks = r["best"], r["baseline"], r["tasks"]
+    st = r["settings"]
+    ratio = {t: st[b][t]["final_iqm"] / st[base][t]["final_iqm"] for t in tasks}
+    dist = {k: {t: (sum(st[k][t]["distinct"]), len(st[k][t]["distinct"])) for t in tasks} for k in (b, base)}
+    up = [t for t in tasks if ratio[t] >= 1]
+    down = [t for t in tasks if ratio[t] < 1]
+    out = (
+        f"By the rule, {'only ' if len(r['eligible']) == 1 else ''}{', '.join(r['eligible'])} "
+        f"{'is' if len(r['eligible']) == 1 else 'are'} eligible: distinct options in ≥ 3 of 4 seeds on "
+        "both tasks ("
+        + ", ".join(f"{dist[b][t][0]}/{dist[b][t][1]} on {t}" for t in tasks)
+        + f"). The selected setting ({b}; `best` in `remedies.json`, which the comparison below and "
+        "`experiments/gpu/options.sh` read) has a normalised IQM of "
+        f"{r['normalised_iqm'][b]:.2f}× the baseline's, averaged over the two tasks. "
+    )
+    if up:
+        out += "The gain is " + ", ".join(f"{t}'s ({ratio[t]:.2f}×)" for t in up)
+    if down:
+        out += "; on " + ", ".join(
+            f"{t} its final IQM, {st[b][t]['final_iqm']:.0f}, is below the baseline's, "
+            f"{st[base][t]['final_iqm']:.0f} ({ratio[t]:.2f}×), but the baseline keeps distinct options in "
+            f"{dist[base][t][0]} of {dist[base][t][1]} seeds only, the floor in {dist[b][t][0]}"
+            for t in down
+        )
+    return out + "."
+
+
+@table
+def ovp_cpu_diagnosis() -> str:
+    d = json.loads((OVP_CPU / "diagnosis.json").read_text())
+    rem = {t: d[f"{t}-remedy: num_options=2"]["late"] for t in ("hopper", "walker2d")}
+    pap = {t: d[f"{t}-paper: base"]["late"] for t in ("hopper", "walker2d")}
+
+    def beta(x: dict[str, Any]) -> list[float]:
+        return [float(np.mean(b)) for b in x["beta_by_region"]]
+
+    def pair(v: list[float], d: int = 2) -> str:
+        return " / ".join(num(x, d) for x in v)
+
+    gap = [rem[t]["term_adv_by_option"][0] - rem[t]["term_adv_by_option"][1] for t in rem]
+    reg = max(max(x["beta_by_region"][0]) for x in rem.values())
+    hp = pap["hopper"]
+    return (
+        "Over the last 20 % of updates the floor does what it is built for: π_Ω's entropy is "
+        f"{rem['hopper']['option_entropy']:.2f} (hopper) and {rem['walker2d']['option_entropy']:.2f} "
+        "(walker2d), "
+        "near ln 2, and both options' termination advantages stay "
+        + ("positive" if all(min(x["term_adv_by_option"]) > 0 for x in rem.values()) else "mixed")
+        + f" (hopper {pair(rem['hopper']['term_adv_by_option'])}, walker2d "
+        f"{pair(rem['walker2d']['term_adv_by_option'])}). But the more used option's termination advantage "
+        "is the "
+        f"larger by {_span(gap)}, its β falls to {beta(rem['hopper'])[0]:.2f} (hopper) and "
+        f"{beta(rem['walker2d'])[0]:.2f} (walker2d), at most {reg:.3f} in any value region, against "
+        f"{beta(rem['hopper'])[1]:.2f} and {beta(rem['walker2d'])[1]:.2f} for the less used one, and the "
+        "mean "
+        f"durations reach {rem['hopper']['option_duration']:.0f} and "
+        f"{rem['walker2d']['option_duration']:.0f} steps. "
+        "An option that almost never terminates almost never hands the choice back, so the floor, which "
+        "acts only "
+        "at the re-choices, has little left to act on: the sample share is "
+        f"{pair(rem['hopper']['sample_share_by_option'])} (hopper) and "
+        f"{pair(rem['walker2d']['sample_share_by_option'])} (walker2d). The paper's agent (ε-greedy, no "
+        f"normalisers) shows the unnormalised scale of its critic: Q_Ω gaps of {hp['q_gap']:.1f} (hopper) "
+        "and "
+        f"{pap['walker2d']['q_gap']:.1f} (walker2d) late, and on hopper a less used option whose termination "
+        f"advantage is {num(hp['term_adv_by_option'][1])} and β {beta(hp)[1]:.2f}."
+    )
+
+
 # ----------------------------------------------------------- options.md: the option search's programs
 
 OPTION_SEARCH = RES / "option_search"
