@@ -9,7 +9,7 @@ with one line on stderr, no traceback.
     oc-jax sweep --resume SWEEP_DIR [--only K=V ...]
     oc-jax plot RUN_OR_SWEEP_DIR ... [--out PNG] [--bin 5000] [--title TEXT] [--overwrite]
     oc-jax eval RUN_DIR [--episodes N] [--deterministic] [--seed S] [--agent SEED] [--env ENV] [--out DIR]
-                [--overwrite]
+                [--physics P] [--overwrite]
     oc-jax plot-options RUN_DIR [--eval DIR] [--episode K]
     oc-jax render RUN_DIR [--eval DIR] [--episode K] [--out FILE.gif|.mp4] [--fps F] [--size W H]
                   [--overwrite]
@@ -110,6 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     e.add_argument("--agent", type=int, help="which training seed's agent (default: the first)")
     e.add_argument("--env", help="evaluate in this env instead of the trained one (same observation and "
                                  "action sizes), e.g. a quadx_waypoints run in pyflyt:QuadX-Waypoints-v4")
+    e.add_argument("--physics", metavar="P",
+                   help="auto, native or mjx: the engine to evaluate on (default: the run's; auto "
+                        "with --env), e.g. a run trained on the C engine evaluated on MJX")
     e.add_argument("--out", help="output folder (default RUN_DIR/eval)")
     e.add_argument("--overwrite", action="store_true", help="replace an existing evaluation")
     for name, help_ in (("plot-options", "plots of what the options do (PNG, into RUN_DIR/plots)"),

@@ -179,7 +179,7 @@ def analysis(args: argparse.Namespace) -> int:
     preflight.check_analysis(args)
     if args.command == "eval":
         s = run_eval(args.run_dir, args.episodes, args.deterministic, args.seed, args.agent,
-                     args.out, args.overwrite, args.env)
+                     args.out, args.overwrite, args.env, args.physics)
         st = s["option_stats"]
         print(f"eval: {s['episodes']} episode(s) of seed {s['agent_seed']}'s agent "
               f"({'deterministic' if s['deterministic'] else 'stochastic'}, seed {s['seed']}): "

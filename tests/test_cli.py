@@ -164,7 +164,7 @@ BAD = [
     (["render", "pend", "--max-frames", "0"], "--max-frames: must be an integer in [1,"),
     (["render", "pend", "--episode", "7"], "--episode 7: must be in 0..1"),
     (["render", "pend", "--out", "ro/v.gif"], "is not writable"),
-    (["render", "run"], "has no MuJoCo model to render"),
+    (["render", "run", "--out", "x.gif"], "must end in .png or .pdf"),  # drawn as its timeline
 ]
 
 

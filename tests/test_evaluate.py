@@ -118,7 +118,7 @@ def test_agent_seed_and_errors(run_dir, tmp_path):
     assert main(["eval", str(run_dir), "--episodes", "3", "--out", str(out)]) == 2  # never overwritten
     assert main(["eval", str(run_dir), "--episodes", "3", "--out", str(out), "--overwrite"]) == 0
     assert main(["eval", str(run_dir), "--episodes", "0", "--out", str(tmp_path / "f")]) == 2
-    assert main(["render", str(run_dir), "--eval", str(out)]) == 2  # probe env: no MuJoCo model
+    assert main(["render", str(run_dir), "--eval", str(out), "--out", str(tmp_path / "e.mp4")]) == 2
 
 
 def test_plot_options_writes_the_plots(run_dir, tmp_path, capsys):
@@ -223,3 +223,93 @@ def test_eval_in_another_env_checks_sizes_and_records_both(run_dir, tmp_path):
     info = json.loads((out / "eval.json").read_text())
     assert (info["env"], info["trained_env"]) == ("probe_constant", "probe_counter")
     assert info["returns"] == [12.0, 12.0]  # reward 1 for episode_length 12 steps: the other env ran
+
+
+def _gl_or_skip():
+    from oc_jax.report.render import RenderError, gl_backend
+
+    try:
+        gl_backend()
+    except RenderError as e:
+        pytest.skip(f"no headless OpenGL backend on this machine: {e}")
+
+
+def test_render_without_a_model_draws_the_option_timeline(run_dir, tmp_path):
+    """An env with nothing else to show (the probe): `oc-jax render` draws the option timeline."""
+    ev = tmp_path / "ev"
+    assert main(["eval", str(run_dir), "--episodes", "2", "--out", str(ev)]) == 0
+    assert main(["render", str(run_dir), "--eval", str(ev), "--episode", "1"]) == 0
+    assert (ev / "episode1_timeline.png").stat().st_size > 5000
+    assert main(["render", str(run_dir), "--eval", str(ev), "--out", str(tmp_path / "x.gif")]) == 2
+
+
+def test_the_default_env_evaluates_and_renders(tmp_path):
+    """InvertedPendulum-v5 on the C engine (the default): eval records qpos through `Env.physics`
+    (named quantities in trace.csv), render writes a GIF; --physics picks the engine (errors: exit
+    2, one line, before any folder)."""
+    run = make_run(tmp_path / "run", {"env": "InvertedPendulum-v5", "num_envs": 2,
+                                      "horizon": 32, "num_minibatches": 2, "total_steps": 64})
+    assert main(["eval", str(run), "--episodes", "2"]) == 0
+    phys = np.load(run / "eval" / "physics.npz")
+    assert phys["qpos"].shape[1:] == (2, 2) and phys["qvel"].shape[1:] == (2, 2)
+    trace = read_trace(run / "eval")
+    assert {"cart_position", "pole_angle"} <= set(trace)
+    first = trace["step"] == 0
+    np.testing.assert_allclose(trace["pole_angle"][first], phys["qpos"][0, :, 1], atol=1e-5)
+    assert np.abs(phys["qpos"][0]).max() <= 0.01 + 1e-6  # reset noise U(-0.01, 0.01)
+    assert json.loads((run / "eval" / "eval.json").read_text())["physics"] == "native"
+    for bad in ("bogus", "native --env probe_constant"):
+        argv = ["eval", str(run), "--episodes", "2", "--out", str(tmp_path / "bad"), "--physics",
+                *bad.split()]
+        assert main(argv) == 2
+        assert not (tmp_path / "bad").exists()
+    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.report.agent import with_env
+
+    on_mjx = with_env(load_agent(run), "InvertedPendulum-v5", "mjx")  # the other engine, same task
+    assert isinstance(on_mjx.env.unwrapped, MJXTaskEnv) and on_mjx.config.physics == "mjx"
+    _gl_or_skip()
+    assert main(["render", str(run), "--size", "32", "24", "--max-frames", "3"]) == 0
+    from PIL import Image
+
+    im = Image.open(run / "eval" / "episode0.gif")
+    assert im.size == (32, 24) and im.n_frames >= 1
+
+
+@pytest.mark.slow
+def test_eval_on_mjx_of_a_c_engine_run(tmp_path):
+    """`oc-jax eval --physics mjx` of a C-engine run: the same task on MJX (compiles MJX)."""
+    run = make_run(tmp_path / "run", {"env": "InvertedPendulum-v5", "num_envs": 2,
+                                      "horizon": 32, "num_minibatches": 2, "total_steps": 64})
+    assert main(["eval", str(run), "--episodes", "2", "--physics", "mjx"]) == 0
+    info = json.loads((run / "eval" / "eval.json").read_text())
+    assert info["physics"] == "mjx" and np.load(run / "eval" / "physics.npz")["qpos"].shape[2] == 2
+
+
+def test_a_gymnasium_mujoco_env_on_the_host_records_and_renders(tmp_path):
+    """gym:InvertedPendulum-v5 (host pool): the probe records qpos / qvel, the trace names the
+    task's quantities, render draws the task's model."""
+    import yaml
+
+    from oc_jax.core.config import to_dict
+    from oc_jax.core.networks import networks_for
+    from oc_jax.core.normalize import init_norm
+    from oc_jax.report.agent import Agent
+    from oc_jax.report.eval_files import write_eval
+    from oc_jax.report.evaluate import evaluate_host
+    from oc_jax.report.render import render_episode
+
+    cfg = load(None, {"env": "gym:InvertedPendulum-v5", "hidden_sizes": [8], "episode_length": 20,
+                      "num_envs": 1, "horizon": 32, "num_minibatches": 1})
+    nets = networks_for(cfg, 1)
+    agent = Agent(cfg, None, nets, nets.init(jax.random.PRNGKey(0), 4), init_norm(4, 1), 0, {})
+    a = evaluate_host(agent, episodes=2, seed=1)
+    assert a.physics["qpos"].shape[1:] == (2, 2)
+    run_dir = tmp_path / "run"
+    (run_dir / "eval").mkdir(parents=True)
+    (run_dir / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg)))
+    write_eval(agent, a, run_dir / "eval", {"seed": 1, "deterministic": False})
+    assert {"cart_position", "pole_angle"} <= set(read_trace(run_dir / "eval"))
+    _gl_or_skip()
+    gif = render_episode(run_dir, run_dir / "eval", 1, size=(32, 24), max_frames=2)
+    assert gif.suffix == ".gif" and gif.stat().st_size > 0

@@ -14,11 +14,18 @@ ended and the state was auto-reset. The wrappers here own the episode bookkeepin
 
 Batching over envs is `Env.reset_batch` / `step_batch` (`jax.vmap` of the per-env functions, except
 for the host pool of oc_jax/envs/host_env.py); over seeds the caller vmaps.
+
+What an env can show is its own to say: `Env.physics(state)` gives the physics quantities of a state
+that evaluation records (e.g. MuJoCo's qpos and qvel), and `RenderSpec` (`Env.render_spec`; without
+building the env, `registry.render_spec(name)`) says how to draw them: the MuJoCo model and camera,
+a 3-D trajectory, or the option timeline, and which named quantities go into an evaluation's trace.
 """
 
 from __future__ import annotations
 
 import abc
+import dataclasses
+from collections.abc import Callable
 from typing import Any
 
 import jax
@@ -50,6 +57,43 @@ class EnvState:
     @property
     def done(self) -> jax.Array:
         return self.terminated | self.truncated
+
+
+@dataclasses.dataclass(frozen=True)
+class RenderSpec:
+    """What an env can show of an evaluation episode, and how (shared by every engine of a task).
+
+    draw:        "mujoco" (frames of `model` posed at the recorded `qpos`), "trajectory" (the 3-D path
+                 of `position` with the episode's `targets`) or "timeline" (the option timeline and
+                 the named quantities, for envs with nothing else to draw);
+    model:       () -> (mujoco.MjModel, seconds of simulated time per env step), for "mujoco";
+                 loaded only when called (the spec itself is cheap);
+    camera:      MuJoCo camera settings: ("track_body", id) or ("lookat", (x, y, z)), "distance",
+                 "elevation", "azimuth" (missing ones: the model's own framing);
+    quantities:  (name, physics field, index) of the scalars written per step to trace.csv;
+    panels:      the quantities the option timeline plots;
+    per_episode: physics fields recorded once per episode, at its first step (e.g. waypoints).
+    """
+
+    draw: str = "timeline"
+    model: Callable[[], tuple[Any, float]] | None = None
+    camera: tuple[tuple[str, Any], ...] = ()
+    quantities: tuple[tuple[str, str, int], ...] = ()
+    panels: tuple[str, ...] = ()
+    per_episode: tuple[str, ...] = ()
+
+    @property
+    def suffixes(self) -> tuple[str, ...]:
+        """The files `oc-jax render` can write: a video of MuJoCo frames, else a figure."""
+        return (".gif", ".mp4") if self.draw == "mujoco" else (".png", ".pdf")
+
+    def default_name(self, episode: int) -> str:
+        """`oc-jax render`'s file name for evaluation episode `episode` (in the eval folder)."""
+        return {"mujoco": f"episode{episode}.gif", "trajectory": f"episode{episode}_trajectory.png",
+                "timeline": f"episode{episode}_timeline.png"}[self.draw]
+
+
+DRAW_KINDS = ("mujoco", "trajectory", "timeline")  # RenderSpec.draw
 
 
 class Env(abc.ABC):
@@ -112,6 +156,21 @@ class Env(abc.ABC):
     def begin_rollout_batch(self, state: EnvState) -> EnvState:
         return jax.vmap(self.begin_rollout)(state)
 
+    # -- what the env can show (evaluation, traces, rendering) --------------------------------
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        """Physics quantities of one env's state ({field: array}, e.g. MuJoCo's qpos [nq] and qvel
+        [nv]) that evaluation records per step; {} for an env with none."""
+        return {}
+
+    def physics_batch(self, state: EnvState) -> dict[str, jax.Array]:
+        """`physics` of N envs ({field: [N, ...]})."""
+        return jax.vmap(self.physics)(state)
+
+    @property
+    def render_spec(self) -> RenderSpec:
+        """How evaluation episodes of this env are drawn (`RenderSpec`); the option timeline here."""
+        return RenderSpec()
+
     # env-specific per-step values the rollout logs (`StepLog.info`) and their per-update metrics
     log_info_keys: tuple[str, ...] = ()
 
@@ -152,6 +211,13 @@ class Wrapper(Env):
 
     def begin_rollout(self, state: EnvState) -> EnvState:
         return self.env.begin_rollout(state)
+
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        return self.env.physics(state)
+
+    @property
+    def render_spec(self) -> RenderSpec:
+        return self.env.render_spec
 
     # step_and_reset: `Env`'s two calls (right for any wrapper); a wrapper whose step and reset
     # are its inner env's plus its own bookkeeping passes the pair through, adding to `ends` the
@@ -201,8 +267,8 @@ class AutoReset(Wrapper):
     that was taken; `obs`, `inner` and the inner wrappers' info belong to the new episode.
 
     pooled=True: the per-step reset is replaced by one fresh reset state per env drawn in
-    `begin_rollout` (so once per rollout instead of once per step; on MJX Walker2d the per-step reset
-    costs ~21 % of raw stepping throughput on a CPU, `experiments/bench/autoreset.py`). Every episode still
+    `begin_rollout` (so once per rollout instead of once per step; `experiments/bench/autoreset.py`
+    measures what the per-step reset costs). Every episode still
     starts from a fresh random state, except that two episodes of one env that both *start* inside
     the same rollout share their initial state (rollouts shorter than the episodes: never).
     """

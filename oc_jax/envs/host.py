@@ -266,9 +266,12 @@ class SeededEpisodes(gymnasium.Wrapper):
 
     def probe(self) -> dict[str, np.ndarray]:
         """What evaluation records of the current state besides the observation: for PyFlyt the
-        drone position [3] and the waypoints of the running episode as it started [K, 3]; {}
-        for other envs."""
+        drone position [3] and the waypoints of the running episode as it started [K, 3]; for
+        gymnasium's MuJoCo envs qpos [nq] and qvel [nv]; {} for other envs."""
         u = self.env.unwrapped
+        data = getattr(u, "data", None)
+        if hasattr(data, "qpos") and hasattr(data, "qvel") and hasattr(u, "model"):
+            return {"qpos": np.array(data.qpos, np.float32), "qvel": np.array(data.qvel, np.float32)}
         if not (hasattr(u, "waypoints") and hasattr(getattr(u, "env", None), "state")):
             return {}
         return {"position": np.array(u.env.state(0)[-1], np.float32),
@@ -449,7 +452,7 @@ class HostVecEnv:
                         ep_info)
 
     def probe(self) -> dict[str, np.ndarray]:
-        """`SeededEpisodes.probe` of every env, stacked: {key: [N, ...]} ({} for non-PyFlyt envs)."""
+        """`SeededEpisodes.probe` of every env, stacked: {key: [N, ...]} ({}: nothing to probe)."""
         out = self._vec.call("probe")
         return {k: np.stack([o[k] for o in out]) for k in out[0]} if out and out[0] else {}
 

@@ -82,6 +82,13 @@ class HostEnv(Env):
     def step(self, state: EnvState, action: jax.Array) -> EnvState:
         raise TypeError("HostEnv is a batch of envs: use step_batch")
 
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        raise TypeError("HostEnv is a batch of envs: use physics_batch")
+
+    def physics_batch(self, state: EnvState) -> dict[str, jax.Array]:
+        """The pool's probe of the states the envs continue from ({} unless `probe=True`)."""
+        return dict(state.inner)
+
     # -- the callbacks' host side (numpy) ------------------------------------------------------
     def _probe_now(self, reset: bool = False) -> dict[str, np.ndarray]:
         if reset:  # the probe's shapes need a reset pool (PyFlyt builds its simulator there)

@@ -17,7 +17,7 @@ import warnings
 import jax
 import jax.numpy as jnp
 
-from oc_jax.envs.base import Env, EnvState, initial_state
+from oc_jax.envs.base import Env, EnvState, RenderSpec, initial_state
 from oc_jax.quiet import install_import_filter
 
 install_import_filter()  # MJX's 'Failed to import warp' lines on a CPU (oc_jax/quiet.py): the Python API too
@@ -37,6 +37,31 @@ BRAX_ENVS: dict[str, tuple[int, int]] = {
     "reacher": (11, 2),
     "pusher": (23, 7),
 }
+
+# What evaluation shows of a port beyond its model (`render_spec`): camera and named quantities.
+# walker2d: torso_height is the torso body's world z (brax's healthy range is 0.8-2.0 m); qpos[1]
+# (rootz) is relative to its 1.25 m start
+_SHOWN: dict[str, dict] = {
+    "walker2d": {"camera": (("track_body", 1), ("distance", 4.0), ("elevation", -18.0),
+                            ("azimuth", 90.0)),
+                 "quantities": (("torso_x", "qpos", 0), ("torso_height", "body_z", 1),
+                                ("torso_angle", "qpos", 2), ("forward_velocity", "qvel", 0)),
+                 "panels": ("torso_height", "forward_velocity")},
+    "inverted_pendulum": {"camera": (("lookat", (0.0, 0.0, 0.2)), ("distance", 2.4),
+                                     ("elevation", -10.0), ("azimuth", 90.0)),
+                          "quantities": (("cart_position", "qpos", 0), ("pole_angle", "qpos", 1)),
+                          "panels": ("pole_angle", "cart_position")},
+}
+
+
+def render_spec(name: str) -> RenderSpec:
+    """What evaluation shows of brax's port `name`: frames of its `sys.mj_model` (the port is built
+    when drawn) at the recorded qpos, its camera (the model's framing where none is set)."""
+    def model() -> tuple:
+        env = BraxMJXEnv(name).brax_env
+        return env.sys.mj_model, float(env.dt)
+
+    return RenderSpec("mujoco", model, **_SHOWN.get(name, {}))
 
 
 class BraxMJXEnv(Env):
@@ -60,6 +85,15 @@ class BraxMJXEnv(Env):
                              reward=jnp.asarray(s.reward, jnp.float32),
                              terminated=jnp.asarray(s.done).astype(bool),  # brax: done is 0.0 / 1.0
                              truncated=jnp.zeros((), bool))
+
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        """qpos, qvel and the bodies' world heights body_z [nbody] of the mjx.Data."""
+        ps = state.inner.pipeline_state
+        return {"qpos": ps.qpos, "qvel": ps.qvel, "body_z": ps.xpos[..., 2]}
+
+    @property
+    def render_spec(self) -> RenderSpec:
+        return render_spec(self.name)
 
     @property
     def observation_size(self) -> int:

@@ -21,9 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from oc_jax.envs.base import Env, EnvState, initial_state
+from oc_jax.envs.base import Env, EnvState, RenderSpec, initial_state
 from oc_jax.envs.native import reset_noise
-from oc_jax.envs.tasks import TASK_SIZES, Task, bound, load_model
+from oc_jax.envs.tasks import TASK_SIZES, Task, bound, load_model, render_spec
 from oc_jax.quiet import install_import_filter
 
 install_import_filter()  # MJX's 'Failed to import warp' lines on a CPU (oc_jax/quiet.py): the Python API too
@@ -91,6 +91,14 @@ class MJXTaskEnv(Env):
         obs = self.observe(q).astype(jnp.float32)
         return state.replace(inner=d, obs=obs, final_obs=obs, reward=reward.astype(jnp.float32),
                              terminated=terminated, truncated=jnp.zeros((), bool))
+
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        """qpos [nq], qvel [nv] of the mjx.Data."""
+        return {"qpos": state.inner.qpos, "qvel": state.inner.qvel}
+
+    @property
+    def render_spec(self) -> RenderSpec:
+        return render_spec(self.task)  # the task's, as on the C engine
 
     @property
     def observation_size(self) -> int:

@@ -52,8 +52,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from oc_jax.envs.base import Env, EnvState, initial_state
-from oc_jax.envs.tasks import Task, bound, load_model
+from oc_jax.envs.base import Env, EnvState, RenderSpec, initial_state
+from oc_jax.envs.tasks import Task, bound, load_model, render_spec
 
 
 def _f64_to_u32(x: np.ndarray) -> np.ndarray:
@@ -425,6 +425,25 @@ class NativeEnv(Env):
                  jnp.reshape(jnp.asarray(ends, bool), (1,))),
             step_layout + reset_layout)
         return self._stepped(state, *out), initial_state(inner, obs)
+
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        """qpos [nq], qvel [nv] (float32) of the carried float64 state, read in one callback per
+        batch (evaluation only: training never calls it)."""
+        m = self.engine.m
+
+        def read(inner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            qpos, qvel = self.engine.qpos_qvel(inner)
+            return qpos.astype(np.float32), qvel.astype(np.float32)
+
+        lead = state.inner.shape[:-1]
+        shapes = (jax.ShapeDtypeStruct(lead + (m.nq,), jnp.float32),
+                  jax.ShapeDtypeStruct(lead + (m.nv,), jnp.float32))
+        qpos, qvel = jax.pure_callback(read, shapes, state.inner, vmap_method="broadcast_all")
+        return {"qpos": qpos, "qvel": qvel}
+
+    @property
+    def render_spec(self) -> RenderSpec:
+        return render_spec(self.task)
 
     @property
     def observation_size(self) -> int:

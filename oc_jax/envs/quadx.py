@@ -56,7 +56,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from oc_jax.envs.base import Env, EnvState, initial_state
+from oc_jax.envs.base import Env, EnvState, RenderSpec, initial_state
 
 # --- cf2x parameters (PyFlyt/models/vehicles/cf2x/cf2x.yaml and cf2x.urdf) -------------------------
 MASS = 0.027
@@ -105,6 +105,11 @@ START_Z = 1.0
 ACTION_LOW = (-math.pi, -math.pi, -math.pi, 0.0)
 ACTION_HIGH = (math.pi, math.pi, math.pi, 0.8)
 OBS_SIZE = 21 + 3 * CONTEXT
+# What evaluation shows of a QuadX-Waypoints episode (the twin, and PyFlyt's env through the host
+# pool's probe): the drone's 3-D path with the episode's waypoints
+RENDER_SPEC = RenderSpec("trajectory", quantities=(("x", "position", 0), ("y", "position", 1),
+                                                  ("z", "position", 2)),
+                         panels=("z",), per_episode=("targets",))
 
 
 @struct.dataclass
@@ -415,6 +420,16 @@ class QuadXWaypoints(Env):
                        step_count=jnp.zeros((), jnp.int32), collision=false, out_of_bounds=false, rng=rng)
         s = s.replace(distance=self._distance(s))  # compute_state at the end of end_reset
         return initial_state(s, observe(s).astype(jnp.float32))
+
+    def physics(self, state: EnvState) -> dict[str, jax.Array]:
+        """The drone's position [3] and the episode's waypoints [4, 3], as the host pool's probe of
+        PyFlyt's env records them."""
+        return {"position": state.inner.drone.pos.astype(jnp.float32),
+                "targets": state.inner.targets.astype(jnp.float32)}
+
+    @property
+    def render_spec(self) -> RenderSpec:
+        return RENDER_SPEC
 
     def reset(self, rng: jax.Array) -> EnvState:
         k_targets, k_noise = jax.random.split(rng)

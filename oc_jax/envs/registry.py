@@ -17,10 +17,12 @@ stepped by oc_jax/envs/host.py instead and are not built here. An unknown name i
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import jax
 
-from oc_jax.envs.base import Env, wrap
+from oc_jax.envs import mjx, quadx, tasks
+from oc_jax.envs.base import Env, RenderSpec, wrap
 from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
 from oc_jax.envs.mjx_task import MJXTaskEnv
 from oc_jax.envs.native import NativeEnv
@@ -169,3 +171,47 @@ def make_env(name: str, episode_length: int = 1000, reset_pool: bool = False,
     engine = resolve_physics(name, physics)
     env = _task(name, engine) if name in TASKS else _REGISTRY[name]()
     return wrap(env, episode_length, reset_pool)
+
+
+def _gym_mujoco(gym_id: str) -> bool:
+    """Whether gymnasium registers `gym_id` as one of its MuJoCo envs (its entry point), without
+    building it; False for an unknown id."""
+    import gymnasium  # start-up: gymnasium, host envs only
+
+    try:
+        entry = gymnasium.spec(gym_id).entry_point
+    except Exception:  # noqa: BLE001  (gymnasium raises several kinds for unknown / old ids)
+        return False
+    return isinstance(entry, str) and entry.startswith("gymnasium.envs.mujoco")
+
+
+def _gym_model(gym_id: str) -> tuple[Any, float]:
+    """(MjModel, seconds per env step) of gymnasium's MuJoCo env `gym_id` (built, read, closed)."""
+    import gymnasium  # start-up: gymnasium, host envs only
+
+    env = gymnasium.make(gym_id)
+    try:
+        u = env.unwrapped
+        return u.model, float(u.dt)
+    finally:
+        env.close()
+
+
+def render_spec(name: str) -> RenderSpec:
+    """What evaluation shows of env `name` (`base.RenderSpec`), without building the env: a v5 task's
+    own spec on either engine (also for `gym:<its id>` on the host, the same model), a brax port's,
+    the QuadX twin's (also for `pyflyt:<id>`); gymnasium's other MuJoCo envs their model with qpos
+    recorded by the host pool; the option timeline for the rest (probes, classic control)."""
+    if name in TASKS:
+        return tasks.render_spec(TASKS[name])
+    if name in BRAX_ENVS:
+        return mjx.render_spec(name)
+    if name == "quadx_waypoints" or (is_host_env(name) and name.startswith("pyflyt:")):
+        return quadx.RENDER_SPEC
+    if is_host_env(name) and name.startswith("gym:"):
+        gym_id = name.split(":", 1)[1]
+        if gym_id in TASKS:
+            return tasks.render_spec(TASKS[gym_id])
+        if _gym_mujoco(gym_id):
+            return RenderSpec("mujoco", lambda: _gym_model(gym_id))
+    return RenderSpec()

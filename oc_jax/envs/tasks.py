@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from oc_jax.envs.base import RenderSpec
+
 Q = dict[str, Any]
 
 # Data fields every task reads (the rest are listed per task in `Task.reads`).
@@ -53,6 +55,11 @@ class Task:
     track_size: int = 1
     rne_post: bool = False  # gymnasium's mj_rnePostConstraint after mj_step matters (cfrc_ext read)
     consts: tuple[tuple[str, Any], ...] = ()  # model constants a function reads (set by `bind`)
+    # what evaluation shows of it (`render_spec`, the same on both engines): the camera, the named
+    # quantities of trace.csv (name, field, index) and the two the option timeline plots
+    camera: tuple[tuple[str, Any], ...] = ()
+    quantities: tuple[tuple[str, str, int], ...] = ()
+    panels: tuple[str, ...] = ()
 
     @property
     def fields(self) -> tuple[str, ...]:
@@ -204,18 +211,53 @@ def _humanoid_reward(q: Q, before: Any, ctrl: Any, dt: float, xp: Any,
     return reward, ~healthy
 
 
+# --- what evaluation shows ---------------------------------------------------------------------------
+_PENDULUM_CAMERA = (("lookat", (0.0, 0.0, 0.2)), ("distance", 2.4), ("elevation", -10.0),
+                    ("azimuth", 90.0))
+
+
+def _tracking(distance: float) -> tuple[tuple[str, Any], ...]:
+    """A camera tracking the main body (body 1) from the side."""
+    return (("track_body", 1), ("distance", distance), ("elevation", -18.0), ("azimuth", 90.0))
+
+
+# 2-D walkers: qpos = (rootx, rootz, rooty, joints...); the root's z is the torso's world height
+_PLANAR = (("torso_x", "qpos", 0), ("torso_height", "qpos", 1), ("torso_angle", "qpos", 2),
+           ("forward_velocity", "qvel", 0))
+# free-joint bodies: qpos = (x, y, z, quaternion, joints...)
+_FREE = (("torso_x", "qpos", 0), ("torso_y", "qpos", 1), ("torso_height", "qpos", 2),
+         ("forward_velocity", "qvel", 0))
+_WALK_PANELS = ("torso_height", "forward_velocity")
+
 TASKS: dict[str, Task] = {t.id: t for t in (
     Task("InvertedPendulum-v5", "inverted_pendulum.xml", 2, 0.01, "uniform", _pendulum_obs,
-         _x0, _pendulum_reward),
-    Task("Walker2d-v5", "walker2d_v5.xml", 4, 5e-3, "uniform", _walker_obs, _x0, _walker_reward),
-    Task("Hopper-v5", "hopper.xml", 4, 5e-3, "uniform", _walker_obs, _x0, _hopper_reward),
-    Task("HalfCheetah-v5", "half_cheetah.xml", 5, 0.1, "normal", _cheetah_obs, _x0, _cheetah_reward),
+         _x0, _pendulum_reward, camera=_PENDULUM_CAMERA,
+         quantities=(("cart_position", "qpos", 0), ("pole_angle", "qpos", 1)),
+         panels=("pole_angle", "cart_position")),
+    Task("Walker2d-v5", "walker2d_v5.xml", 4, 5e-3, "uniform", _walker_obs, _x0, _walker_reward,
+         camera=_tracking(4.0), quantities=_PLANAR, panels=_WALK_PANELS),
+    Task("Hopper-v5", "hopper.xml", 4, 5e-3, "uniform", _walker_obs, _x0, _hopper_reward,
+         camera=_tracking(4.0), quantities=_PLANAR, panels=_WALK_PANELS),
+    Task("HalfCheetah-v5", "half_cheetah.xml", 5, 0.1, "normal", _cheetah_obs, _x0, _cheetah_reward,
+         camera=_tracking(5.0), quantities=_PLANAR, panels=("torso_angle", "forward_velocity")),
     Task("Ant-v5", "ant.xml", 5, 0.1, "normal", _ant_obs, _ant_track, _ant_reward,
-         reads=("cfrc_ext", "xpos"), track_size=2, rne_post=True),
+         reads=("cfrc_ext", "xpos"), track_size=2, rne_post=True, camera=_tracking(6.0),
+         quantities=_FREE, panels=_WALK_PANELS),
     Task("Humanoid-v5", "humanoid.xml", 5, 0.01, "uniform", _humanoid_obs, _humanoid_track,
          _humanoid_reward, reads=("cfrc_ext", "xipos", "cinert", "cvel", "qfrc_actuator"),
-         track_size=2, rne_post=True, consts=(("body_mass", None),)),
+         track_size=2, rne_post=True, consts=(("body_mass", None),), camera=_tracking(5.0),
+         quantities=_FREE, panels=_WALK_PANELS),
 )}
+
+
+def render_spec(task: Task) -> RenderSpec:
+    """What evaluation shows of `task`, on either engine: frames of its Gymnasium model (loaded when
+    drawn) at the recorded qpos, its camera, its named quantities."""
+    def model() -> tuple[Any, float]:
+        m = load_model(task)
+        return m, float(m.opt.timestep * task.frame_skip)
+
+    return RenderSpec("mujoco", model, task.camera, task.quantities, task.panels)
 
 # (observation size, action size) of each task, as data so that listing envs loads no model;
 # tests/test_tasks.py checks them against the models.

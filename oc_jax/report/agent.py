@@ -82,16 +82,17 @@ def load_host_agent(run_dir: Path, config: Config) -> Agent:
                  meta)
 
 
-def with_env(agent: Agent, env: str) -> Agent:
+def with_env(agent: Agent, env: str, physics: str = "auto") -> Agent:
     """The same agent acting in another env with the same observation and action sizes (`oc-jax eval
     --env`): e.g. a policy trained on the `quadx_waypoints` twin evaluated in the real
-    `pyflyt:QuadX-Waypoints-v4` through the host pool, or the reverse."""
+    `pyflyt:QuadX-Waypoints-v4` through the host pool, or the reverse; or in its own env on another
+    physics engine (`oc-jax eval --physics`: a C-engine run on MJX)."""
     from oc_jax.envs.host import HostEnvError, HostVecEnv  # start-up: gymnasium, host envs only
 
     if not (env in known_envs() or is_host_env(env)):
         raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "
                         f"{' / '.join(p + '<id>' for p in HOST_PREFIXES)}")
-    config = agent.config.replace(env=env, physics="auto")  # the target's default engine
+    config = agent.config.replace(env=env, physics=physics)
     if is_host_env(env):
         try:
             probe = HostVecEnv(env, 1, config.episode_length)

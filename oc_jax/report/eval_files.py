@@ -6,9 +6,10 @@ it is an evaluation folder this project wrote):
 
 * ``returns.csv``  -- episode, return, length;
 * ``trace.csv``    -- episode, step, option, beta (beta_{w_t}(s_{t+1})), option_terminated, reward,
-                      done, and per env a few state quantities of s_t (`STATE_QUANTITIES`);
-* ``physics.npz``  -- MJX envs: qpos [T, E, nq], qvel [T, E, nv], body world heights body_z
-                      [T, E, nbody] of s_t and the valid mask [T, E]; PyFlyt: position, targets;
+                      done, and the env's named state quantities of s_t (`RenderSpec.quantities`);
+* ``physics.npz``  -- the env's `physics` of s_t [T, E, ...] (MuJoCo envs: qpos [T, E, nq], qvel
+                      [T, E, nv]; brax's ports also body world heights body_z; QuadX: position
+                      and the waypoints `targets` [E, K, 3]) and the valid mask [T, E];
 * ``eval.json``    -- what was evaluated (agent seed, checkpoint, seed, mode) and the return and
                       option statistics (oc_jax/core/analysis.py) over the evaluation.
 
@@ -26,18 +27,9 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from oc_jax.core.analysis import option_stats
+from oc_jax.envs.registry import render_spec
 from oc_jax.report.agent import Agent
 from oc_jax.run.folders import open_output, save_npz, write_text
-
-# Named state quantities of s_t written to trace.csv per MJX env: name -> (field, index).
-STATE_QUANTITIES: dict[str, dict[str, tuple[str, int]]] = {
-    "inverted_pendulum": {"cart_position": ("qpos", 0), "pole_angle": ("qpos", 1)},
-    # walker2d: torso_height is the torso body's world z (brax's healthy range is 0.8-2.0 m);
-    # qpos[1] (rootz) is relative to its 1.25 m start
-    "walker2d": {"torso_x": ("qpos", 0), "torso_height": ("body_z", 1), "torso_angle": ("qpos", 2),
-                 "forward_velocity": ("qvel", 0)},
-    "pyflyt:": {"x": ("position", 0), "y": ("position", 1), "z": ("position", 2)},  # any PyFlyt env
-}
 
 
 class EvalTrace(NamedTuple):
@@ -55,8 +47,8 @@ class EvalTrace(NamedTuple):
     valid: np.ndarray  # bool: step t belongs to the env's first episode
     episode_return: np.ndarray  # [E]
     episode_length: np.ndarray  # [E]
-    physics: dict[str, np.ndarray]  # MJX: qpos [T, E, nq], qvel [T, E, nv] of s_t; PyFlyt:
-    #                                 position [T, E, 3] of s_t, targets [E, K, 3]; else empty
+    physics: dict[str, np.ndarray]  # the env's physics of s_t, e.g. MuJoCo: qpos [T, E, nq], qvel
+    #                                 [T, E, nv]; QuadX: position [T, E, 3], targets [E, K, 3]
 
 
 def trace_stats(trace: EvalTrace) -> dict[str, Any]:
@@ -75,16 +67,15 @@ def _json(x: np.ndarray) -> Any:
 
 
 def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
-    """The named state quantities of s_t for trace.csv ({} for non-MJX envs)."""
-    if not trace.physics:
-        return {}
-    table = STATE_QUANTITIES.get(env_name) or STATE_QUANTITIES.get(env_name.split(":")[0] + ":", {})
-    return {name: trace.physics[field][..., i] for name, (field, i) in table.items()
-            if field in trace.physics}
+    """The named state quantities of s_t for trace.csv: the env's render spec's `quantities` whose
+    physics field the evaluation recorded ({} for envs without any)."""
+    spec = render_spec(env_name)
+    return {name: trace.physics[field][..., i] for name, field, i in spec.quantities
+            if field in trace.physics and field not in spec.per_episode}
 
 
 def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
-    """Write returns.csv, trace.csv, physics.npz (MJX) and eval.json into `out` (already prepared)."""
+    """Write returns.csv, trace.csv, physics.npz (if any) and eval.json into `out` (prepared)."""
     with open_output(out / "returns.csv", newline="") as f:
         w = csv.writer(f)
         w.writerow(["episode", "return", "length"])

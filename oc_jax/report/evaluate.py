@@ -6,12 +6,17 @@ Every env plays through `oc_jax.core.rollout.rollout` -- the training rollout's 
 * device envs (`evaluate`): `make_evaluate` builds one jittable program that plays `episodes`
   episodes in parallel (one per env, `episode_length` steps, so every env finishes exactly one
   episode; steps after an env's episode ended are masked out). Each step is
-  `rollout(..., length=1)`; between steps the program records the physics state s_t (MJX envs:
-  qpos, qvel) for the trace, the plots and the video.
+  `rollout(..., length=1)`; between steps the program records the env's `physics` of s_t (MuJoCo
+  envs on either engine: qpos, qvel; the QuadX twin: the drone position and the waypoints) for the
+  trace, the plots and the video.
 * host envs (`evaluate_host`; gym:, pyflyt:): one env of the host pool (oc_jax/envs/host_env.py)
   plays the episodes one after another. The compiled program runs `HOST_CHUNK` steps of the same
-  per-step rollout at a time until `episodes` episodes ended; the pool's `probe` records PyFlyt's
-  drone position of s_t and each episode's waypoints.
+  per-step rollout at a time until `episodes` episodes ended; the pool's `probe` records the same
+  of s_t (gymnasium's MuJoCo envs: qpos, qvel; PyFlyt: the drone position and each episode's
+  waypoints).
+
+Fields the env's render spec lists as `per_episode` (waypoints) are kept once per episode, as it
+started.
 
 The agent acts on observations normalised with its saved statistics (when `normalize_obs` is on),
 as at the end of training. `--deterministic` is the same step with the Gaussian's sigma set to 0
@@ -31,28 +36,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from oc_jax.core.config import FIELD_KINDS, ConfigError, HParams, to_dict
+from oc_jax.core.config import FIELD_KINDS, Config, ConfigError, HParams, to_dict
 from oc_jax.core.networks import OptionCriticNets
 from oc_jax.core.normalize import NormState, normalize_obs
 from oc_jax.core.rollout import ActorState, rollout
 from oc_jax.core.selection import choose_option, option_probs, take
 from oc_jax.envs.base import Env
+from oc_jax.envs.registry import is_host_env, render_spec, resolve_physics
 from oc_jax.report.agent import Agent, EvalError, load_agent, with_env
 from oc_jax.report.eval_files import EvalTrace, write_eval
 from oc_jax.report.params import deterministic_params
 from oc_jax.run.folders import EVAL_DIR, check_replaceable, staged_folder
 
 HOST_CHUNK = 100  # host evaluation: env steps per compiled call
-
-
-def _physics(inner: Any) -> dict[str, jax.Array]:
-    """What the trace records of s_t: MJX's qpos, qvel, body heights; a host pool's probe."""
-    if isinstance(inner, dict):  # HostEnv(probe=True): PyFlyt position / targets, or {}
-        return inner
-    ps = getattr(inner, "pipeline_state", None)  # brax State on MJX: mjx.Data
-    if ps is None:
-        return {}
-    return {"qpos": ps.qpos, "qvel": ps.qvel, "body_z": ps.xpos[..., 2]}  # body_z: world heights
 
 
 def eval_start(env: Env, nets: OptionCriticNets, n: int):
@@ -75,7 +71,7 @@ def eval_steps(env: Env, nets: OptionCriticNets):
     physics {k: [S, N, ...]} of s_t)): S steps of `rollout(..., length=1)`, statistics frozen."""
     def steps(actor: ActorState, params: dict, hp: HParams, keys: jax.Array):
         def step(actor, key):
-            phys = _physics(actor.env_state.inner)  # s_t
+            phys = env.physics_batch(actor.env_state)  # s_t
             actor, tr, log = rollout(env, nets, params, hp, actor, key, 1, learn_stats=False)
             return actor, (jax.tree.map(lambda x: x[0], (tr, log)), phys)
 
@@ -142,6 +138,8 @@ def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
     tr, log, phys = run(params, agent.norm, hp, jax.random.PRNGKey(seed))
     probs = option_probs(agent.nets, params, tr.next_obs, tr.next_q, hp.epsilon, agent.nets.active(hp))
     tr, log, phys, probs = jax.device_get((tr, log, phys, probs))
+    per_episode = render_spec(agent.config.env).per_episode  # as each episode started: [E, ...]
+    phys = {k: (v[0] if k in per_episode else v) for k, v in phys.items()}
     done = np.asarray(log.done)
     valid = (np.cumsum(done, axis=0) - done) == 0  # up to and including the first episode end
     first_end = np.argmax(done, axis=0)  # every env ends by episode_length (TimeLimit)
@@ -233,10 +231,9 @@ def _episodes_trace(agent: Agent, params: dict, hp: HParams, tr: Any, log: Any,
     probs = np.asarray(option_probs(agent.nets, params, jnp.asarray(pad(np.asarray(tr.next_obs))),
                                     jnp.asarray(pad(np.asarray(tr.next_q))), hp.epsilon,
                                     agent.nets.active(hp)))
-    physics = {}
-    if "position" in phys:
-        physics["position"] = pad(np.asarray(phys["position"]))
-        physics["targets"] = np.stack([np.asarray(phys["targets"])[a] for a, _ in spans])
+    per_episode = render_spec(agent.config.env).per_episode  # as each episode started: [E, ...]
+    physics = {k: (np.stack([np.asarray(v)[a] for a, _ in spans]) if k in per_episode
+                   else pad(np.asarray(v))) for k, v in phys.items()}
     return EvalTrace(
         option=option, beta=np.take_along_axis(next_beta, option[..., None], -1)[..., 0],
         next_beta=next_beta, option_probs=probs,
@@ -249,11 +246,18 @@ def _episodes_trace(agent: Agent, params: dict, hp: HParams, tr: Any, log: Any,
                                 np.int32), physics=physics)
 
 
+def engine_of(config: Config) -> str | None:
+    """The physics engine an agent's env runs on ("native", "mjx"; None: no choice of engine)."""
+    return None if is_host_env(config.env) else resolve_physics(config.env, config.physics)
+
+
 def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = False, seed: int = 0,
              agent_seed: int | None = None, out: str | Path | None = None,
-             overwrite: bool = False, env: str | None = None) -> dict[str, Any]:
+             overwrite: bool = False, env: str | None = None,
+             physics: str | None = None) -> dict[str, Any]:
     """`oc-jax eval`: load, evaluate, write (into RUN_DIR/eval unless `out`); -> eval.json's dict.
-    `env`: evaluate in this env instead of the trained one (`with_env`)."""
+    `env`: evaluate in this env instead of the trained one; `physics`: on this engine (default:
+    the run's for its own env, auto for another; `with_env`)."""
     _check_episodes(episodes)
     out_dir = Path(out) if out is not None else Path(run_dir) / EVAL_DIR
     if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):  # before the slow part
@@ -266,13 +270,17 @@ def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = Fals
     except ConfigError as e:
         raise EvalError(f"run '{run_dir}': {e}") from None
     trained_env = agent.config.env
-    if env is not None and env != trained_env:
-        agent = with_env(agent, env)
+    if (env is not None and env != trained_env) or (physics is not None
+                                                     and physics != agent.config.physics):
+        target = trained_env if env is None else env
+        default = agent.config.physics if target == trained_env else "auto"
+        agent = with_env(agent, target, default if physics is None else physics)
     trace = evaluate(agent, episodes, deterministic, seed)
     # written into a marked temporary sibling, then swapped in whole (folders.staged_folder)
     with staged_folder(out_dir, "eval", overwrite, "evaluation folder", EvalError) as tmp:
         summary = write_eval(agent, trace, tmp, {"run_dir": str(run_dir), "seed": seed,
                                                  "deterministic": deterministic,
-                                                 "trained_env": trained_env})
+                                                 "trained_env": trained_env,
+                                                 "physics": engine_of(agent.config)})
     summary["out_dir"] = str(out_dir)
     return summary

@@ -35,16 +35,12 @@ import numpy as np
 import yaml
 
 from oc_jax.core.analysis import COLLAPSE_USAGE, duration_bin_labels, option_segments
+from oc_jax.envs.registry import render_spec
 from oc_jax.report.agent import EvalError
 from oc_jax.report.eval_files import read_trace
 from oc_jax.run import folders
 from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, open_folder
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
-
-# State quantities plotted per env (columns of trace.csv, see oc_jax/report/eval_files.py STATE_QUANTITIES).
-STATE_PANELS = {"walker2d": ("torso_height", "forward_velocity"),
-                "inverted_pendulum": ("pole_angle", "cart_position"),
-                "pyflyt:QuadX-Waypoints-v4": ("z",)}
 
 
 def _plt():
@@ -102,7 +98,7 @@ def plot_timeline(trace: dict[str, np.ndarray], episode: int, num_options: int, 
     ep = _episode(trace, episode)
     t, opt = ep["step"], ep["option"]
     colors = option_colors(num_options)
-    states = [k for k in STATE_PANELS.get(env, ()) if k in ep]
+    states = [k for k in render_spec(env).panels if k in ep]  # the env's (trace.csv columns)
     fig, axes = plt.subplots(2 + len(states), 1, figsize=(9, 2.2 * (2 + len(states))), sharex=True,
                              gridspec_kw={"height_ratios": [0.6, 1.2] + [1.2] * len(states)})
     ax = axes[0]
@@ -334,7 +330,7 @@ def _plot_options(run_dir: Path, out: Path, cfg: dict[str, Any], eval_dir: str |
         agent_seed = info.get("agent_seed")
         try:
             written.append(plot_timeline(
-                trace, episode, n_opt, env, out / "option_timeline.png",
+                trace, episode, n_opt, info.get("env", env), out / "option_timeline.png",
                 f"{env}, {n_opt} options: eval episode {episode} ({mode}), return "
                 f"{info['returns'][episode]:.1f}" if episode < len(info["returns"]) else ""))
         except ValueError as e:

@@ -1,9 +1,11 @@
 """Video of an evaluation episode with MuJoCo's renderer, the active option drawn on every frame.
 
-`render_episode(run_dir, eval_dir, episode)` replays the recorded physics states (physics.npz of an
-`oc-jax eval`) through `mujoco.Renderer` on the MJX env's own `mj_model`, draws a bar in the active
-option's colour with "option w  beta=..  t=.." on each frame (pillow), and writes a GIF (pillow,
-already a matplotlib dependency) or an MP4 (needs the optional imageio-ffmpeg). Frames are
+`render_episode(run_dir, eval_dir, episode)` draws an evaluation episode as the evaluated env's render
+spec says (`oc_jax.envs.base.RenderSpec`, from `registry.render_spec`): for MuJoCo envs (the v5
+tasks on either engine and on the host, brax's ports) it replays the recorded qpos (physics.npz of
+an `oc-jax eval`) through `mujoco.Renderer` on the spec's model and camera, draws a bar in the
+active option's colour with "option w  beta=..  t=.." on each frame (pillow), and writes a GIF
+(pillow, already a matplotlib dependency) or an MP4 (needs the optional imageio-ffmpeg). Frames are
 subsampled to at most 25 per second of simulated time, played in real time.
 
 Headless OpenGL: MuJoCo picks its GL backend from `MUJOCO_GL` when it is first imported, so frames
@@ -13,8 +15,9 @@ OSMesa (`disable`, which oc-jax's commands set for themselves when it is unset, 
 So the imports of the parent's work (jax, the agent, the trace files, yaml) sit inside its functions.
 A machine with neither gets a one-line `RenderError` naming the fix; eval and plots do not need GL.
 
-PyFlyt envs have no MuJoCo model: `render_episode` draws the episode's 3-D trajectory coloured by the
-active option, with the waypoints, as a PNG instead (`trajectory_plot`).
+QuadX (the twin and PyFlyt's envs) has no MuJoCo model: the episode's 3-D trajectory coloured by the
+active option, with the waypoints, is drawn as a PNG instead (`trajectory_plot`); envs with nothing
+else to draw (probes, classic control) get the option timeline as a PNG (`timeline_plot`).
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -36,10 +40,6 @@ MAX_FPS = 25.0
 # tab10, as the plots (RGB 0-255)
 COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
           (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
-# Camera per env: tracking a body (walker) or a fixed look-at (pendulum).
-CAMERAS = {"walker2d": {"track_body": 1, "distance": 4.0, "elevation": -18.0, "azimuth": 90.0},
-           "inverted_pendulum": {"lookat": (0.0, 0.0, 0.2), "distance": 2.4, "elevation": -10.0,
-                                 "azimuth": 90.0}}
 GL_FIX = ("install EGL (apt-get install libegl1 libgl1-mesa-dri) or OSMesa (apt-get install "
           "libosmesa6), or set MUJOCO_GL to a working backend; `oc-jax eval` and `oc-jax "
           "plot-options` work without OpenGL")
@@ -89,27 +89,11 @@ def gl_backend() -> str:
                       f"{GL_FIX}")
 
 
-def mj_model_of(env_name: str):
-    """The MuJoCo model behind an MJX env (brax's `sys.mj_model`)."""
-    from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv  # start-up: kept out of the frame child
-    from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
-
-    if env_name not in BRAX_ENVS:
-        raise EvalError(f"env '{env_name}' has no MuJoCo model to render (renderable: "
-                          f"{', '.join(BRAX_ENVS)})")
-    return BraxMJXEnv(env_name).brax_env.sys.mj_model
-
-
-def env_dt(env_name: str) -> float:
-    from oc_jax.envs.mjx import BraxMJXEnv  # start-up: kept out of the frame child
-
-    return float(BraxMJXEnv(env_name).brax_env.dt)
-
-
 def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, out: Path,
-                env_name: str = "", dt: float = 0.04, fps: float | None = None,
+                camera: dict[str, Any] | None = None, dt: float = 0.04, fps: float | None = None,
                 size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
-    """Render qpos [T, nq] with the option overlay into `out` (.gif / .mp4), in a child process."""
+    """Render qpos [T, nq] with the option overlay into `out` (.gif / .mp4), in a child process;
+    `camera`: a render spec's camera settings (`envs.base.RenderSpec`; None: the model's framing)."""
     import mujoco  # start-up: MUJOCO_GL is read at the first import
 
     out = Path(out)
@@ -124,7 +108,7 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
         save_npz(Path(tmp) / "frames.npz", qpos=qpos[idx], option=option[idx], beta=beta[idx],
                  step=idx)
         spec = {"model": str(Path(tmp) / "model.mjb"), "frames": str(Path(tmp) / "frames.npz"),
-                "out": str(part), "fps": fps, "size": list(size), "camera": CAMERAS.get(env_name, {})}
+                "out": str(part), "fps": fps, "size": list(size), "camera": dict(camera or {})}
         r = subprocess.run([sys.executable, "-m", "oc_jax.report.render", json.dumps(spec)],
                            env=_gl_env(backend), capture_output=True, text=True, timeout=1800)
         if r.returncode != 0:
@@ -136,21 +120,35 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
 def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
                    out: str | Path | None = None, fps: float | None = None,
                    size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
-    """`oc-jax render`: a video of evaluation episode `episode` -> the file written."""
+    """`oc-jax render`: evaluation episode `episode` drawn as the evaluated env's render spec says
+    (`registry.render_spec`): a video of MuJoCo frames, a 3-D trajectory, or the option timeline
+    -> the file written."""
     import yaml  # start-up: kept out of the frame child
 
+    from oc_jax.envs.registry import render_spec  # start-up: kept out of the frame child
     from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
     from oc_jax.report.eval_files import read_trace  # start-up: kept out of the frame child
+    from oc_jax.run.preflight import evaluated_env  # start-up: kept out of the frame child
 
     run_dir, eval_dir = Path(run_dir), Path(eval_dir)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
-    env_name = cfg["env"]
-    if env_name.startswith("pyflyt:"):
+    env_name = evaluated_env(eval_dir, cfg["env"])
+    spec = render_spec(env_name)
+    out = Path(out) if out is not None else eval_dir / spec.default_name(episode)
+    if out.suffix.lower() not in spec.suffixes:
+        raise EvalError(f"--out '{out}': env '{env_name}' is drawn as {spec.draw}: use "
+                        f"{' or '.join(spec.suffixes)}")
+    if out.exists():
+        raise EvalError(f"'{out}' already exists: pass another --out")
+    if spec.draw == "trajectory":
         return trajectory_plot(eval_dir, episode, int(cfg["num_options"]), env_name, out)
-    model = mj_model_of(env_name)
+    if spec.draw == "timeline":
+        return timeline_plot(eval_dir, episode, int(cfg["num_options"]), env_name, out)
     if not (eval_dir / "physics.npz").is_file():
         raise EvalError(f"'{eval_dir}' has no physics.npz (re-run oc-jax eval)")
     phys = np.load(eval_dir / "physics.npz")
+    if "qpos" not in phys:
+        raise EvalError(f"'{eval_dir}' recorded no qpos (re-run oc-jax eval)")
     if not 0 <= episode < phys["qpos"].shape[1]:
         raise EvalError(f"--episode {episode}: the evaluation has episodes 0.."
                         f"{phys['qpos'].shape[1] - 1}")
@@ -160,16 +158,28 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
     sel = tr["episode"] == episode
     order = np.argsort(tr["step"][sel])
     option, beta = tr["option"][sel][order], tr["beta"][sel][order]
-    out = Path(out) if out is not None else eval_dir / f"episode{episode}.gif"
-    if out.exists():
-        raise EvalError(f"'{out}' already exists: pass another --out")
-    return render_qpos(model, qpos, option, beta, out, env_name, env_dt(env_name), fps, size,
+    model, dt = spec.model()
+    return render_qpos(model, qpos, option, beta, out, dict(spec.camera), dt, fps, size,
                        max_frames)
 
 
+def timeline_plot(eval_dir: Path, episode: int, num_options: int, env_name: str,
+                  out: Path) -> Path:
+    """Envs with nothing else to draw (probes, classic control): the option timeline of the episode
+    (`oc_jax.report.plots.plot_timeline`) as a PNG."""
+    from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
+    from oc_jax.report.eval_files import read_trace  # start-up: kept out of the frame child
+    from oc_jax.report.plots import plot_timeline  # start-up: kept out of the frame child
+
+    try:
+        return plot_timeline(read_trace(eval_dir), episode, num_options, env_name, out)
+    except ValueError as e:
+        raise EvalError(str(e)) from None
+
+
 def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: str,
-                    out: str | Path | None = None) -> Path:
-    """PyFlyt (no MuJoCo model): the 3-D trajectory of an evaluation episode coloured by the active
+                    out: Path) -> Path:
+    """QuadX (no MuJoCo model): the 3-D trajectory of an evaluation episode coloured by the active
     option, with the waypoints, as a PNG (`oc_jax.report.plots.plot_trajectory_3d`)."""
     from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
     from oc_jax.report.eval_files import read_trace  # start-up: kept out of the frame child
@@ -187,11 +197,9 @@ def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: st
     tr = read_trace(eval_dir)
     sel = tr["episode"] == episode
     option = tr["option"][sel][np.argsort(tr["step"][sel])]
-    out = Path(out) if out is not None else eval_dir / f"episode{episode}_trajectory.png"
-    if out.suffix.lower() not in (".png", ".pdf"):
-        raise EvalError(f"--out '{out}': a PyFlyt episode is drawn as a 3-D plot: use .png or .pdf")
+    targets = phys["targets"][episode] if "targets" in phys else np.zeros((0, 3), np.float32)
     ret = float(tr["reward"][sel].sum())
-    return plot_trajectory_3d(phys["position"][valid, episode], option, phys["targets"][episode],
+    return plot_trajectory_3d(phys["position"][valid, episode], option, targets,
                               num_options, out, f"{env_name}: eval episode {episode}, "
                               f"{int(valid.sum())} steps, return {ret:.1f}")
 

@@ -26,7 +26,13 @@ from oc_jax.core.config import INT32_MAX, Config, ConfigError
 from oc_jax.core.config import load as load_config
 from oc_jax.envs.mjx_task import EngineUnsupported, put_model
 from oc_jax.envs.native import ThreadSettingError, thread_settings
-from oc_jax.envs.registry import UnknownEnvError, is_host_env, resolve_physics
+from oc_jax.envs.registry import (
+    UnknownEnvError,
+    check_physics,
+    is_host_env,
+    render_spec,
+    resolve_physics,
+)
 from oc_jax.envs.tasks import TASKS, ModelError, load_model
 from oc_jax.quiet import IsaSettingError, cpu_isa_setting
 from oc_jax.run import checkpoint
@@ -240,8 +246,6 @@ def check_analysis(args: Any) -> None:
     `args`: the parsed command line (`command`, `run_dir`; eval: `episodes`, `seed`, `agent`,
     `out`, `overwrite`; plot-options / render: `eval_dir`, `episode`; render: `fps`, `size`,
     `max_frames`, `out`)."""
-    from oc_jax.envs.mjx import BRAX_ENVS  # start-up: brax and mujoco load only for these commands
-
     run_dir = Path(args.run_dir)
     config = check_run_dir(run_dir)
     if args.command == "eval":
@@ -251,6 +255,13 @@ def check_analysis(args: Any) -> None:
         if args.agent is not None and args.agent not in seeds:
             raise InputError(f"--agent {args.agent}: must be one of the run's seeds {seeds[0]}..{seeds[-1]}")
         check_identity(run_dir, config)
+        physics = getattr(args, "physics", None)
+        if physics is not None:  # the engine the (target) env is evaluated on runs here
+            try:
+                check_physics(args.env or config.env, physics)
+                check_env(config.replace(env=args.env or config.env, physics=physics))
+            except (UnknownEnvError, ConfigError) as e:
+                raise InputError(f"--physics {physics}: {e}") from None
         check_new_dir(args.out or run_dir / EVAL_DIR, args.overwrite, what="evaluation folder",
                       hint="pass --out for another one or --overwrite", kinds=("eval",))
         return
@@ -276,22 +287,25 @@ def check_analysis(args: Any) -> None:
         check_new_dir(run_dir / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots", what="plots folder",
                       kinds=("plots",))
         return
-    pyflyt = config.env.startswith("pyflyt:")
-    if not pyflyt and config.env not in BRAX_ENVS:
-        raise InputError(f"env '{config.env}' has no MuJoCo model to render (renderable: "
-                         f"{', '.join(BRAX_ENVS)} and pyflyt:<id>)")
+    spec = render_spec(evaluated_env(eval_dir, config.env))  # what the env can show, and how
     if args.fps is not None and not (isinstance(args.fps, (int, float))
                                      and MIN_FPS <= args.fps <= MAX_FPS):
         raise InputError(f"--fps: must be a number in [{MIN_FPS:g}, {MAX_FPS:g}] (got {args.fps!r})")
     check_count(args.size[0], "--size W", 1, 8192)
     check_count(args.size[1], "--size H", 1, 8192)
     check_count(args.max_frames, "--max-frames")
-    default = f"episode{args.episode}_trajectory.png" if pyflyt else f"episode{args.episode}.gif"
-    out = Path(args.out or eval_dir / default)
-    check_new_file(out, (".png", ".pdf") if pyflyt else (".gif", ".mp4"),
-                   overwrite=getattr(args, "overwrite", False))
+    out = Path(args.out or eval_dir / spec.default_name(args.episode))
+    check_new_file(out, spec.suffixes, overwrite=getattr(args, "overwrite", False))
     if args.out and not out.parent.is_dir():
         raise InputError(f"--out '{out}': folder '{out.parent}' does not exist")
     if out.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
         raise InputError(f"--out '{out}': MP4 needs imageio-ffmpeg (pip install imageio imageio-ffmpeg), "
                          "or write a .gif")
+
+
+def evaluated_env(eval_dir: Path, trained: str) -> str:
+    """The env an existing evaluation ran (its eval.json's `env`), else the trained one."""
+    try:
+        return str(json.loads((eval_dir / "eval.json").read_text()).get("env") or trained)
+    except (OSError, ValueError, AttributeError):
+        return trained
