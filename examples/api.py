@@ -18,8 +18,9 @@ import argparse
 import jax
 import jax.numpy as jnp
 
+from oc_jax.core.agent import act_once
 from oc_jax.core.config import load
-from oc_jax.core.normalize import normalize_obs
+from oc_jax.envs import make_env
 from oc_jax.report.agent import load_agent
 from oc_jax.report.evaluate import run_eval
 from oc_jax.report.plots import plot_curve
@@ -34,19 +35,14 @@ class OptionPolicy:
     """
 
     def __init__(self, run_dir: str, seed: int | None = None):
-        self.agent = agent = load_agent(run_dir, seed)
-        hp = agent.config.hparams()
-        nets, params, norm = agent.nets, agent.params, agent.norm
+        self.saved = saved = load_agent(run_dir, seed)  # no env built, nothing compiled
+        hp = saved.config.hparams()
 
         @jax.jit
         def step(obs: jax.Array, option: jax.Array, rng: jax.Array) -> tuple[jax.Array, jax.Array]:
-            x = normalize_obs(norm, obs, hp)[None]  # [1, D], as the agent saw it in training
-            ends = jax.random.uniform(rng) < nets.beta(params, x)[0, jnp.maximum(option, 0)]
-            greedy = (jnp.argmax(nets.option_logits(params, x)[0]) if nets.selector is not None
-                      else jnp.argmax(nets.q(params, x)[0]))  # greedy pi_Omega (epsilon = 0)
-            option = jnp.where((option < 0) | ends, greedy, option)
-            mean, _ = nets.pi(params, x)  # [1, O, A]: every option's mean action
-            return jnp.clip(mean[0, option], -1.0, 1.0), option
+            # the greedy option (switching where beta fires) and its mean action
+            action, option = act_once(saved.agent, hp, obs[None], option[None], rng)
+            return jnp.clip(action[0], -1.0, 1.0), option[0]
 
         self._step = step
 
@@ -74,7 +70,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"eval: return {ev['return_mean']:.1f} +- {ev['return_std']:.1f} over {ev['episodes']} episodes")
 
     policy = OptionPolicy(a.out)                                        # 3. load, act elsewhere
-    env = policy.agent.env  # or any env with the same observation and action spaces
+    env = make_env(config.env, config.episode_length)  # or any env with the same sizes
     state = jax.jit(env.reset)(jax.random.PRNGKey(1))
     env_step = jax.jit(env.step)
     option, total, rng = -1, 0.0, jax.random.PRNGKey(2)

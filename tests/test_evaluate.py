@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 
 from oc_jax.cli import main
+from oc_jax.core.agent import make_policy
 from oc_jax.core.config import load
-from oc_jax.core.rollout import act
 from oc_jax.report.agent import EvalError, load_agent
 from oc_jax.report.eval_files import read_trace
 from oc_jax.report.evaluate import run_eval
-from oc_jax.report.params import with_zero_std
 from oc_jax.report.plots import plot_timeline
 
 pytestmark = pytest.mark.xdist_group("evaluate")  # one worker: the module's run fixtures run once
@@ -40,7 +39,8 @@ def make_run(out, overrides):
     trainer = make_train(cfg)
     state = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))(seed_keys(0, 2), cfg.hparams())
     checkpoint.save(out, 2, state, {"chunk": 2, "env_steps": 128, "metric_rows": 0,
-                                    "config": to_dict(cfg)})
+                                    "config": to_dict(cfg)},
+                    checkpoint.agent_part(state.params, state.actor.norm))
     rng = np.random.default_rng(0)
     T, N, O, U = 16, 4, 2, 6
     per_update = []
@@ -99,7 +99,7 @@ def test_deterministic_is_reproducible_and_uses_the_mean_action(run_dir, tmp_pat
     agent = load_agent(run_dir)
     obs = jnp.array([[0.0, 0.5], [3.0, 0.1]])
     option = jnp.array([1, 0])
-    action, _ = act(agent.nets, with_zero_std(agent.params), obs, option, jax.random.PRNGKey(0))
+    action, _ = make_policy(agent.nets, True).act(agent.params, obs, option, jax.random.PRNGKey(0))
     mean, _ = agent.nets.pi(agent.params, obs)
     np.testing.assert_array_equal(action, mean[jnp.arange(2), option])
 
@@ -144,10 +144,9 @@ def test_timeline_colours_walker_state_by_option(tmp_path):
 
 
 def test_greedy_selector_picks_the_argmax_option():
-    """--deterministic with the learned softmax policy over options: the argmax option."""
+    """--deterministic (a flag of the policy) with the learned softmax policy over options: the
+    argmax option, and pi_Omega one-hot on it; the stochastic policy samples."""
     from oc_jax.core.networks import networks_for
-    from oc_jax.core.selection import choose_option
-    from oc_jax.report.params import deterministic_params
 
     cfg = load(None, {"env": "probe_counter", "option_policy": "softmax", "num_options": 3,
                       "hidden_sizes": [8]})
@@ -155,11 +154,12 @@ def test_greedy_selector_picks_the_argmax_option():
     params = nets.init(jax.random.PRNGKey(0), 2)
     obs = 3.0 * jax.random.normal(jax.random.PRNGKey(1), (256, 2))
     greedy = jnp.argmax(nets.option_logits(params, obs), -1)
-    g = deterministic_params(params)
-    picked = choose_option(nets, g, obs, nets.q(g, obs), jnp.float32(0.0), jax.random.PRNGKey(2))
+    q, eps = nets.q(params, obs), jnp.float32(0.1)
+    picked = make_policy(nets, True).choose(params, obs, q, eps, jax.random.PRNGKey(2))
     np.testing.assert_array_equal(picked, greedy)
-    sampled = choose_option(nets, params, obs, nets.q(params, obs), jnp.float32(0.0),
-                            jax.random.PRNGKey(2))
+    np.testing.assert_array_equal(make_policy(nets, True).probs(params, obs, q, eps),
+                                  jax.nn.one_hot(greedy, 3))
+    sampled = make_policy(nets).choose(params, obs, q, eps, jax.random.PRNGKey(2))
     assert (sampled != greedy).any()  # the stochastic policy does not always pick it
 
 
@@ -169,17 +169,19 @@ def test_pyflyt_eval_is_reproducible_and_draws_the_trajectory(tmp_path):
     pytest.importorskip("PyFlyt")
     import yaml
 
+    from oc_jax.core.agent import Agent
     from oc_jax.core.config import to_dict
     from oc_jax.core.networks import networks_for
     from oc_jax.core.normalize import init_norm
-    from oc_jax.report.agent import Agent
+    from oc_jax.report.agent import SavedAgent
     from oc_jax.report.eval_files import write_eval
     from oc_jax.report.evaluate import evaluate_host
     from oc_jax.report.render import render_episode
 
     cfg = load("configs/quadx_waypoints.yaml", {"hidden_sizes": [8]})
     nets = networks_for(cfg, 4)
-    agent = Agent(cfg, None, nets, nets.init(jax.random.PRNGKey(0), 27), init_norm(27, 1), 0, {})
+    agent = SavedAgent(cfg, Agent(nets.init(jax.random.PRNGKey(0), 27), init_norm(27, 1), nets), 0,
+                       {})
     a = evaluate_host(agent, episodes=2, seed=3)
     b = evaluate_host(agent, episodes=2, seed=3)
     np.testing.assert_array_equal(a.episode_return, b.episode_return)
@@ -291,10 +293,11 @@ def test_a_gymnasium_mujoco_env_on_the_host_records_and_renders(tmp_path):
     task's quantities, render draws the task's model."""
     import yaml
 
+    from oc_jax.core.agent import Agent
     from oc_jax.core.config import to_dict
     from oc_jax.core.networks import networks_for
     from oc_jax.core.normalize import init_norm
-    from oc_jax.report.agent import Agent
+    from oc_jax.report.agent import SavedAgent
     from oc_jax.report.eval_files import write_eval
     from oc_jax.report.evaluate import evaluate_host
     from oc_jax.report.render import render_episode
@@ -302,7 +305,8 @@ def test_a_gymnasium_mujoco_env_on_the_host_records_and_renders(tmp_path):
     cfg = load(None, {"env": "gym:InvertedPendulum-v5", "hidden_sizes": [8], "episode_length": 20,
                       "num_envs": 1, "horizon": 32, "num_minibatches": 1})
     nets = networks_for(cfg, 1)
-    agent = Agent(cfg, None, nets, nets.init(jax.random.PRNGKey(0), 4), init_norm(4, 1), 0, {})
+    agent = SavedAgent(cfg, Agent(nets.init(jax.random.PRNGKey(0), 4), init_norm(4, 1), nets), 0,
+                       {})
     a = evaluate_host(agent, episodes=2, seed=1)
     assert a.physics["qpos"].shape[1:] == (2, 2)
     run_dir = tmp_path / "run"

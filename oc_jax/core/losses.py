@@ -281,9 +281,7 @@ def option_critic_loss(params: dict, nets: OptionCriticNets, mb: LossInputs,
     """Sum over options of each option's mean PPO, termination and critic loss on its samples
     (+ the softmax policy-over-options loss when there is one)."""
     width = nets.option_width
-    mean, log_std = nets.pi(params, mb.obs)  # [B, O, A], [O, A]
-    opt_mean = jnp.take_along_axis(mean, mb.option[:, None, None], axis=1)[:, 0]  # [B, A]
-    opt_log_std = log_std[mb.option]  # [B, A]
+    opt_mean, opt_log_std = nets.pi_w(params, mb.obs, mb.option)  # [B, A] each
     log_prob = gaussian_log_prob(mb.action, opt_mean, opt_log_std)
     advantage = standardize(mb.advantage, hp.normalize_advantage)
     pg = ppo_clip_loss(log_prob, mb.log_prob, advantage, hp.clip_eps)

@@ -226,6 +226,12 @@ class OptionCriticNets(NamedTuple):
     def pi(self, params: dict, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         return self.policy.apply(params["policy"], obs)
 
+    def pi_w(self, params: dict, obs: jax.Array, option: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """The Gaussian of each sample's own option pi_{w}(.|s): obs [B, D], option [B] ->
+        (mean [B, A], log_std [B, A]); what acting samples and the losses score."""
+        mean, log_std = self.pi(params, obs)  # [B, O, A], [O, A]
+        return jnp.take_along_axis(mean, option[:, None, None], axis=1)[:, 0], log_std[option]
+
     def beta(self, params: dict, obs: jax.Array) -> jax.Array:
         if self.termination is None:
             return jnp.zeros(obs.shape[:-1] + (self.option_width,), jnp.float32)

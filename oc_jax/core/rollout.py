@@ -2,7 +2,8 @@
 
 One env step of the agent is two pure functions:
 
-* `act`         -- a_t ~ pi_{w_t}(.|s_t) and its log-prob                 (Algorithm 1, line 6);
+* `Policy.act`  -- a_t ~ pi_{w_t}(.|s_t) and its log-prob (oc_jax/core/agent.py; Algorithm 1,
+                   line 6);
 * `arrive`      -- on arrival at s_{t+1}, from the env's raw outputs: the observation/reward
                    normalisers (normalize.py), then `selection.after_step`: beta_{w_t}(s_{t+1}),
                    Q_Omega(s_{t+1}, .), a sampled termination, and the next option -- drawn from
@@ -24,13 +25,13 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-from flax import struct
 
+from oc_jax.core.agent import ActorState, Policy, make_policy
 from oc_jax.core.config import HParams
-from oc_jax.core.networks import OptionCriticNets, gaussian_log_prob
-from oc_jax.core.normalize import NormState, init_norm, normalize_obs, scale_reward, update_obs
-from oc_jax.core.selection import after_step, choose_option
-from oc_jax.envs.base import Env, EnvState
+from oc_jax.core.networks import OptionCriticNets
+from oc_jax.core.normalize import NormState, normalize_obs, scale_reward, update_obs
+from oc_jax.core.selection import after_step
+from oc_jax.envs.base import Env
 
 
 class Transition(NamedTuple):
@@ -61,27 +62,6 @@ class StepLog(NamedTuple):
     info: dict = {}  # {key: [N]} the env's `log_info_keys` (host envs: crashes, episode info)
 
 
-@struct.dataclass
-class ActorState:
-    """What the acting loop carries between steps, per env ([N] leading)."""
-
-    env_state: EnvState
-    obs: jax.Array  # [N, D] the agent's view of env_state.obs (normalised when switched on)
-    option: jax.Array  # [N] int32 current option
-    option_steps: jax.Array  # [N] int32 steps the current option has run
-    norm: NormState  # observation / reward normaliser statistics
-
-
-def act(nets: OptionCriticNets, params: dict, obs: jax.Array, option: jax.Array,
-        rng: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """a ~ N(mu_w(s), sigma_w): obs [N, D], option [N] -> (action [N, A], log_prob [N])."""
-    mean, log_std = nets.pi(params, obs)  # [N, O, A], [O, A]
-    mean = jnp.take_along_axis(mean, option[:, None, None], axis=1)[:, 0]
-    log_std = log_std[option]
-    action = mean + jnp.exp(log_std) * jax.random.normal(rng, mean.shape)
-    return action, gaussian_log_prob(action, mean, log_std)
-
-
 class Arrival(NamedTuple):
     """The agent's side of arriving at s_{t+1} (all [N, ...])."""
 
@@ -94,9 +74,9 @@ class Arrival(NamedTuple):
     next_beta: jax.Array  # [N, O]
 
 
-def arrive(nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState, option: jax.Array,
-           final_obs: jax.Array, reset_obs: jax.Array, reward: jax.Array, done: jax.Array,
-           rng: jax.Array, learn_stats: bool = True) -> tuple[NormState, Arrival]:
+def arrive(policy: Policy, nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState,
+           option: jax.Array, final_obs: jax.Array, reset_obs: jax.Array, reward: jax.Array,
+           done: jax.Array, rng: jax.Array, learn_stats: bool = True) -> tuple[NormState, Arrival]:
     """From the env's raw outputs of one step (final_obs: true s_{t+1} [N, D]; reset_obs: the
     observation the env continues from; reward, done [N]) to the agent's arrival: normalisers
     updated (normalize.py), then `after_step`. Used by `rollout` (every env). learn_stats=False
@@ -106,23 +86,9 @@ def arrive(nets: OptionCriticNets, params: dict, hp: HParams, norm: NormState, o
     next_in, obs_in = normalize_obs(norm, final_obs, hp), normalize_obs(norm, reset_obs, hp)
     learned, reward_in = scale_reward(norm, reward, done, hp)
     opt_term, next_option, next_q, next_beta = after_step(nets, params, hp, option, next_in, obs_in,
-                                                          done, rng)
+                                                          done, rng, policy.choose)
     arrival = Arrival(next_in, obs_in, reward_in, opt_term & ~done, next_option, next_q, next_beta)
     return (learned if learn_stats else norm), arrival
-
-
-def first_observation(hp: HParams, raw_obs: jax.Array) -> tuple[NormState, jax.Array]:
-    """Normaliser initialised with the first observations [N, D] -> (state, agent's view)."""
-    norm = update_obs(init_norm(raw_obs.shape[-1], raw_obs.shape[0]), raw_obs)
-    return norm, normalize_obs(norm, raw_obs, hp)
-
-
-def init_actor(nets: OptionCriticNets, params: dict, env_state: EnvState, hp: HParams,
-               rng: jax.Array) -> ActorState:
-    """Pick the first options from pi_Omega at s_0 (Algorithm 1, line 4)."""
-    norm, obs = first_observation(hp, env_state.obs)
-    option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, rng, nets.active(hp))
-    return ActorState(env_state, obs, option, jnp.zeros_like(option), norm)
 
 
 def clip_action(env: Env, action: jax.Array) -> jax.Array:
@@ -130,18 +96,20 @@ def clip_action(env: Env, action: jax.Array) -> jax.Array:
 
 
 def rollout(env: Env, nets: OptionCriticNets, params: dict, hp: HParams, actor: ActorState,
-            rng: jax.Array, length: int, learn_stats: bool = True
+            rng: jax.Array, length: int, learn_stats: bool = True, deterministic: bool = False
             ) -> tuple[ActorState, Transition, StepLog]:
     """Run `length` steps of all envs with fixed params: -> (actor, Transition [T, N], StepLog).
-    learn_stats=False freezes the normaliser statistics (evaluation)."""
+    learn_stats=False freezes the normaliser statistics, deterministic=True acts with the mean
+    action and the greedy option (`agent.make_policy`; evaluation)."""
     step_env = env.step_batch
+    policy = make_policy(nets, deterministic)
 
     def one_step(actor: ActorState, key: jax.Array):
         k_act, k_after = jax.random.split(key)
-        action, log_prob = act(nets, params, actor.obs, actor.option, k_act)
+        action, log_prob = policy.act(params, actor.obs, actor.option, k_act)
         s2 = step_env(actor.env_state, clip_action(env, action))
         done = s2.terminated | s2.truncated
-        norm, arr = arrive(nets, params, hp, actor.norm, actor.option, s2.final_obs, s2.obs,
+        norm, arr = arrive(policy, nets, params, hp, actor.norm, actor.option, s2.final_obs, s2.obs,
                            s2.reward, done, k_after, learn_stats)
         tr = Transition(obs=actor.obs, option=actor.option, action=action, log_prob=log_prob,
                         reward=arr.reward, terminated=s2.terminated, truncated=s2.truncated,

@@ -15,6 +15,9 @@ uniform draw and from the softmax; random draws equal those of the plain k-optio
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
 
@@ -130,14 +133,17 @@ def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.A
 
 def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,
                next_obs: jax.Array, reset_obs: jax.Array, done: jax.Array,
-               rng: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
+               rng: jax.Array, choose: Callable[..., jax.Array] | None = None
+               ) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array]:
     """Termination and next option on arrival at s_{t+1} (observations as the agent sees them).
 
     next_obs [N, D] is the true s_{t+1}; reset_obs [N, D] the observation the env continues from
-    (== next_obs unless done). Returns (option_terminated [N] bool, next_option [N], next_q [N, O],
+    (== next_obs unless done); `choose` the acting policy's pi_Omega (`agent.Policy.choose`;
+    default `choose_option`). Returns (option_terminated [N] bool, next_option [N], next_q [N, O],
     next_beta [N, O]); next_beta is the floored termination probability (`floored_beta`), which the
     draw, the targets and the option statistics all use.
     """
+    choose = choose if choose is not None else functools.partial(choose_option, nets)
     k_term, k_opt = jax.random.split(rng)
     next_q = nets.q(params, next_obs)
     next_beta = nets.beta(params, next_obs)
@@ -146,6 +152,6 @@ def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Ar
     terminated = jax.random.uniform(k_term, option.shape) < take(next_beta, option)
     choose_obs = jnp.where(done[:, None], reset_obs, next_obs)
     q_choose = jnp.where(done[:, None], nets.q(params, reset_obs), next_q)
-    new_option = choose_option(nets, params, choose_obs, q_choose, hp.epsilon, k_opt, nets.active(hp))
+    new_option = choose(params, choose_obs, q_choose, hp.epsilon, k_opt, nets.active(hp))
     next_option = jnp.where(done | terminated, new_option, option)
     return terminated, next_option, next_q, next_beta

@@ -21,11 +21,12 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from oc_jax.core.agent import ActorState, make_policy, start
 from oc_jax.core.analysis import option_diagnostics, option_stats
 from oc_jax.core.config import Config, HParams
 from oc_jax.core.learner import init_opt_state, update
 from oc_jax.core.networks import OptionCriticNets, networks_for
-from oc_jax.core.rollout import ActorState, StepLog, Transition, init_actor, rollout
+from oc_jax.core.rollout import StepLog, Transition, rollout
 from oc_jax.core.selection import option_probs
 from oc_jax.envs import Env, make_env
 
@@ -106,13 +107,14 @@ def make_train(config: Config, env: Env | None = None) -> Trainer:
     env = env if env is not None else make_env(config.env, config.episode_length, config.reset_pool,
                                                     config.physics)
     nets = networks_for(config, env.action_size)
+    policy = make_policy(nets)
     n_envs, t_len = config.num_envs, config.rollout_length
 
     def init(rng: jax.Array, hp: HParams) -> TrainState:
         k_params, k_env, k_opt, rng = jax.random.split(rng, 4)
         params = nets.init(k_params, env.observation_size, hp.num_options)
         env_state = env.reset_batch(k_env, n_envs)
-        actor = init_actor(nets, params, env_state, hp, k_opt)
+        actor = start(policy, nets, params, env_state, hp, k_opt)  # Algorithm 1, line 4
         return TrainState(params=params, opt_state=init_opt_state(params, hp), actor=actor,
                           rng=rng, env_steps=jnp.zeros((), jnp.int32),
                           iteration=jnp.zeros((), jnp.int32))

@@ -1,9 +1,12 @@
-"""A saved agent: one seed's trained parameters and normaliser statistics, read from a run folder.
+"""A saved agent: one seed's `oc_jax.core.agent.Agent` read from a run folder, with its config.
 
-`load_agent(run_dir)` restores the parameters of one seed from the run's last orbax checkpoint
-(oc_jax/run/checkpoint.py; host runs: oc_jax/run/host_train.py's checkpoint, nothing replayed)
-and its `config.yaml`. `with_env` points the agent at another env with the same observation and
-action sizes (`oc-jax eval --env`). `EvalError` is the one-line error of everything evaluation
+`load_agent(run_dir)` reads the agent part of the run's last checkpoint (`checkpoint.read_agent`:
+parameters and observation normaliser statistics, the same for every driver) and its
+`config.yaml`; no env is built and no program compiled. A checkpoint written before the agent part
+existed is read by position from its whole state (`checkpoint.read_leaves`: the device driver's
+`TrainState`, the host driver's learner), its layout taken from the networks' structure.
+`with_env` points the agent at another env or engine with the same observation and action sizes
+(`oc-jax eval --env / --physics`). `EvalError` is the one-line error of everything evaluation
 refuses (no config, no checkpoint, unknown agent seed, other sizes, ...).
 """
 
@@ -14,14 +17,16 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+from flax import serialization
 
+from oc_jax.core.agent import Agent
 from oc_jax.core.config import Config
 from oc_jax.core.config import load as load_config
-from oc_jax.core.networks import OptionCriticNets
-from oc_jax.core.normalize import NormState
-from oc_jax.core.train import make_train, seed_keys
+from oc_jax.core.networks import OptionCriticNets, networks_for
+from oc_jax.core.normalize import NormState, init_norm
 from oc_jax.envs.base import Env
-from oc_jax.envs.registry import HOST_PREFIXES, is_host_env, known_envs, make_env
+from oc_jax.envs.registry import HOST_PREFIXES, env_sizes, is_host_env, known_envs, make_env
 from oc_jax.run import checkpoint
 
 
@@ -29,60 +34,108 @@ class EvalError(ValueError):
     """The run folder cannot be evaluated (no config, no checkpoint, unknown agent seed, ...)."""
 
 
-class Agent(NamedTuple):
+class SavedAgent(NamedTuple):
     config: Config
-    env: Env | None  # the on-device env; None for host envs (a pool is built per evaluation)
-    nets: OptionCriticNets
-    params: dict  # one seed's parameters (no seed axis)
-    norm: NormState  # its observation / reward normaliser statistics at the checkpoint
+    agent: Agent  # the networks, one seed's parameters (no seed axis) and normaliser statistics
     seed: int  # the training seed this agent belongs to
     checkpoint: dict  # the checkpoint's meta (chunk, env_steps, ...)
+    env: Env | None = None  # a device env to evaluate in (None: `eval_env` builds the config's)
+
+    @property
+    def nets(self) -> OptionCriticNets:
+        return self.agent.nets
+
+    @property
+    def params(self) -> dict:
+        return self.agent.params
+
+    @property
+    def norm(self) -> NormState:
+        return self.agent.norm
 
 
-def key_name(k: Any) -> str:
-    """A pytree path entry's name (dict key or sequence index) as a string."""
-    return str(getattr(k, "key", getattr(k, "idx", k)))
-
-
-def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> Agent:
-    """Config and parameters of one trained seed (default: the run's first) from RUN_DIR."""
+def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> SavedAgent:
+    """Config and agent of one trained seed (default: the run's first) from RUN_DIR."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.yaml").is_file():
         raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
     config = load_config(run_dir / "config.yaml")
-    if is_host_env(config.env):
-        return load_host_agent(run_dir, config)
     seeds = list(range(config.seed, config.seed + config.num_seeds))
     if agent_seed is None:
         agent_seed = seeds[0]
     if agent_seed not in seeds:
         raise EvalError(f"--agent {agent_seed}: the run trained seeds {seeds[0]}..{seeds[-1]}")
-    trainer = make_train(config)
-    init = jax.vmap(trainer.init, in_axes=(0, None))
-    abstract = jax.eval_shape(init, seed_keys(config.seed, config.num_seeds), config.hparams())
-    state, meta = checkpoint.restore(run_dir, abstract)
     i = seeds.index(agent_seed)
-    params = jax.tree.map(lambda x: jnp.asarray(x[i]), state.params)
-    norm = jax.tree.map(lambda x: jnp.asarray(x[i]), state.actor.norm)
-    return Agent(config, trainer.env, trainer.nets, params, norm, agent_seed, meta)
+    part, meta = checkpoint.read_agent(run_dir)
+    if part is None:  # written before checkpoints had an agent part
+        params, norm_dict, meta = legacy_agent_part(run_dir, config)
+    else:
+        params, norm_dict = part["params"], part["norm"]
+    params = jax.tree.map(lambda x: jnp.asarray(x[i]), params)
+    norm_dict = jax.tree.map(lambda x: np.asarray(x[i]), norm_dict)
+    template = init_norm(int(norm_dict["obs"]["mean"].shape[-1]),
+                         int(norm_dict["discounted_return"].shape[-1]))
+    norm = jax.tree.map(jnp.asarray, serialization.from_state_dict(template, norm_dict))
+    nets = networks_for(config, action_size_of(params))
+    return SavedAgent(config, Agent(params, norm, nets), agent_seed, meta)
 
 
-def load_host_agent(run_dir: Path, config: Config) -> Agent:
-    """A host run's agent from its checkpoint (`host_train.read`: the learner state only; the
-    pool is built for the shapes and closed, its envs are not replayed)."""
-    from oc_jax.run import host_train  # start-up: gymnasium, host agents only
-
-    pool = host_train.make_pool(config)
-    try:
-        prog = host_train.host_program(config, pool)
-        learner, _, meta = host_train.read(prog, run_dir, config)
-    finally:
-        pool.close()
-    return Agent(config, None, prog.trainer.nets, learner["params"], learner["norm"], config.seed,
-                 meta)
+def action_size_of(params: dict) -> int:
+    """The action size of the networks `params` belong to (the policies' log-std [O, A])."""
+    return int(params["policy"]["params"]["log_std"].shape[-1])
 
 
-def with_env(agent: Agent, env: str, physics: str = "auto") -> Agent:
+def legacy_agent_part(run_dir: Path, config: Config) -> tuple[dict, dict, dict[str, Any]]:
+    """(params [S, ...], norm state dict [S, ...], meta) of a checkpoint without an agent part,
+    read by position from its whole state: the networks' leaves (their count and order do not depend
+    on the sizes) and the normaliser's, where each driver put them -- the device driver's
+    `TrainState` (params first; the actor's normaliser just before the key and two counters), the
+    host driver's {"env", "learner"} (the learner's params just before its key, its normaliser
+    after the env's arrays; one seed, no seed axis)."""
+    leaves, meta = checkpoint.read_leaves(run_dir)
+    n = int(meta.get("num_leaves", max(leaves) + 1))
+    hp = config.hparams()
+    shape_nets = networks_for(config, 1)
+    p_abs = jax.eval_shape(lambda: shape_nets.init(jax.random.PRNGKey(0), 1, hp.num_options))
+    p_def, n_params = jax.tree.structure(p_abs), len(jax.tree.leaves(p_abs))
+    norm_abs = init_norm(1, 1)
+    n_norm = len(jax.tree.leaves(norm_abs))
+
+    def take(lo: int, count: int) -> list[np.ndarray]:
+        missing = [j for j in range(lo, lo + count) if j not in leaves]
+        if lo < 0 or missing:
+            raise checkpoint.CheckpointError(f"checkpoint in '{run_dir}' does not hold the agent's "
+                                             f"leaves where this version expects them")
+        return [leaves[j] for j in range(lo, lo + count)]
+
+    if "iteration" in meta and "env" in meta:  # host: {"env": ..., "learner": {sorted keys}}
+        from oc_jax.core.learner import init_opt_state  # start-up: legacy host checkpoints only
+
+        n_opt = len(jax.tree.leaves(jax.eval_shape(lambda: init_opt_state(
+            jax.tree.map(lambda s: jnp.zeros(s.shape, s.dtype), p_abs), hp))))
+        # learner: norm, obs, opt_state, option, option_steps, params, rng
+        start = n - (n_norm + 1 + n_opt + 1 + 1 + n_params + 1)
+        params = take(n - 1 - n_params, n_params)
+        norm = take(start, n_norm)
+        params, norm = ([x[None] for x in params], [x[None] for x in norm])  # one seed
+    else:  # device TrainState: params, opt_state, actor (env_state, obs, option, option_steps,
+        #    norm), rng, env_steps, iteration
+        params = take(0, n_params)
+        norm = take(n - 3 - n_norm, n_norm)
+    norm_tree = jax.tree.unflatten(jax.tree.structure(norm_abs), norm)
+    return (jax.tree.unflatten(p_def, params), serialization.to_state_dict(norm_tree), meta)
+
+
+def eval_env(agent: SavedAgent) -> Env | None:
+    """The device env `agent` is evaluated in: its own, or the config's env on its engine; None for
+    host envs (a pool is built per evaluation)."""
+    if agent.env is not None or is_host_env(agent.config.env):
+        return agent.env
+    c = agent.config
+    return make_env(c.env, c.episode_length, c.reset_pool, c.physics)
+
+
+def with_env(agent: SavedAgent, env: str, physics: str = "auto") -> SavedAgent:
     """The same agent acting in another env with the same observation and action sizes (`oc-jax eval
     --env`): e.g. a policy trained on the `quadx_waypoints` twin evaluated in the real
     `pyflyt:QuadX-Waypoints-v4` through the host pool, or the reverse; or in its own env on another
@@ -93,26 +146,19 @@ def with_env(agent: Agent, env: str, physics: str = "auto") -> Agent:
         raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "
                         f"{' / '.join(p + '<id>' for p in HOST_PREFIXES)}")
     config = agent.config.replace(env=env, physics=physics)
+    new_env = None
     if is_host_env(env):
         try:
             probe = HostVecEnv(env, 1, config.episode_length)
         except HostEnvError as e:
             raise EvalError(f"--env: {e}") from None
-        sizes, new_env = (probe.observation_size, probe.action_size), None
+        sizes = (probe.observation_size, probe.action_size)
         probe.close()
     else:
         new_env = make_env(env, config.episode_length, config.reset_pool, config.physics)
-        sizes = (new_env.observation_size, new_env.action_size)
-    obs_size = int(agent.norm.obs.mean.shape[-1])
-    act_size = int(nets_action_size(agent))
-    if sizes != (obs_size, act_size):
-        raise EvalError(f"--env: '{env}' has observation/action sizes {sizes}, the agent "
-                        f"(trained on '{agent.config.env}') {(obs_size, act_size)}")
+        sizes = env_sizes(env) or (new_env.observation_size, new_env.action_size)
+    have = (agent.agent.observation_size, agent.agent.action_size)
+    if tuple(sizes) != have:
+        raise EvalError(f"--env: '{env}' has observation/action sizes {tuple(sizes)}, the agent "
+                        f"(trained on '{agent.config.env}') {have}")
     return agent._replace(config=config, env=new_env)
-
-
-def nets_action_size(agent: Agent) -> int:
-    """The action size of an agent's networks (read from its parameters' log-std leaves)."""
-    sizes = {int(x.shape[-1]) for path, x in jax.tree_util.tree_leaves_with_path(agent.params)
-             if "log_std" in key_name(path[-1])}
-    return sizes.pop() if len(sizes) == 1 else (agent.env.action_size if agent.env else -1)

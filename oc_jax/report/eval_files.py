@@ -28,7 +28,7 @@ import numpy as np
 
 from oc_jax.core.analysis import option_stats
 from oc_jax.envs.registry import render_spec
-from oc_jax.report.agent import Agent
+from oc_jax.report.agent import SavedAgent
 from oc_jax.run.folders import open_output, save_npz, write_text
 
 
@@ -74,7 +74,7 @@ def state_columns(env_name: str, trace: EvalTrace) -> dict[str, np.ndarray]:
             if field in trace.physics and field not in spec.per_episode}
 
 
-def write_eval(agent: Agent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
+def write_eval(agent: SavedAgent, trace: EvalTrace, out: Path, info: dict[str, Any]) -> dict[str, Any]:
     """Write returns.csv, trace.csv, physics.npz (if any) and eval.json into `out` (prepared)."""
     with open_output(out / "returns.csv", newline="") as f:
         w = csv.writer(f)

@@ -20,8 +20,9 @@ started.
 
 The agent acts on observations normalised with its saved statistics (when `normalize_obs` is on),
 as at the end of training. `--deterministic` is the same step with the Gaussian's sigma set to 0
-(the mean action) and the greedy option whenever one is chosen (epsilon = 0; the learned softmax
-policy over options at temperature ~0, oc_jax/report/params.py). Terminations are still sampled
+(the mean action) and the greedy option whenever one is chosen (the argmax of Q_Omega, or of the
+learned policy over options): a flag of the policy (`agent.make_policy`), the parameters are the
+agent's own. Terminations are still sampled
 from beta: they are what is being inspected, and thresholding beta would change when options end.
 Either way the run is reproducible: same run folder, agent and `--seed` give the same returns and
 traces. `run_eval` is `oc-jax eval`: load (agent.py), evaluate, write (eval_files.py).
@@ -36,43 +37,41 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from oc_jax.core.agent import ActorState, Policy, make_policy, start
 from oc_jax.core.config import FIELD_KINDS, Config, ConfigError, HParams, to_dict
 from oc_jax.core.networks import OptionCriticNets
-from oc_jax.core.normalize import NormState, normalize_obs
-from oc_jax.core.rollout import ActorState, rollout
-from oc_jax.core.selection import choose_option, option_probs, take
+from oc_jax.core.normalize import NormState
+from oc_jax.core.rollout import rollout
+from oc_jax.core.selection import take
 from oc_jax.envs.base import Env
 from oc_jax.envs.registry import is_host_env, render_spec, resolve_physics
-from oc_jax.report.agent import Agent, EvalError, load_agent, with_env
+from oc_jax.report.agent import EvalError, SavedAgent, eval_env, load_agent, with_env
 from oc_jax.report.eval_files import EvalTrace, write_eval
-from oc_jax.report.params import deterministic_params
 from oc_jax.run.folders import EVAL_DIR, check_replaceable, staged_folder
 
 HOST_CHUNK = 100  # host evaluation: env steps per compiled call
 
 
-def eval_start(env: Env, nets: OptionCriticNets, n: int):
-    """-> start(params, norm, hp, k_reset, k_opt) -> ActorState of n envs: reset, the agent's saved
-    normaliser statistics (per-env discounted returns restarted at 0), first options (line 4)."""
-    def start(params: dict, norm: NormState, hp: HParams, k_reset: jax.Array,
-              k_opt: jax.Array) -> ActorState:
-        env_state = env.reset_batch(k_reset, n)
-        norm = norm.replace(discounted_return=jnp.zeros((n,), jnp.float32))
-        obs = normalize_obs(norm, env_state.obs, hp)
-        option = choose_option(nets, params, obs, nets.q(params, obs), hp.epsilon, k_opt,
-                               nets.active(hp))
-        return ActorState(env_state, obs, option, jnp.zeros_like(option), norm)
+def eval_start(env: Env, nets: OptionCriticNets, n: int, deterministic: bool = False):
+    """-> start(params, norm, hp, k_reset, k_opt) -> ActorState of n envs: reset, then the one actor
+    init (`agent.start`) from the agent's saved normaliser statistics."""
+    policy = make_policy(nets, deterministic)
 
-    return start
+    def start_(params: dict, norm: NormState, hp: HParams, k_reset: jax.Array,
+               k_opt: jax.Array) -> ActorState:
+        return start(policy, nets, params, env.reset_batch(k_reset, n), hp, k_opt, norm)
+
+    return start_
 
 
-def eval_steps(env: Env, nets: OptionCriticNets):
+def eval_steps(env: Env, nets: OptionCriticNets, deterministic: bool = False):
     """-> steps(actor, params, hp, keys [S]) -> (actor, (Transition [S, N], StepLog [S, N],
     physics {k: [S, N, ...]} of s_t)): S steps of `rollout(..., length=1)`, statistics frozen."""
     def steps(actor: ActorState, params: dict, hp: HParams, keys: jax.Array):
         def step(actor, key):
             phys = env.physics_batch(actor.env_state)  # s_t
-            actor, tr, log = rollout(env, nets, params, hp, actor, key, 1, learn_stats=False)
+            actor, tr, log = rollout(env, nets, params, hp, actor, key, 1, learn_stats=False,
+                                     deterministic=deterministic)
             return actor, (jax.tree.map(lambda x: x[0], (tr, log)), phys)
 
         return jax.lax.scan(step, actor, keys)
@@ -80,14 +79,16 @@ def eval_steps(env: Env, nets: OptionCriticNets):
     return steps
 
 
-def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: int):
+def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: int,
+                  deterministic: bool = False):
     """-> eval(params, norm, hp, rng): (Transition [T, E], StepLog [T, E], physics {k: [T, E, .]}).
 
     The actor starts from the agent's saved normaliser statistics (`norm`: the checkpoint's; the
     per-env discounted returns restart at 0), so observations are normalised as at the end of
     training; the statistics stay frozen during the evaluation (`learn_stats=False`).
     """
-    start, steps = eval_start(env, nets, episodes), eval_steps(env, nets)
+    start, steps = (eval_start(env, nets, episodes, deterministic),
+                    eval_steps(env, nets, deterministic))
 
     def run(params: dict, norm: NormState, hp: HParams, rng: jax.Array):
         k_reset, k_opt, k_run = jax.random.split(rng, 3)
@@ -101,24 +102,18 @@ def make_evaluate(env: Env, nets: OptionCriticNets, episodes: int, max_steps: in
 _EVAL_CACHE: dict = {}
 
 
-def _static_key(agent: Agent) -> tuple:
+def _static_key(agent: SavedAgent) -> tuple:
     return tuple((k, str(v)) for k, v in to_dict(agent.config).items() if FIELD_KINDS[k] == "static")
 
 
-def _compiled_eval(agent: Agent, episodes: int):
-    """The jitted eval program, cached per (static config, episodes): repeated evaluations of runs
-    with the same shapes (e.g. several seeds or eval seeds) compile once per process."""
-    key = (_static_key(agent), episodes)
+def _compiled_eval(agent: SavedAgent, episodes: int, deterministic: bool):
+    """The jitted eval program, cached per (static config, episodes, mode): repeated evaluations of
+    runs with the same shapes (e.g. several seeds or eval seeds) compile once per process."""
+    key = (_static_key(agent), episodes, deterministic)
     if key not in _EVAL_CACHE:
-        _EVAL_CACHE[key] = jax.jit(make_evaluate(agent.env, agent.nets, episodes,
-                                                 agent.config.episode_length))
+        _EVAL_CACHE[key] = jax.jit(make_evaluate(eval_env(agent), agent.nets, episodes,
+                                                 agent.config.episode_length, deterministic))
     return _EVAL_CACHE[key]
-
-
-def _policy(agent: Agent, deterministic: bool) -> tuple[dict, HParams]:
-    params = deterministic_params(agent.params) if deterministic else agent.params
-    hp = agent.config.hparams()
-    return params, (hp.replace(epsilon=jnp.float32(0.0)) if deterministic else hp)
 
 
 def _check_episodes(episodes: Any) -> None:
@@ -126,17 +121,18 @@ def _check_episodes(episodes: Any) -> None:
         raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
 
 
-def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
+def evaluate(agent: SavedAgent, episodes: int = 10, deterministic: bool = False,
              seed: int = 0) -> EvalTrace:
     """Play `episodes` episodes with `agent` (device envs: in parallel, one per env; host envs:
     `evaluate_host`) -> numpy EvalTrace."""
     _check_episodes(episodes)
-    if agent.env is None:
+    if is_host_env(agent.config.env):
         return evaluate_host(agent, episodes, deterministic, seed)
-    params, hp = _policy(agent, deterministic)
-    run = _compiled_eval(agent, episodes)
+    params, hp = agent.params, agent.config.hparams()
+    run = _compiled_eval(agent, episodes, deterministic)
     tr, log, phys = run(params, agent.norm, hp, jax.random.PRNGKey(seed))
-    probs = option_probs(agent.nets, params, tr.next_obs, tr.next_q, hp.epsilon, agent.nets.active(hp))
+    probs = make_policy(agent.nets, deterministic).probs(params, tr.next_obs, tr.next_q,
+                                                         hp.epsilon, agent.nets.active(hp))
     tr, log, phys, probs = jax.device_get((tr, log, phys, probs))
     per_episode = render_spec(agent.config.env).per_episode  # as each episode started: [E, ...]
     phys = {k: (v[0] if k in per_episode else v) for k, v in phys.items()}
@@ -159,24 +155,24 @@ def evaluate(agent: Agent, episodes: int = 10, deterministic: bool = False,
 _HOST_EVAL: dict = {}
 
 
-def _host_programs(agent: Agent, pool: Any):
+def _host_programs(agent: SavedAgent, pool: Any, deterministic: bool):
     """(HostEnv, jitted start, jitted steps) for host evaluation, cached per static config and
     pool sizes (the HostEnv re-attached to each evaluation's pool): repeated evaluations compile
     once per process."""
     from oc_jax.envs.host_env import HostEnv  # start-up: gymnasium, host envs only
 
     key = (_static_key(agent), pool.observation_size, pool.action_size,
-           tuple(pool.episode_info_keys))
+           tuple(pool.episode_info_keys), deterministic)
     if key not in _HOST_EVAL:
         env = HostEnv(pool, probe=True)
-        _HOST_EVAL[key] = (env, jax.jit(eval_start(env, agent.nets, 1)),
-                           jax.jit(eval_steps(env, agent.nets)))
+        _HOST_EVAL[key] = (env, jax.jit(eval_start(env, agent.nets, 1, deterministic)),
+                           jax.jit(eval_steps(env, agent.nets, deterministic)))
     env, start, steps = _HOST_EVAL[key]
     env.attach(pool)
     return start, steps
 
 
-def evaluate_host(agent: Agent, episodes: int = 10, deterministic: bool = False, seed: int = 0,
+def evaluate_host(agent: SavedAgent, episodes: int = 10, deterministic: bool = False, seed: int = 0,
                   env: Any | None = None) -> EvalTrace:
     """Host envs (PyFlyt, gym:): `episodes` episodes one after another on one env of a host pool
     (`env`: a 1-env `HostVecEnv` to use instead of a new one), `HOST_CHUNK` steps of the training
@@ -186,10 +182,10 @@ def evaluate_host(agent: Agent, episodes: int = 10, deterministic: bool = False,
 
     _check_episodes(episodes)
     cfg = agent.config
-    params, hp = _policy(agent, deterministic)
+    params, hp = agent.params, cfg.hparams()
     pool = HostVecEnv(cfg.env, 1, cfg.episode_length) if env is None else env
     try:
-        start, steps = _host_programs(agent, pool)
+        start, steps = _host_programs(agent, pool, deterministic)
         k_reset, k_opt, k_run = jax.random.split(jax.random.PRNGKey(seed), 3)
         actor = start(params, agent.norm, hp, k_reset, k_opt)
         chunks, ended, c = [], 0, 0
@@ -204,10 +200,11 @@ def evaluate_host(agent: Agent, episodes: int = 10, deterministic: bool = False,
         if env is None:
             pool.close()
     (tr, log), phys = jax.tree.map(lambda *x: np.concatenate(x)[:, 0], *chunks)  # [S, ...]
-    return _episodes_trace(agent, params, hp, tr, log, phys, episodes)
+    return _episodes_trace(agent, make_policy(agent.nets, deterministic), hp, tr, log, phys,
+                           episodes)
 
 
-def _episodes_trace(agent: Agent, params: dict, hp: HParams, tr: Any, log: Any,
+def _episodes_trace(agent: SavedAgent, policy: Policy, hp: HParams, tr: Any, log: Any,
                     phys: dict[str, np.ndarray], episodes: int) -> EvalTrace:
     """One env's step stream [S] cut at its episode ends into E episodes, padded to [T, E]."""
     done = np.asarray(log.done)
@@ -228,7 +225,7 @@ def _episodes_trace(agent: Agent, params: dict, hp: HParams, tr: Any, log: Any,
     raw = pad(ret)
     reward = np.where(valid, np.diff(np.concatenate([np.zeros((1, E), raw.dtype), raw]), axis=0), 0.0)
     option, next_beta = pad(np.asarray(tr.option)), pad(np.asarray(tr.next_beta))
-    probs = np.asarray(option_probs(agent.nets, params, jnp.asarray(pad(np.asarray(tr.next_obs))),
+    probs = np.asarray(policy.probs(agent.params, jnp.asarray(pad(np.asarray(tr.next_obs))),
                                     jnp.asarray(pad(np.asarray(tr.next_q))), hp.epsilon,
                                     agent.nets.active(hp)))
     per_episode = render_spec(agent.config.env).per_episode  # as each episode started: [E, ...]

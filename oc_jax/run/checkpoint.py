@@ -1,9 +1,12 @@
 """Checkpoints of the whole training state with orbax (atomic: written to a temporary folder, then
 renamed), plus the host loop's position, for bit-identical resume.
 
-A checkpoint `RUN_DIR/checkpoints/<chunk>/` holds `state` (params, optimizer states, env states, current
-options, RNG keys, step counters -- the whole vmapped `TrainState`) and `meta` (the chunk index, env
-steps, how many metric rows were written, and the static config it belongs to). Missing, partial or
+A checkpoint `RUN_DIR/checkpoints/<chunk>/` holds `agent` (what acting needs, the same for every
+driver: each seed's parameters and observation normaliser statistics, `agent_part`), `state` (the
+driver's whole state for resume: the device driver's vmapped `TrainState`, the host driver's
+learner and its pool's replay record) and `meta` (the chunk index, env steps, how many metric rows
+were written, and the static config it belongs to). `read_agent` reads the agent part alone, with
+no restore target, so an agent loads with no env built and no program compiled. Missing, partial or
 incompatible checkpoints raise `CheckpointError` with one line; nothing falls back to a fresh start.
 Reads run inside `oc_jax.quiet.silenced`, so the checkpoint library's own logging of a failed read
 stays off the terminal. `verify` reads the latest checkpoint whole without a restore target (no
@@ -25,6 +28,7 @@ from typing import Any
 
 import jax
 import numpy as np
+from flax import serialization
 
 from oc_jax.core.config import ConfigError, from_dict, to_dict
 from oc_jax.quiet import silenced
@@ -69,13 +73,25 @@ def _host_or_global(x: Any) -> Any:
     return x if isinstance(x, jax.Array) and not x.is_fully_addressable else np.asarray(x)
 
 
-def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
-    """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards).
+def agent_part(params: Any, norm: Any) -> dict[str, Any]:
+    """The agent part of a checkpoint: {"params": the networks' parameters, "norm": the observation
+    normaliser statistics as a nested dict}, each leaf with a leading seed axis [S, ...]. Saved
+    by every driver beside its own state, read back by `read_agent` with no restore target."""
+    return {"params": params, "norm": serialization.to_state_dict(norm)}
+
+
+def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any],
+         agent: dict[str, Any] | None = None) -> None:
+    """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards):
+    `state` (the driver's whole state, for resume), `meta`, and `agent` (`agent_part`) when given.
 
     With several processes every process must call it (orbax coordinates the write)."""
     import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
 
     host = jax.tree.map(_host_or_global, state)
+    items = {}
+    if agent is not None:
+        items["agent"] = ocp.args.StandardSave(jax.tree.map(_host_or_global, agent))
     meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
     failure = None
     # the library's output of a failed write stays off the terminal: what it prints and what it
@@ -90,7 +106,7 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any]) -> None:
                 folders.record_open_folder(Path(run_dir) / CKPT_DIR)
             with _manager(run_dir, create=True) as mngr:
                 mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
-                                                         meta=ocp.args.JsonSave(meta)))
+                                                         meta=ocp.args.JsonSave(meta), **items))
                 mngr.wait_until_finished()
             if record:
                 folders.record_tree(Path(run_dir) / CKPT_DIR / str(chunk))
@@ -219,6 +235,41 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be restored "
                               f"(partial, corrupt or from a different config): {_first_line(e)}") from None
     return jax.tree.unflatten(treedef, restored), out["meta"]
+
+
+def read_agent(run_dir: Path) -> tuple[dict[str, Any] | None, dict[str, Any]]:
+    """The agent part (`agent_part`, numpy leaves [S, ...]) and meta of the latest checkpoint, read
+    without a restore target (no env, no program); None for a checkpoint written before the agent
+    part existed (`read_leaves` then)."""
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+
+    step = latest_or_raise(run_dir)
+    meta = read_meta(run_dir)
+    if not (Path(run_dir) / CKPT_DIR / str(step) / "agent").is_dir():
+        return None, meta
+    try:
+        with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
+            out = mngr.restore(step, args=ocp.args.Composite(agent=ocp.args.StandardRestore()))
+    except Exception as e:  # noqa: BLE001  (orbax raises many types for partial/corrupt trees)
+        raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be read: "
+                              f"{_first_line(e)}") from None
+    return jax.tree.map(np.asarray, out["agent"]), meta
+
+
+def read_leaves(run_dir: Path) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
+    """The latest checkpoint's state as {leaf index: numpy array} (zero-size leaves absent) and its
+    meta, without a restore target: what a checkpoint without an agent part is read from."""
+    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+
+    step = latest_or_raise(run_dir)
+    try:
+        with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
+            out = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(),
+                                                             meta=ocp.args.JsonRestore()))
+    except Exception as e:  # noqa: BLE001  (orbax raises many types for partial/corrupt trees)
+        raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be read: "
+                              f"{_first_line(e)}") from None
+    return {int(k): np.asarray(v) for k, v in out["state"].items()}, out["meta"]
 
 
 def check_config(meta: dict[str, Any], config: Any, run_dir: Path) -> None:

@@ -154,7 +154,8 @@ class DeviceDriver:
 
     def save(self, out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
         checkpoint.save(out, step, state, {"chunk": step, "env_steps": step * self.steps_per_chunk,
-                                           **meta})
+                                           **meta},
+                        checkpoint.agent_part(state.params, state.actor.norm))
 
     def summary(self, start: int, resumed: bool) -> dict[str, Any]:
         return {"devices": int(self.mesh.devices.size), "mesh": sharding.mesh_shape(self.mesh),

@@ -26,8 +26,8 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
+from oc_jax.core.agent import ActorState
 from oc_jax.core.config import FIELD_KINDS, Config, ConfigError
-from oc_jax.core.rollout import ActorState
 from oc_jax.core.train import Trainer, TrainState, make_train
 from oc_jax.envs.host import HostVecEnv
 from oc_jax.envs.host_env import HostEnv
@@ -97,8 +97,10 @@ def save(prog: HostProgram, run_dir: Path, state: TrainState, meta: dict[str, An
     counters, and the pool's replay record (`HostVecEnv.snapshot`)."""
     env_arrays, env_meta = prog.env.pool.snapshot()
     it = int(state.iteration)
+    one_seed = jax.tree.map(lambda x: np.asarray(x)[None], (state.params, state.actor.norm))
     checkpoint.save(run_dir, it, {"learner": _learner(state), "env": env_arrays}, {
-        **meta, "iteration": it, "env_steps": int(state.env_steps), "env": env_meta})
+        **meta, "iteration": it, "env_steps": int(state.env_steps), "env": env_meta},
+        checkpoint.agent_part(*one_seed))
 
 
 def read(prog: HostProgram, run_dir: Path, config: Config) -> tuple[dict[str, Any], dict, dict]:
