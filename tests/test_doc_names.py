@@ -13,7 +13,8 @@ DOCS = sorted((REPO / "docs").glob("*.md")) + [REPO / "README.md"]
 FILE_EXT = {"yaml", "json", "csv", "md", "png", "py", "npz", "txt", "jsonl", "gif", "pdf", "sh", "gz",
             "toml", "mp4", "zip", "log", "html"}
 # objects the docs name by variable: `agent.params` is an Agent's field, `config.x` a Config field
-INSTANCES = {"agent": ("oc_jax.report.agent", "Agent"), "config": ("oc_jax.core.config", "Config"),
+INSTANCES = {"agent": ("oc_jax.core.agent", "Agent"), "saved": ("oc_jax.report.agent", "SavedAgent"),
+             "config": ("oc_jax.core.config", "Config"),
              "trainer": ("oc_jax.core.train", "Trainer")}
 
 
