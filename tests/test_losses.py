@@ -30,7 +30,7 @@ def test_epsilon_greedy_value_matches_numpy():
 def test_select_option_frequencies():
     q = jnp.asarray([[0.0, 2.0, 1.0]])
     keys = jax.random.split(jax.random.PRNGKey(0), 20000)
-    picks = jax.vmap(lambda k: selection.select_option(k, q, 0.3))(keys)[:, 0]
+    picks = jax.vmap(lambda k: selection.sample_epsilon_greedy(k, q, 0.3))(keys)[:, 0]
     freq = np.bincount(np.asarray(picks), minlength=3) / len(picks)
     np.testing.assert_allclose(freq, [0.1, 0.8, 0.1], atol=0.015)
 

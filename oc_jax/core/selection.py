@@ -49,7 +49,7 @@ def option_value(q: jax.Array, probs: jax.Array) -> jax.Array:
     return jnp.sum(probs * q, axis=-1)
 
 
-def select_option(rng: jax.Array, q: jax.Array, epsilon: jax.Array,
+def sample_epsilon_greedy(rng: jax.Array, q: jax.Array, epsilon: jax.Array,
                   active: jax.Array | None = None) -> jax.Array:
     """Sample w ~ epsilon-greedy(Q_Omega(s, .)): q [..., O] -> int32 [...]. The uniform draw is
     over the k active options (the same integers as the plain k-option program draws)."""
@@ -60,7 +60,7 @@ def select_option(rng: jax.Array, q: jax.Array, epsilon: jax.Array,
     return jnp.where(explore, random, jnp.argmax(mask_options(q, active), axis=-1)).astype(jnp.int32)
 
 
-def sample_option(rng: jax.Array, logits: jax.Array, active: jax.Array | None = None) -> jax.Array:
+def sample_softmax(rng: jax.Array, logits: jax.Array, active: jax.Array | None = None) -> jax.Array:
     """Sample w ~ softmax(logits) (the learned policy over options): [..., O] -> int32 [...].
 
     Padded: the draw of the plain k-option program (categorical over the first k logits, whose
@@ -127,8 +127,8 @@ def choose_option(nets: OptionCriticNets, params: dict, obs: jax.Array, q: jax.A
     options [O] (`nets.active(hp)`; None: all) can be chosen."""
     logits = policy_logits(nets, params, obs, q, epsilon, active)
     if logits is None:
-        return select_option(rng, q, epsilon, active)
-    return sample_option(rng, logits, active)
+        return sample_epsilon_greedy(rng, q, epsilon, active)
+    return sample_softmax(rng, logits, active)
 
 
 def after_step(nets: OptionCriticNets, params: dict, hp: HParams, option: jax.Array,

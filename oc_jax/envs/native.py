@@ -224,8 +224,8 @@ class NativeEngine:
             finally:
                 self._pool.put(d)
 
-        # the calling thread steps the first chunk itself (one hand-off fewer per callback: 9 %
-        # less time on Walker2d-v5's 8 envs on 2 cores than two pool threads and a waiting caller)
+        # the calling thread steps the first chunk itself (one hand-off fewer per callback than
+        # pool threads and a waiting caller; experiments/bench/engines.py --parts threads)
         rest = [self._executor.submit(run, b) for b in bounds[1:]]
         try:
             run(bounds[0])

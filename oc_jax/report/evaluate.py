@@ -1,7 +1,8 @@
 """Evaluation of a saved agent through the training rollout: episode returns and option traces.
 
-Every env plays through `oc_jax.core.rollout.rollout` -- the training rollout's own step (`act`,
-`arrive`, `selection.after_step`), so evaluation cannot drift from training:
+Every env plays through `oc_jax.core.rollout.rollout` -- the training rollout's own step (the
+policy of `oc_jax.core.agent.make_policy`, `arrive`, `selection.after_step`) from the one actor init
+(`agent.start`), so evaluation cannot drift from training:
 
 * device envs (`evaluate`): `make_evaluate` builds one jittable program that plays `episodes`
   episodes in parallel (one per env, `episode_length` steps, so every env finishes exactly one

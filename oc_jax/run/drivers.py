@@ -55,7 +55,7 @@ def compile_program(config: Config, keys: jax.Array, hp: Any, hp_batched: bool =
     compile several static shapes at once.
 
     The chunk, the longer compile, is traced first; then the init program (env reset, orthogonal
-    inits: about 40 % of the compile of the default run) is traced and compiled in a second thread
+    inits) is traced and compiled in a second thread
     while XLA compiles the chunk: XLA compiles release the GIL, so on a 2-core CPU the two overlap
     and the init's tracing is off the critical path (the programs and their numbers are
     unchanged)."""
