@@ -2587,7 +2587,9 @@ def figure1_small_brax_timing() -> str:
             "figure. The two "
             f"MJX panels take {before:.0f} s, against a target of 12 min "
             f"({'met' if before <= 720 else f'missed by {(before - 720) / 60:.1f} min'}).",
-            f"The two MJX panels again with the flat update ({f['code']}; `{f['command']}`; {f['hardware']}; "
+            f"The two MJX panels again with the flat update ({f['code']}; `"
+            + f["command"].replace("python experiments/figures.py", "python -m experiments.paper.figures")
+            + f"`; {f['hardware']}; "
             f"`figure1_mjx_timing_flat_update.json`): {_task_walls(f, PORT_NAMES)}, **{after:.0f} s** for "
             "both, "
             f"against {before:.0f} s before (target 12 min: "
