@@ -2832,6 +2832,25 @@ def isa_table(path: Path = ISA) -> str:
 TABLES["xla-cpu-instruction-set"] = isa_table  # benchmarks.md#xla-cpu-instruction-set
 
 
+# ------------------------------------------------ the full-size v5 figures: finals and CPU time
+TABLES["figure1_v5"] = lambda: figure1_v5(FIGS_V5)
+TABLES["figure2_v5"] = lambda: figure2_v5(FIGS_V5)
+TABLES["readme_results"] = lambda: readme_results(FIGS_V5)
+
+
+@table
+def figures_v5_cpu_time() -> str:
+    """Each full-size panel's CPU time, from its /usr/bin/time -v report (figures/cpu_time.jsonl)."""
+    lines = ["| panel | command | CPU time, user + system | wall | CPU share | peak memory "
+             "| machine (recorded) |", "|---|---|---|---|---|---|---|"]
+    for r in jsonl(FIGS_V5 / "cpu_time.jsonl"):
+        cpu = r["user_s"] + r["sys_s"]
+        lines.append(f"| {r['panel']} | `{r['command']}` | {cpu / 60:.1f} CPU-min | "
+                     f"{r['wall_s'] / 60:.1f} min | {r['cpu_percent']:.0f} % | "
+                     f"{r['max_rss_mb'] / 1024:.1f} GiB | {provenance.describe(r.get('runtime'))} |")
+    return "\n".join(lines)
+
+
 # -------------------------------------------------------------------- docs/quadx.md: the twin vs PyFlyt
 
 QUADX_VAL = RES / "quadx_validation" / "quadx_validation.json"
