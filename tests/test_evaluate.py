@@ -128,6 +128,13 @@ def test_plot_options_writes_the_plots(run_dir, tmp_path, capsys):
     for name in ("option_timeline", "option_usage", "option_durations"):
         assert (run_dir / "plots" / f"{name}.png").stat().st_size > 5000
     assert main(["plot-options", str(run_dir), "--eval", str(ev), "--episode", "9"]) == 2
+    (run_dir / "plots" / "NOTES.txt").write_text("mine")  # a user's file: kept, and named
+    capsys.readouterr()
+    assert main(["plot-options", str(run_dir), "--eval", str(ev), "--episode", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "NOTES.txt" in err and "--overwrite" not in err and len(err.strip().splitlines()) == 1
+    assert (run_dir / "plots" / "NOTES.txt").read_text() == "mine"
+    (run_dir / "plots" / "NOTES.txt").unlink()
     rows = [json.loads(x) for x in (run_dir / "metrics.jsonl").read_text().splitlines()]
     assert np.array(rows[0]["option_duration_hist"]).shape[0] == 2
 

@@ -40,6 +40,7 @@ from oc_jax.run.folders import (
     CONFIG_FILE,
     EVAL_DIR,
     PLOT_DIR,
+    RunDirError,
     check_not_locked,
     check_output_file,
     check_replaceable,
@@ -284,8 +285,13 @@ def check_analysis(args: Any) -> None:
     if args.episode >= n:
         raise InputError(f"--episode {args.episode}: must be in 0..{n - 1} (the evaluation's episodes)")
     if args.command == "plot-options":
-        check_new_dir(run_dir / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots", what="plots folder",
-                      kinds=("plots",))
+        try:  # plot-options replaces its own plots folder: no --overwrite flag to name
+            check_new_dir(run_dir / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots", what="plots folder",
+                          kinds=("plots",))
+        except (InputError, RunDirError) as e:
+            why = str(e).removeprefix("--overwrite: ").split("; not replacing it")[0]
+            raise InputError(f"plot-options: {why}; it was left as it is: move it away to plot "
+                             f"'{run_dir}' again") from None
         return
     spec = render_spec(evaluated_env(eval_dir, config.env))  # what the env can show, and how
     if args.fps is not None and not (isinstance(args.fps, (int, float))
