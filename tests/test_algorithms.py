@@ -8,7 +8,7 @@ import pytest
 
 from oc_jax.core import losses
 from oc_jax.core.config import Config, ConfigError
-from oc_jax.core.learner import apply_gradients, init_opt_state
+from oc_jax.core.learner import FlatGroups, apply_flat_gradients, init_opt_state
 from oc_jax.core.networks import make_networks
 from oc_jax.core.normalize import init_norm, normalize_obs, scale_reward, update_obs
 from oc_jax.core.train import lr_schedule, make_train
@@ -203,7 +203,10 @@ def test_global_grad_clip_scales_all_gradients_by_one_norm_and_anneal_schedule()
     counts = {"policy": jnp.ones(2), "termination": jnp.ones(2)}
     cfg = Config(global_grad_clip=True, max_grad_norm=0.5, lr=0.1)
     hp = cfg.hparams()
-    got, _ = apply_gradients(params, init_opt_state(params, hp), grads, hp, counts, 0.5)
+    fg = FlatGroups.of(params)
+    flat, _ = apply_flat_gradients(fg.flat(params), fg.flat_state(init_opt_state(params, hp)),
+                                   fg.flat(grads), hp, counts, 0.5)
+    got = fg.tree(flat)
     g = optax.tree.norm(grads)
     scaled = jax.tree.map(lambda x: x * 0.5 / g, grads)
     adam = optax.adam(0.05, eps=1e-5)  # lr 0.1 x lr_scale 0.5, no per-network clip

@@ -8,7 +8,14 @@ import optax
 
 from oc_jax.core import losses
 from oc_jax.core.config import Config
-from oc_jax.core.learner import init_opt_state, make_optimizer, prepare, sgd_step, update
+from oc_jax.core.learner import (
+    FlatGroups,
+    flat_sgd_step,
+    init_opt_state,
+    make_optimizer,
+    prepare,
+    update,
+)
 from oc_jax.core.networks import gaussian_log_prob, make_networks
 from oc_jax.core.rollout import Transition
 
@@ -85,6 +92,14 @@ def loop_update(nets, params, opt_state, mb, hp):
     upd, new_state["critic"] = tx_update(critic_grad, opt_state["critic"], params["critic"])
     new_params["critic"] = optax.apply_updates(params["critic"], upd)
     return new_params, new_state
+
+
+def sgd_step(nets, params, opt_state, mb, hp):
+    """One minibatch of `update`'s scan on parameter trees (`flat_sgd_step` between a ravel and an
+    unravel)."""
+    fg = FlatGroups.of(params)
+    p, s, m = flat_sgd_step(nets, fg, fg.flat(params), fg.flat_state(opt_state), mb, hp)
+    return fg.tree(p), fg.tree_state(s), m
 
 
 def assert_trees_close(a, b, **kw):

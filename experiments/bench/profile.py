@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 
 from oc_jax.core.config import load, parse_overrides
-from oc_jax.core.learner import prepare, sgd_step, update
+from oc_jax.core.learner import FlatGroups, flat_sgd_step, prepare, update
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
 from oc_jax.run import folders
@@ -82,8 +82,9 @@ def profile(cfg, reps: int) -> dict:
     c_upd, t_upd = _time(upd, state.params, state.opt_state, batch, jax.random.PRNGKey(2), reps=reps)
     data = jax.jit(lambda p, b: prepare(nets, p, b, hp, cfg.advantage))(state.params, batch)
     mb = jax.tree.map(lambda x: x[: cfg.minibatch_size], data)
-    c_mb, t_mb = _time(lambda p, o, m: sgd_step(nets, p, o, m, hp), state.params, state.opt_state, mb,
-                       reps=reps)
+    fg = FlatGroups.of(state.params)  # the step `update`'s scan runs, on flat groups
+    c_mb, t_mb = _time(lambda p, o, m: flat_sgd_step(nets, fg, p, o, m, hp), fg.flat(state.params),
+                       fg.flat_state(state.opt_state), mb, reps=reps)
     steps = cfg.update_epochs * cfg.num_minibatches
     c_it, t_it = _time(tr.iteration, state, hp, reps=reps)
     return dict(env=cfg.env, num_options=cfg.num_options, horizon=cfg.horizon, num_envs=cfg.num_envs,

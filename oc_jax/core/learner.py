@@ -46,6 +46,7 @@ from oc_jax.core.losses import (
     option_critic_loss,
     option_diversity,
     per_option_mean,
+    q_u_target,
     reward_hat,
     termination_advantage,
 )
@@ -148,34 +149,25 @@ def apply_flat_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams
     return new_params, new_state
 
 
-def apply_gradients(params: dict, opt_state: dict, grads: dict, hp: HParams,
-                    counts: dict[str, jax.Array],
-                    lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict]:
-    """One optimizer step on parameter trees (`apply_flat_gradients` on their flat groups)."""
-    fg = FlatGroups.of(params)
-    p, s = apply_flat_gradients(fg.flat(params), fg.flat_state(opt_state), fg.flat(grads), hp, counts,
-                                lr_scale)
-    return fg.tree(p), fg.tree_state(s)
-
-
 def prepare(nets: OptionCriticNets, params: dict, batch: Transition, hp: HParams,
             advantage: str = "one_step") -> LossInputs:
     """Fix this update's targets with the rollout-time networks, then flatten [T, N] -> [B]."""
     active = nets.active(hp)  # [O] options in play (None: all)
     v_star = bootstrap_value(nets, params, batch.next_obs, batch.next_q, active, hp.epsilon)  # [T, N]
-    cont = continuation(batch.next_q, batch.next_beta, batch.option, v_star)  # U(s', w)
     # DEOC (diversity_coef > 0; Kamat & Precup 2020, eq. 7): r~ = (1 - tau) r + tau D(s_t), D from
     # the acting-time policies
     mean, log_std = nets.pi(params, batch.obs)  # [T, N, O, A], [O, A]
     diversity = option_diversity(mean.reshape((-1,) + mean.shape[2:]), log_std, active
                                  ).reshape(batch.reward.shape)
     reward = diversity_reward(batch.reward, diversity, hp.diversity_coef)
-    r_hat = reward_hat(reward, batch.option_terminated, hp.deliberation_cost)
     if advantage == "gae":
+        cont = continuation(batch.next_q, batch.next_beta, batch.option, v_star)  # U(s', w)
+        r_hat = reward_hat(reward, batch.option_terminated, hp.deliberation_cost)
         target = lambda_returns(r_hat, batch.terminated, batch.terminated | batch.truncated, cont,
                                 hp.gamma, hp.gae_lambda)
     else:  # the paper's one-step Q_U (section 1.1)
-        target = r_hat + hp.gamma * (1.0 - batch.terminated.astype(r_hat.dtype)) * cont
+        target = q_u_target(reward, batch.terminated, batch.option_terminated, batch.next_q,
+                            batch.next_beta, batch.option, hp.gamma, hp.deliberation_cost, v_star)
     v_next = option_value(batch.next_q,
                           option_probs(nets, params, batch.next_obs, batch.next_q, hp.epsilon, active))
     q_old = take(nets.q(params, batch.obs), batch.option)
@@ -197,14 +189,6 @@ def flat_sgd_step(nets: OptionCriticNets, fg: FlatGroups, params: dict, opt_stat
     counts = {"policy": metrics.pop("counts"), "termination": metrics.pop("term_counts")}
     params, opt_state = apply_flat_gradients(params, opt_state, fg.flat(grads), hp, counts, lr_scale)
     return params, opt_state, metrics
-
-
-def sgd_step(nets: OptionCriticNets, params: dict, opt_state: dict, mb: LossInputs, hp: HParams,
-             lr_scale: jax.Array | float = 1.0) -> tuple[dict, dict, dict]:
-    """One minibatch on parameter trees (`flat_sgd_step` between a ravel and an unravel)."""
-    fg = FlatGroups.of(params)
-    p, s, m = flat_sgd_step(nets, fg, fg.flat(params), fg.flat_state(opt_state), mb, hp, lr_scale)
-    return fg.tree(p), fg.tree_state(s), m
 
 
 def advantage_diagnostics(data: LossInputs, option_width: int) -> dict[str, jax.Array]:
