@@ -61,6 +61,7 @@ def reference(args: argparse.Namespace) -> int:
 def sweep(args: argparse.Namespace) -> int:
     from oc_jax.report import sweeps as sweep_report  # start-up: matplotlib
     from oc_jax.run import sweep as sw  # start-up: the trainer
+    from oc_jax.run import sweep_folder, sweep_spec  # start-up: the sweep spec reads configs
     from oc_jax.run.loop import Interrupted  # start-up: the trainer
 
     if args.compile_workers is not None:
@@ -72,23 +73,23 @@ def sweep(args: argparse.Namespace) -> int:
             raise cfg.ConfigError("--resume takes the sweep folder's own sweep.yaml: drop the spec, "
                                   "--config/--set/--options/--seeds/--grid/--out")
         spec, out = None, args.resume
-        checked = sw.read_spec(out)
+        checked = sweep_folder.read_spec(out)
         if not os.access(out, os.W_OK | os.X_OK):
             raise preflight.InputError(f"--resume '{out}': folder is not writable")
     else:
-        spec = checked = sw.make_spec(args.spec, args.config, cfg.parse_overrides(args.set),
-                                      args.options, args.seeds, sw.parse_grid(args.grid))
+        spec = checked = sweep_spec.make_spec(args.spec, args.config, cfg.parse_overrides(args.set),
+                                              args.options, args.seeds, sweep_spec.parse_grid(args.grid))
         out = args.out or f"runs/sweep-{spec.base['env'].replace(':', '_').replace('/', '_')}-" \
                           f"{time.strftime('%Y%m%d-%H%M%S')}"
         preflight.check_new_dir(out, args.overwrite, what="sweep folder")
-    chosen = sw.select(sw.cells(checked), sw.parse_only(args.only))
+    chosen = sweep_spec.select(sweep_spec.cells(checked), sweep_spec.parse_only(args.only))
     for env in sorted({c.config.env for c in chosen}):  # each env builds (host envs: one made)
         preflight.check_env(next(c.config for c in chosen if c.config.env == env))
     if spec is not None and spec.note:  # the base config's total_steps was rounded down
         print(f"oc-jax: note: {spec.note}", file=sys.stderr)
     try:
         s = sw.run_sweep(spec, out, resume=bool(args.resume), overwrite=args.overwrite,
-                         only=sw.parse_only(args.only), progress=not args.no_progress,
+                         only=sweep_spec.parse_only(args.only), progress=not args.no_progress,
                          compile_workers=args.compile_workers, pack=not args.no_pack,
                          on_cell_done=sweep_report.write_table)
     except Interrupted as e:

@@ -61,10 +61,10 @@ def world(tmp_path_factory):
     for f in (root / "corrupt" / "checkpoints").rglob("*"):
         if f.is_file() and "state" in f.parts and f.stat().st_size > 0:
             f.write_bytes(b"garbage")
-    from oc_jax.run import sweep
+    from oc_jax.run import sweep_folder, sweep_spec
 
     (root / "sw").mkdir()
-    sweep.write_spec(sweep.make_spec(overrides=dict(TINY), options=[1, 2]), root / "sw")
+    sweep_folder.write_spec(sweep_spec.make_spec(overrides=dict(TINY), options=[1, 2]), root / "sw")
     (root / "afile").write_text("not a folder\n")
     (root / "ro").mkdir()
     (root / "ro" / "keep.txt").write_text("x")

@@ -101,11 +101,11 @@ def world(tmp_path_factory):
                 meta_config=Config(**{**TINY, "hidden_sizes": (8,)}, seed=0))
     _run_folder(root / "pend", Config(**{**TINY, "hidden_sizes": (8,), "env": "inverted_pendulum"}))
     _run_folder(root / "$x^$", base)
-    from oc_jax.run import sweep
+    from oc_jax.run import sweep_folder, sweep_spec
 
     (root / "sw").mkdir()
-    sweep.write_spec(sweep.make_spec(overrides={**TINY, "hidden_sizes": (8,)}, options=[1, 2]),
-                     root / "sw")
+    sweep_folder.write_spec(sweep_spec.make_spec(overrides={**TINY, "hidden_sizes": (8,)}, options=[1, 2]),
+                            root / "sw")
     (root / "afile").write_text("a file of mine\n")
     (root / "mine").mkdir()  # looks like a run folder, is not one
     (root / "mine" / "config.yaml").write_text("env: probe_counter\n")

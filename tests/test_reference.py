@@ -10,7 +10,7 @@ from oc_jax import cli
 from oc_jax.core import config as cfg
 from oc_jax.envs.mjx import BRAX_ENVS
 from oc_jax.report import reference
-from oc_jax.run import sweep
+from oc_jax.run import sweep_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -61,14 +61,14 @@ def test_unknown_config_name_exits_2_naming_the_builtin_ones(tmp_path, monkeypat
 
 def test_sweep_spec_by_name_and_config_relative_to_the_spec(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    spec = sweep.make_spec("figure1_walker2d_small")  # a built-in spec; its config: a built-in name
+    spec = sweep_spec.make_spec("figure1_walker2d_small")  # a built-in spec; its config: a built-in name
     assert spec.base["env"] == "Walker2d-v5" and spec.grid["num_options"] == [1, 2, 4]
     d = tmp_path / "specs"
     d.mkdir()
     (d / "base.yaml").write_text("env: hopper\ntotal_steps: 4096\n")
     (d / "s.yaml").write_text("config: base.yaml\noptions: [1, 2]\n")
     monkeypatch.chdir(ROOT)  # the spec's config is found next to the spec, not in the cwd
-    spec = sweep.make_spec(d / "s.yaml")
+    spec = sweep_spec.make_spec(d / "s.yaml")
     assert spec.base["env"] == "hopper" and spec.base["total_steps"] == 4096
 
 

@@ -13,7 +13,7 @@ from oc_jax.cli import main
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import seed_keys
 from oc_jax.report import sweeps as sweep_report
-from oc_jax.run import folders, sweep
+from oc_jax.run import folders, sweep, sweep_folder, sweep_spec
 
 pytestmark = pytest.mark.xdist_group("sweep")  # one worker: the `swept` fixture runs once
 
@@ -37,7 +37,7 @@ def swept(tmp_path_factory):
 
 
 def test_sweep_writes_one_cell_per_setting_and_seed(swept):
-    spec = sweep.read_spec(swept)
+    spec = sweep_folder.read_spec(swept)
     assert spec.grid == {"num_options": [1, 2], "lr": [1e-3, 1e37]} and spec.seeds == [0, 1]
     table = list(csv.DictReader(open(swept / "cells.csv")))
     assert len(table) == 8
@@ -66,9 +66,9 @@ def test_sweep_writes_one_cell_per_setting_and_seed(swept):
 
 
 def test_sweep_cell_gets_the_key_and_hparams_of_a_train_run_with_that_seed():
-    spec = sweep.make_spec(overrides=parse_overrides(TINY), options=[2], seeds=[3, 5],
-                           grid={"lr": [1e-3, 3e-3]})
-    cs = sweep.cells(spec)
+    spec = sweep_spec.make_spec(overrides=parse_overrides(TINY), options=[2], seeds=[3, 5],
+                                grid={"lr": [1e-3, 3e-3]})
+    cs = sweep_spec.cells(spec)
     keys, hp = sweep._batch(cs)
     for i, c in enumerate(cs):
         np.testing.assert_array_equal(keys[i], seed_keys(c.seed, 1)[0])
@@ -76,12 +76,12 @@ def test_sweep_cell_gets_the_key_and_hparams_of_a_train_run_with_that_seed():
         assert c.config == load(None, {**parse_overrides(TINY), "num_options": 2, "lr": c.setting["lr"],
                                        "seed": c.seed})
     assert [(c.setting["lr"], c.seed) for c in cs] == [(1e-3, 3), (1e-3, 5), (3e-3, 3), (3e-3, 5)]
-    assert len(sweep.groups(cs)) == 1  # traced keys share one program
-    two = sweep.cells(sweep.make_spec(options=[1, 2], seeds=1))
-    assert len(sweep.groups(two)) == 1 and len(sweep.groups(two, pack=False)) == 2  # packed k
-    cfg = sweep.program_config(sweep.groups(two)[0])
+    assert len(sweep_spec.groups(cs)) == 1  # traced keys share one program
+    two = sweep_spec.cells(sweep_spec.make_spec(options=[1, 2], seeds=1))
+    assert len(sweep_spec.groups(two)) == 1 and len(sweep_spec.groups(two, pack=False)) == 2  # packed k
+    cfg = sweep_spec.program_config(sweep_spec.groups(two)[0])
     assert (cfg.num_options, cfg.max_options) == (2, 2)
-    assert sweep.program_config(cs).max_options is None  # one option count: the plain program
+    assert sweep_spec.program_config(cs).max_options is None  # one option count: the plain program
 
 
 def test_resume_skips_finished_cells_and_reruns_cut_off_ones(swept):
@@ -91,7 +91,7 @@ def test_resume_skips_finished_cells_and_reruns_cut_off_ones(swept):
     stamp = [(done / f).stat().st_mtime_ns for f in ("metrics.jsonl", "summary.json")]
     (cut / "summary.json").unlink()  # as if the sweep was stopped while this cell ran
     folders.write_text(cut / "metrics.jsonl", "")  # (oc-jax's own truncation: a cell cut off early)
-    with pytest.raises(sweep.SweepError, match="matches no cell"):
+    with pytest.raises(sweep_spec.SweepError, match="matches no cell"):
         sweep.run_sweep(None, swept, resume=True, only={"lr": "5e-3"})
     rc = main(["sweep", "--resume", str(swept), "--no-progress", "--only", "lr=1e-3"])
     assert rc == 0
@@ -152,12 +152,12 @@ def _figures():
 
 def _fake_sweep(d, options, seeds, total, horizon, level):
     """A sweep folder whose cells hold made-up curves: return = level(k) * t / total + seed."""
-    spec = sweep.make_spec(config="configs/inverted_pendulum.yaml", overrides={"total_steps": total},
-                           options=options, seeds=seeds)
+    spec = sweep_spec.make_spec(config="configs/inverted_pendulum.yaml", overrides={"total_steps": total},
+                                options=options, seeds=seeds)
     d.mkdir(parents=True)
-    sweep.write_spec(spec, d)
-    for c in sweep.cells(spec)[:-1]:  # the last cell stays pending
-        cd = sweep.cell_dir(d, c)
+    sweep_folder.write_spec(spec, d)
+    for c in sweep_spec.cells(spec)[:-1]:  # the last cell stays pending
+        cd = sweep_folder.cell_dir(d, c)
         cd.mkdir(parents=True)
         with open(cd / "metrics.jsonl", "w") as f:
             for t in range(horizon, total + 1, horizon):
@@ -238,8 +238,8 @@ def test_task_sweeps_run_side_by_side_as_real_sweeps(tmp_path):
     figs = _figures()
     tasks = _two_tiny_tasks(tmp_path)
     figs.run_task_sweeps_at_once(tasks, jobs=2, seeds=None)
-    (cell,) = sweep.cells(sweep.read_spec(tasks[0][2]))
-    a, b = (_rows(sweep.cell_dir(out, cell)) for _, _, out in tasks)
+    (cell,) = sweep_spec.cells(sweep_folder.read_spec(tasks[0][2]))
+    a, b = (_rows(sweep_folder.cell_dir(out, cell)) for _, _, out in tasks)
     drop = [k for k in a[0] if "second" in k or k.endswith("per_s")]
     assert [{k: v for k, v in r.items() if k not in drop} for r in a] == \
            [{k: v for k, v in r.items() if k not in drop} for r in b]  # one program, same numbers
@@ -335,7 +335,7 @@ def test_every_shipped_sweep_spec_is_valid():
     specs = sorted((Path(__file__).resolve().parents[1] / "configs" / "sweeps").glob("*.yaml"))
     assert len(specs) >= 10
     for p in specs:
-        spec = sweep.make_spec(p)  # validates every cell's config
+        spec = sweep_spec.make_spec(p)  # validates every cell's config
         if p.stem.startswith("collapse_search"):  # the remedy search (tests/test_collapse_search.py)
             continue
         full = not p.stem.endswith("_small")
@@ -361,7 +361,7 @@ def test_a_cut_off_group_resumes_from_its_checkpoint_and_writes_the_rows_of_an_u
     monkeypatch.setattr(sweep, "drive", lambda *a, **k: real(*a, **k, stop_after=3))
     cut = tmp_path / "cut"
     main([*argv, "--out", str(cut)])
-    (gdir, names), = sweep.cut_groups(cut)
+    (gdir, names), = sweep_folder.cut_groups(cut)
     assert len(names) == 4 and not any((cut / "cells" / n / "summary.json").exists() for n in names)
     assert all(len(_rows(cut / "cells" / n)) == 3 for n in names)
     # as after kill -9 between checkpoints: the rows of chunk 3 are not covered by checkpoint 2

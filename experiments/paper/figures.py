@@ -58,7 +58,7 @@ import numpy as np
 from oc_jax.core.config import ConfigError, parse_overrides
 from oc_jax.report import stats
 from oc_jax.report import sweeps as sweep_report
-from oc_jax.run import folders
+from oc_jax.run import folders, sweep_folder, sweep_spec
 from oc_jax.run import sweep as sw
 from oc_jax.run.metrics import has_metrics
 
@@ -99,9 +99,9 @@ def spec_path(fig: str, task: str, small: bool, kind: str = "") -> Path:
 # running
 
 
-def _prepare(spec: sw.SweepSpec, out: Path) -> None:
+def _prepare(spec: sweep_spec.SweepSpec, out: Path) -> None:
     """Create the sweep folder, or check an existing one holds this very sweep (then it resumes)."""
-    sw.open_spec_folder(spec, out, "figures")
+    sweep_folder.open_spec_folder(spec, out, "figures")
 
 
 def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, progress: bool,
@@ -112,7 +112,7 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
     With gpus x jobs_per_gpu > 1, each remaining static group is its own subprocess,
     jobs_per_gpu of them sharing a GPU (each gets 1/jobs_per_gpu of its memory): one group's
     compilation (CPU) then overlaps another's training (GPU)."""
-    spec = sw.make_spec(spec_file, overrides=overrides, seeds=seeds)
+    spec = sweep_spec.make_spec(spec_file, overrides=overrides, seeds=seeds)
     _prepare(spec, out)
     t0 = time.perf_counter()
     if gpus * jobs_per_gpu <= 1:
@@ -123,8 +123,9 @@ def run_task_sweep(spec_file: Path, out: Path, seeds: int | None, gpus: int, pro
                      f"rerun the same command to resume {out} from its checkpoints"), file=sys.stderr)
             raise SystemExit(128 + s["interrupted"])
     else:  # one subprocess per program (option counts are packed into one), each on a free GPU
-        keys = sw.split_keys(spec)
-        jobs = sorted({tuple((k, sw.fmt_value(c.setting[k])) for k in keys) for c in sw.cells(spec)})
+        keys = sweep_spec.split_keys(spec)
+        jobs = sorted({tuple((k, sweep_spec.fmt_value(c.setting[k])) for k in keys)
+                       for c in sweep_spec.cells(spec)})
         free: queue.Queue[int] = queue.Queue()
         for i in range(gpus * jobs_per_gpu):
             free.put(i % gpus)
@@ -161,7 +162,7 @@ def run_task_sweeps_at_once(specs: list[tuple[str, Path, Path]], jobs: int, seed
     import signal
 
     for _, spec_file, out in specs:
-        _prepare(sw.make_spec(spec_file, overrides=overrides, seeds=seeds), out)
+        _prepare(sweep_spec.make_spec(spec_file, overrides=overrides, seeds=seeds), out)
     procs: dict[str, subprocess.Popen] = {}
     walls: dict[str, float] = {}
     got: list[int] = []
@@ -194,7 +195,7 @@ def run_task_sweeps_at_once(specs: list[tuple[str, Path, Path]], jobs: int, seed
         for s, h in old.items():
             signal.signal(s, h)
     for _, _, out in specs:
-        sweep_report.write_table(out, sw.read_spec(out))
+        sweep_report.write_table(out, sweep_folder.read_spec(out))
     if got:
         print(f"figures: interrupted; rerun the same command to resume {specs[0][2].parent}",
               file=sys.stderr)
@@ -254,17 +255,17 @@ def sweep_curves(d: Path, label_fn) -> tuple[dict[str, list[dict]], dict[str, An
     """Finished cells' rows of a sweep folder grouped by `label_fn(cell)`; plus a status summary."""
     from oc_jax.run.metrics import read_metrics
 
-    if not (d / sw.SWEEP_FILE).is_file():
+    if not (d / folders.SWEEP_FILE).is_file():
         return {}, {"missing": True}
-    spec = sw.read_spec(d)
+    spec = sweep_folder.read_spec(d)
     groups: dict[str, list[dict]] = {}
     status = {"done": 0, "failed": 0, "pending": 0, "total_steps": spec.base["total_steps"],
               "num_envs": spec.base["num_envs"], "seeds": len(spec.seeds)}
-    for c in sw.cells(spec):
-        st = sw.cell_status(d, c)
+    for c in sweep_spec.cells(spec):
+        st = sweep_folder.cell_status(d, c)
         status[st] += 1
         if st == "done":
-            groups.setdefault(label_fn(c), []).extend(read_metrics(sw.cell_dir(d, c)))
+            groups.setdefault(label_fn(c), []).extend(read_metrics(sweep_folder.cell_dir(d, c)))
     return groups, status
 
 
@@ -622,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
                         wall = run_task_sweep(spec, out / "figure2" / t.name, a.seeds, a.gpus,
                                               not a.no_progress, overrides, a.jobs_per_gpu)
                         timing.setdefault(t.name, []).append({"ours_wall_seconds": round(wall, 1)})
-                    except (sw.SweepError, ConfigError) as e:  # e.g. algo: ppo not on main yet
+                    except (sweep_spec.SweepError, ConfigError) as e:  # e.g. algo: ppo not on main yet
                         print(f"figures: our PPO on {t.name} not run: {e}", file=sys.stderr)
                 if not a.no_sb3 and t.sb3_env and not have_sb3:
                     print("figures: SB3 not installed (pip install -e '.[sb3]'); SB3 curves skipped",

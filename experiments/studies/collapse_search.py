@@ -94,10 +94,9 @@ def collapse_rule(table: dict[str, dict[str, dict[str, Any]]], baseline: str | N
 
 def sweep_dirs(paths: list[Path]) -> list[Path]:
     """Sweep folders: each path itself if it is one, else its sub-folders that are."""
-    from oc_jax.run import sweep as sw
 
-    return [q for d in paths for q in ([d] if (d / sw.SWEEP_FILE).is_file()
-                                       else sorted(x for x in d.iterdir() if (x / sw.SWEEP_FILE).is_file()))]
+    marked = lambda d: (d / folders.SWEEP_FILE).is_file()  # noqa: E731
+    return [q for d in paths for q in ([d] if marked(d) else sorted(x for x in d.iterdir() if marked(x)))]
 
 
 def baseline_label(grid: dict[str, list[Any]]) -> str:
@@ -109,12 +108,12 @@ def baseline_label(grid: dict[str, list[Any]]) -> str:
 
 def select(dirs: list[Path]) -> dict[str, Any]:
     """The rule over finished sweep folders (one per task; a task's env names it)."""
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder
 
     table: dict[str, dict[str, dict[str, Any]]] = {}
     base = None
     for d in dirs:
-        spec = sw.read_spec(d)
+        spec = sweep_folder.read_spec(d)
         base = baseline_label(spec.grid)
         for label, rows in sweep_report.curves(d).items():
             if rows:
@@ -165,10 +164,10 @@ SHIPPED = Path(__file__).resolve().parents[2] / "configs" / "oc_mujoco.yaml"
 def chosen_keys(sweep_dir: Path, label: str) -> dict[str, Any]:
     """The option keys (`OPTION_KEYS`) of the selected setting's cells in one search folder."""
     from oc_jax.core.config import to_dict
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder
     from oc_jax.run.sweep_spec import cells, setting_label
 
-    cell = next(c for c in cells(sw.read_spec(sweep_dir)) if setting_label(c.setting) == label)
+    cell = next(c for c in cells(sweep_folder.read_spec(sweep_dir)) if setting_label(c.setting) == label)
     d = to_dict(cell.config)
     return {k: d[k] for k in OPTION_KEYS}
 
@@ -254,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.cmd == "compare":
         from experiments.studies.options_vs_ppo import TASKS
-        from oc_jax.run.sweep import SWEEP_FILE
+        from oc_jax.run.folders import SWEEP_FILE
 
         agents = dict(x.split("=", 1) for x in a.agent if "=" in x)
         bad = ([f"--task: must be one of {', '.join(TASKS)} (got {a.task!r})"] if a.task not in TASKS else [])

@@ -108,11 +108,11 @@ def setting_scores(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 def select_remedies(dirs: list[Path]) -> dict[str, Any]:
     """The remedy search's rule (module docstring) over its sweep folders (task x family)."""
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder
 
     table: dict[str, dict[str, dict[str, Any]]] = {}
     for d in dirs:
-        spec = sw.read_spec(d)
+        spec = sweep_folder.read_spec(d)
         task = spec.base["env"]
         fam = "interest" if spec.base.get("interest") else "softmax"
         for label, rows in sweep_report.curves(d).items():
@@ -166,11 +166,11 @@ def write_remedy_selection(out: Path, sel: dict[str, Any]) -> str:
 
 def select(dirs: list[Path]) -> dict[str, Any]:
     """Apply the rule over sweep folders (each folder: one task x one policy over options)."""
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder
 
     table: dict[str, dict[str, dict[str, Any]]] = {}  # setting -> task -> scores
     for d in dirs:
-        spec = sw.read_spec(d)
+        spec = sweep_folder.read_spec(d)
         task, policy = spec.base["env"], spec.base["option_policy"]
         for label, rows in sweep_report.curves(d).items():
             table.setdefault(f"option_policy={policy}, {label}", {})[task] = setting_scores(rows)
@@ -294,12 +294,12 @@ def unique_names(dirs: list[Path]) -> list[str]:
 def diagnose(dirs: list[Path], out: Path, by: list[str] | None = None) -> str:
     """`diagnosis` of every setting (or `by` group) of each sweep folder, with one figure each."""
     from oc_jax.report.plots import plot_diagnostics
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder
 
     groups: dict[str, dict[str, Any]] = {}
     out.parent.mkdir(parents=True, exist_ok=True)
     for d, dname in zip(dirs, unique_names(dirs)):  # two `remedy` folders of two tasks stay apart
-        spec = sw.read_spec(d)
+        spec = sweep_folder.read_spec(d)
         for label, rows in sweep_report.curves(d, by=by).items():
             rows = [r for r in rows if "diag/sample_share_by_option" in r]
             if not rows:
@@ -316,6 +316,7 @@ def diagnose(dirs: list[Path], out: Path, by: list[str] | None = None) -> str:
 def run(tasks: list[str], out: Path, steps: int, seeds: int, options: int,
         policies: list[str], extra: dict[str, Any], search: str = "policy") -> int:
     from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder, sweep_spec
 
     families = ({p: ({"option_policy": p}, GRIDS[p]) for p in policies} if search == "policy"
                 else REMEDY_GRIDS)
@@ -323,17 +324,17 @@ def run(tasks: list[str], out: Path, steps: int, seeds: int, options: int,
     for t in tasks:
         for fam, (sets, grid) in families.items():
             d = out / f"{t}-{fam}"
-            if not (d / sw.SWEEP_FILE).is_file():
-                spec = sw.make_spec(config=str(BASE), overrides={"env": t, "total_steps": steps,
-                                                                 "num_options": options, **diag,
-                                                                 **sets, **extra},
+            if not (d / folders.SWEEP_FILE).is_file():
+                spec = sweep_spec.make_spec(config=str(BASE), overrides={"env": t, "total_steps": steps,
+                                                                         "num_options": options, **diag,
+                                                                         **sets, **extra},
                                     seeds=seeds, grid=grid)
                 d.mkdir(parents=True, exist_ok=True)
-                sw.write_spec(spec, d)
+                sweep_folder.write_spec(spec, d)
             s = sw.run_sweep(None, d, resume=True, progress=False)
             if s["interrupted"] is not None:
                 return 128 + s["interrupted"]
-    dirs = sorted(p for p in out.iterdir() if (p / sw.SWEEP_FILE).is_file())
+    dirs = sorted(p for p in out.iterdir() if (p / folders.SWEEP_FILE).is_file())
     print(write_selection(out, select(dirs)) if search == "policy"
           else write_remedy_selection(out, select_remedies(dirs)))
     return 0
@@ -372,15 +373,16 @@ def _command(a: argparse.Namespace) -> int:
         print(diagnose(a.dirs, a.out, a.by))
         return 0
     if a.cmd == "select":
-        from oc_jax.run import sweep as sw
 
-        dirs = [q for d in a.dirs for q in ([d] if (d / sw.SWEEP_FILE).is_file()
+        dirs = [q for d in a.dirs for q in ([d] if (d / folders.SWEEP_FILE).is_file()
                                              else sorted(x for x in d.iterdir()
-                                                         if (x / sw.SWEEP_FILE).is_file()))]
+                                                         if (x / folders.SWEEP_FILE).is_file()))]
         if not dirs:
             raise folders.RunDirError(f"select: {', '.join(map(str, a.dirs))}: no sweep folder (with "
-                                      f"{sw.SWEEP_FILE}) there: nothing to select from, nothing written")
-        out = a.dirs[0] if len(a.dirs) == 1 and not (a.dirs[0] / sw.SWEEP_FILE).is_file() else dirs[0]
+                                      f"{folders.SWEEP_FILE}) there: nothing to select from, "
+                                      "nothing written")
+        lone = len(a.dirs) == 1 and not (a.dirs[0] / folders.SWEEP_FILE).is_file()
+        out = a.dirs[0] if lone else dirs[0]
         folders.check_outputs([out / f"{'search' if a.search == 'policy' else 'remedies'}.{x}"
                                for x in ("md", "json")])
         print(write_selection(out, select(dirs)) if a.search == "policy"

@@ -179,7 +179,7 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
     """{'ppo': SweepSpec[, 'oc', 'paper', 'remedy': SweepSpec]} of one task (`agents`; default ppo,
     oc and remedy where `remedy` is given; `diagnostics`: the option agents log diag/*; SystemExit
     naming a missing config)."""
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_spec
 
     ppo_cfg = ROOT / "configs" / f"ppo_{task}.yaml"
     for p in (ppo_cfg, option_config(task)):
@@ -188,15 +188,15 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
     from oc_jax.core.config import load
 
     size = {"total_steps": steps, "num_envs": num_envs, **(extra or {})}
-    ppo = sw.make_spec(config=str(ppo_cfg), overrides=size, seeds=seeds)
+    ppo = sweep_spec.make_spec(config=str(ppo_cfg), overrides=size, seeds=seeds)
     task_keys = {k: getattr(load(str(ppo_cfg)), k) for k in TASK_KEYS}
     if diagnostics:
         task_keys["diagnostics"] = True
     agents = agents or (("ppo", "oc", "remedy") if remedy else ("ppo", "oc"))
     out = {"ppo": ppo} if "ppo" in agents else {}
     if "oc" in agents:
-        out["oc"] = sw.make_spec(config=str(option_config(task)), overrides={**task_keys, **size},
-                                 options=list(options or OPTION_COUNTS), seeds=seeds)
+        out["oc"] = sweep_spec.make_spec(config=str(option_config(task)), overrides={**task_keys, **size},
+                                         options=list(options or OPTION_COUNTS), seeds=seeds)
     if "paper" in agents:
         paper_cfg = ROOT / "configs" / f"{task}.yaml"
         if not paper_cfg.is_file():
@@ -205,13 +205,13 @@ def task_specs(task: str, steps: int, seeds: int, num_envs: int,
         horizon = load(str(paper_cfg)).horizon
         paper = {**size, "num_envs": paper_envs(horizon, size["num_envs"]), "num_options": 2,
                  "diagnostics": diagnostics}
-        out["paper"] = sw.make_spec(config=str(paper_cfg), overrides=paper, seeds=seeds)
+        out["paper"] = sweep_spec.make_spec(config=str(paper_cfg), overrides=paper, seeds=seeds)
     if "remedy" in agents:
         if not remedy:
             raise SystemExit("options_vs_ppo: --agents remedy needs --remedy KEY=VALUE ...")
-        out["remedy"] = sw.make_spec(config=str(option_config(task)),
-                                     overrides={**task_keys, **size, **remedy},
-                                     options=[2], seeds=seeds)
+        out["remedy"] = sweep_spec.make_spec(config=str(option_config(task)),
+                                             overrides={**task_keys, **size, **remedy},
+                                             options=[2], seeds=seeds)
     return out
 
 
@@ -223,25 +223,24 @@ def paper_envs(horizon: int, num_envs: int) -> int:
 
 def _prepare(spec, out: Path) -> None:
     """Create the sweep folder, or check that an existing one holds this very sweep."""
-    from oc_jax.run import sweep as sw
+    from oc_jax.run import sweep_folder
 
-    sw.open_spec_folder(spec, out, "options_vs_ppo")
+    sweep_folder.open_spec_folder(spec, out, "options_vs_ppo")
 
 
 def task_groups(task_dir: Path) -> dict[str, list[dict[str, Any]]]:
     """{'PPO': rows, 'OC 1': rows, 'OC 2': rows, 'OC 4': rows} of a task's finished cells."""
-    from oc_jax.run import sweep as sw
 
     out: dict[str, list[dict[str, Any]]] = {}
-    if (task_dir / "ppo" / sw.SWEEP_FILE).is_file():
+    if (task_dir / "ppo" / folders.SWEEP_FILE).is_file():
         rows = [r for v in sweep_report.curves(task_dir / "ppo").values() for r in v]
         if rows:
             out["PPO"] = rows
-    if (task_dir / "oc" / sw.SWEEP_FILE).is_file():
+    if (task_dir / "oc" / folders.SWEEP_FILE).is_file():
         for label, rows in sweep_report.curves(task_dir / "oc", by=["num_options"]).items():
             out[f"OC {label.split('=')[1]}"] = rows
     for kind, label in (("remedy", "OC 2 + remedy"), ("paper", "paper OC 2")):
-        if (task_dir / kind / sw.SWEEP_FILE).is_file():
+        if (task_dir / kind / folders.SWEEP_FILE).is_file():
             rows = [r for v in sweep_report.curves(task_dir / kind).values() for r in v]
             if rows:
                 out[label] = rows

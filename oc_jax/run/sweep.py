@@ -51,14 +51,12 @@ from oc_jax.run.loop import Finished, Interrupted, NumericalError, drive, nonfin
 from oc_jax.run.metrics import final_returns, metric_rows, read_metrics
 from oc_jax.run.runner import run
 from oc_jax.run.signals import StopSignal
-from oc_jax.run.sweep_folder import (  # noqa: F401  (re-exported: the sweep API in one place)
-    SWEEP_FILE,
+from oc_jax.run.sweep_folder import (
     cell_dir,
     cell_status,
     check_rerun,
     cut_groups,
     group_dir,
-    open_spec_folder,
     read_spec,
     remove_group,
     start_cell,
@@ -66,21 +64,14 @@ from oc_jax.run.sweep_folder import (  # noqa: F401  (re-exported: the sweep API
     write_spec,
     write_summary,
 )
-from oc_jax.run.sweep_spec import (  # noqa: F401  (re-exported)
+from oc_jax.run.sweep_spec import (
     Cell,
     SweepError,
     SweepSpec,
     cells,
-    fmt_value,
     groups,
-    make_spec,
-    parse_grid,
-    parse_only,
     program_config,
     select,
-    setting_label,
-    split_keys,
-    static_key,
 )
 
 CellDone = Callable[[Path, SweepSpec], Any]  # (sweep folder, spec): after each finished cell
