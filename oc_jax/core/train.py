@@ -7,9 +7,11 @@
 
 The static part of the config (shapes, epochs, network sizes) is closed over; the traced part
 (`HParams`) and the key are arguments, so seeds and lr/epsilon/eta/... vmap through one program.
-The host shell (oc_jax/run/drivers.py, driven by oc_jax/run/loop.py) calls `init` once and
-`train_chunk` repeatedly (fixed shapes: compiled once), observing metrics between chunks. Metrics
-are per update ([iterations] per seed).
+The shell's drivers (oc_jax/run/drivers.py, driven by oc_jax/run/loop.py) call `init` once, then
+repeatedly either `train_chunk` (device envs: `chunk_iterations` updates per compiled call, vmapped
+over seeds) or `iteration` (host envs: one update per call, oc_jax/run/host_train.py); shapes are
+fixed, so each is compiled once, and metrics are observed between calls. Metrics are per update
+([iterations] per seed).
 """
 
 from __future__ import annotations

@@ -70,7 +70,7 @@ class BraxMJXEnv(Env):
     def __init__(self, name: str, **kwargs):
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*not actively being maintained.*")
-            from brax import envs as brax_envs  # start-up: brax (~2 s), brax ports only
+            from brax import envs as brax_envs  # start-up: brax, brax ports only
 
             self.brax_env = brax_envs.get_environment(name, backend="mjx", **kwargs)
         self.name = name

@@ -48,7 +48,7 @@ def _manager(run_dir: Path, create: bool):
     """orbax's manager of `run_dir`/checkpoints, handed the folder as `folders.library_path` names
     it (a descriptor's /proc name: orbax globs `[ ]` and splits at `\\` in a plain path, and
     recreated a renamed folder's old path). Several processes share one plain absolute path."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     options = ocp.CheckpointManagerOptions(max_to_keep=2, create=create,
                                            enable_async_checkpointing=False)
@@ -86,7 +86,7 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any],
     `state` (the driver's whole state, for resume), `meta`, and `agent` (`agent_part`) when given.
 
     With several processes every process must call it (orbax coordinates the write)."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     host = jax.tree.map(_host_or_global, state)
     items = {}
@@ -178,7 +178,7 @@ def verify(run_dir: Path) -> dict[str, Any]:
 
     CheckpointError (one line) if there is none or it cannot be read: partial, corrupt, or its
     number of arrays disagrees with its meta. Costs one read of the checkpoint, no compile."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     try:
@@ -198,7 +198,7 @@ def verify(run_dir: Path) -> dict[str, Any]:
 
 def read_meta(run_dir: Path) -> dict[str, Any]:
     """The `meta` of the latest checkpoint (to build the restore target of variable-size states)."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     try:
@@ -214,7 +214,7 @@ def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
 
     Leaves given as `jax.ShapeDtypeStruct(..., sharding=s)` are restored as jax.Arrays placed on `s`
     (a checkpoint does not depend on the device layout that wrote it); others come back as numpy."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     leaves, treedef = jax.tree.flatten(abstract_state)
@@ -241,7 +241,7 @@ def read_agent(run_dir: Path) -> tuple[dict[str, Any] | None, dict[str, Any]]:
     """The agent part (`agent_part`, numpy leaves [S, ...]) and meta of the latest checkpoint, read
     without a restore target (no env, no program); None for a checkpoint written before the agent
     part existed (`read_leaves` then)."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     meta = read_meta(run_dir)
@@ -259,7 +259,7 @@ def read_agent(run_dir: Path) -> tuple[dict[str, Any] | None, dict[str, Any]]:
 def read_leaves(run_dir: Path) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
     """The latest checkpoint's state as {leaf index: numpy array} (zero-size leaves absent) and its
     meta, without a restore target: what a checkpoint without an agent part is read from."""
-    import orbax.checkpoint as ocp  # start-up: orbax (~3 s of imports) loads at the first checkpoint
+    import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
     try:

@@ -158,8 +158,9 @@ def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR") -> Config:
 def check_env(config: Config) -> None:
     """The env of `config` can be built: device envs are known names (config validation) whose
     physics engine runs on this device (`registry.resolve_physics`: native only on a CPU, not an
-    engine the task lacks), whose model file loads (`tasks.check_model`) and, on the C engine,
-    whose thread settings parse (`native.thread_settings`); a host env is built once, its spaces
+    engine the task lacks), whose model file loads (`tasks.load_model`), on MJX whose model the
+    engine takes (`mjx_task.put_model`) and, on the C engine, whose thread settings parse
+    (`native.thread_settings`); a host env is built once, its spaces
     checked, and closed (`oc_jax.envs.host.check_env`). Any env: `OC_JAX_CPU_ISA` names an XLA
     instruction-set cap (`quiet.cpu_isa_setting`)."""
     try:
@@ -167,7 +168,6 @@ def check_env(config: Config) -> None:
     except IsaSettingError as e:
         raise ConfigError(str(e)) from None
     if not is_host_env(config.env):
-
         try:
             engine = resolve_physics(config.env, config.physics)
             if config.env in TASKS:
@@ -177,7 +177,6 @@ def check_env(config: Config) -> None:
         except (UnknownEnvError, ModelError, ThreadSettingError) as e:
             raise ConfigError(str(e)) from None
         if engine == "mjx" and config.env in TASKS:
-
             try:
                 put_model(TASKS[config.env])
             except EngineUnsupported as e:
