@@ -1,28 +1,31 @@
-"""The package's import structure, read from the source (AST, nothing imported): no import cycle,
-no private name used across modules, the arrows of the layering (core <- run <- cli; report
-reads what runs wrote; run never imports report), and a reason at every function-local import."""
+"""The package's import structure, read from the source (AST, nothing imported): no import cycle
+and no private name used across modules (in oc_jax/ and experiments/ together), the arrows of the
+layering (core <- run <- cli; report reads what runs wrote; run never imports report; oc_jax never
+imports experiments), and a reason at every function-local import of oc_jax/."""
 
 import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1] / "oc_jax"
+PACKAGES = ("oc_jax", "experiments")  # the import graph's packages
 
 
-def _modules() -> dict[str, Path]:
+def _modules(package: str = "oc_jax") -> dict[str, Path]:
     out = {}
-    for p in ROOT.rglob("*.py"):
+    for p in (ROOT.parent / package).rglob("*.py"):
         name = ".".join(p.relative_to(ROOT.parent).with_suffix("").parts)
         out[name.removesuffix(".__init__")] = p
     return out
 
 
-MODULES = _modules()
+MODULES = _modules()  # oc_jax's
+ALL_MODULES = {**MODULES, **_modules("experiments")}  # and experiments'
 
 
 def _imports(name: str) -> list[tuple[str, str | None, int]]:
-    """(target module, imported name or None, line) of every oc_jax import in module `name`,
-    module-level and function-local alike."""
-    path = MODULES[name]
+    """(target module, imported name or None, line) of every oc_jax or experiments import in module
+    `name`, module-level and function-local alike."""
+    path = ALL_MODULES[name]
     pkg = name if path.name == "__init__.py" else name.rpartition(".")[0]
     out = []
     for node in ast.walk(ast.parse(path.read_text())):
@@ -31,18 +34,18 @@ def _imports(name: str) -> list[tuple[str, str | None, int]]:
             if node.level:
                 parts = pkg.split(".")[: len(pkg.split(".")) - node.level + 1]
                 base = ".".join(parts + ([base] if base else []))
-            if base.split(".")[0] != "oc_jax":
+            if base.split(".")[0] not in PACKAGES:
                 continue
             for a in node.names:
                 sub = f"{base}.{a.name}"
-                out.append((sub, None, node.lineno) if sub in MODULES else (base, a.name, node.lineno))
+                out.append((sub, None, node.lineno) if sub in ALL_MODULES else (base, a.name, node.lineno))
         elif isinstance(node, ast.Import):
-            out += [(a.name, None, node.lineno) for a in node.names if a.name.split(".")[0] == "oc_jax"]
+            out += [(a.name, None, node.lineno) for a in node.names if a.name.split(".")[0] in PACKAGES]
     return out
 
 
 def _graph() -> dict[str, set[str]]:
-    return {m: {t for t, _, _ in _imports(m) if t != m and t in MODULES} for m in MODULES}
+    return {m: {t for t, _, _ in _imports(m) if t != m and t in ALL_MODULES} for m in ALL_MODULES}
 
 
 def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
@@ -72,6 +75,8 @@ def test_the_cycle_finder_finds_cycles():
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": set(), "c": {"a", "b"}}) is None
     assert len(MODULES) > 30 and "oc_jax.core.rollout" in MODULES
+    assert "experiments.paper.figures" in ALL_MODULES and "experiments.paper.figures" not in MODULES
+    assert "oc_jax.run.folders" in _graph()["experiments.paper.figures"]
 
 
 def test_no_import_cycle():
@@ -80,19 +85,20 @@ def test_no_import_cycle():
 
 
 def test_no_private_name_imported_across_modules():
+    """In oc_jax/ and experiments/: no `from m import _name`, and no `m._name` on an imported module."""
     bad = []
-    for m in MODULES:
+    for m in ALL_MODULES:
         aliases = {}
         for t, n, line in _imports(m):
             if n is not None and n.startswith("_") and t != m:
                 bad.append(f"{m}:{line} imports {t}.{n}")
-        tree = ast.parse(MODULES[m].read_text())
+        tree = ast.parse(ALL_MODULES[m].read_text())
         for node in ast.walk(tree):  # `import oc_jax.x as y` / `from oc_jax import x`, then y._name
             if isinstance(node, ast.Import):
-                aliases.update({a.asname or a.name: a.name for a in node.names if a.name in MODULES})
-            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("oc_jax"):
+                aliases.update({a.asname or a.name: a.name for a in node.names if a.name in ALL_MODULES})
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(PACKAGES):
                 aliases.update({a.asname or a.name: f"{node.module}.{a.name}" for a in node.names
-                                if f"{node.module}.{a.name}" in MODULES})
+                                if f"{node.module}.{a.name}" in ALL_MODULES})
         for node in ast.walk(tree):
             if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
                     and node.value.id in aliases and node.attr.startswith("_")
@@ -105,6 +111,13 @@ def test_core_imports_no_shell():
     """The functional core (core/, envs/) imports nothing from run/, report/ or the CLI."""
     bad = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith(("oc_jax.core", "oc_jax.envs"))
            for t in ts if t.startswith(("oc_jax.run", "oc_jax.report", "oc_jax.cli"))]
+    assert not bad, bad
+
+
+def test_oc_jax_imports_no_experiments():
+    """The package stands alone: experiments/ builds on oc_jax/, never the other way."""
+    bad = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith("oc_jax")
+           for t in ts if t.startswith("experiments")]
     assert not bad, bad
 
 
