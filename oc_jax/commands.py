@@ -174,7 +174,8 @@ def plot(args: argparse.Namespace) -> int:
 
 def analysis(args: argparse.Namespace) -> int:
     """eval / plot-options / render."""
-    from oc_jax.report.evaluate import EvalError, run_eval  # start-up: the evaluator
+    from oc_jax.report.agent import EvalError  # start-up: the evaluator
+    from oc_jax.report.evaluate import run_eval  # start-up: the evaluator
     from oc_jax.run.checkpoint import CheckpointError  # start-up: with the evaluator
 
     preflight.check_analysis(args)

@@ -107,6 +107,67 @@ def test_no_private_name_imported_across_modules():
     assert not bad, "\n".join(bad)
 
 
+def _defined(module: str) -> tuple[set[str], set[str]]:
+    """(names a module defines at top level -- def, class, assignment, also under if/try/with --,
+    names it imports there)."""
+    defined, imported = set(), set()
+    stack = list(ast.parse(ALL_MODULES[module].read_text()).body)
+    while stack:
+        x = stack.pop()
+        if isinstance(x, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            defined.add(x.name)
+        elif isinstance(x, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+            for t in x.targets if isinstance(x, ast.Assign) else [x.target]:
+                defined |= {e.id for e in ast.walk(t) if isinstance(e, ast.Name)}
+        elif isinstance(x, (ast.Import, ast.ImportFrom)):
+            imported |= {a.asname or a.name.split(".")[0] for a in x.names}
+        elif isinstance(x, (ast.If, ast.Try, ast.With)):
+            stack += [*x.body, *getattr(x, "orelse", []), *getattr(x, "finalbody", []),
+                      *(s for h in getattr(x, "handlers", []) for s in h.body)]
+    return defined, imported
+
+
+def test_the_definition_finder_tells_defined_from_imported_names():
+    defined, imported = _defined("oc_jax.run.sweep_folder")
+    assert {"read_spec", "write_spec"} <= defined and "SWEEP_FILE" in imported - defined
+    assert "run_sweep" in _defined("oc_jax.run.sweep")[0]
+
+
+def test_every_name_is_imported_from_the_module_that_defines_it():
+    """No module is a facade: `from oc_jax.x.y import name` (in oc_jax/ and experiments/) names the
+    module that defines `name`, not one that imports it from elsewhere (a re-export hides the
+    owner and drifts). A package's __init__ (`oc_jax.envs`: its public names) may re-export."""
+    bad = []
+    for m in ALL_MODULES:
+        uses = [(t, n, line, True) for t, n, line in _imports(m) if n is not None]
+        # `y.name`: only a name y imports counts (a local variable may shadow y: no scopes here)
+        uses += [(t, n, line, False) for t, n, line in _module_attributes(m)
+                 if f"{t}.{n}" not in ALL_MODULES]
+        for t, n, line, imported_by_name in uses:
+            if t not in ALL_MODULES or ALL_MODULES[t].name == "__init__.py":
+                continue
+            defined, imported = _defined(t)
+            if n not in defined and (imported_by_name or n in imported):
+                bad.append(f"{m}:{line} uses {t}.{n}"
+                           + (f", which {t} imports from elsewhere" if n in imported else " (not there)"))
+    assert not bad, "\n".join(bad)
+
+
+def _module_attributes(m: str) -> list[tuple[str, str, int]]:
+    """(module, attribute, line) of every `y.name` in module m where y is an imported package
+    module (`import oc_jax.x as y`, `from oc_jax.run import sweep as y`)."""
+    tree = ast.parse(ALL_MODULES[m].read_text())
+    aliases = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            aliases.update({a.asname: a.name for a in node.names if a.asname and a.name in ALL_MODULES})
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith(PACKAGES):
+            aliases.update({a.asname or a.name: f"{node.module}.{a.name}" for a in node.names
+                            if f"{node.module}.{a.name}" in ALL_MODULES})
+    return [(aliases[n.value.id], n.attr, n.lineno) for n in ast.walk(tree)
+            if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id in aliases]
+
+
 def test_core_imports_no_shell():
     """The functional core (core/, envs/) imports nothing from run/, report/ or the CLI."""
     bad = [f"{m} -> {t}" for m, ts in _graph().items() if m.startswith(("oc_jax.core", "oc_jax.envs"))
