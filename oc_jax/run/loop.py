@@ -15,16 +15,17 @@ in this order:
 4. the compile (`driver.start()` / `driver.restore()`) runs in a worker thread while the main
    thread waits for it or for a signal; a signal there raises `Interrupted`: the claimed folder is
    rolled back (removed; a replaced one renamed back) -- no folder, or the untouched old one;
-5. the chunk loop (`drive`): metrics rows appended per chunk (after checking the folder is still
-   there and writable, else one line: `RunDirError`), non-finite guard, checkpoints every
-   `driver.checkpoint_every` chunks, at the end and at the chunk boundary after a signal. The first
-   checkpoint commits the claim (the replaced run is deleted only then); any failure before it
-   rolls the claim back;
+5. the loop (`drive`) over loop steps (one `driver.chunk` call: a compiled chunk of updates on the
+   device, one update on the host; `Driver` names the units): metrics rows appended per loop step
+   (after checking the folder is still there and writable, else one line: `RunDirError`),
+   non-finite guard, checkpoints every `driver.checkpoint_every` loop steps, at the end and at the
+   loop-step boundary after a signal. The first checkpoint commits the claim (the replaced run
+   is deleted only then); any failure before it rolls the claim back;
 6. summary.json (atomic) and, through the `curve` callback the shell passes, reward_curve.png (not
    on interruption: the folder stays resumable). A resume first checks that metrics.jsonl agrees
    with the checkpoint (`checkpoint.check_metrics`).
 
-`drive` (the chunk loop alone) is also what a sweep group runs, with its own per-cell writer.
+`drive` (the loop alone) is also what a sweep group runs, with its own per-cell writer.
 """
 
 from __future__ import annotations
@@ -151,12 +152,22 @@ def wait_for(fn: Callable[[], Any], stop: StopSignal, what: str) -> Any:
 
 # --- drivers -------------------------------------------------------------------------------------
 class Driver(Protocol):
-    """What the loop drives. A loop step ("chunk") is `steps_per_chunk` env steps per seed for each
-    of `len(seeds)` vmapped elements; a checkpoint's step counts loop steps (named by `unit`)."""
+    """What the loop drives. Two units, named apart:
+
+    * a *loop step*: one call of `chunk`, `steps_per_chunk` env steps per seed for each of the
+      `len(seeds)` vmapped elements. On the device driver it is one compiled call of
+      `train_chunk`, i.e. one config chunk; on the host driver it is one update.
+    * a *config chunk*: `Config.chunk_iterations` updates, the unit of the config's
+      `checkpoint_every` and of `stop_after`; it is `stop_scale` loop steps (1 on the device,
+      `chunk_iterations` on the host).
+
+    The fields and methods below (`n_chunks`, `steps_per_chunk`, `chunk`, `checkpoint_every`)
+    count loop steps, whatever their names say; a checkpoint's step counts loop steps too (named
+    by `unit`)."""
 
     config: Config
     seeds: list[int]  # names of the B elements (rows of metrics.jsonl carry them)
-    unit: str  # what a checkpoint step counts: "chunk" (device) or "update" (host)
+    unit: str  # what a checkpoint step counts: "chunk" (device: a loop step) or "update" (host)
     n_chunks: int  # loop steps of the whole run
     steps_per_chunk: int  # env steps per element per loop step
     checkpoint_every: int  # loop steps between checkpoints (0: only at the end / on a signal)
@@ -175,7 +186,8 @@ class Driver(Protocol):
         """Compile and restore the latest checkpoint of `out` -> (state, meta)."""
 
     def chunk(self, state: Any) -> tuple[Any, dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """One loop step -> (state, metrics {name: [B, iters]}, finite {name: [B] bool})."""
+        """One loop step -> (state, metrics {name: [B, iters]}, finite {name: [B] bool}); iters:
+        the updates of this loop step (`chunk_iterations` on the device, 1 on the host)."""
     def save(self, out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
         """Checkpoint `step` (loop steps done) with `meta` (+ the driver's own fields)."""
 
@@ -195,13 +207,15 @@ def drive(driver: Driver, state: Any, stop: StopSignal, *,
           on_chunk: Callable[[int, dict[str, np.ndarray], dict[str, np.ndarray]], np.ndarray],
           start: int = 0, save: Callable[[int, Any], None] | None = None, progress: bool = True,
           stop_after: int | None = None) -> LoopResult:
-    """The chunk loop: chunk after chunk from the driver, then on the host.
+    """The loop over loop steps (`Driver`: one `driver.chunk` call each), each run by the driver,
+    then checked on the host.
 
-    After each chunk, `on_chunk(done, metrics, finite)` gets the chunk's metrics ([B, iters] numpy)
+    After each loop step, `on_chunk(done, metrics, finite)` gets its metrics ([B, iters] numpy)
     and the per-element finite checks ({name: [B] bool}); it writes rows, may raise, and returns the
     [B] mask of elements still running (the loop ends early when none is). `save(done, state)` is
-    called every `driver.checkpoint_every` chunks, at the end and after a signal (then the loop
-    stops). `stop_after=k` stops after k config chunks as if interrupted (signal 0)."""
+    called every `driver.checkpoint_every` loop steps, at the end and after a signal (then the loop
+    stops). `stop_after=k` stops after k config chunks (k * `driver.stop_scale` loop steps) as if
+    interrupted (signal 0)."""
     n_chunks, steps = driver.n_chunks, driver.steps_per_chunk
     batch = len(driver.seeds)
     bar = None
