@@ -2839,6 +2839,21 @@ TABLES["readme_results"] = lambda: readme_results(FIGS_V5)
 
 
 @table
+def small_seeds() -> str:
+    """How often k seeds of a --small run keep the full-size ordering (small_seeds/small_seeds.json)."""
+    f = RES / "small_seeds" / "small_seeds.json"
+    d = json.loads(f.read_text())
+    ks = sorted({int(k) for t in d["tasks"].values() for k in t["p_same_order"]})
+    lines = ["| task | small run's steps | ordering, all seeds | " + " | ".join(
+        f"P(same), {k} seeds" for k in ks) + " |", "|---|---|---|" + "---|" * len(ks)]
+    for task, t in d["tasks"].items():
+        p = t["p_same_order"]
+        lines.append(f"| {task} | {t['steps'] // 1000}k | {' > '.join(t['order'])} ({t['seeds']} seeds) | "
+                     + " | ".join(f"{p[str(k)]:.2f}" if str(k) in p else "–" for k in ks) + " |")
+    return "\n".join(lines) + f"\n\n({d['draws']} bootstrap draws per cell; data: `{d['source']}`.)"
+
+
+@table
 def figures_v5_cpu_time() -> str:
     """Each full-size panel's CPU time, from its /usr/bin/time -v report (figures/cpu_time.jsonl)."""
     lines = ["| panel | command | CPU time, user + system | wall | CPU share | peak memory "
