@@ -1,7 +1,8 @@
 # Figure 2, our PPO (algo: ppo, configs/ppo_walker2d.yaml) on Walker2d-v5, full size: 500k steps x
-# 16 seeds in one program, horizon 2048 = 8 envs x 256 (the config's own layout; each cell is
-# oc-jax train --config ppo_walker2d --set total_steps=500000 seed=S). On a GPU (MJX) the GPU runs
-# pass --set num_envs=128 (128 x 16, the same 2048 samples per update), a program of its own.
+# 16 seeds in one program, horizon 2048 = 8 envs x 256 (the config's own layout). Each cell has the
+# config and key of  oc-jax train --config ppo_walker2d --set total_steps=500000 seed=S. On a GPU
+# (MJX) the GPU runs pass --set num_envs=128 (128 x 16, the same 2048 samples per update), a program
+# of its own.
 config: ppo_walker2d
 set:
   total_steps: 500000

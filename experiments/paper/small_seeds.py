@@ -1,8 +1,9 @@
 """How many seeds the `--small` figures need so that their ordering does not hinge on the last bits.
 
-A `--small` run of S env steps is the first S steps of the full-size run of the same config and seed
-(the same program and key; nothing in the Figure 1 configs depends on total_steps), so the full-size
-Figure 1's per-seed curves (figure1_seeds.csv) say what any small run would show. A small run's final
+A `--small` run of S env steps has the config and keys of the first S steps of the full-size run
+(nothing in the Figure 1 configs depends on total_steps); bit for bit the two part once the last
+bits differ (another batch of seeds rounds differently), so the full-size Figure 1's per-seed curves
+(figure1_seeds.csv) are draws from the distribution a small run samples. A small run's final
 return for a seed is its mean 5000-step-binned return over the last 10 % of S. Two machines whose
 floating point differs give each seed's run another draw from its distribution once the runs part,
 so the question is how often k new seeds order the curves as all the seeds do: for each task and k,

@@ -2543,13 +2543,21 @@ PORT_NAMES = {
 
 @table
 def figure1_small_timing() -> str:
-    t = json.loads((SMALL / "figure1_timing.json").read_text())
+    t = json.loads((SMALL / "figure1_timing_earlier_code.json").read_text())
     s = json.loads((SMALL / "figure1_timing_side_by_side.json").read_text())
     o = json.loads((SMALL / "figure1_timing_one_operand_callbacks.json").read_text())
+    now = json.loads((SMALL / "figure1_timing.json").read_text())
     wall = t["elapsed_wall_seconds_of_the_command"]
+    cpu = [r for r in jsonl(SMALL / "cpu_time.jsonl") if r["panel"] == "figure1_small"][-1]
     return "\n\n".join(
         [
-            f"**Under load** (`{t['command']}`; {t['hardware']}; {t['date']}; `figure1_timing.json`): "
+            f"**The committed figure, today's code** (`{cpu['command']}` under `/usr/bin/time -v`, "
+            f"beside other jobs; {provenance.describe(cpu.get('runtime'))}; `figure1_timing.json`, "
+            f"`cpu_time.jsonl`): {_task_walls(now, V5_NAMES)} side by side, **{cpu['wall_s']:.0f} s** "
+            f"for the command, {(cpu['user_s'] + cpu['sys_s']) / 60:.1f} CPU-min (target <= 8 min: "
+            f"**{'met' if cpu['wall_s'] <= 480 else 'missed'}**).",
+            f"**Under load, earlier code** (`{t['command']}`; {t['hardware']}; {t['date']}; "
+            "`figure1_timing_earlier_code.json`): "
             f"{_task_walls(t, V5_NAMES)}, **{wall:.0f} s** for the command (target <= 8 min: "
             f"**{'met' if wall <= 480 else 'missed'}** under this load).",
             "**Tasks side by side** (the default of `--small` on a CPU: each task its own `oc-jax sweep "
@@ -3093,7 +3101,10 @@ def readme_v5() -> str:
         ("walker2d", ("1 option", "2 options", "4 options")),
     ):
         fins = [finals_of(small, task, c) for c in curves]
-        steps = cells_of(SMALL / "figure1" / task)[0][0]["env_steps_per_seed"]
+        cells = cells_of(SMALL / "figure1" / task)
+        steps = cells[0][0]["env_steps_per_seed"]
+        if hw == NOT_RECORDED and cells[0][0].get("runtime"):  # the cells' own record
+            hw = provenance.describe(cells[0][0]["runtime"])
         lines.append(
             f"| {sweep_task(SMALL / 'figure1' / task)} | 1 / 2 / 4 options, "
             f"{len(fins[0])} × {steps // 1000}k "

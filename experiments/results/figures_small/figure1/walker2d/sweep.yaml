@@ -35,12 +35,16 @@ base:
   option_ent_floor: 0.0
   option_ent_floor_coef: 1.0
   diversity_coef: 0.0
+  beta_floor: 0.0
+  beta_target_duration: 0.0
+  beta_reg_coef: 1.0
   normalize_obs: false
   normalize_reward: false
   normalize_advantage: false
   clip_value_loss: false
   global_grad_clip: false
   anneal_lr: false
+  anneal_eta: false
   seed: 0
   num_seeds: 1
   tensorboard: false
