@@ -273,19 +273,22 @@ def sb3_curves(d: Path) -> tuple[list[dict], dict[str, Any]]:
     """Finished seeds' rows of an SB3 task folder (seed=*/ run folders of experiments/paper/sb3_ppo.py);
     plus a status summary. Seeds without a finished summary (cut off, resumable) are counted as
     pending and not drawn."""
-    from oc_jax.run.metrics import read_metrics
+    from oc_jax.run.metrics import has_metrics, read_metrics
 
-    rows, n, pending, steps = [], 0, 0, 0
+    rows, n, pending, unkept, steps = [], 0, 0, 0, 0
     for s in sorted(d.glob("seed=*")):
         path = s / "summary.json"
         summary = json.loads(path.read_text()) if path.is_file() else {}
-        if summary.get("status") == "done":
+        if summary.get("status") == "done" and not has_metrics(s):
+            unkept += 1  # finished, its per-update metrics not kept (the summary is): not drawn
+        elif summary.get("status") == "done":
             rows.extend(read_metrics(s))
             n += 1
             steps = max(steps, summary["env_steps_per_seed"])
         else:
             pending += 1
-    return rows, {"done": n, "pending": pending, "missing": n == 0, "total_steps": steps}
+    return rows, {"done": n, "pending": pending, "unkept": unkept, "missing": n == 0,
+                  "total_steps": steps}
 
 
 class Panel:
@@ -511,6 +514,9 @@ def figure2(out: Path, small: bool, size_note: str | None) -> list[dict[str, Any
         if st_sb3["missing"] and st_sb3["pending"]:
             missing.append(f"SB3 PPO ({t.sb3_env}): {st_sb3['pending']} seeds unfinished; {sb3_cmd} "
                            "resumes them")
+        elif st_sb3["missing"] and st_sb3["unkept"]:
+            missing.append(f"SB3 PPO ({t.sb3_env}): {st_sb3['unkept']} seeds finished, their "
+                           "per-update metrics not kept (finals in their summary.json); not drawn")
         elif st_sb3["missing"]:
             missing.append(f"SB3 PPO ({t.sb3_env}) not run: {sb3_cmd}")
         sb3_note = st_sb3["done"] and (f"SB3: {st_sb3['done']} seeds, {st_sb3['total_steps'] / 1e3:.0f}k "
