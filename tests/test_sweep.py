@@ -285,8 +285,14 @@ def test_figure2_draws_ours_beside_sb3_from_run_folders(tmp_path):
     cut.mkdir()
     (cut / "metrics.jsonl").write_text(json.dumps({"seed": 2, "env_steps": 2048, "episode_return": 1e4,
                                                    "episodes": 1}) + "\n")
-    assert figs.sb3_curves(cut.parent)[1] == {"done": 2, "pending": 1, "missing": False,
+    assert figs.sb3_curves(cut.parent)[1] == {"done": 2, "pending": 1, "unkept": 0, "missing": False,
                                               "total_steps": 20480}
+    kept_summary_only = tmp_path / "only_summaries" / "seed=0"  # a finished seed, metrics not kept
+    kept_summary_only.mkdir(parents=True)
+    folders.write_text(kept_summary_only / "summary.json", json.dumps({"status": "done",
+                                                                       "env_steps_per_seed": 20480}))
+    assert figs.sb3_curves(kept_summary_only.parent)[1] == {
+        "done": 0, "pending": 0, "unkept": 1, "missing": True, "total_steps": 0}
     assert figs.main(["figure2", "--draw-only", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "figure2.png").stat().st_size > 1000
     final = {r["curve"]: r for r in csv.DictReader(open(tmp_path / "figure2_final.csv"))}
