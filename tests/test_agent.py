@@ -28,6 +28,18 @@ from oc_jax.report.evaluate import run_eval
 #               episode_length=20 hidden_sizes=[8] normalize_obs=true;  eval --episodes 2 --seed 5
 DATA = Path(__file__).parent / "data"
 REPO = Path(__file__).parent.parent
+# Bit for bit only where they were evaluated: jax 0.10.2 on an x86-64 CPU (the AVX2 cap); another
+# jax release rounds the last bits differently, so there the numbers must agree to float32 noise.
+EXACT = jax.__version__ == "0.10.2"
+
+
+def _same(got, want):
+    """Equal (EXACT), else equal in structure with every number within 1e-4 (relative)."""
+    if EXACT:
+        return got == want
+    g, w = jax.tree.leaves(got), jax.tree.leaves(want)
+    return (jax.tree.structure(got) == jax.tree.structure(want)
+            and np.allclose(np.asarray(g, float), np.asarray(w, float), rtol=1e-4, atol=1e-6))
 
 
 def _copy(name, tmp_path):
@@ -45,9 +57,9 @@ def test_a_run_written_before_the_agent_part_evaluates_as_it_did(tmp_path, deter
     want = json.loads((run / f"eval_{mode}.json").read_text())
     got = run_eval(run, episodes=3, deterministic=deterministic, seed=4, agent_seed=1,
                    out=tmp_path / "ev")
-    assert got["returns"] == want["returns"] and got["lengths"] == want["lengths"]
-    assert got["option_stats"] == want["option_stats"]
-    if not deterministic:
+    assert got["lengths"] == want["lengths"]
+    assert _same(got["returns"], want["returns"]) and _same(got["option_stats"], want["option_stats"])
+    if not deterministic and EXACT:
         with open(run / "trace_stochastic.csv") as f:
             old_rows = [r.split(",")[:7] for r in f.read().splitlines()]
         with open(tmp_path / "ev" / "trace.csv") as f:
@@ -59,7 +71,7 @@ def test_a_host_run_written_before_the_agent_part_evaluates_as_it_did(tmp_path):
     run = _copy("host_run", tmp_path)
     want = json.loads((run / "eval_stochastic.json").read_text())
     got = run_eval(run, episodes=2, seed=5, out=tmp_path / "ev")
-    assert got["returns"] == want["returns"] and got["option_stats"] == want["option_stats"]
+    assert _same(got["returns"], want["returns"]) and _same(got["option_stats"], want["option_stats"])
 
 
 def test_loading_and_evaluating_imports_no_training_code(tmp_path):
