@@ -236,8 +236,9 @@ def test_the_v5_figure_tables_of_an_empty_folder_are_their_headers(tmp_path):
 def test_the_isa_table_compares_hashes_between_settings_and_machines(tmp_path):
     import json
 
-    def row(model, isa, sha, t):
-        rt = {**RUNTIME, "cpu": {**RUNTIME["cpu"], "model": model, "xla_max_isa": isa}}
+    def row(model, isa, sha, t, jax="0.10.2", cores=2):
+        rt = {**RUNTIME, "cpu": {**RUNTIME["cpu"], "model": model, "cores": cores, "xla_max_isa": isa},
+              "versions": {**RUNTIME["versions"], "jax": jax}}
         return {
             "run": "default",
             "isa": isa,
@@ -255,12 +256,23 @@ def test_the_isa_table_compares_hashes_between_settings_and_machines(tmp_path):
         row("B", "AVX2", "x", 20.0),
         row("B", "native", "x", 20.0),
     ]
-    path = tmp_path / "isa_cpu.jsonl"
-    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    a, b = _cells(tables.isa_table(path))
+
+    def write(name, rs):
+        (tmp_path / name).write_text("".join(json.dumps(r) + "\n" for r in rs))
+
+    write("a.jsonl", rows[:4])
+    write("b.jsonl", rows[4:])
+    a, b = _cells(tables.isa_table(tmp_path))
     assert a[0].startswith("A (2 cores, avx2)") and "XLA ISA" not in a[0]
-    assert a[3:] == ["10.50", "13.00", "1.238", "differ", "bit-identical"]
-    assert b[3:] == ["20.00", "20.00", "1.000", "bit-identical", "bit-identical"]
+    assert a[3:] == ["10.50", "13.00", "1.238", "differ", "bit-identical on 2", "differ (2 hashes on 2)"]
+    assert b[3:] == ["20.00", "20.00", "1.000", "bit-identical", "bit-identical on 2",
+                     "differ (2 hashes on 2)"]
     rows[4]["metrics_sha256"] = "z"
-    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    assert _cells(tables.isa_table(path))[0][7] == "differ (2 hashes)"
+    write("b.jsonl", rows[4:])
+    assert _cells(tables.isa_table(tmp_path))[0][7] == "differ (2 hashes on 2)"
+    # another jax version is another comparison, and one setting alone is a row of its own
+    write("c.jsonl", [row("C", "AVX2", "w", 5.0, jax="0.11.2"),
+                      row("C", "AVX2", "w", 5.0, jax="0.11.2", cores=16)])
+    c = _cells(tables.isa_table(tmp_path))[2]
+    assert c[0].startswith("C (2 cores") and c[3:] == ["5.00", "—", "—", "one setting run",
+                                                        "bit-identical on 2", "—"]

@@ -4,7 +4,13 @@ vectors the CPU has), alternately, in fresh processes; each row has the train an
 and the sha256 of metrics.jsonl (rows canonical: keys sorted), so a row says both the price and
 whether the numbers moved.
 
-    python -m experiments.bench isa [--runs default walker2d quadx_twin] [--repeats 2] [--out DIR]
+    python -m experiments.bench isa [--runs default walker2d quadx_twin] [--settings AVX2 native]
+                                    [--repeats 2] [--out DIR]
+
+Run on two machines with the same library versions (under `taskset -c 0,1` too: the row records
+the cores the process may use), the rows say whether the capped runs are bit-identical across
+machines (docs/benchmarks.md, "XLA CPU instruction set", reads every OUT/*.jsonl of
+experiments/results/isa).
 
 Rows go to OUT/isa_cpu.jsonl as they are measured (with the machine from oc_jax.run.provenance);
 OUT/isa_cpu.md is the table of this call: per run, the median train seconds of each setting,
@@ -70,6 +76,8 @@ def table(rows: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--runs", nargs="+", choices=tuple(RUNS), default=list(RUNS))
+    p.add_argument("--settings", nargs="+", choices=SETTINGS, default=list(SETTINGS),
+                   help="the caps to run (default both)")
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--out", default=str(ROOT / "experiments" / "results" / "isa"))
     a = p.parse_args(argv)
@@ -79,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as d:
         for name in a.runs:
             for rep in range(a.repeats):
-                for isa in (SETTINGS if rep % 2 == 0 else SETTINGS[::-1]):  # ABBA: drift cancels
+                order = [i for i in SETTINGS if i in a.settings]
+                for isa in (order if rep % 2 == 0 else order[::-1]):  # ABBA: drift cancels
                     r = {**one(name, isa, Path(d) / str(rep)), "repeat": rep,
                          "machine": provenance.describe(provenance.record())}
                     rows.append(r)

@@ -2776,7 +2776,7 @@ def bench_host_one_rollout_loaded() -> str:
 
 # --------------------------------------------------------------- XLA's CPU instruction-set cap
 
-ISA = RES / "isa" / "isa_cpu.jsonl"
+ISA = RES / "isa"  # every *.jsonl: one file per machine and call of `python -m experiments.bench isa`
 
 
 def jsonl(path: Path) -> list[dict[str, Any]]:
@@ -2792,22 +2792,40 @@ def _cpu_of(r: dict[str, Any]) -> str:
     return re.sub(r", XLA ISA [^)]*", "", provenance.describe({**rt, "cpu": cpu}))
 
 
+def _libs_of(r: dict[str, Any]) -> tuple[str, ...]:
+    """The library versions that decide a run's arithmetic besides the CPU: rows compare across
+    machines only where these agree."""
+    v = (r.get("runtime") or {}).get("versions") or {}
+    return tuple(str(v.get(k)) for k in ("jax", "jaxlib", "mujoco", "numpy", "flax", "optax"))
+
+
 def isa_table(path: Path = ISA) -> str:
-    """`python -m experiments.bench isa`'s rows: per machine and run, the median train seconds under
-    the AVX2 cap and without it (native), their ratio, and whether the metrics hashes agree (between
-    the settings, and the capped runs' across machines)."""
+    """`python -m experiments.bench isa`'s rows (every OUT/*.jsonl under `path`, in name order): per
+    machine and run, the median train seconds under the AVX2 cap and without it (native), their
+    ratio, whether the metrics hashes agree between the settings, and, for each setting, whether
+    the machines with the same library versions (jax, jaxlib, mujoco, numpy, flax, optax) agree."""
     from statistics import median
 
-    rows = jsonl(path)
-    capped: dict[str, set[str]] = defaultdict(set)  # run -> AVX2 hashes over machines
+    rows = [r for f in sorted(Path(path).glob("*.jsonl")) for r in jsonl(f)]
+    # (run, isa, libs) -> {machine -> hashes}
+    seen: dict[tuple[Any, ...], dict[str, set[str]]] = defaultdict(lambda: defaultdict(set))
     for r in rows:
-        if r["isa"] == "AVX2":
-            capped[r["run"]].add(r["metrics_sha256"])
+        seen[(r["run"], r["isa"], _libs_of(r))][_cpu_of(r)].add(r["metrics_sha256"])
+
+    def across(r: dict[str, Any]) -> str:
+        by_machine = seen[(r["run"], r["isa"], _libs_of(r))]
+        if len(by_machine) == 1:
+            return "one machine"
+        n = len(set().union(*by_machine.values()))
+        return (f"bit-identical on {len(by_machine)}" if n == 1
+                else f"differ ({n} hashes on {len(by_machine)})")
+
     machines = list(dict.fromkeys(_cpu_of(r) for r in rows))
     lines = [
         "| machine (recorded) | run | repeats | train s, AVX2 cap (median) | train s, native (median) "
-        "| native / AVX2 | metrics, AVX2 vs native | AVX2 metrics on every machine |",
-        "|---|---|---:|---:|---:|---:|---|---|",
+        "| native / AVX2 | metrics, AVX2 vs native | AVX2 metrics across machines | native metrics "
+        "across machines |",
+        "|---|---|---:|---:|---:|---:|---|---|---|",
     ]
     for m in machines:
         for run in dict.fromkeys(r["run"] for r in rows if _cpu_of(r) == m):
@@ -2815,24 +2833,24 @@ def isa_table(path: Path = ISA) -> str:
                 i: [r for r in rows if _cpu_of(r) == m and r["run"] == run and r["isa"] == i]
                 for i in ("AVX2", "native")
             }
-            if not all(by.values()):
+            if not any(by.values()):
                 continue
-            med = {i: median(float(r["train_seconds"]) for r in by[i]) for i in by}
+            med = {i: median(float(r["train_seconds"]) for r in by[i]) if by[i] else None for i in by}
             hashes = {i: {r["metrics_sha256"] for r in by[i]} for i in by}
-            if any(len(h) > 1 for h in hashes.values()):
+            if not all(by.values()):
+                agree = "one setting run"
+            elif any(len(h) > 1 for h in hashes.values()):
                 agree = "repeats of one setting differ"
             else:
                 agree = "bit-identical" if hashes["AVX2"] == hashes["native"] else "differ"
-            across = (
-                "one machine"
-                if len(machines) == 1
-                else "bit-identical"
-                if len(capped[run]) == 1
-                else f"differ ({len(capped[run])} hashes)"
-            )
+            sec = {i: "—" if med[i] is None else f"{med[i]:.2f}" for i in med}
+            ratio = "—" if None in med.values() else f"{med['native'] / med['AVX2']:.3f}"
+            cmd = next(r for i in by for r in by[i])["cmd"]
             lines.append(
-                f"| {m} | `{by['AVX2'][0]['cmd']}` | {min(map(len, by.values()))} | {med['AVX2']:.2f} | "
-                f"{med['native']:.2f} | {med['native'] / med['AVX2']:.3f} | {agree} | {across} |"
+                f"| {m} | `{cmd}` | {min(len(v) for v in by.values() if v)} | {sec['AVX2']} | "
+                f"{sec['native']} | {ratio} | {agree} | "
+                f"{across(by['AVX2'][0]) if by['AVX2'] else '—'} | "
+                f"{across(by['native'][0]) if by['native'] else '—'} |"
             )
     return "\n".join(lines)
 

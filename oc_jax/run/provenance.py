@@ -25,8 +25,10 @@ PACKAGES = ("jax", "jaxlib", "mujoco", "mujoco-mjx", "gymnasium", "numpy", "flax
 
 
 def cpu() -> dict[str, Any]:
-    """{"arch", "model", "cores", "vector": the widest vector extension the CPU has (avx512, avx2,
-    ... or "" off x86), "xla_max_isa": the cap XLA's CPU code runs under ("native": none)}."""
+    """{"arch", "model", "cores": the cores this process may run on (its CPU affinity, as XLA's
+    thread pool counts them; `taskset` lowers it), "vector": the widest vector extension the CPU
+    has (avx512, avx2, ... or "" off x86), "xla_max_isa": the cap XLA's CPU code runs under
+    ("native": none)}."""
     model, flags = "", set()  # not platform.processor(): on Linux it starts a `uname -p` child
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -46,7 +48,11 @@ def cpu() -> dict[str, Any]:
         isa = flag or cpu_isa_setting()
     except IsaSettingError:
         isa = "native"
-    return {"arch": platform.machine(), "model": model or "unknown", "cores": os.cpu_count(),
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # no affinity call off Linux
+        cores = os.cpu_count()
+    return {"arch": platform.machine(), "model": model or "unknown", "cores": cores,
             "vector": vector.replace("avx512f", "avx512"), "xla_max_isa": isa}
 
 
