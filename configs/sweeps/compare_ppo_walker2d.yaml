@@ -1,0 +1,8 @@
+# The options-against-PPO comparison at full size on the CPU (docs/options.md, "The full-size
+# comparison"): our PPO (configs/ppo_walker2d.yaml as shipped) on Walker2d-v5, 16 seeds x 1M env steps (488 updates
+# of 2048: 999,424 steps) in one program, MuJoCo's C engine on a CPU (physics: auto), the config's
+# own layout (8 envs x 256). Each cell has the config and key of
+#   oc-jax train --config ppo_walker2d --set seed=S
+#   oc-jax sweep compare_ppo_walker2d --out runs/compare/Walker2d-v5/ppo
+config: ppo_walker2d
+seeds: 16
