@@ -39,7 +39,7 @@ from oc_jax.run.signals import install_exit_handlers, restore_handlers
 
 # exceptions meaning bad input (exit 2), each with a one-line message: (module, class name)
 BAD_INPUT = (("oc_jax.core.config", "ConfigError"), ("oc_jax.envs.registry", "UnknownEnvError"),
-             ("oc_jax.envs.host", "HostEnvError"), ("oc_jax.run.folders", "RunDirError"),
+             ("oc_jax.envs.host_pool", "HostEnvError"), ("oc_jax.run.folders", "RunDirError"),
              ("oc_jax.run.checkpoint", "CheckpointError"), ("oc_jax.run.sweep_spec", "SweepError"),
              ("oc_jax.report.agent", "EvalError"), ("oc_jax.report.evaluate", "EvalError"),
              ("oc_jax.run.preflight", "InputError"), ("oc_jax.run.sharding", "ShardingError"))

@@ -242,7 +242,7 @@ def test_mjx_import_prints_no_warp_lines():
 
 def test_pyflyt_host_env_prints_nothing(capfd):
     pytest.importorskip("PyFlyt")
-    from oc_jax.envs.host import HostVecEnv
+    from oc_jax.envs.host_pool import HostVecEnv
 
     env = HostVecEnv("pyflyt:QuadX-Hover-v4", 1)
     for seed in (0, 1):  # every reset reconnects pybullet (its "argv[0]=" line)

@@ -7,7 +7,7 @@ from functools import partial
 from host_toy_envs import Walk
 
 from oc_jax.core.config import Config
-from oc_jax.envs.host import HostVecEnv
+from oc_jax.envs.host_pool import HostVecEnv
 from oc_jax.run import checkpoint, loop
 from oc_jax.run.drivers import DeviceDriver, HostDriver, make_driver
 

@@ -104,7 +104,7 @@ def test_mjx_inverted_pendulum_flags_dtypes_and_fresh_reset():
 
 # --- every brax MJX port: build, reset, 10 vmapped steps (one compiled program per env) -------------
 
-from oc_jax.envs.mjx import BRAX_ENVS  # noqa: E402
+from oc_jax.envs.brax_ports import BRAX_ENVS  # noqa: E402
 from oc_jax.envs.registry import env_sizes, known_envs  # noqa: E402
 
 NEVER_TERMINATE = ("halfcheetah", "humanoidstandup", "reacher", "pusher")  # brax's done is always 0

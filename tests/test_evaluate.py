@@ -272,7 +272,7 @@ def test_the_default_env_evaluates_and_renders(tmp_path):
                 *bad.split()]
         assert main(argv) == 2
         assert not (tmp_path / "bad").exists()
-    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.envs.mjx_engine import MJXTaskEnv
     from oc_jax.report.agent import with_env
 
     on_mjx = with_env(load_agent(run), "InvertedPendulum-v5", "mjx")  # the other engine, same task

@@ -1,4 +1,4 @@
-"""Host envs (oc_jax/envs/host.py, host_env.py, oc_jax/run/host_train.py): the pool stepped from
+"""Host envs (oc_jax/envs/host_pool.py, host_env.py, oc_jax/run/host_train.py): the pool stepped from
 inside the one compiled rollout, same learner."""
 
 import importlib.util
@@ -14,7 +14,7 @@ from gymnasium import spaces
 from oc_jax.core.config import Config, ConfigError
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.base import initial_state, wrap
-from oc_jax.envs.host import HostEnvError, HostVecEnv
+from oc_jax.envs.host_pool import HostEnvError, HostVecEnv
 from oc_jax.envs.probe import ConstantRewardEnv
 from oc_jax.envs.registry import is_host_env, known_envs
 from oc_jax.run import host_train

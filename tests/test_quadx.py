@@ -75,7 +75,7 @@ def test_rotation_helpers_match_pybullet():
 
 
 def test_action_scaling_is_the_host_adapters():
-    from oc_jax.envs.host import HostVecEnv
+    from oc_jax.envs.host_pool import HostVecEnv
 
     vec = HostVecEnv("pyflyt:QuadX-Waypoints-v4", 1)
     try:

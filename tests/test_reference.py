@@ -8,7 +8,7 @@ import pytest
 
 from oc_jax import cli
 from oc_jax.core import config as cfg
-from oc_jax.envs.mjx import BRAX_ENVS
+from oc_jax.envs.brax_ports import BRAX_ENVS
 from oc_jax.report import reference
 from oc_jax.run import sweep_spec
 

@@ -76,7 +76,7 @@ def test_every_env_says_what_it_can_show():
     """Every registered device env and every host family has a render spec (registry.render_spec,
     without building the env); its panels are among its named quantities; the envs built here say
     the same (`Env.render_spec`), and a v5 task's spec is the same on both engines."""
-    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.envs.mjx_engine import MJXTaskEnv
     from oc_jax.envs.native import NativeEnv
     from oc_jax.envs.tasks import TASKS
 

@@ -267,7 +267,7 @@ def test_a_config_takes_exactly_the_engines_its_env_has(env, physics):
 
 
 def test_mjx_lacks_exactly_the_listed_tasks():
-    from oc_jax.envs.mjx_task import EngineUnsupported, put_model
+    from oc_jax.envs.mjx_engine import EngineUnsupported, put_model
 
     for task_id, task in TASKS.items():
         if task_id in MJX_LACKS:
@@ -314,7 +314,7 @@ def test_native_on_a_gpu_and_an_unreadable_model_are_exit_2(tmp_path, capsys, mo
 
 
 def test_make_env_picks_the_engine():
-    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.envs.mjx_engine import MJXTaskEnv
 
     assert isinstance(make_env("Hopper-v5").unwrapped, NativeEnv)  # CPU tests: auto -> native
     assert isinstance(make_env("Hopper-v5", physics="mjx").unwrapped, MJXTaskEnv)
@@ -324,7 +324,7 @@ def test_make_env_picks_the_engine():
 def mjx_vs_native(task_id: str, steps: int, seed: int = 0) -> tuple[np.ndarray, int]:
     """Per-step max |obs_mjx - obs_native| / (1 + |obs_native|) from the same reset and actions, up
     to the first termination of either (and whether the flags agreed until then)."""
-    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.envs.mjx_engine import MJXTaskEnv
 
     nat, mx = NativeEnv(TASKS[task_id]), MJXTaskEnv(TASKS[task_id])
     actions = jnp.asarray(actions_of("random", np.random.default_rng(seed), steps,
@@ -346,7 +346,7 @@ MJX_TOL = {"InvertedPendulum-v5": 1e-4, "Walker2d-v5": 1e-2, "Hopper-v5": 1e-2,
 def test_mjx_engine_traces_every_task_it_has():
     """Default suite (no MJX compile; the slow tests below run every task): reset and step trace
     to the registry's sizes and dtypes."""
-    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.envs.mjx_engine import MJXTaskEnv
 
     for task_id in ("InvertedPendulum-v5", "Ant-v5"):  # Ant: contact forces (rne_postconstraint)
         env = MJXTaskEnv(TASKS[task_id])

@@ -27,7 +27,7 @@ from oc_jax.run import folders
 
 
 def bench(config, raw_steps: int, iterations: int) -> dict:
-    from oc_jax.envs.host import HostVecEnv
+    from oc_jax.envs.host_pool import HostVecEnv
     from oc_jax.run.drivers import HostDriver
 
     env = HostVecEnv(config.env, config.num_envs, config.episode_length, config.host_vector,

@@ -59,7 +59,7 @@ def run_sb3(env: str, total_steps: int, seed: int, out_dir: str | Path,
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.env_util import make_vec_env
 
-    from oc_jax.envs.host import env_factory
+    from oc_jax.envs.host_pool import env_factory
 
     torch.set_num_threads(1)
     out = Path(out_dir)

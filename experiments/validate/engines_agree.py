@@ -33,7 +33,7 @@ def per_step(task_id: str, steps: int, seed: int) -> dict:
     import jax
     import jax.numpy as jnp
 
-    from oc_jax.envs.mjx_task import MJXTaskEnv
+    from oc_jax.envs.mjx_engine import MJXTaskEnv
     from oc_jax.envs.native import NativeEnv
     from oc_jax.envs.tasks import TASKS
 

@@ -7,7 +7,7 @@ parallel, one per env, each to its end or the 1000-step limit) on
 
 * the native engine (MuJoCo C through the callback),
 * the MJX engine,
-* gymnasium on the host (`gym:<id>` through oc_jax/envs/host.py, episodes one after another),
+* gymnasium on the host (`gym:<id>` through oc_jax/envs/host_pool.py, episodes one after another),
 
 and the mean return (with its standard error) and mean episode length go to one JSON file and a
 markdown table.

@@ -66,8 +66,8 @@ def motor_noise(on: bool):
 
 
 def make_pyflyt():
-    """The env exactly as the host adapter builds `pyflyt:QuadX-Waypoints-v4` (oc_jax/envs/host.py)."""
-    from oc_jax.envs.host import env_factory
+    """The env exactly as the host adapter builds `pyflyt:QuadX-Waypoints-v4` (oc_jax/envs/host_pool.py)."""
+    from oc_jax.envs.host_pool import env_factory
 
     return env_factory("pyflyt:QuadX-Waypoints-v4")()
 

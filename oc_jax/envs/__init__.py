@@ -1,6 +1,6 @@
 """Environments: the `Env`/`EnvState` interface, wrappers, MJX ports, probe envs and `make_env`.
 
-The names below are loaded on first use (PEP 562), so that `oc_jax.envs.host` -- imported by every
+The names below are loaded on first use (PEP 562), so that `oc_jax.envs.host_pool` -- imported by every
 spawned host-env worker process -- does not import JAX.
 """
 

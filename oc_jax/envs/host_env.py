@@ -1,6 +1,6 @@
 """The host env pool as an `Env`: gymnasium and PyFlyt envs stepped from inside the compiled rollout.
 
-`HostEnv(pool)` puts a `HostVecEnv` (oc_jax/envs/host.py: numpy envs on the host, with their crash
+`HostEnv(pool)` puts a `HostVecEnv` (oc_jax/envs/host_pool.py: numpy envs on the host, with their crash
 guards, timeouts and replay record) behind the batched `Env` interface of oc_jax/envs/base.py, so
 training (`oc_jax.core.train.make_train(config, env=HostEnv(pool))`) and evaluation run the one
 `oc_jax.core.rollout.rollout` for host envs too: the same act / arrive / option bookkeeping, the
@@ -17,7 +17,7 @@ pool's outputs of the last step ([N, ...] leaves): the pool itself holds the sim
 
 What a step returns, per env [N]: obs (the reset obs where done), final_obs (the true s_{t+1}),
 reward, terminated, truncated, and in `info` the pool's episode_return / episode_length, `crashed`
-(a worker failure ended the episode, see host.py), `restarts` (worker rebuilds so far) and
+(a worker failure ended the episode, see host_pool.py), `restarts` (worker rebuilds so far) and
 ``episode_<key>`` for each PyFlyt-style episode-info key the env reports (NaN where not done).
 `episode_metrics` turns them into the per-update metrics host runs log. With `probe=True`
 (evaluation) `state.inner` also holds `pool.probe()` of the state the env continues from.
@@ -39,7 +39,7 @@ import numpy as np
 from jax.experimental import io_callback
 
 from oc_jax.envs.base import Env, EnvState
-from oc_jax.envs.host import HostVecEnv
+from oc_jax.envs.host_pool import HostVecEnv
 
 STEP_KEYS = ("episode_return", "episode_length", "crashed", "restarts")
 

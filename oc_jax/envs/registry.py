@@ -4,13 +4,13 @@ wrappers, and picks the physics engine.
 Known names: Gymnasium's v5 MuJoCo tasks under their Gymnasium ids (`oc_jax.envs.tasks.TASKS`:
 InvertedPendulum-v5, Walker2d-v5, Hopper-v5, HalfCheetah-v5, Ant-v5, Humanoid-v5), each on two
 engines -- `native` (MuJoCo's C engine through a callback, oc_jax/envs/native.py) and `mjx`
-(oc_jax/envs/mjx_task.py) -- chosen by the config field `physics` (`auto`: native when JAX's default
-device is a CPU, mjx elsewhere; `resolve_physics`); brax's MJX ports (`oc_jax.envs.mjx.BRAX_ENVS`:
+(oc_jax/envs/mjx_engine.py) -- chosen by the config field `physics` (`auto`: native when JAX's default
+device is a CPU, mjx elsewhere; `resolve_physics`); brax's MJX ports (`oc_jax.envs.brax_ports.BRAX_ENVS`:
 inverted_pendulum, inverted_double_pendulum, hopper, walker2d, halfcheetah, ant, humanoid,
 humanoidstandup, reacher, pusher; MJX only), `quadx_waypoints` (the JAX twin of PyFlyt's
 QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and the probe envs used by tests (`probe_constant`,
 `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
-stepped by oc_jax/envs/host.py instead and are not built here. An unknown name is a
+stepped by oc_jax/envs/host_pool.py instead and are not built here. An unknown name is a
 `UnknownEnvError` listing the known ones.
 """
 
@@ -21,10 +21,10 @@ from typing import Any
 
 import jax
 
-from oc_jax.envs import mjx, quadx, tasks
+from oc_jax.envs import brax_ports, quadx, tasks
 from oc_jax.envs.base import Env, RenderSpec, wrap
-from oc_jax.envs.mjx import BRAX_ENVS, BraxMJXEnv
-from oc_jax.envs.mjx_task import MJXTaskEnv
+from oc_jax.envs.brax_ports import BRAX_ENVS, BraxMJXEnv
+from oc_jax.envs.mjx_engine import MJXTaskEnv
 from oc_jax.envs.native import NativeEnv
 from oc_jax.envs.probe import ConstantRewardEnv, CounterEnv
 from oc_jax.envs.quadx import QuadXWaypoints
@@ -77,7 +77,7 @@ _REGISTRY: dict[str, Callable[[], Env]] = {
 }
 
 
-HOST_PREFIXES = ("gym:", "pyflyt:")  # host-stepped envs (oc_jax/envs/host.py, oc_jax/run/host_train.py)
+HOST_PREFIXES = ("gym:", "pyflyt:")  # host-stepped envs (oc_jax/envs/host_pool.py, oc_jax/run/host_train.py)
 
 
 def is_host_env(name: str) -> bool:
@@ -205,7 +205,7 @@ def render_spec(name: str) -> RenderSpec:
     if name in TASKS:
         return tasks.render_spec(TASKS[name])
     if name in BRAX_ENVS:
-        return mjx.render_spec(name)
+        return brax_ports.render_spec(name)
     if name == "quadx_waypoints" or (is_host_env(name) and name.startswith("pyflyt:")):
         return quadx.RENDER_SPEC
     if is_host_env(name) and name.startswith("gym:"):

@@ -140,7 +140,7 @@ def with_env(agent: SavedAgent, env: str, physics: str = "auto") -> SavedAgent:
     --env`): e.g. a policy trained on the `quadx_waypoints` twin evaluated in the real
     `pyflyt:QuadX-Waypoints-v4` through the host pool, or the reverse; or in its own env on another
     physics engine (`oc-jax eval --physics`: a C-engine run on MJX)."""
-    from oc_jax.envs.host import HostEnvError, HostVecEnv  # start-up: gymnasium, host envs only
+    from oc_jax.envs.host_pool import HostEnvError, HostVecEnv  # start-up: gymnasium, host envs only
 
     if not (env in known_envs() or is_host_env(env)):
         raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "

@@ -179,7 +179,7 @@ def evaluate_host(agent: SavedAgent, episodes: int = 10, deterministic: bool = F
     (`env`: a 1-env `HostVecEnv` to use instead of a new one), `HOST_CHUNK` steps of the training
     rollout per compiled call. PyFlyt: physics holds the drone position of s_t [T, E, 3] and each
     episode's waypoints `targets` [E, K, 3] as it started."""
-    from oc_jax.envs.host import HostVecEnv  # start-up: gymnasium, host envs only
+    from oc_jax.envs.host_pool import HostVecEnv  # start-up: gymnasium, host envs only
 
     _check_episodes(episodes)
     cfg = agent.config

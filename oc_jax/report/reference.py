@@ -1,7 +1,7 @@
 """What a user can name: the text of `oc-jax envs` and `oc-jax config`, and docs/config.md.
 
 Everything here is generated from the code's own data -- the env registry
-(`oc_jax.envs.registry`, sizes from `oc_jax.envs.mjx.BRAX_ENVS`), the config fields, kinds and
+(`oc_jax.envs.registry`, sizes from `oc_jax.envs.brax_ports.BRAX_ENVS`), the config fields, kinds and
 reference (`oc_jax.core.config.FIELD_KINDS`, `FIELD_DOCS`, `field_reference`) and the shipped configs
 (`builtin_configs`) -- so listings and docs cannot drift from what the code accepts.
 tests/test_reference.py checks that docs/config.md equals `config_markdown()`.

@@ -29,8 +29,8 @@ import numpy as np
 from oc_jax.core.agent import ActorState
 from oc_jax.core.config import FIELD_KINDS, Config, ConfigError
 from oc_jax.core.train import Trainer, TrainState, make_train
-from oc_jax.envs.host import HostVecEnv
 from oc_jax.envs.host_env import HostEnv
+from oc_jax.envs.host_pool import HostVecEnv
 from oc_jax.run import checkpoint
 
 

@@ -24,7 +24,7 @@ import jax
 
 from oc_jax.core.config import INT32_MAX, Config, ConfigError
 from oc_jax.core.config import load as load_config
-from oc_jax.envs.mjx_task import EngineUnsupported, put_model
+from oc_jax.envs.mjx_engine import EngineUnsupported, put_model
 from oc_jax.envs.native import ThreadSettingError, thread_settings
 from oc_jax.envs.registry import (
     UnknownEnvError,
@@ -159,9 +159,9 @@ def check_env(config: Config) -> None:
     """The env of `config` can be built: device envs are known names (config validation) whose
     physics engine runs on this device (`registry.resolve_physics`: native only on a CPU, not an
     engine the task lacks), whose model file loads (`tasks.load_model`), on MJX whose model the
-    engine takes (`mjx_task.put_model`) and, on the C engine, whose thread settings parse
+    engine takes (`mjx_engine.put_model`) and, on the C engine, whose thread settings parse
     (`native.thread_settings`); a host env is built once, its spaces
-    checked, and closed (`oc_jax.envs.host.check_env`). Any env: `OC_JAX_CPU_ISA` names an XLA
+    checked, and closed (`oc_jax.envs.host_pool.check_env`). Any env: `OC_JAX_CPU_ISA` names an XLA
     instruction-set cap (`quiet.cpu_isa_setting`)."""
     try:
         cpu_isa_setting()
@@ -183,7 +183,7 @@ def check_env(config: Config) -> None:
                 raise ConfigError(str(e)) from None
         return
     # start-up: gymnasium and the host trainer load only for host envs
-    from oc_jax.envs.host import check_env as check_host_env  # start-up: gymnasium, host envs only
+    from oc_jax.envs.host_pool import check_env as check_host_env  # start-up: gymnasium, host envs only
     from oc_jax.run.host_train import check_host_config  # start-up: gymnasium, host envs only
 
     check_host_config(config)
