@@ -349,6 +349,11 @@ def test_every_shipped_sweep_spec_is_valid():
         if p.stem.startswith("figure1"):
             assert spec.grid["num_options"] in ([1, 2, 4], [1, 2]), p.name
             assert (spec.base["lr"], spec.base["epsilon"], spec.base["horizon"]) == (1e-4, 0.15, 5000)
+        elif p.stem.startswith("compare_oc"):  # the options comparison: the option agent, diagnosed
+            ppo = sweep_spec.make_spec(p.with_name(p.name.replace("compare_oc", "compare_ppo")))
+            assert spec.base["algo"] == "oc" and spec.base["diagnostics"], p.name
+            assert {k: spec.base[k] for k in ("env", "total_steps", "horizon", "num_envs")} == \
+                {k: ppo.base[k] for k in ("env", "total_steps", "horizon", "num_envs")}, p.name
         else:
             assert spec.base["algo"] == "ppo", p.name
 
