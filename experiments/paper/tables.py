@@ -871,6 +871,36 @@ def figure1_small() -> str:
     return "\n".join(lines)
 
 
+SMALL_MACHINES = (SMALL, RES / "figures_small_xeon")  # the same command on two x86-64 machines
+
+
+def _order(finals: dict[str, list[float]]) -> str:
+    """The curves from best to worst final mean, e.g. '1 > 2 > 4' (option counts)."""
+    ranked = sorted(finals, key=lambda c: -float(np.mean(finals[c])))
+    return " > ".join(c.split()[0] for c in ranked)
+
+
+@table
+def figure1_small_machines() -> str:
+    """`figures figure1 --small` on each machine of SMALL_MACHINES: per task, every curve's final
+    mean (2 seeds) and the ordering of the option counts, with the hardware its cells recorded."""
+    lines = [
+        "| task (recorded) | machine (recorded) | final mean per curve (1 / 2 / 4 options) | ordering |",
+        "|---|---|---|---|",
+    ]
+    for task, curves in (
+        ("inverted_pendulum", ("1 option", "2 options", "4 options")),
+        ("walker2d", ("1 option", "2 options", "4 options")),
+        ("quadx_waypoints", ("1 option", "2 options")),
+    ):
+        for root in SMALL_MACHINES:
+            fins = {c: finals_of(root / "figure1_seeds.csv", task, c) for c in curves}
+            cells = " / ".join(num(float(np.mean(f)), 1) for f in fins.values())
+            lines.append(f"| {sweep_task(root / 'figure1' / task)} | {sweep_hardware(root / 'figure1' / task)} "
+                         f"| {cells} | {_order(fins)} |")
+    return "\n".join(lines)
+
+
 # ------------------------------------------------------------- one-seed runs: QuadX on PyFlyt, pendulum
 
 
