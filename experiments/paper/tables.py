@@ -896,8 +896,8 @@ def figure1_small_machines() -> str:
         for root in SMALL_MACHINES:
             fins = {c: finals_of(root / "figure1_seeds.csv", task, c) for c in curves}
             cells = " / ".join(num(float(np.mean(f)), 1) for f in fins.values())
-            lines.append(f"| {sweep_task(root / 'figure1' / task)} | {sweep_hardware(root / 'figure1' / task)} "
-                         f"| {cells} | {_order(fins)} |")
+            sweep = root / "figure1" / task
+            lines.append(f"| {sweep_task(sweep)} | {sweep_hardware(sweep)} | {cells} | {_order(fins)} |")
     return "\n".join(lines)
 
 
@@ -2885,7 +2885,32 @@ def isa_table(path: Path = ISA) -> str:
     return "\n".join(lines)
 
 
-TABLES["xla-cpu-instruction-set"] = isa_table  # benchmarks.md#xla-cpu-instruction-set
+TABLES["xla-cpu-instruction-set"] = isa_table
+
+def isa_machines_table(path: Path = ISA) -> str:
+    """Per run, cap and library set measured on more than one machine (the rows of every OUT/*.jsonl
+    under `path`): each machine's metrics hash (first 8 hex digits) and whether they are equal."""
+    rows = [r for f in sorted(Path(path).glob("*.jsonl")) for r in jsonl(f)]
+    caps = ("SSE4_2", "AVX", "AVX2", "native")
+    seen: dict[tuple[Any, ...], dict[str, set[str]]] = defaultdict(lambda: defaultdict(set))
+    for r in rows:
+        seen[(r["run"], r["isa"], _libs_of(r))][_cpu_of(r)].add(r["metrics_sha256"])
+    lines = ["| run | XLA CPU cap | jax | metrics hash per machine (recorded) | across machines |",
+             "|---|---|---|---|---|"]
+    for (run, isa, libs), by in sorted(seen.items(), key=lambda kv: (kv[0][0], caps.index(kv[0][1])
+                                                                     if kv[0][1] in caps else 9, kv[0][2])):
+        if len(by) < 2:
+            continue
+        cmd = next(r["cmd"] for r in rows if r["run"] == run)
+        per = "; ".join(f"{m}: `{'/'.join(sorted(h))[:8]}`" for m, h in by.items())
+        n = len(set().union(*by.values()))
+        lines.append(f"| `{cmd.replace('OC_JAX_CPU_ISA=' + isa + ' ', '')}` | {isa} | {libs[0]} | {per} | "
+                     f"{'bit-identical' if n == 1 else 'differ'} |")
+    return "\n".join(lines)
+
+
+TABLES["xla-cpu-caps-across-machines"] = isa_machines_table  # benchmarks.md#xla-cpu-instruction-set
+  # benchmarks.md#xla-cpu-instruction-set
 
 
 # ------------------------------------------------ the full-size v5 figures: finals and CPU time
