@@ -5,14 +5,17 @@
 # with the option-specific keys chosen by the search in docs/options.md ("The option-agent search",
 # experiments/studies/option_search.py). Task-specific keys that the PPO config of a task sets
 # (init_log_std on inverted_pendulum) are copied from configs/ppo_<task>.yaml by
-# experiments/studies/options_vs_ppo.py.
+# experiments/studies/options_vs_ppo.py. The termination-remedy search (docs/options.md, "The
+# termination-remedy search") picked eta 0 with the entropy floor option_ent_floor 0.4 (the
+# expected-gradient form of DAC's high-level update: no termination margin, so the used option's
+# beta is not pushed down by eta).
 #   oc-jax train --config configs/oc_mujoco.yaml --set env=hopper --seeds 4
 env: walker2d
 algo: oc
 num_options: 2
 option_policy: softmax  # the search's pick (docs/options.md), as are eta and option_ent_coef
 epsilon: 0.15
-eta: 0.1
+eta: 0.0  # the termination-remedy search's pick (was 0.1)
 deliberation_cost: 0.0  # the search's pick
 option_ent_coef: 0.1
 total_steps: 1000000
@@ -38,3 +41,5 @@ normalize_obs: true
 normalize_reward: true
 normalize_advantage: true
 iters_per_chunk: 4
+# the termination-remedy search's pick (docs/options.md)
+option_ent_floor: 0.4

@@ -128,6 +128,16 @@ def overrides(label: str) -> list[str]:
 
 def write_table(out: Path, sel: dict[str, Any]) -> str:
     """OUT/collapse_search.md and .json; returns the markdown."""
+    md = markdown(sel)
+    out.mkdir(parents=True, exist_ok=True)
+    folders.write_text(out / "collapse_search.md", md)
+    folders.write_text(out / "collapse_search.json", json.dumps(sel, indent=1, default=float) + "\n")
+    return md
+
+
+def markdown(sel: dict[str, Any]) -> str:
+    """The search's table of `select`'s result: per setting (best first) the normalised IQM and per
+    task the final IQM [95 % CI], distinct seeds, top option's usage and mean duration; the choice."""
     head = " | ".join(f"{t}: final IQM [95 % CI] | distinct | top usage | duration" for t in sel["tasks"])
     lines = [f"| setting | IQM / baseline (mean over tasks) | {head} |",
              "|---|---|" + "---|---|---|---|" * len(sel["tasks"])]
@@ -148,11 +158,7 @@ def write_table(out: Path, sel: dict[str, Any]) -> str:
                      "on every task; the setting with the most distinct seeds is selected.")
     if sel["best"] is not None:
         lines.append(f"\nSelected: `{' '.join(overrides(sel['best']))}`")
-    md = "\n".join(lines) + "\n"
-    out.mkdir(parents=True, exist_ok=True)
-    folders.write_text(out / "collapse_search.md", md)
-    folders.write_text(out / "collapse_search.json", json.dumps(sel, indent=1, default=float) + "\n")
-    return md
+    return "\n".join(lines) + "\n"
 
 
 OPTION_KEYS = ("option_policy", "option_ent_coef", "deliberation_cost", "diversity_coef", "option_ent_floor",
