@@ -90,11 +90,13 @@ def test_select_rejects_a_missing_folder_with_status_2(tmp_path, capsys):
 def test_the_prepared_config_is_the_shipped_one_with_the_choice(eta, duration, floor, anneal):
     from oc_jax.core.config import load, to_dict
 
-    keys = {**{k: to_dict(load(cs.SHIPPED))[k] for k in cs.OPTION_KEYS}, "eta": eta,
+    now = to_dict(load(cs.SHIPPED))
+    ent_floor = round(now["option_ent_floor"] + 0.1, 6)  # a key that always differs from the shipped one
+    keys = {**{k: now[k] for k in cs.OPTION_KEYS}, "eta": eta,
             "beta_target_duration": duration, "beta_floor": floor, "anneal_eta": anneal,
-            "option_ent_floor": 0.4}
+            "option_ent_floor": ent_floor}
     change = cs.config_change(cs.SHIPPED, keys)
-    assert "option_policy" not in change and change["option_ent_floor"] == 0.4  # only what differs
+    assert "option_policy" not in change and change["option_ent_floor"] == ent_floor  # only what differs
     text = cs.shipped_config_text(cs.SHIPPED.read_text(), change, "the pick")
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "oc_mujoco.yaml"
