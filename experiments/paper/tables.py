@@ -2935,11 +2935,12 @@ def small_seeds() -> str:
 
 
 @table
-def figures_v5_cpu_time() -> str:
-    """Each full-size panel's CPU time, from its /usr/bin/time -v report (figures/cpu_time.jsonl)."""
+def figures_v5_cpu_time(path: Path | None = None) -> str:
+    """Each full-size panel's CPU time, from its /usr/bin/time -v report (figures/cpu_time.jsonl,
+    or the cpu_time.jsonl `path` of another job)."""
     lines = ["| panel | command | CPU time, user + system | wall | CPU share | peak memory "
              "| machine (recorded) |", "|---|---|---|---|---|---|---|"]
-    for r in jsonl(FIGS_V5 / "cpu_time.jsonl"):
+    for r in jsonl(path or FIGS_V5 / "cpu_time.jsonl"):
         cpu = r["user_s"] + r["sys_s"]
         lines.append(f"| {r['panel']} | `{r['command']}` | {cpu / 60:.1f} CPU-min | "
                      f"{r['wall_s'] / 60:.1f} min | {r['cpu_percent']:.0f} % | "
@@ -3309,6 +3310,23 @@ def _ovp_hardware() -> str:
     return f"{name.strip()}, jax {rest.split()[0]}" if rest.split() else name.strip()
 
 
+# ------------------------------------------------- options.md: the termination-remedy search's result
+
+CSEARCH = RES / "collapse_search"
+
+
+@table
+def collapse_search_result() -> str:
+    """The search's table (experiments/studies/collapse_search.py's rule and markdown) recomputed from
+    the committed cells of both tasks."""
+    from experiments.studies import collapse_search as cs
+
+    return cs.markdown(cs.select([CSEARCH / "Hopper-v5", CSEARCH / "Walker2d-v5"])).rstrip("\n")
+
+
+TABLES["collapse_search_cpu_time"] = lambda: figures_v5_cpu_time(CSEARCH / "cpu_time.jsonl")
+
+
 # --------------------------------------------------------------------------------------------- CLI
 
 
@@ -3387,3 +3405,4 @@ if __name__ == "__main__":  # inside the error boundary: signals, one line per f
     from oc_jax.boundary import run_main
 
     sys.exit(run_main(main, "tables"))
+
