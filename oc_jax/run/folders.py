@@ -910,11 +910,16 @@ class Claim:
         self.path, self._created, self.aside = path, created, aside
         self.lock, self._aside_lock = lock, aside_lock
         self.done = False
-        self._identity = _identity(path)
+        self._identity = identity(path)
 
     def still_there(self) -> bool:
         """The claimed folder is still the one this command created (not deleted, not replaced)."""
-        return self._identity is not None and _identity(self.path) == self._identity
+        return self._identity is not None and identity(self.path) == self._identity
+
+    def abandon(self) -> None:
+        """The claimed folder was deleted or replaced under this command: nothing of it is left
+        to commit or roll back."""
+        self.done = True
 
     def commit(self) -> None:
         if self.done:
@@ -960,7 +965,8 @@ class Claim:
             self.lock.release()
 
 
-def _identity(p: Path) -> tuple[int, int] | None:
+def identity(p: str | Path) -> tuple[int, int] | None:
+    """(device, inode) of `p`, or None if it is gone: the same folder, even if renamed."""
     try:
         st = os.stat(p)
     except OSError:

@@ -1,4 +1,4 @@
-"""The one host loop: run folder, metrics.jsonl, progress, signals, checkpoint cadence, summary.
+"""The one host loop: run folder, progress, signals, checkpoint cadence; its files by `RunWriter`.
 
 `train(driver, out_dir, ...)` runs any `Driver` (oc_jax/run/drivers.py: the device driver's
 compiled vmapped chunks, or the host driver's gymnasium stepping) and owns everything around it,
@@ -16,23 +16,21 @@ in this order:
    thread waits for it or for a signal; a signal there raises `Interrupted`: the claimed folder is
    rolled back (removed; a replaced one renamed back) -- no folder, or the untouched old one;
 5. the loop (`drive`) over loop steps (one `driver.chunk` call: a compiled chunk of updates on the
-   device, one update on the host; `Driver` names the units): metrics rows appended per loop step
-   (after checking the folder is still there and writable, else one line: `RunDirError`),
-   non-finite guard, checkpoints every `driver.checkpoint_every` loop steps, at the end and at the
-   loop-step boundary after a signal. The first checkpoint commits the claim (the replaced run
-   is deleted only then); any failure before it rolls the claim back;
-6. summary.json (atomic) and, through the `curve` callback the shell passes, reward_curve.png (not
-   on interruption: the folder stays resumable). A resume first checks that metrics.jsonl agrees
-   with the checkpoint (`checkpoint.check_metrics`).
+   device, one update on the host; `Driver` names the units): the non-finite guard, then each loop
+   step's metrics handed to the run's `RunWriter` (oc_jax/run/writer.py: metrics.jsonl,
+   TensorBoard, the process log, the check that the folder is still the run's and writable, else
+   one line: `RunDirError`); checkpoints through the driver every `driver.checkpoint_every` loop
+   steps, at the end and at the loop-step boundary after a signal. The first checkpoint commits
+   the claim (the replaced run is deleted only then); any failure before it rolls the claim back;
+6. summary.json (the writer's, atomic) and, through the `curve` callback the shell passes,
+   reward_curve.png (not on interruption: the folder stays resumable). A resume first checks that
+   metrics.jsonl agrees with the checkpoint (`checkpoint.check_metrics`) and drops its rows past it.
 
 `drive` (the loop alone) is also what a sweep group runs, with its own per-cell writer.
 """
 
 from __future__ import annotations
 
-import contextlib
-import json
-import os
 import threading
 import time
 import warnings
@@ -51,17 +49,14 @@ from oc_jax.run.folders import (
     CONFIG_FILE,
     Claim,
     RunDirError,
-    TrackedFile,
     check_resumable,
     claim_folder,
     lock_existing,
-    read_marker,
-    record_open_folder,
-    record_tree,
     write_text,
 )
-from oc_jax.run.metrics import METRICS_FILE, final_returns, metric_rows, read_metrics
+from oc_jax.run.metrics import final_returns
 from oc_jax.run.signals import StopSignal
+from oc_jax.run.writer import SUMMARY_FILE, RunWriter
 
 Curve = Callable[[list[dict[str, Any]], Path, str], Any]  # (metric rows, png path, title)
 
@@ -259,39 +254,6 @@ def drive(driver: Driver, state: Any, stop: StopSignal, *,
     return LoopResult(state, done, interrupted, time.perf_counter() - t_train)
 
 
-class _ProcessLog:
-    """`RUN_DIR/logs/process_<i>.log`: this process's own timestamped lines (appended on resume)."""
-
-    def __init__(self, out: Path):
-        path = out / "logs" / f"process_{jax.process_index()}.log"
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = TrackedFile(path)
-
-    def write(self, line: str) -> None:
-        self._f.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {line}\n")
-        self._f.flush()
-
-    def mark(self) -> None:
-        self._f.mark()
-
-    def close(self) -> None:
-        self._f.close()
-
-
-class _NullFile:
-    """metrics.jsonl of a process other than 0: rows go nowhere."""
-
-    def write(self, text: str) -> None: ...
-    def flush(self) -> None: ...
-    def mark(self) -> None: ...
-    def close(self, final: bool = True) -> None: ...
-
-    def __enter__(self) -> _NullFile:
-        return self
-
-    def __exit__(self, *exc: object) -> None: ...
-
-
 def _claim_collectively(out: Path, overwrite: bool, config: Config) -> Claim | None:
     """Process 0 claims the folder (marked, locked) and writes config.yaml; every process stops on
     its error."""
@@ -329,7 +291,7 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
             if resume:
                 out = Path(out_dir)
                 last = checkpoint.latest(out) if (out / checkpoint.CKPT_DIR).is_dir() else None
-                if last is not None and last >= driver.n_chunks and (out / "summary.json").is_file():
+                if last is not None and last >= driver.n_chunks and (out / SUMMARY_FILE).is_file():
                     raise Finished(f"run '{out}' already finished ({last * driver.steps_per_chunk} env "
                                    f"steps per seed, {driver.unit} {last} of {driver.n_chunks}); "
                                    "nothing to resume, nothing changed")
@@ -365,137 +327,82 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
             driver.close()
 
 
-def _identity(p: Path) -> tuple[int, int] | None:
-    try:
-        st = os.stat(p)
-    except OSError:
-        return None
-    return st.st_dev, st.st_ino
-
-
 def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, progress: bool,
            resume: bool, stop_after: int | None, main_process: bool,
            curve: Curve | None) -> dict[str, Any]:
-    config = driver.config
-    start, rows_written = 0, 0
+    """Restore or start, then drive the loop steps: each one's metrics go to the run's writer
+    (oc_jax/run/writer.py), checkpoints through the driver; then the summary."""
+    config, seeds, steps, unit = driver.config, driver.seeds, driver.steps_per_chunk, driver.unit
     what = "during the compile; " + ("the run folder is unchanged" if resume else
                                      "the run folder was removed" if claim is None or claim.aside is None
                                      else "the replaced run folder was put back")
+    start, meta = 0, None
     if resume:
         state, meta = wait_for(lambda: driver.restore(out), stop, what)
-        start, rows_written = int(meta["step"]), int(meta["metric_rows"])
-        if main_process:  # rows, seeds and steps agree with the checkpoint (else one line)
-            checkpoint.check_metrics(out, meta, driver.seeds)
+        start = int(meta["step"])
     else:
         state = wait_for(driver.start, stop, what)
     if stop.signum is not None:
         raise Interrupted(stop.signum, what)
-    ident, marker = _identity(out), read_marker(out)
-
-    def folder_ok(done: int) -> None:
-        """The run folder is still the one this run writes (same inode, same marker: an `rm -rf`
-        that lost a race with a write leaves the folder but not its marker): else one line."""
-        if main_process and (_identity(out) != ident or read_marker(out) != marker
-                             or not os.access(out, os.W_OK | os.X_OK)):
-            if claim is not None:
-                claim.done = True  # nothing of ours is left to roll back
-            raise RunDirError(f"run folder '{out}' was deleted, replaced or made unwritable during "
-                              f"the run; stopped after {driver.unit} {done} (nothing more written)")
-
+    writer = RunWriter(out, seeds, unit=unit, main=main_process, resume=resume, meta=meta,
+                       tensorboard=config.tensorboard,
+                       on_lost=None if claim is None else claim.abandon)
     try:
-        log = _ProcessLog(out)
-    except OSError as e:
-        raise RunDirError(f"run folder '{out}': cannot be written ({e.strerror})") from None
-    log.write(f"process {jax.process_index()}/{jax.process_count()}: local devices "
-              f"{[str(d) for d in jax.local_devices()]}; {'resume' if resume else 'start'}")
-    log.write(f"compiled in {driver.compile_seconds:.1f} s")
-    writer = None
-    if config.tensorboard and main_process:
-        from tensorboardX import SummaryWriter  # optional: tensorboardX, only when asked for
+        writer.log(f"process {jax.process_index()}/{jax.process_count()}: local devices "
+                   f"{[str(d) for d in jax.local_devices()]}; {'resume' if resume else 'start'}")
+        writer.log(f"compiled in {driver.compile_seconds:.1f} s")
 
-        record_open_folder(out / "tb", root=out)  # its files are recorded when it closes
-        writer = SummaryWriter(str(out / "tb"))
-    seeds, steps = driver.seeds, driver.steps_per_chunk
-    written = [rows_written]
+        def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
+            check_finite(finite, seeds, done * steps, out, unit=unit)
+            writer.append(done, metrics, done * steps)
+            return np.ones(len(seeds), dtype=bool)
 
-    tracked: list[Any] = [log]  # files appended to: their manifest records follow each checkpoint
+        def save(done: int, state: Any) -> None:
+            writer.check(done)
+            try:
+                driver.save(out, done, state, {"metric_rows": writer.rows, "config": to_dict(config)})
+            except Exception:
+                writer.check(done)  # the folder went during the write: that is the one line
+                raise
+            writer.mark()  # the appended files' manifest records follow each checkpoint
+            if claim is not None and main_process:
+                claim.commit()  # the new run is resumable now: the replaced one goes
 
-    def save(done: int, state: Any) -> None:
-        folder_ok(done)
-        try:
-            driver.save(out, done, state, {"metric_rows": written[0], "config": to_dict(config)})
-        except Exception:
-            folder_ok(done)  # the folder went during the write: that is the one line
-            raise
-        for t in tracked:
-            t.mark()
-        if claim is not None and main_process:
-            claim.commit()  # the new run is resumable now: the replaced one goes
-
-    metrics_path = out / METRICS_FILE
-    if resume and main_process:  # drop rows written after the checkpoint, so none is duplicated
-        kept = metrics_path.read_text().splitlines(keepends=True)[:rows_written] \
-            if metrics_path.exists() else []
-        write_text(metrics_path, "".join(kept))
-    try:
-        with TrackedFile(metrics_path) if main_process else _NullFile() as f:
-            tracked.append(f)
-            def on_chunk(done: int, metrics: dict[str, np.ndarray], finite: dict[str, np.ndarray]):
-                check_finite(finite, seeds, done * steps, out, unit=driver.unit)
-                folder_ok(done)
-                rows = metric_rows(metrics, seeds)
-                try:
-                    for r in rows:
-                        f.write(json.dumps(r) + "\n")
-                    f.flush()
-                except OSError as e:
-                    raise RunDirError(f"run folder '{out}': cannot be written ({e.strerror}); stopped "
-                                      f"after {driver.unit} {done - 1}") from None
-                written[0] += len(rows)
-                log.write(f"{driver.unit} {done}: env step {done * steps} per seed")
-                if writer is not None:
-                    for r in rows:
-                        for k, v in r.items():
-                            if isinstance(v, (int, float)) and k not in ("seed", "env_steps"):
-                                writer.add_scalar(f"seed{r['seed']}/{k}", v, r["env_steps"])
-                return np.ones(len(seeds), dtype=bool)
-
-            loop = drive(driver, state, stop, on_chunk=on_chunk, start=start, save=save,
-                         progress=progress, stop_after=stop_after)
-            if loop.interrupted is not None and isinstance(f, TrackedFile):
-                f.close(final=False)  # the resume appends to it
-        log.write(f"{'stopped' if loop.interrupted is not None else 'done'} after {driver.unit} "
-                  f"{loop.done}, {loop.train_seconds:.1f} s of training")
-    finally:
-        if writer is not None:
-            writer.close()
-            with contextlib.suppress(OSError):
-                record_tree(out / "tb", root=out)
-                record_open_folder(out / "tb", root=out, closed=True)
-        log.close()
-    done, train_s = loop.done, loop.train_seconds
-    extra = driver.summary(start, resume)
+        loop = drive(driver, state, stop, on_chunk=on_chunk, start=start, save=save,
+                     progress=progress, stop_after=stop_after)
+    except BaseException:
+        writer.close(final=False)
+        raise
+    writer.close(final=loop.interrupted is None,  # interrupted: the resume appends to metrics.jsonl
+                 last_line=f"{'stopped' if loop.interrupted is not None else 'done'} after {unit} "
+                           f"{loop.done}, {loop.train_seconds:.1f} s of training")
     if not main_process:
         return {"out_dir": str(out), "process": jax.process_index(),
                 **({"interrupted": int(loop.interrupted)} if loop.interrupted is not None else {})}
-    rows = read_metrics(out)
-    done_steps = (done - start) * steps * len(seeds)
-    summary = {
-        "env": config.env, "num_options": config.num_options, "seeds": seeds,
-        "env_steps_per_seed": done * steps,
-        "compile_seconds": round(driver.compile_seconds, 2), "train_seconds": round(train_s, 2),
-        "steps_per_second": round(done_steps / max(train_s, 1e-9), 1),
-        "final_return": final_returns(rows, seeds), "device": str(jax.devices()[0]),
-        "runtime": provenance.record(), **extra,
-    }
+    rows = writer.read_rows()
+    summary = _summary(driver, loop, start, resume, rows)
     summary["out_dir"] = str(out)
     if loop.interrupted is not None:
         summary["interrupted"] = int(loop.interrupted)
         return summary
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        write_text(out / "summary.json", json.dumps(
-            {k: v for k, v in summary.items() if k != "out_dir"}, indent=2))
+    writer.write_summary(summary)
     if curve is not None:
         curve(rows, out / "reward_curve.png", driver.title)
     return summary
+
+
+def _summary(driver: Driver, loop: LoopResult, start: int, resume: bool,
+             rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The fields of summary.json: the run, its timings, each seed's final return, the driver's."""
+    config, seeds, steps = driver.config, driver.seeds, driver.steps_per_chunk
+    extra = driver.summary(start, resume)
+    done_steps = (loop.done - start) * steps * len(seeds)
+    return {
+        "env": config.env, "num_options": config.num_options, "seeds": seeds,
+        "env_steps_per_seed": loop.done * steps,
+        "compile_seconds": round(driver.compile_seconds, 2),
+        "train_seconds": round(loop.train_seconds, 2),
+        "steps_per_second": round(done_steps / max(loop.train_seconds, 1e-9), 1),
+        "final_return": final_returns(rows, seeds), "device": str(jax.devices()[0]),
+        "runtime": provenance.record(), **extra,
+    }
