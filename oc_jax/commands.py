@@ -1,5 +1,6 @@
 """The commands behind `oc-jax` (oc_jax/cli.py parses; this module runs): each checks its arguments
-(oc_jax/run/preflight.py), runs the shell (oc_jax/run) and draws or tables the results
+(oc_jax/run/preflight.py; eval / plot-options / render in `check_analysis`, each rule by the report
+module that owns it), runs the shell (oc_jax/run) and draws or tables the results
 (oc_jax/report). Bad input raises the project's input errors, which the error boundary
 (oc_jax/boundary.py) turns into one line and exit 2; the loop's outcomes are turned here: 3 numerical
 fault, 4 no headless OpenGL for `render`, 128 + signal after SIGINT/SIGTERM, 0 done.
@@ -8,7 +9,7 @@ Function-local imports here are for start-up time only: `oc-jax config`, `oc-jax
 exit-2 check load jax and the config (a few seconds) but not the trainer's modules
 (oc_jax.run.loop / runner / sweep: brax's normaliser, orbax), matplotlib (oc_jax.report.plots,
 oc_jax.report.sweeps) or the evaluator (oc_jax.report.evaluate / render), which a command imports
-when it gets to them.
+when it gets to them (eval, plot-options and render: for their checks, which those modules own).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 from oc_jax.boundary import errors
 from oc_jax.core import config as cfg
 from oc_jax.run import preflight
+from oc_jax.run.checkpoint import CKPT_DIR
 from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, SWEEP_FILE, RunDirError
 from oc_jax.run.metrics import has_metrics
 
@@ -172,13 +174,61 @@ def plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_analysis(args: argparse.Namespace) -> None:
+    """Pre-flight of eval / plot-options / render: every argument, before anything is written, each
+    rule by the module that owns it (the agent's seed: report/agent.py; episodes and the
+    evaluation folder: report/evaluate.py; an evaluation's episodes: report/eval_files.py; the
+    plots folder: report/plots.py; the drawing: report/render.py; paths, the checkpoint and the
+    engine: run/preflight.py).
+
+    `args`: the parsed command line (`command`, `run_dir`; eval: `episodes`, `seed`, `agent`,
+    `env`, `physics`, `out`, `overwrite`; plot-options / render: `eval_dir`, `episode`; render:
+    `fps`, `size`, `max_frames`, `out`, `overwrite`)."""
+    from oc_jax.report import evaluate  # start-up: the evaluator
+    from oc_jax.report.agent import seed_index  # start-up: the evaluator
+    from oc_jax.report.eval_files import (  # start-up: the evaluator
+        check_episode,
+        evaluated_env,
+        evaluation_episodes,
+    )
+
+    run_dir = Path(args.run_dir)
+    config = preflight.check_run_dir(run_dir)
+    if args.command == "eval":
+        evaluate.check_episodes(args.episodes)
+        preflight.check_count(args.seed, "--seed", 0, cfg.INT32_MAX)
+        seed_index(config, args.agent)
+        preflight.check_identity(run_dir, config)
+        preflight.check_engine(config, args.env, args.physics)
+        evaluate.check_out(args.out or run_dir / EVAL_DIR, args.overwrite)
+        return
+    check_episode(args.episode)
+    eval_dir = Path(args.eval_dir) if args.eval_dir else run_dir / EVAL_DIR
+    if args.eval_dir or (eval_dir / "trace.csv").is_file():
+        episodes = evaluation_episodes(eval_dir)
+    else:  # evaluated first into RUN_DIR/eval
+        episodes = evaluate.DEFAULT_EPISODES
+        if args.command == "render" or (run_dir / CKPT_DIR).is_dir():
+            preflight.check_identity(run_dir, config)
+        evaluate.check_out(eval_dir, False, hint="pass --eval for the evaluation to use")
+    check_episode(args.episode, episodes)
+    if args.command == "plot-options":
+        from oc_jax.report.plots import check_plots_folder  # start-up: the option plots
+
+        check_plots_folder(run_dir)
+        return
+    from oc_jax.report.render import check_render  # start-up: the renderer
+
+    check_render(eval_dir, evaluated_env(eval_dir, config.env), args.episode, args.out, args.fps,
+                 tuple(args.size), args.max_frames, args.overwrite)
+
+
 def analysis(args: argparse.Namespace) -> int:
     """eval / plot-options / render."""
-    from oc_jax.report.agent import EvalError  # start-up: the evaluator
-    from oc_jax.report.evaluate import run_eval  # start-up: the evaluator
+    from oc_jax.report.evaluate import DEFAULT_EPISODES, run_eval  # start-up: the evaluator
     from oc_jax.run.checkpoint import CheckpointError  # start-up: with the evaluator
 
-    preflight.check_analysis(args)
+    check_analysis(args)
     if args.command == "eval":
         s = run_eval(args.run_dir, args.episodes, args.deterministic, args.seed, args.agent,
                      args.out, args.overwrite, args.env, args.physics)
@@ -190,10 +240,9 @@ def analysis(args: argparse.Namespace) -> int:
         print(f"written to {s['out_dir']}")
         return 0
     eval_dir = Path(args.eval_dir) if args.eval_dir else Path(args.run_dir) / EVAL_DIR
-    if not (eval_dir / "trace.csv").is_file():
-        if args.eval_dir:
-            raise EvalError(f"'{eval_dir}' holds no evaluation (no trace.csv)")
-        print(f"no evaluation in {eval_dir}: evaluating 10 episodes first (oc-jax eval)", file=sys.stderr)
+    if not (eval_dir / "trace.csv").is_file():  # no --eval given (check_analysis)
+        print(f"no evaluation in {eval_dir}: evaluating {DEFAULT_EPISODES} episodes first (oc-jax "
+              "eval)", file=sys.stderr)
         try:
             run_eval(args.run_dir, out=eval_dir)
         except CheckpointError as e:  # e.g. a sweep cell: no checkpoint, training plots only
@@ -211,7 +260,7 @@ def analysis(args: argparse.Namespace) -> int:
     from oc_jax.report.render import render_episode  # start-up: mujoco
 
     print(render_episode(args.run_dir, eval_dir, args.episode, args.out, args.fps,
-                         tuple(args.size), args.max_frames))
+                         tuple(args.size), args.max_frames, args.overwrite))
     return 0
 
 

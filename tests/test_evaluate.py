@@ -15,6 +15,7 @@ from oc_jax.report.agent import EvalError, load_agent
 from oc_jax.report.eval_files import read_trace
 from oc_jax.report.evaluate import run_eval
 from oc_jax.report.plots import plot_timeline
+from oc_jax.run import folders
 
 pytestmark = pytest.mark.xdist_group("evaluate")  # one worker: the module's run fixtures run once
 
@@ -119,6 +120,28 @@ def test_agent_seed_and_errors(run_dir, tmp_path):
     assert main(["eval", str(run_dir), "--episodes", "3", "--out", str(out), "--overwrite"]) == 0
     assert main(["eval", str(run_dir), "--episodes", "0", "--out", str(tmp_path / "f")]) == 2
     assert main(["render", str(run_dir), "--eval", str(out), "--out", str(tmp_path / "e.mp4")]) == 2
+
+
+def test_the_api_is_held_to_the_rules_the_command_line_is(run_dir, tmp_path):
+    """Each rule of eval and render has one owner, which the pre-flight calls: the Python API
+    refuses what `oc-jax` refuses, with the same line, before anything is written."""
+    from oc_jax.report.render import render_episode
+
+    with pytest.raises(EvalError, match=r"--episodes: must be an integer in \[1, 10000\] \(got 10001\)"):
+        run_eval(run_dir, episodes=10001, out=tmp_path / "a")
+    with pytest.raises(EvalError, match="--agent 7: must be one of the run's seeds 0..1"):
+        run_eval(run_dir, agent_seed=7, out=tmp_path / "a")
+    assert not (tmp_path / "a").exists()
+    run_eval(run_dir, episodes=2, out=tmp_path / "a")
+    with pytest.raises(EvalError, match="evaluation folder '.*' already exists and is not empty"):
+        run_eval(run_dir, episodes=2, out=tmp_path / "a")
+    with pytest.raises(EvalError, match=r"--episode 2: must be in 0..1 \(the evaluation's episodes\)"):
+        render_episode(run_dir, tmp_path / "a", 2)
+    with pytest.raises(EvalError, match="must end in .png or .pdf"):
+        render_episode(run_dir, tmp_path / "a", 1, out=tmp_path / "x.gif")
+    with pytest.raises(EvalError, match=r"--fps: must be a number in \[0.01, 1000\]"):
+        render_episode(run_dir, tmp_path / "a", 1, fps=0)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]
 
 
 def test_plot_options_writes_the_plots(run_dir, tmp_path, capsys):
@@ -250,6 +273,12 @@ def test_render_without_a_model_draws_the_option_timeline(run_dir, tmp_path):
     assert main(["render", str(run_dir), "--eval", str(ev), "--episode", "1"]) == 0
     assert (ev / "episode1_timeline.png").stat().st_size > 5000
     assert main(["render", str(run_dir), "--eval", str(ev), "--out", str(tmp_path / "x.gif")]) == 2
+    # its own figure again: refused without --overwrite, replaced with it (one rule, checked once)
+    before = (ev / "episode1_timeline.png").stat().st_mtime_ns
+    assert main(["render", str(run_dir), "--eval", str(ev), "--episode", "1"]) == 2
+    assert main(["render", str(run_dir), "--eval", str(ev), "--episode", "1", "--overwrite"]) == 0
+    assert (ev / "episode1_timeline.png").stat().st_mtime_ns != before
+    assert folders.owns_file(ev / "episode1_timeline.png")
 
 
 def test_the_default_env_evaluates_and_renders(tmp_path):

@@ -22,12 +22,12 @@ from flax import serialization
 
 from oc_jax.core.agent import Agent
 from oc_jax.core.config import Config
-from oc_jax.core.config import load as load_config
 from oc_jax.core.networks import OptionCriticNets, networks_for
 from oc_jax.core.normalize import NormState, init_norm
 from oc_jax.envs.base import Env
 from oc_jax.envs.registry import HOST_PREFIXES, env_sizes, is_host_env, known_envs, make_env
 from oc_jax.run import checkpoint
+from oc_jax.run.preflight import check_run_dir
 
 
 class EvalError(ValueError):
@@ -57,15 +57,9 @@ class SavedAgent(NamedTuple):
 def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> SavedAgent:
     """Config and agent of one trained seed (default: the run's first) from RUN_DIR."""
     run_dir = Path(run_dir)
-    if not (run_dir / "config.yaml").is_file():
-        raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
-    config = load_config(run_dir / "config.yaml")
-    seeds = list(range(config.seed, config.seed + config.num_seeds))
-    if agent_seed is None:
-        agent_seed = seeds[0]
-    if agent_seed not in seeds:
-        raise EvalError(f"--agent {agent_seed}: the run trained seeds {seeds[0]}..{seeds[-1]}")
-    i = seeds.index(agent_seed)
+    config = check_run_dir(run_dir, error=EvalError)
+    i = seed_index(config, agent_seed)
+    agent_seed = config.seed + i
     part, meta = checkpoint.read_agent(run_dir)
     if part is None:  # written before checkpoints had an agent part
         params, norm_dict, meta = legacy_agent_part(run_dir, config)
@@ -78,6 +72,17 @@ def load_agent(run_dir: str | Path, agent_seed: int | None = None) -> SavedAgent
     norm = jax.tree.map(jnp.asarray, serialization.from_state_dict(template, norm_dict))
     nets = networks_for(config, action_size_of(params))
     return SavedAgent(config, Agent(params, norm, nets), agent_seed, meta)
+
+
+def seed_index(config: Config, agent_seed: int | None) -> int:
+    """Which of the run's seeds `agent_seed` is (None: its first): `--agent` names one of the seeds
+    the run trained, else EvalError."""
+    if agent_seed is None:
+        return 0
+    seeds = list(range(config.seed, config.seed + config.num_seeds))
+    if agent_seed not in seeds:
+        raise EvalError(f"--agent {agent_seed}: must be one of the run's seeds {seeds[0]}..{seeds[-1]}")
+    return seeds.index(agent_seed)
 
 
 def action_size_of(params: dict) -> int:

@@ -13,7 +13,9 @@ it is an evaluation folder this project wrote):
 * ``eval.json``    -- what was evaluated (agent seed, checkpoint, seed, mode) and the return and
                       option statistics (oc_jax/core/analysis.py) over the evaluation.
 
-`read_trace` reads trace.csv back (plots, render).
+`read_trace` reads trace.csv back (plots, render); `evaluated_env`, `evaluation_episodes` and
+`check_episode` read eval.json: the env an evaluation ran, its episode count, `--episode` one of
+them (plot-options, render).
 """
 
 from __future__ import annotations
@@ -27,9 +29,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from oc_jax.core.analysis import option_stats
+from oc_jax.core.config import INT32_MAX
 from oc_jax.envs.registry import render_spec
-from oc_jax.report.agent import SavedAgent
+from oc_jax.report.agent import EvalError, SavedAgent
 from oc_jax.run.folders import open_output, save_npz, write_text
+from oc_jax.run.preflight import check_count
 
 
 class EvalTrace(NamedTuple):
@@ -114,3 +118,32 @@ def read_trace(eval_dir: str | Path) -> dict[str, np.ndarray]:
     for k in ("episode", "step", "option", "option_terminated", "done"):
         out[k] = out[k].astype(int)
     return out
+
+
+def evaluated_env(eval_dir: Path, trained: str) -> str:
+    """The env an existing evaluation ran (its eval.json's `env`), else the trained one."""
+    try:
+        return str(json.loads((Path(eval_dir) / "eval.json").read_text()).get("env") or trained)
+    except (OSError, ValueError, AttributeError):
+        return trained
+
+
+def evaluation_episodes(eval_dir: Path) -> int:
+    """How many episodes the evaluation in `eval_dir` (`--eval`) holds: its eval.json's count. Else
+    EvalError: no evaluation there (no trace.csv), or an eval.json that cannot be read."""
+    eval_dir = Path(eval_dir)
+    if not (eval_dir / "trace.csv").is_file():
+        raise EvalError(f"--eval '{eval_dir}': holds no evaluation (no trace.csv)")
+    try:
+        return int(json.loads((eval_dir / "eval.json").read_text())["episodes"])
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise EvalError(f"--eval '{eval_dir}': its eval.json cannot be read ({type(e).__name__})") \
+            from None
+
+
+def check_episode(episode: Any, episodes: int | None = None) -> None:
+    """`--episode`: an integer >= 0 and, given the evaluation's `episodes`, one of them; else
+    EvalError."""
+    check_count(episode, "--episode", 0, INT32_MAX, error=EvalError)
+    if episodes is not None and episode >= episodes:
+        raise EvalError(f"--episode {episode}: must be in 0..{episodes - 1} (the evaluation's episodes)")

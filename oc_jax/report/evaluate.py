@@ -48,9 +48,13 @@ from oc_jax.envs.base import Env
 from oc_jax.envs.registry import is_host_env, render_spec, resolve_physics
 from oc_jax.report.agent import EvalError, SavedAgent, eval_env, load_agent, with_env
 from oc_jax.report.eval_files import EvalTrace, write_eval
-from oc_jax.run.folders import EVAL_DIR, check_replaceable, staged_folder
+from oc_jax.run.folders import EVAL_DIR, staged_folder
+from oc_jax.run.preflight import check_count, check_new_dir
 
 HOST_CHUNK = 100  # host evaluation: env steps per compiled call
+MAX_EPISODES = 10_000  # a device evaluation plays its episodes in parallel, one batch
+DEFAULT_EPISODES = 10  # what `oc-jax eval` plays, and plot-options / render when they evaluate first
+OUT_HINT = "pass --out for another one or --overwrite"
 
 
 def eval_start(env: Env, nets: OptionCriticNets, n: int, deterministic: bool = False):
@@ -117,16 +121,24 @@ def _compiled_eval(agent: SavedAgent, episodes: int, deterministic: bool):
     return _EVAL_CACHE[key]
 
 
-def _check_episodes(episodes: Any) -> None:
-    if not (isinstance(episodes, int) and episodes >= 1):
-        raise EvalError(f"--episodes: must be an integer >= 1 (got {episodes!r})")
+def check_episodes(episodes: Any) -> None:
+    """`--episodes`: an integer in [1, MAX_EPISODES]; else EvalError."""
+    check_count(episodes, "--episodes", 1, MAX_EPISODES, error=EvalError)
 
 
-def evaluate(agent: SavedAgent, episodes: int = 10, deterministic: bool = False,
+def check_out(out_dir: str | Path, overwrite: bool, hint: str = OUT_HINT) -> None:
+    """The evaluation folder `out_dir` can be written: new (and creatable), empty, or (with
+    `overwrite`) an evaluation folder oc-jax wrote that no process is writing; else EvalError,
+    with `hint` on how to get past it. Checked before the evaluation (the slow part)."""
+    check_new_dir(out_dir, overwrite, what="evaluation folder", hint=hint, kinds=("eval",),
+                  error=EvalError)
+
+
+def evaluate(agent: SavedAgent, episodes: int = DEFAULT_EPISODES, deterministic: bool = False,
              seed: int = 0) -> EvalTrace:
     """Play `episodes` episodes with `agent` (device envs: in parallel, one per env; host envs:
     `evaluate_host`) -> numpy EvalTrace."""
-    _check_episodes(episodes)
+    check_episodes(episodes)
     if is_host_env(agent.config.env):
         return evaluate_host(agent, episodes, deterministic, seed)
     params, hp = agent.params, agent.config.hparams()
@@ -173,15 +185,15 @@ def _host_programs(agent: SavedAgent, pool: Any, deterministic: bool):
     return start, steps
 
 
-def evaluate_host(agent: SavedAgent, episodes: int = 10, deterministic: bool = False, seed: int = 0,
-                  env: Any | None = None) -> EvalTrace:
+def evaluate_host(agent: SavedAgent, episodes: int = DEFAULT_EPISODES, deterministic: bool = False,
+                  seed: int = 0, env: Any | None = None) -> EvalTrace:
     """Host envs (PyFlyt, gym:): `episodes` episodes one after another on one env of a host pool
     (`env`: a 1-env `HostVecEnv` to use instead of a new one), `HOST_CHUNK` steps of the training
     rollout per compiled call. PyFlyt: physics holds the drone position of s_t [T, E, 3] and each
     episode's waypoints `targets` [E, K, 3] as it started."""
     from oc_jax.envs.host_pool import HostVecEnv  # start-up: gymnasium, host envs only
 
-    _check_episodes(episodes)
+    check_episodes(episodes)
     cfg = agent.config
     params, hp = agent.params, cfg.hparams()
     pool = HostVecEnv(cfg.env, 1, cfg.episode_length) if env is None else env
@@ -249,20 +261,16 @@ def engine_of(config: Config) -> str | None:
     return None if is_host_env(config.env) else resolve_physics(config.env, config.physics)
 
 
-def run_eval(run_dir: str | Path, episodes: int = 10, deterministic: bool = False, seed: int = 0,
-             agent_seed: int | None = None, out: str | Path | None = None,
+def run_eval(run_dir: str | Path, episodes: int = DEFAULT_EPISODES, deterministic: bool = False,
+             seed: int = 0, agent_seed: int | None = None, out: str | Path | None = None,
              overwrite: bool = False, env: str | None = None,
              physics: str | None = None) -> dict[str, Any]:
     """`oc-jax eval`: load, evaluate, write (into RUN_DIR/eval unless `out`); -> eval.json's dict.
     `env`: evaluate in this env instead of the trained one; `physics`: on this engine (default:
     the run's for its own env, auto for another; `with_env`)."""
-    _check_episodes(episodes)
+    check_episodes(episodes)
     out_dir = Path(out) if out is not None else Path(run_dir) / EVAL_DIR
-    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):  # before the slow part
-        if not overwrite:
-            raise EvalError(f"evaluation folder '{out_dir}' already exists and is not empty: pass "
-                            "--out for another one or --overwrite")
-        check_replaceable(out_dir, ("eval",), "evaluation folder", error=EvalError)
+    check_out(out_dir, overwrite)
     try:
         agent = load_agent(run_dir, agent_seed)
     except ConfigError as e:

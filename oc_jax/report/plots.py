@@ -37,10 +37,11 @@ import yaml
 from oc_jax.core.analysis import COLLAPSE_USAGE, duration_bin_labels, option_segments
 from oc_jax.envs.registry import render_spec
 from oc_jax.report.agent import EvalError
-from oc_jax.report.eval_files import read_trace
+from oc_jax.report.eval_files import check_episode, evaluation_episodes, read_trace
 from oc_jax.run import folders
 from oc_jax.run.folders import OUTPUT_TAG, PLOT_DIR, open_folder
 from oc_jax.run.metrics import forward_fill, has_metrics, read_metrics
+from oc_jax.run.preflight import check_new_dir, check_run_dir
 
 
 def _plt():
@@ -302,11 +303,24 @@ def plot_trajectory_3d(position: np.ndarray, option: np.ndarray, targets: np.nda
     return path
 
 
+def check_plots_folder(run_dir: str | Path) -> None:
+    """RUN_DIR/plots can be written by plot-options: absent or empty, or a plots folder oc-jax wrote
+    whose files are all its own and unchanged (plot-options replaces its own figures, so no
+    --overwrite is asked for). Else EvalError: what is there, and that it was left as it is."""
+    try:
+        check_new_dir(Path(run_dir) / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots",
+                      what="plots folder", kinds=("plots",), error=EvalError)
+    except (EvalError, folders.RunDirError) as e:
+        why = str(e).removeprefix("--overwrite: ").split("; not replacing it")[0]
+        raise EvalError(f"plot-options: {why}; it was left as it is: move it away to plot "
+                        f"'{run_dir}' again") from None
+
+
 def plot_options(run_dir: str | Path, eval_dir: str | Path | None, episode: int = 0) -> list[Path]:
     """All option plots of a run folder into RUN_DIR/plots/ -> the files written."""
     run_dir = Path(run_dir)
-    if not (run_dir / "config.yaml").is_file():
-        raise EvalError(f"'{run_dir}' is not a run folder (no config.yaml)")
+    check_run_dir(run_dir, error=EvalError)
+    check_plots_folder(run_dir)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     out = run_dir / PLOT_DIR
     lock = open_folder(out, "plots", "plots folder", EvalError)  # marked, one writer
@@ -323,6 +337,7 @@ def _plot_options(run_dir: Path, out: Path, cfg: dict[str, Any], eval_dir: str |
     written = []
     eval_hist, agent_seed = None, None
     if eval_dir is not None and (Path(eval_dir) / "trace.csv").is_file():
+        check_episode(episode, evaluation_episodes(Path(eval_dir)))
         trace = read_trace(eval_dir)
         info = json.loads((Path(eval_dir) / "eval.json").read_text())
         eval_hist = np.array(info["option_stats"]["option_duration_hist"], float)

@@ -37,6 +37,8 @@ from oc_jax.run.folders import OUTPUT_TAG, atomic_file, save_npz
 GL_BACKENDS = ("egl", "osmesa")
 GL_OFF = ("disable", "disabled", "off", "false", "0")  # MuJoCo's values for "no GL context"
 MAX_FPS = 25.0
+FPS_RANGE = (0.01, 1000.0)  # --fps: a GIF frame lasts a whole number of ms, at most ~100 s
+MAX_SIZE = 8192  # --size W H: pixels each
 # tab10, as the plots (RGB 0-255)
 COLORS = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
           (140, 86, 75), (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207)]
@@ -117,29 +119,62 @@ def render_qpos(model, qpos: np.ndarray, option: np.ndarray, beta: np.ndarray, o
     return out
 
 
+def check_render(eval_dir: str | Path, env_name: str, episode: int, out: str | Path | None = None,
+                 fps: float | None = None, size: tuple[int, int] = (480, 360),
+                 max_frames: int = 1000, overwrite: bool = False) -> Path:
+    """The arguments of drawing episode `episode` of the evaluation in `eval_dir` of `env_name`:
+    `--fps` in FPS_RANGE, `--size W H` each in [1, MAX_SIZE], `--max-frames` >= 1, and `--out`
+    (default: the render spec's name in `eval_dir`) ending as the env's render spec draws it, new
+    (or, with `overwrite`, a file oc-jax wrote), in a folder that exists; .mp4 only with
+    imageio-ffmpeg. Else EvalError -> the file to write."""
+    import importlib.util  # start-up: kept out of the frame child
+
+    from oc_jax.envs.registry import render_spec  # start-up: kept out of the frame child
+    from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
+    from oc_jax.run.preflight import check_count, check_new_file  # start-up: kept out of the frame child
+
+    spec = render_spec(env_name)  # what the env can show, and how
+    low, high = FPS_RANGE
+    if fps is not None and not (isinstance(fps, (int, float)) and low <= fps <= high):
+        raise EvalError(f"--fps: must be a number in [{low:g}, {high:g}] (got {fps!r})")
+    check_count(size[0], "--size W", 1, MAX_SIZE, error=EvalError)
+    check_count(size[1], "--size H", 1, MAX_SIZE, error=EvalError)
+    check_count(max_frames, "--max-frames", error=EvalError)
+    path = Path(out) if out is not None else Path(eval_dir) / spec.default_name(episode)
+    check_new_file(path, spec.suffixes, overwrite=overwrite, error=EvalError)
+    if out is not None and not path.parent.is_dir():
+        raise EvalError(f"--out '{path}': folder '{path.parent}' does not exist")
+    if path.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
+        raise EvalError(f"--out '{path}': MP4 needs imageio-ffmpeg (pip install imageio "
+                        "imageio-ffmpeg), or write a .gif")
+    return path
+
+
 def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
                    out: str | Path | None = None, fps: float | None = None,
-                   size: tuple[int, int] = (480, 360), max_frames: int = 1000) -> Path:
+                   size: tuple[int, int] = (480, 360), max_frames: int = 1000,
+                   overwrite: bool = False) -> Path:
     """`oc-jax render`: evaluation episode `episode` drawn as the evaluated env's render spec says
     (`registry.render_spec`): a video of MuJoCo frames, a 3-D trajectory, or the option timeline
-    -> the file written."""
+    -> the file written. The arguments are checked first (`eval_files.check_episode`,
+    `check_render`)."""
     import yaml  # start-up: kept out of the frame child
 
     from oc_jax.envs.registry import render_spec  # start-up: kept out of the frame child
     from oc_jax.report.agent import EvalError  # start-up: kept out of the frame child
-    from oc_jax.report.eval_files import read_trace  # start-up: kept out of the frame child
-    from oc_jax.run.preflight import evaluated_env  # start-up: kept out of the frame child
+    from oc_jax.report.eval_files import (  # start-up: kept out of the frame child
+        check_episode,
+        evaluated_env,
+        evaluation_episodes,
+        read_trace,
+    )
 
     run_dir, eval_dir = Path(run_dir), Path(eval_dir)
     cfg = yaml.safe_load((run_dir / "config.yaml").read_text())
     env_name = evaluated_env(eval_dir, cfg["env"])
+    check_episode(episode, evaluation_episodes(eval_dir))
+    out = check_render(eval_dir, env_name, episode, out, fps, size, max_frames, overwrite)
     spec = render_spec(env_name)
-    out = Path(out) if out is not None else eval_dir / spec.default_name(episode)
-    if out.suffix.lower() not in spec.suffixes:
-        raise EvalError(f"--out '{out}': env '{env_name}' is drawn as {spec.draw}: use "
-                        f"{' or '.join(spec.suffixes)}")
-    if out.exists():
-        raise EvalError(f"'{out}' already exists: pass another --out")
     if spec.draw == "trajectory":
         return trajectory_plot(eval_dir, episode, int(cfg["num_options"]), env_name, out)
     if spec.draw == "timeline":
@@ -149,9 +184,6 @@ def render_episode(run_dir: str | Path, eval_dir: str | Path, episode: int = 0,
     phys = np.load(eval_dir / "physics.npz")
     if "qpos" not in phys:
         raise EvalError(f"'{eval_dir}' recorded no qpos (re-run oc-jax eval)")
-    if not 0 <= episode < phys["qpos"].shape[1]:
-        raise EvalError(f"--episode {episode}: the evaluation has episodes 0.."
-                        f"{phys['qpos'].shape[1] - 1}")
     valid = phys["valid"][:, episode]
     qpos = phys["qpos"][valid, episode]
     tr = read_trace(eval_dir)
@@ -190,9 +222,6 @@ def trajectory_plot(eval_dir: Path, episode: int, num_options: int, env_name: st
     phys = np.load(eval_dir / "physics.npz")
     if "position" not in phys:
         raise EvalError(f"'{eval_dir}' recorded no drone positions")
-    if not 0 <= episode < phys["position"].shape[1]:
-        raise EvalError(f"--episode {episode}: the evaluation has episodes 0.."
-                        f"{phys['position'].shape[1] - 1}")
     valid = phys["valid"][:, episode]
     tr = read_trace(eval_dir)
     sel = tr["episode"] == episode

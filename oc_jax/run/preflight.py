@@ -1,19 +1,21 @@
 """Pre-flight checks: everything a command can reject is rejected here, before any file is written.
 
 `oc-jax train` and `sweep` call `preflight` (config, env, output folder, checkpoint) before the run
-loop creates its folder and compiles; `eval`, `plot`, `plot-options` and `render` call the path and
-size checks (`check_new_dir`, `check_new_file`, `check_count`, `check_run_dir`). Each failed check
-raises `InputError` (or the `ConfigError` / `HostEnvError` / `CheckpointError` of the layer that
-knows the rule) with one line naming the argument or field and what is allowed; the command line
-turns any of them into exit status 2. No check creates, changes or deletes a file; the env check
+loop creates its folder and compiles; `plot` and the commands that read a run (`eval`,
+`plot-options`, `render`) call the path and size checks (`check_new_dir`, `check_new_file`,
+`check_count`, `check_run_dir`), the checkpoint's (`check_identity`) and the engine's
+(`check_engine`) -- the rules of evaluating and drawing are checked by the report modules that own
+them, which call these (oc_jax/commands.py `check_analysis` puts them together; run/ never imports
+report/). Each failed check raises `InputError` (or the error class it is given, or the
+`ConfigError` / `HostEnvError` / `CheckpointError` of the layer that knows the rule) with one line
+naming the argument or field and what is allowed; the command line turns any of them into exit
+status 2. No check creates, changes or deletes a file; the env check
 builds one host env and closes it, and the checkpoint check reads the latest checkpoint without
 compiling anything.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import json
 import math
 import os
 from collections.abc import Iterable
@@ -30,7 +32,6 @@ from oc_jax.envs.registry import (
     UnknownEnvError,
     check_physics,
     is_host_env,
-    render_spec,
     resolve_physics,
 )
 from oc_jax.envs.tasks import TASKS, ModelError, load_model
@@ -38,9 +39,6 @@ from oc_jax.quiet import IsaSettingError, cpu_isa_setting
 from oc_jax.run import checkpoint
 from oc_jax.run.folders import (
     CONFIG_FILE,
-    EVAL_DIR,
-    PLOT_DIR,
-    RunDirError,
     check_not_locked,
     check_output_file,
     check_replaceable,
@@ -68,16 +66,16 @@ def is_utf8(text: str) -> bool:
     return True
 
 
-def _check_creatable(p: Path, flag: str) -> None:
+def _check_creatable(p: Path, flag: str, error: type[Exception] = InputError) -> None:
     """`p` (absent) can be created: its names are printable (no control character, which would
     split every line that names it) and fit the filesystem, and its nearest existing ancestor is a
     writable folder."""
     if any(ord(c) < 32 or ord(c) == 127 for c in str(p)):
-        raise InputError(f"{flag} {str(p)!r}: cannot be created: the name holds a control character "
-                         "(a newline, a tab, ...); choose a printable name")
+        raise error(f"{flag} {str(p)!r}: cannot be created: the name holds a control character "
+                    "(a newline, a tab, ...); choose a printable name")
     if not str(p).isprintable() and not is_utf8(str(p)):
-        raise InputError(f"{flag} {str(p)!r}: cannot be created: the name is not valid UTF-8 (it could "
-                         "not be printed or recorded); choose a UTF-8 name")
+        raise error(f"{flag} {str(p)!r}: cannot be created: the name is not valid UTF-8 (it could "
+                    "not be printed or recorded); choose a UTF-8 name")
     a = _nearest_existing(p)
     try:
         name_max = os.pathconf(a if a.is_dir() else a.parent, "PC_NAME_MAX")
@@ -86,55 +84,57 @@ def _check_creatable(p: Path, flag: str) -> None:
         name_max, path_max = 255, 4096
     long = next((n for n in Path(os.path.abspath(p)).parts if len(os.fsencode(n)) > name_max), None)
     if long is not None or len(os.fsencode(os.path.abspath(p))) >= path_max:
-        raise InputError(f"{flag} '{p}': cannot be created: "
-                         + (f"a name is longer than {name_max} bytes" if long else
-                            f"the path is longer than {path_max} bytes"))
+        raise error(f"{flag} '{p}': cannot be created: "
+                    + (f"a name is longer than {name_max} bytes" if long else
+                       f"the path is longer than {path_max} bytes"))
     if not a.is_dir():
-        raise InputError(f"{flag} '{p}': cannot be created: '{a}' is a file, not a folder")
+        raise error(f"{flag} '{p}': cannot be created: '{a}' is a file, not a folder")
     if not os.access(a, os.W_OK | os.X_OK):
-        raise InputError(f"{flag} '{p}': cannot be created: folder '{a}' is not writable")
+        raise error(f"{flag} '{p}': cannot be created: folder '{a}' is not writable")
 
 
 def check_new_dir(out: str | Path, overwrite: bool = False, what: str = "run folder",
                   flag: str = "--out", hint: str = "choose another --out or pass --overwrite",
-                  kinds: tuple[str, ...] = ("run", "sweep")) -> None:
+                  kinds: tuple[str, ...] = ("run", "sweep"), error: type[Exception] = InputError) -> None:
     """`out` can become a new output folder: absent (and creatable), or an empty writable folder, or
     (with `overwrite`) a marked oc-jax folder of one of `kinds` that no process is writing
-    (`folders.check_replaceable`); a file is never one."""
+    (`folders.check_replaceable`); a file is never one. Else `error` (one line)."""
     p = Path(out)
     if not p.exists() and not p.is_symlink():
-        _check_creatable(p, flag)
+        _check_creatable(p, flag, error)
         return
     if not p.is_dir() or p.is_symlink():
-        raise InputError(f"{flag} '{p}': is a file, not a folder: choose another {flag}")
+        raise error(f"{flag} '{p}': is a file, not a folder: choose another {flag}")
     if any(p.iterdir()):
-        check_not_locked(p, what, InputError)
+        check_not_locked(p, what, error)
         if not overwrite:
-            raise InputError(f"{what} '{p}' already exists and is not empty: {hint}")
-        check_replaceable(p, kinds, what, flag, error=InputError)
+            raise error(f"{what} '{p}' already exists and is not empty: {hint}")
+        check_replaceable(p, kinds, what, flag, error=error)
     if not os.access(p, os.W_OK | os.X_OK) or not os.access(_nearest_existing(p.parent), os.W_OK):
-        raise InputError(f"{flag} '{p}': folder is not writable")
+        raise error(f"{flag} '{p}': folder is not writable")
 
 
 def check_new_file(path: str | Path, suffixes: Iterable[str], flag: str = "--out",
-                   overwrite: bool = False) -> None:
+                   overwrite: bool = False, error: type[Exception] = InputError) -> None:
     """`path` can be written as an output file with one of `suffixes` (e.g. ('.png', '.pdf')):
-    absent and creatable, or (with `overwrite`) a file oc-jax wrote (`folders.check_output_file`)."""
+    absent and creatable, or (with `overwrite`) a file oc-jax wrote (`folders.check_output_file`).
+    Else `error` (one line)."""
     p, suffixes = Path(path), tuple(suffixes)
     if p.suffix.lower() not in suffixes:
-        raise InputError(f"{flag} '{p}': must end in {' or '.join(suffixes)}")
+        raise error(f"{flag} '{p}': must end in {' or '.join(suffixes)}")
     if p.exists() or p.is_symlink():
-        check_output_file(p, overwrite, flag, error=InputError)
+        check_output_file(p, overwrite, flag, error=error)
         if not os.access(p.parent, os.W_OK | os.X_OK):
-            raise InputError(f"{flag} '{p}': its folder is not writable")
+            raise error(f"{flag} '{p}': its folder is not writable")
         return
-    _check_creatable(p, flag)
+    _check_creatable(p, flag, error)
 
 
-def check_count(value: Any, flag: str, low: int = 1, high: int = INT32_MAX) -> None:
-    """An integer argument in [low, high]."""
+def check_count(value: Any, flag: str, low: int = 1, high: int = INT32_MAX,
+                error: type[Exception] = InputError) -> None:
+    """An integer argument in [low, high]; else `error` (one line)."""
     if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-        raise InputError(f"{flag}: must be an integer in [{low}, {high}] (got {value!r})")
+        raise error(f"{flag}: must be an integer in [{low}, {high}] (got {value!r})")
 
 
 def check_positive(value: Any, flag: str) -> None:
@@ -144,15 +144,16 @@ def check_positive(value: Any, flag: str) -> None:
         raise InputError(f"{flag}: must be a finite number > 0 (got {value!r})")
 
 
-def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR") -> Config:
-    """A run folder: its config.yaml loads -> the Config."""
+def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR",
+                  error: type[Exception] = InputError) -> Config:
+    """A run folder: its config.yaml loads -> the Config; else `error` (one line)."""
     p = Path(run_dir)
     if not (p / CONFIG_FILE).is_file():
-        raise InputError(f"{flag} '{p}': is not a run folder (no {CONFIG_FILE})")
+        raise error(f"{flag} '{p}': is not a run folder (no {CONFIG_FILE})")
     try:
         return load_config(p / CONFIG_FILE)
     except ConfigError as e:
-        raise InputError(f"{flag} '{p}': its config.yaml is not valid ({e})") from None
+        raise error(f"{flag} '{p}': its config.yaml is not valid ({e})") from None
 
 
 def check_env(config: Config) -> None:
@@ -227,10 +228,6 @@ def preflight(config: Config, out: str | Path | None, resume: bool = False,
         check_new_dir(out if out is not None else Path("runs") / "new", overwrite)
 
 
-MAX_EVAL_EPISODES = 10_000  # eval plays its episodes in parallel, one batch
-MIN_FPS, MAX_FPS = 0.01, 1000.0  # render: a GIF frame lasts a whole number of ms, at most ~100 s
-
-
 def check_identity(run_dir: Path, config: Config) -> dict[str, Any]:
     """The latest checkpoint of `run_dir` reads whole and was written by the folder's own config
     (seed included), as a resume proves: a checkpoint copied in from another run is refused
@@ -240,77 +237,13 @@ def check_identity(run_dir: Path, config: Config) -> dict[str, Any]:
     return meta
 
 
-def check_analysis(args: Any) -> None:
-    """Pre-flight of eval / plot-options / render: every argument, before anything is written.
-
-    `args`: the parsed command line (`command`, `run_dir`; eval: `episodes`, `seed`, `agent`,
-    `out`, `overwrite`; plot-options / render: `eval_dir`, `episode`; render: `fps`, `size`,
-    `max_frames`, `out`)."""
-    run_dir = Path(args.run_dir)
-    config = check_run_dir(run_dir)
-    if args.command == "eval":
-        check_count(args.episodes, "--episodes", 1, MAX_EVAL_EPISODES)
-        check_count(args.seed, "--seed", 0, INT32_MAX)
-        seeds = list(range(config.seed, config.seed + config.num_seeds))
-        if args.agent is not None and args.agent not in seeds:
-            raise InputError(f"--agent {args.agent}: must be one of the run's seeds {seeds[0]}..{seeds[-1]}")
-        check_identity(run_dir, config)
-        physics = getattr(args, "physics", None)
-        if physics is not None:  # the engine the (target) env is evaluated on runs here
-            try:
-                check_physics(args.env or config.env, physics)
-                check_env(config.replace(env=args.env or config.env, physics=physics))
-            except (UnknownEnvError, ConfigError) as e:
-                raise InputError(f"--physics {physics}: {e}") from None
-        check_new_dir(args.out or run_dir / EVAL_DIR, args.overwrite, what="evaluation folder",
-                      hint="pass --out for another one or --overwrite", kinds=("eval",))
+def check_engine(config: Config, env: str | None, physics: str | None) -> None:
+    """`--physics` of an evaluation: the engine that `env` (None: the run's own) is evaluated on is
+    one it has and runs on this device, and its env builds there (`check_env`)."""
+    if physics is None:
         return
-    check_count(args.episode, "--episode", 0, INT32_MAX)
-    eval_dir = Path(args.eval_dir) if args.eval_dir else run_dir / EVAL_DIR
-    if (eval_dir / "trace.csv").is_file():
-        try:
-            n = int(json.loads((eval_dir / "eval.json").read_text())["episodes"])
-        except (OSError, ValueError, KeyError, TypeError) as e:
-            raise InputError(f"--eval '{eval_dir}': its eval.json cannot be read ({type(e).__name__})") \
-                from None
-    elif args.eval_dir:
-        raise InputError(f"--eval '{eval_dir}': holds no evaluation (no trace.csv)")
-    else:  # evaluated first (10 episodes) into RUN_DIR/eval
-        n = 10
-        if args.command == "render" or (run_dir / checkpoint.CKPT_DIR).is_dir():
-            check_identity(run_dir, config)
-        check_new_dir(eval_dir, False, what="evaluation folder",
-                      hint="pass --eval for the evaluation to use")
-    if args.episode >= n:
-        raise InputError(f"--episode {args.episode}: must be in 0..{n - 1} (the evaluation's episodes)")
-    if args.command == "plot-options":
-        try:  # plot-options replaces its own plots folder: no --overwrite flag to name
-            check_new_dir(run_dir / PLOT_DIR, overwrite=True, flag="RUN_DIR/plots", what="plots folder",
-                          kinds=("plots",))
-        except (InputError, RunDirError) as e:
-            why = str(e).removeprefix("--overwrite: ").split("; not replacing it")[0]
-            raise InputError(f"plot-options: {why}; it was left as it is: move it away to plot "
-                             f"'{run_dir}' again") from None
-        return
-    spec = render_spec(evaluated_env(eval_dir, config.env))  # what the env can show, and how
-    if args.fps is not None and not (isinstance(args.fps, (int, float))
-                                     and MIN_FPS <= args.fps <= MAX_FPS):
-        raise InputError(f"--fps: must be a number in [{MIN_FPS:g}, {MAX_FPS:g}] (got {args.fps!r})")
-    check_count(args.size[0], "--size W", 1, 8192)
-    check_count(args.size[1], "--size H", 1, 8192)
-    check_count(args.max_frames, "--max-frames")
-    out = Path(args.out or eval_dir / spec.default_name(args.episode))
-    check_new_file(out, spec.suffixes, overwrite=getattr(args, "overwrite", False))
-    if args.out and not out.parent.is_dir():
-        raise InputError(f"--out '{out}': folder '{out.parent}' does not exist")
-    if out.suffix.lower() == ".mp4" and importlib.util.find_spec("imageio_ffmpeg") is None:
-        raise InputError(f"--out '{out}': MP4 needs imageio-ffmpeg (pip install imageio imageio-ffmpeg), "
-                         "or write a .gif")
-
-
-def evaluated_env(eval_dir: Path, trained: str) -> str:
-    """The env an existing evaluation ran (its eval.json's `env`), else the trained one."""
     try:
-        return str(json.loads((eval_dir / "eval.json").read_text()).get("env") or trained)
-    except (OSError, ValueError, AttributeError):
-        return trained
+        check_physics(env or config.env, physics)
+        check_env(config.replace(env=env or config.env, physics=physics))
+    except (UnknownEnvError, ConfigError) as e:
+        raise InputError(f"--physics {physics}: {e}") from None
