@@ -3207,14 +3207,7 @@ def readme_v5() -> str:
         f"{' / '.join(_summary_ci(r, 'mean') for r in fins)} (CIs as the run's summary recorded them) | "
         f"{' '.join(dev[2:])}, jax {dev[0]} | `bash experiments/gpu/quadx.sh fig1 DIR` |"
     )
-    f2 = FIGS / "figure2_seeds.csv"
-    fin = finals_of(f2, "quadx_waypoints", "ours: PPO")
-    lines.append(
-        f"| QuadX-Waypoints (JAX twin) | our PPO, {len(fin)} × 1.5M | {ci(fin)} | "
-        f"{timing_hardware(FIGS / 'figure2_timing.json', 'quadx_waypoints')} | "
-        "`oc-jax train --config configs/ppo_quadx_twin.yaml` |"
-    )
-    return "\n".join(lines)
+    return "\n".join(lines)  # our PPO on the twin: a Figure 2 row of readme_results
 
 
 @table
