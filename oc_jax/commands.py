@@ -22,6 +22,7 @@ from pathlib import Path
 
 from oc_jax.boundary import errors
 from oc_jax.core import config as cfg
+from oc_jax.envs.registry import check_config
 from oc_jax.run import preflight
 from oc_jax.run.checkpoint import CKPT_DIR
 from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, SWEEP_FILE, RunDirError
@@ -55,7 +56,7 @@ def reference(args: argparse.Namespace) -> int:
     if args.command == "envs":
         print(ref.envs_text())
         return 0
-    config = cfg.load(args.config, cfg.parse_overrides(args.set))
+    config = check_config(cfg.load(args.config, cfg.parse_overrides(args.set)))
     print(ref.config_text(config, args.config))
     return 0
 

@@ -280,3 +280,16 @@ def test_every_file_write_goes_through_the_writer_module():
     bad = [f"{p.relative_to(ROOT.parent)}:{line}: {what}" for p in sorted(files)
            for line, what in bare_writes(p.read_text())]
     assert len(files) > 40 and not bad, "\n".join(bad)
+
+
+def test_the_config_imports_no_env_module():
+    """oc_jax.core.config is data: importing it loads no env module (which envs exist, and the
+    physics they run on, is oc_jax/envs/registry.py's to check). Run in a fresh interpreter."""
+    import subprocess
+    import sys
+
+    code = "import oc_jax.core.config, sys; print([m for m in sys.modules if m.startswith('oc_jax.envs')])"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       cwd=ROOT.parent, env={**__import__("os").environ, "PYTHONPATH": str(ROOT.parent)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip().splitlines()[-1] == "[]", r.stdout

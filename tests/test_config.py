@@ -8,6 +8,7 @@ import pytest
 
 from oc_jax.cli import main
 from oc_jax.core import config as cfg
+from oc_jax.envs.registry import check_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,8 +26,9 @@ ROOT = Path(__file__).resolve().parents[1]
     ("total_steps", 100, "'total_steps'.*>= horizon"),
 ])
 def test_invalid_values_name_the_field(key, value, match):
+    """As the commands check a config: the config's own checks, then the env registry's (env)."""
     with pytest.raises(cfg.ConfigError, match=match) as e:
-        cfg.from_dict({key: value})
+        check_config(cfg.from_dict({key: value}))
     assert "\n" not in str(e.value)
 
 

@@ -1,15 +1,23 @@
 """Property-based tests (hypothesis) of config validation, over the dataclass field table.
 
-Invalid values are generated from each field's declared type (every field, including ones added
+The ledger decides: for every field, values drawn from its own checks' boundary examples and from
+every type are judged by the ledger's checks (`config.field_refusal`; the env registry's
+`ENV_CHECKS` for env and physics): one it accepts validates (unless a named rule between fields
+refuses it, with that rule's message), one it refuses raises a one-line `ConfigError` naming the
+field and carrying the refusing check's allowed text.
+
+Invalid values are also generated from each field's declared type (every field, including ones added
 later): wrong types, None, NaN, negative integers, unparseable strings; plus known out-of-range values
-of the current fields. All must raise a one-line `ConfigError` naming the field. Valid configs
-(consistent horizon / num_envs / minibatches / total_steps, any subset of the other fields) must be
-accepted and survive the YAML and ``--set KEY=VALUE`` round trips unchanged.
+of the current fields. All must raise a one-line `ConfigError` naming the field, as the commands
+validate a config (`registry.check_config(config.from_dict(d))`). Valid configs (consistent horizon /
+num_envs / minibatches / total_steps, any subset of the other fields) must be accepted and survive the
+YAML and ``--set KEY=VALUE`` round trips unchanged.
 """
 
 import dataclasses
 import math
 import string
+import types
 
 import pytest
 import yaml
@@ -17,7 +25,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from oc_jax.core import config as cfg
-from oc_jax.envs.registry import known_envs
+from oc_jax.envs.registry import ENV_CHECKS, check_config, known_envs
 
 FIELDS = {f.name: f.type for f in dataclasses.fields(cfg.Config)}
 SETTINGS = settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -87,9 +95,73 @@ OUT_OF_RANGE = {
 
 def assert_rejected_naming(d: dict, field: str) -> None:
     with pytest.raises(cfg.ConfigError) as e:
-        cfg.from_dict(d)
+        check_config(cfg.from_dict(d))  # as every command validates a config
     msg = str(e.value)
     assert f"'{field}'" in msg and "\n" not in msg, msg
+
+
+# --- the ledger decides -----------------------------------------------------------------------------
+DEFAULTS = {f.name: f.default for f in dataclasses.fields(cfg.Config)}
+
+
+def candidates(key: str) -> st.SearchStrategy:
+    """Values to try on field `key`: its checks' own examples (at and across their boundaries, the
+    registry's too for env / physics) and values of every type."""
+    checks = (*cfg.field_checks(key), *([ENV_CHECKS[key]] if key in ENV_CHECKS else []))
+    examples = [x for c in checks for x in c.examples]
+    return st.one_of(st.sampled_from(examples), st.integers(), st.floats(), st.booleans(), st.none(),
+                     st.text(max_size=8), st.lists(st.integers(-2, 70), max_size=3).map(tuple))
+
+
+@pytest.mark.parametrize("key", list(cfg.LEDGER))
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_the_ledger_decides_every_field_value(key, data):
+    value = data.draw(candidates(key), label=key)
+    refused = cfg.field_refusal(key, value)
+    if refused is not None:  # refused: one line naming the field, with the refusing check's text
+        with pytest.raises(cfg.ConfigError) as e:
+            cfg.Config(**{key: value})
+        msg = str(e.value)
+        assert msg.startswith(f"config field '{key}': must be {refused.allowed} (got "), msg
+        assert "\n" not in msg
+        return
+    values = types.SimpleNamespace(**{**DEFAULTS, key: value})
+    broken = [r for r in cfg.RULES if not r.ok(values)]
+    if not broken:  # accepted, and no rule between fields refuses it: it validates and is kept
+        c = cfg.Config(**{key: value})
+        assert getattr(c, key) == value or key == "total_steps", (key, value)
+        return
+    with pytest.raises(cfg.ConfigError) as e:  # else the first rule it breaks speaks, by its field
+        cfg.Config(**{key: value})
+    assert str(e.value) == str(cfg.refuse(broken[0].field, getattr(values, broken[0].field),
+                                          broken[0].text(values)))
+
+
+@pytest.mark.parametrize("key", list(ENV_CHECKS))
+@settings(max_examples=40, deadline=None)
+@given(data=st.data())
+def test_the_registry_decides_the_env_fields(key, data):
+    """env and physics: a name the config accepts is judged by the registry's check (with the
+    default env, every engine name is one it runs on)."""
+    value = data.draw(candidates(key), label=key)
+    if cfg.field_refusal(key, value) is not None:
+        return  # the config's own check refuses it (the test above)
+    c = cfg.Config(**{key: value})
+    if ENV_CHECKS[key](value):
+        assert check_config(c) is c
+        return
+    with pytest.raises(cfg.ConfigError) as e:
+        check_config(c)
+    assert str(e.value).startswith(f"config field '{key}': must be {ENV_CHECKS[key].allowed} (got "), e.value
+
+
+def test_every_check_accepts_and_refuses_some_of_its_examples():
+    """The examples the checks carry cross their boundaries: each check accepts one and refuses one."""
+    checks = [c for k in cfg.LEDGER for c in cfg.field_checks(k)] + list(ENV_CHECKS.values())
+    for c in checks:
+        verdicts = {c(x) for x in c.examples}
+        assert verdicts == {True, False}, c.allowed
 
 
 @pytest.mark.parametrize("field", sorted(FIELDS))

@@ -2,6 +2,7 @@
 built-in configs and sweep specs found by name from any directory."""
 
 import dataclasses
+import re
 from pathlib import Path
 
 import pytest
@@ -9,26 +10,60 @@ import pytest
 from oc_jax import cli
 from oc_jax.core import config as cfg
 from oc_jax.envs.brax_ports import BRAX_ENVS
+from oc_jax.envs.registry import ENV_CHECKS, ENV_RULES
 from oc_jax.report import reference
 from oc_jax.run import sweep_spec
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_every_config_field_is_documented():
+def test_every_config_field_is_documented_from_the_ledger():
     fields = [f.name for f in dataclasses.fields(cfg.Config)]
-    assert list(cfg.FIELD_DOCS) == fields  # same keys, in the dataclass's order
-    assert all(meaning and allowed for meaning, allowed in cfg.FIELD_DOCS.values())
-    rows = cfg.field_reference(cfg.load("hopper"))
+    assert list(cfg.LEDGER) == fields  # every field, in the dataclass's order
+    for f in dataclasses.fields(cfg.Config):
+        assert f.metadata["doc"] and f.metadata["group"] in cfg.GROUPS, f.name
+        assert isinstance(f.metadata["check"], cfg.Check) and f.metadata["check"].allowed, f.name
+    rows = reference.field_rows(cfg.load("hopper"))
     assert [r["key"] for r in rows] == fields
     env = rows[0]
     assert env["value"] == "Hopper-v5" and env["default"] == "InvertedPendulum-v5"
-    assert "ant" in env["allowed"] and "Ant-v5" in env["allowed"]
+    assert "ant" in env["allowed"] and "Ant-v5" in env["allowed"]  # the registry's names
+    for r in rows:  # the ledger's doc, and its check's text first (the registry's for env / physics)
+        assert r["meaning"] == cfg.LEDGER[r["key"]].metadata["doc"]
+        own = ENV_CHECKS.get(r["key"], cfg.LEDGER[r["key"]].metadata["check"])
+        assert r["allowed"].startswith(own.allowed) and "{" not in r["allowed"], r
+    for rule in (*cfg.RULES, *ENV_RULES):  # every rule between fields shows on the field it names
+        assert rule.text() in next(r["allowed"] for r in rows if r["key"] == rule.field), rule.name
 
 
 def test_docs_config_md_is_generated_and_current():
     assert (ROOT / "docs" / "config.md").read_text() == reference.config_markdown(), \
         "regenerate: python -m oc_jax.report.reference > docs/config.md"
+
+
+def _md_rows(text: str) -> dict[str, tuple[str, list[str]]]:
+    """docs/config.md's table rows: key -> (the heading above it, its cells)."""
+    rows, heading = {}, None
+    for line in text.splitlines():
+        if line.startswith("## "):
+            heading = line[3:]
+        elif line.startswith("| `"):
+            cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+            rows[cells[0].strip("`")] = (heading, cells)
+    return rows
+
+
+def test_the_docs_table_lists_every_field_with_its_doc_under_its_group():
+    """docs/config.md (generated) has one row per field, under its group's heading, with the
+    ledger's doc as its meaning and the ledger's allowed text (the registry's for env / physics)."""
+    rows = _md_rows((ROOT / "docs" / "config.md").read_text())
+    assert set(rows) == set(cfg.LEDGER)
+    for key, f in cfg.LEDGER.items():
+        heading, (_, default, kind, allowed, meaning) = rows[key]
+        assert heading == cfg.GROUPS[f.metadata["group"]] and kind == f.metadata["kind"], key
+        plain = [c.replace("\\<", "<").replace("\\|", "|") for c in (allowed, meaning)]
+        assert plain[1] == f.metadata["doc"], key
+        assert plain[0].startswith(ENV_CHECKS.get(key, f.metadata["check"]).allowed), key
 
 
 def test_envs_lists_device_envs_with_sizes_and_host_prefixes(capsys):

@@ -250,7 +250,7 @@ def test_physics_resolution_and_its_errors():
                               ("gym:Walker2d-v5", "native", "auto with a host env"),
                               ("Walker2d-v5", "bullet", "one of auto, native, mjx")):
         with pytest.raises(ConfigError, match=msg) as e:
-            Config(env=env, physics=physics)
+            registry.check_config(Config(env=env, physics=physics))
         assert "physics" in str(e.value) and "\n" not in str(e.value)
 
 
@@ -260,7 +260,7 @@ def test_physics_resolution_and_its_errors():
 def test_a_config_takes_exactly_the_engines_its_env_has(env, physics):
     ok = physics == "auto" or (not registry.is_host_env(env) and physics in env_engines(env))
     try:
-        Config(env=env, physics=physics)
+        registry.check_config(Config(env=env, physics=physics))
         assert ok, (env, physics)
     except ConfigError as e:
         assert not ok and "'physics'" in str(e), (env, physics, e)

@@ -182,7 +182,7 @@ def test_annealed_eta_reaches_the_termination_advantage_of_the_update():
 def test_termination_switches_are_traced_and_validated():
     kinds = config.FIELD_KINDS
     for k in ("beta_floor", "beta_target_duration", "beta_reg_coef", "anneal_eta"):
-        assert kinds[k] == "traced" and k in config.FIELD_DOCS
+        assert kinds[k] == "traced" and config.LEDGER[k].metadata["doc"]
     assert "anneal_eta" in config.TRACED_SWITCHES
     for bad, field in ((dict(beta_floor=1.0), "beta_floor"), (dict(beta_floor=-0.1), "beta_floor"),
                        (dict(beta_target_duration=0.5), "beta_target_duration"),

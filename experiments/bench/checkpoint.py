@@ -29,7 +29,7 @@ import numpy as np
 
 from oc_jax.core.config import load, parse_overrides, to_dict
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.envs.registry import is_host_env
+from oc_jax.envs.registry import check_config, is_host_env
 from oc_jax.run import checkpoint, folders
 
 TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> None:
     overrides = parse_overrides(([] if a.config else TINY) + a.set)
     if a.seeds is not None:
         overrides["num_seeds"] = a.seeds
-    config = load(a.config, overrides)
+    config = check_config(load(a.config, overrides))
     with tempfile.TemporaryDirectory() as tmp:
         fn = bench_host if is_host_env(config.env) else bench_device
         r = fn(config, a.chunks, Path(tmp))

@@ -239,8 +239,9 @@ def rollout_split(out: Path, config: str, note: str) -> None:
     and a trivial `pure_callback` (identity on a [8, 60] uint32 array) in a jitted scan of 625 steps,
     the price of one host callback from a compiled loop on this machine."""
     from oc_jax.core.config import load, parse_overrides
+    from oc_jax.envs.registry import check_config
 
-    dt, spent, cfg = _timed_rollouts(load(config))
+    dt, spent, cfg = _timed_rollouts(check_config(load(config)))
     dt_probe, _, _ = _timed_rollouts(load(config, parse_overrides(["env=probe_counter"])))
 
     trivial_ms = _trivial_callback_ms((8, 60), 625)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from oc_jax.core.config import load, parse_overrides
+from oc_jax.envs.registry import check_config
 from oc_jax.run import folders
 
 
@@ -81,7 +82,8 @@ def main(argv: list[str] | None = None) -> None:
     rows = []
     for vector in a.vector:
         for n in a.num_envs:
-            config = load(a.config, {**parse_overrides(a.set), "num_envs": n, "host_vector": vector})
+            config = check_config(load(a.config, {**parse_overrides(a.set), "num_envs": n,
+                                                  "host_vector": vector}))
             row = bench(config, a.raw_steps, a.iterations)
             rows.append(row)
             print(json.dumps(row), flush=True)

@@ -32,6 +32,7 @@ from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.learner import FlatGroups, flat_sgd_step, prepare, update
 from oc_jax.core.rollout import rollout
 from oc_jax.core.train import make_train
+from oc_jax.envs.registry import check_config
 from oc_jax.run import folders
 
 
@@ -144,10 +145,11 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     if a.baseline and not Path(a.baseline).is_file():
         p.error(f"--baseline: no such file {a.baseline!r} (a learner.py of an earlier commit)")
+    # default: oc-jax train's; every config checked before the output's folder is made
+    configs = {c: check_config(load(None if c == "default" else c, parse_overrides(a.set))) for c in a.config}
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    for c in a.config:
-        cfg = load(None if c == "default" else c, parse_overrides(a.set))  # default: oc-jax train's
+    for c, cfg in configs.items():
         res = compare(cfg, a.baseline, a.reps) if a.baseline else profile(cfg, a.reps)
         row = {"config": c, "load_average": __import__("os").getloadavg()[0], **res}
         with folders.TrackedFile(out) as f:

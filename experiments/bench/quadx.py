@@ -30,6 +30,7 @@ import jax
 from experiments.bench import host
 from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
+from oc_jax.envs.registry import check_config
 from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
                 over = {"num_seeds": seeds, "num_envs": n, "horizon": n * args.rollout,
                         "num_minibatches": n * args.rollout // 80, "iters_per_chunk": 1,
                         "total_steps": 10 ** 7}
-                cfg = load(str(ROOT / path), parse_overrides([f"{k}={v}" for k, v in over.items()]))
+                sets = parse_overrides([f"{k}={v}" for k, v in over.items()])
+                cfg = check_config(load(str(ROOT / path), sets))
                 sps, comp = bench.train_steps_per_second(cfg)
                 emit({"kind": "twin-train", "config": path, "algo": cfg.algo, "num_options": cfg.num_options,
                       "seeds": seeds, "num_envs": n, "horizon": cfg.horizon, "minibatch": 80,

@@ -42,6 +42,7 @@ import numpy as np
 
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
+from oc_jax.envs.registry import check_config
 from oc_jax.run import folders, sharding
 
 A = argparse.Namespace()  # the parsed arguments, set by `main`
@@ -150,6 +151,7 @@ def timed(*progs: Program) -> None:
 def main(argv: list[str] | None = None) -> None:
     global A
     A = _args(argv)
+    check_config(Config(env=A.env))  # --env names an env the registry has, before anything runs
     if A.cpu_devices:
         _force_cpu_devices(A.cpu_devices)
     dev = jax.devices()[0]

@@ -42,6 +42,7 @@ from experiments.paper import sb3_ppo as sb3
 from oc_jax.core.config import Config, load
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
+from oc_jax.envs.registry import check_config
 from oc_jax.run import folders
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[2]
@@ -306,6 +307,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", default=None)
     p.add_argument("--md", default=None, help="also write a markdown table here")
     a = p.parse_args(argv)
+    for env in a.env:  # each --env names an env the registry has, before anything runs
+        check_config(Config(env=env))
     if a.sb3_steps and (bad := [e for e in a.env if e not in SB3_ENVS]):
         p.error(f"--sb3-steps: no gymnasium version of {bad}; allowed envs: {', '.join(SB3_ENVS)}")
     use_gpu_lock(a.gpu_lock)

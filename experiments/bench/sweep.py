@@ -36,6 +36,7 @@ from experiments.bench import step as bench
 from oc_jax.core.config import load, parse_overrides
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs import make_env
+from oc_jax.envs.registry import check_config
 from oc_jax.run import folders
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -83,7 +84,7 @@ def program_config(env: str, options: list[int], seeds: int, overrides: dict):
         base.update(num_options=max(options), max_options=max(options))
     else:
         base["num_options"] = options[0]
-    return load(ROOT / "configs" / f"{env}.yaml", base)
+    return check_config(load(ROOT / "configs" / f"{env}.yaml", base))
 
 
 def train_row(cfg, options: list[int], seeds: int, chunks: int) -> dict:

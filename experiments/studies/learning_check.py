@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 
 from oc_jax.core import config as cfg
+from oc_jax.envs.registry import check_config
 from oc_jax.report.plots import plot_curve
 from oc_jax.run import folders
 from oc_jax.run.metrics import read_metrics
@@ -41,8 +42,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="result folder, e.g. experiments/results/learning_check_hopper")
     a = p.parse_args(argv)
     try:
-        config = cfg.load(a.config, {**cfg.parse_overrides(a.set), "total_steps": a.steps,
-                                     "num_seeds": a.seeds})
+        config = check_config(cfg.load(a.config, {**cfg.parse_overrides(a.set), "total_steps": a.steps,
+                                                  "num_seeds": a.seeds}))
     except cfg.ConfigError as e:
         print(f"learning_check: error: {e}", file=sys.stderr)
         return 2

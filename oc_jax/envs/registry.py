@@ -12,6 +12,10 @@ QuadX-Waypoints-v4, oc_jax/envs/quadx.py) and the probe envs used by tests (`pro
 `probe_counter`). Host envs (`gym:<id>`, `pyflyt:<id>`, see `is_host_env`) are
 stepped by oc_jax/envs/host_pool.py instead and are not built here. An unknown name is a
 `UnknownEnvError` listing the known ones.
+
+The config fields `env` and `physics` are checked here (`check_config`: `ENV_CHECKS`, `ENV_RULES`,
+`check_physics`), where the names live; oc_jax/core/config.py checks only that they are names, and
+the commands call `check_config` before they write anything.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from typing import Any
 
 import jax
 
+from oc_jax.core.config import Check, Config, ConfigError, Rule, check_rules, one_of, require
 from oc_jax.envs import brax_ports, quadx, tasks
 from oc_jax.envs.base import Env, RenderSpec, wrap
 from oc_jax.envs.brax_ports import BRAX_ENVS, BraxMJXEnv
@@ -31,8 +36,9 @@ from oc_jax.envs.quadx import QuadXWaypoints
 from oc_jax.envs.tasks import TASK_SIZES, TASKS
 
 
-class UnknownEnvError(ValueError):
-    pass
+class UnknownEnvError(ConfigError):
+    """An env name, or a physics engine for it, that this registry does not have (one line; a
+    ConfigError, since both are config fields)."""
 
 
 ENGINES = ("native", "mjx")  # the physics engines of the MuJoCo envs
@@ -156,6 +162,41 @@ def env_sizes(name: str) -> tuple[int, int] | None:
 def known_envs() -> tuple[str, ...]:
     """Names of the on-device envs (host envs are any `gym:<id>` / `pyflyt:<id>`)."""
     return tuple(_REGISTRY)
+
+
+# --- the config fields env and physics -----------------------------------------------------------
+def env_allowed() -> str:
+    """The values of the config field `env`, as one line: a device env's name, or a host env."""
+    return f"one of {', '.join(known_envs())}, or {' / '.join(p + '<id>' for p in HOST_PREFIXES)}"
+
+
+ENV_CHECKS: dict[str, Check] = {  # the env fields' values, beyond being names (config.py checks that)
+    "env": Check(env_allowed(), lambda v: isinstance(v, str) and (v in _REGISTRY or is_host_env(v)),
+                 (*TASKS, "quadx_waypoints", "gym:Pendulum-v1", "pyflyt:QuadX-Waypoints-v4", "gym:",
+                  "cartpole", "", 1, None)),
+    "physics": one_of(*PHYSICS),
+}
+ENV_RULES: tuple[Rule, ...] = (  # rules between env and physics
+    Rule("host_envs_step_their_own_physics", "physics",
+         "auto with a host env (gymnasium / PyFlyt step their own physics)",
+         lambda c: not is_host_env(c.env) or c.physics == "auto"),
+    Rule("device_envs_run_on_their_engines", "physics",  # check_physics says why first
+         "auto or an engine its env runs on (oc-jax envs lists them)",
+         lambda c: is_host_env(c.env) or c.physics == "auto" or c.physics in env_engines(c.env)),
+)
+
+
+def check_config(config: Config) -> Config:
+    """`config`'s env is one this registry builds or a host env, and its physics one it can ask of
+    that env on some device (`ENV_CHECKS`, `check_physics` for a device env, `ENV_RULES`; which
+    engine this device runs is `resolve_physics`'s part) -> `config`. A ConfigError names the field
+    and the allowed values in one line otherwise."""
+    for key, check in ENV_CHECKS.items():
+        require(key, getattr(config, key), check)
+    if not is_host_env(config.env):
+        check_physics(config.env, config.physics)  # the engines it lacks, and why
+    check_rules(config, ENV_RULES)
+    return config
 
 
 def make_env(name: str, episode_length: int = 1000, reset_pool: bool = False,

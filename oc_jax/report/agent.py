@@ -25,7 +25,7 @@ from oc_jax.core.config import Config
 from oc_jax.core.networks import OptionCriticNets, networks_for
 from oc_jax.core.normalize import NormState, init_norm
 from oc_jax.envs.base import Env
-from oc_jax.envs.registry import HOST_PREFIXES, env_sizes, is_host_env, known_envs, make_env
+from oc_jax.envs.registry import ENV_CHECKS, check_config, env_allowed, env_sizes, is_host_env, make_env
 from oc_jax.run import checkpoint
 from oc_jax.run.preflight import check_run_dir
 
@@ -147,10 +147,9 @@ def with_env(agent: SavedAgent, env: str, physics: str = "auto") -> SavedAgent:
     physics engine (`oc-jax eval --physics`: a C-engine run on MJX)."""
     from oc_jax.envs.host_pool import HostEnvError, HostVecEnv  # start-up: gymnasium, host envs only
 
-    if not (env in known_envs() or is_host_env(env)):
-        raise EvalError(f"--env: unknown env '{env}': one of {', '.join(known_envs())}, or "
-                        f"{' / '.join(p + '<id>' for p in HOST_PREFIXES)}")
-    config = agent.config.replace(env=env, physics=physics)
+    if not ENV_CHECKS["env"](env):
+        raise EvalError(f"--env: unknown env '{env}': {env_allowed()}")
+    config = check_config(agent.config.replace(env=env, physics=physics))
     new_env = None
     if is_host_env(env):
         try:

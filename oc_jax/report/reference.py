@@ -1,16 +1,17 @@
 """What a user can name: the text of `oc-jax envs` and `oc-jax config`, and docs/config.md.
 
 Everything here is generated from the code's own data -- the env registry
-(`oc_jax.envs.registry`, sizes from `oc_jax.envs.brax_ports.BRAX_ENVS`), the config fields, kinds and
-reference (`oc_jax.core.config.FIELD_KINDS`, `FIELD_DOCS`, `field_reference`) and the shipped configs
-(`builtin_configs`) -- so listings and docs cannot drift from what the code accepts.
+(`oc_jax.envs.registry`, sizes from `oc_jax.envs.brax_ports.BRAX_ENVS`), the config's ledger (each field's
+kind, group, doc and check, and the rules between fields: `oc_jax.core.config.field_reference`,
+with the registry's checks of env and physics, `registry.ENV_CHECKS` / `ENV_RULES`) and the shipped
+configs (`builtin_configs`) -- so listings and docs cannot drift from what the code accepts.
 tests/test_reference.py checks that docs/config.md equals `config_markdown()`.
 """
 
 from __future__ import annotations
 
 from oc_jax.core import config as cfg
-from oc_jax.envs.registry import PROBE_ENVS, env_engines, env_sizes, known_envs
+from oc_jax.envs.registry import ENV_CHECKS, ENV_RULES, PROBE_ENVS, env_engines, env_sizes, known_envs
 
 HOST_ENV_HELP = (
     ("gym:<gymnasium id>", "any gymnasium id with a Box action space, e.g. gym:Hopper-v5, "
@@ -52,18 +53,32 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def field_rows(c: cfg.Config | None = None) -> list[dict]:
+    """`cfg.field_reference` with the env registry's checks of env and physics: one row per key, in
+    Config order."""
+    return cfg.field_reference(c, ENV_CHECKS, ENV_RULES)
+
+
+def grouped_rows(c: cfg.Config | None = None) -> list[tuple[str, list[dict]]]:
+    """(heading, rows) per concern (`cfg.GROUPS`, in its order; rows in Config order)."""
+    rows = field_rows(c)
+    return [(heading, [r for r in rows if r["group"] == g]) for g, heading in cfg.GROUPS.items()]
+
+
 def config_text(c: cfg.Config | None = None, source: str | None = None) -> str:
     """`oc-jax config [--config C]`: every key with its value (the default, or the config's), kind
-    and allowed values; a value that differs from the default is marked `*`."""
-    rows = cfg.field_reference(c)
+    and allowed values, grouped by concern; a value that differs from the default is marked `*`."""
+    rows = field_rows(c)
     w = max(len(r["key"]) for r in rows)
     wv = min(24, max(len(_fmt(r["value"])) for r in rows))
     head = f"config: {source}" if source else "config: built-in defaults (oc-jax train with no --config)"
     lines = [head, f"{'key':<{w}}  {'value':<{wv}}  {'kind':<6}  allowed -- meaning"]
-    for r in rows:
-        mark = "*" if r["value"] != r["default"] else " "
-        lines.append(f"{r['key']:<{w}} {mark}{_fmt(r['value']):<{wv}}  {r['kind']:<6}  "
-                     f"{r['allowed']} -- {r['meaning']}")
+    for heading, group in grouped_rows(c):
+        lines.append(f"# {heading}")
+        for r in group:
+            mark = "*" if r["value"] != r["default"] else " "
+            lines.append(f"{r['key']:<{w}} {mark}{_fmt(r['value']):<{wv}}  {r['kind']:<6}  "
+                         f"{r['allowed']} -- {r['meaning']}")
     kinds = "; ".join(f"{k}: {v}" for k, v in KIND_HELP.items())
     lines += ["", f"* differs from the default.  Kinds: {kinds}"]
     return "\n".join(lines)
@@ -80,13 +95,21 @@ def config_markdown() -> str:
            "oc_jax/core/config.py; tests/test_reference.py checks it is current -->", "",
            "A run is configured by one YAML file (`--config PATH` or the name of a built-in config) plus "
            "`--set KEY=VALUE` overrides. `oc-jax config [--config C]` prints this table for any config. "
-           "An invalid value exits with status 2 and one line naming the key and its allowed values.", "",
+           "An invalid value exits with status 2 and one line naming the key and its allowed values "
+           "(as the table gives them; a number of a float key must also fit float32, of an integer key "
+           "int32).", "",
            "Kinds: " + "; ".join(f"**{k}** {v}" for k, v in KIND_HELP.items()) + ".", "",
-           "| key | default | kind | allowed | meaning |", "|---|---|---|---|---|"]
-    for r in cfg.field_reference():
-        out.append(f"| `{r['key']}` | `{_fmt(r['default'])}` | {r['kind']} | {_md(r['allowed'])} | "
-                   f"{_md(r['meaning'])} |")
-    out += ["", "Built-in configs (`--config NAME`): "
+           "Each key is declared once, in `oc_jax/core/config.py`: its kind, group, meaning and check "
+           "(a check constructor such as `positive()` or `in_range(0, 1)` makes both the test and the "
+           "allowed text below), as a field of `Config`; rules between keys are the named `RULES` there, "
+           "and `env` / `physics` are checked against the env registry (`oc_jax/envs/registry.py`). To "
+           "add a key, declare it so and regenerate this page.", ""]
+    for heading, rows in grouped_rows():
+        out += [f"## {heading}", "", "| key | default | kind | allowed | meaning |", "|---|---|---|---|---|"]
+        out += [f"| `{r['key']}` | `{_fmt(r['default'])}` | {r['kind']} | {_md(r['allowed'])} | "
+                f"{_md(r['meaning'])} |" for r in rows]
+        out.append("")
+    out += ["Built-in configs (`--config NAME`): "
             + ", ".join(f"`{n}`" for n in cfg.builtin_configs()) + ".",
             "", "Built-in sweep specs (`oc-jax sweep NAME`): "
             + ", ".join(f"`{n}`" for n in cfg.builtin_configs("sweeps")) + ".", ""]

@@ -27,7 +27,7 @@ import numpy as np
 
 from oc_jax.core.config import Config
 from oc_jax.core.train import make_train, seed_keys
-from oc_jax.envs.registry import is_host_env
+from oc_jax.envs.registry import check_config, is_host_env
 from oc_jax.run import checkpoint, host_train, sharding
 from oc_jax.run.host_train import check_host_config
 from oc_jax.run.loop import finite_by_seed
@@ -258,5 +258,7 @@ class HostDriver:
 
 
 def make_driver(config: Config) -> DeviceDriver | HostDriver:
-    """The driver for `config.env`: gym:/pyflyt: envs are stepped on the host, the rest on device."""
+    """The driver for `config.env`: gym:/pyflyt: envs are stepped on the host, the rest on device
+    (a config whose env or physics the registry lacks: ConfigError, before any folder)."""
+    check_config(config)
     return HostDriver(config) if is_host_env(config.env) else DeviceDriver(config)

@@ -30,6 +30,7 @@ from oc_jax.envs.mjx_engine import EngineUnsupported, put_model
 from oc_jax.envs.native import ThreadSettingError, thread_settings
 from oc_jax.envs.registry import (
     UnknownEnvError,
+    check_config,
     check_physics,
     is_host_env,
     resolve_physics,
@@ -146,24 +147,26 @@ def check_positive(value: Any, flag: str) -> None:
 
 def check_run_dir(run_dir: str | Path, flag: str = "RUN_DIR",
                   error: type[Exception] = InputError) -> Config:
-    """A run folder: its config.yaml loads -> the Config; else `error` (one line)."""
+    """A run folder: its config.yaml loads, naming an env the registry has -> the Config; else
+    `error` (one line)."""
     p = Path(run_dir)
     if not (p / CONFIG_FILE).is_file():
         raise error(f"{flag} '{p}': is not a run folder (no {CONFIG_FILE})")
     try:
-        return load_config(p / CONFIG_FILE)
+        return check_config(load_config(p / CONFIG_FILE))
     except ConfigError as e:
         raise error(f"{flag} '{p}': its config.yaml is not valid ({e})") from None
 
 
 def check_env(config: Config) -> None:
-    """The env of `config` can be built: device envs are known names (config validation) whose
-    physics engine runs on this device (`registry.resolve_physics`: native only on a CPU, not an
-    engine the task lacks), whose model file loads (`tasks.load_model`), on MJX whose model the
-    engine takes (`mjx_engine.put_model`) and, on the C engine, whose thread settings parse
-    (`native.thread_settings`); a host env is built once, its spaces
-    checked, and closed (`oc_jax.envs.host_pool.check_env`). Any env: `OC_JAX_CPU_ISA` names an XLA
-    instruction-set cap (`quiet.cpu_isa_setting`)."""
+    """The env of `config` can be built: its env and physics are ones the registry has
+    (`registry.check_config`); a device env's physics engine runs on this device
+    (`registry.resolve_physics`: native only on a CPU, not an engine the task lacks), its model file
+    loads (`tasks.load_model`), on MJX the engine takes its model (`mjx_engine.put_model`) and, on
+    the C engine, the thread settings parse (`native.thread_settings`); a host env is built once,
+    its spaces checked, and closed (`oc_jax.envs.host_pool.check_env`). Any env: `OC_JAX_CPU_ISA`
+    names an XLA instruction-set cap (`quiet.cpu_isa_setting`)."""
+    check_config(config)
     try:
         cpu_isa_setting()
     except IsaSettingError as e:

@@ -31,6 +31,7 @@ from oc_jax.core.config import (
     to_dict,
     total_steps_note,
 )
+from oc_jax.envs.registry import check_config
 
 SPEC_KEYS = ("config", "set", "options", "seeds", "grid")
 
@@ -112,7 +113,7 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
         base_path = p.parent / base_path  # a spec's `config:` is relative to the spec file
     sets = {**(d.get("set") or {}), **(overrides or {})}
     requested = load_dict(base_path, sets)
-    base = from_dict(requested)
+    base = _config(requested)
     note = total_steps_note(requested.get("total_steps", Config.total_steps), base)
     g: dict[str, list[Any]] = {}
     opts = options if options is not None else d.get("options")
@@ -133,7 +134,7 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
         if any(isinstance(v, (list, dict)) for v in vals) and not isinstance(getattr(base, k), tuple):
             raise SweepError(f"grid key '{k}': its values must be single values (got {vals!r})")
         try:  # coerce to the field's type as the config does (YAML reads 1e-4 as a string)
-            vals = g[k] = [_plain(getattr(from_dict({**to_dict(base), k: v}), k)) for v in vals]
+            vals = g[k] = [_plain(getattr(_config({**to_dict(base), k: v}), k)) for v in vals]
         except ConfigError as e:
             raise ConfigError(f"grid key '{k}': {e}") from None
         if not vals or len(set(map(repr, vals))) != len(vals):
@@ -148,6 +149,11 @@ def make_spec(spec_path: str | Path | None = None, config: str | None = None,
     spec = SweepSpec(to_dict(base), g, seed_list, note)
     cells(spec)  # validates every cell's config
     return spec
+
+
+def _config(d: dict[str, Any]) -> Config:
+    """A cell's (or the base's) config: validated, its env and physics ones the registry has."""
+    return check_config(from_dict(d))
 
 
 def parse_grid(items: list[str]) -> dict[str, list[Any]]:
@@ -172,7 +178,7 @@ def cells(spec: SweepSpec) -> list[Cell]:
         setting = dict(zip(keys, values))
         for seed in spec.seeds:
             try:
-                cfg = from_dict({**spec.base, **setting, "seed": seed, "num_seeds": 1})
+                cfg = _config({**spec.base, **setting, "seed": seed, "num_seeds": 1})
             except ConfigError as e:
                 raise ConfigError(f"sweep cell {setting_label(setting)}: {e}") from None
             name = ",".join([f"{k}={fmt_value(v)}" for k, v in setting.items()] + [f"seed={seed}"])
