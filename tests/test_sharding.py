@@ -148,7 +148,8 @@ def test_devices_config_key():
     assert load(None, {"devices": "all"}).devices == "all"
     assert load(None, {"devices": 2}).devices == 2 and load(None, {"devices": "2"}).devices == 2
     for bad in ("some", 0, True):
-        with pytest.raises(ConfigError, match="config field 'devices': must be 'all' or an integer >= 1"):
+        with pytest.raises(ConfigError, match=r"config field 'devices': must be 'all' \(every device\) or an "
+                                              r"integer in \[1, 2147483647\]"):
             load(None, {"devices": bad})
 
 

@@ -47,7 +47,7 @@ from jax.experimental import multihost_utils
 from jax.sharding import AxisType, Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from oc_jax.core.config import ConfigError
+from oc_jax.core.config import LEDGER, ConfigError
 from oc_jax.core.learner import ENV_AXIS, SEED_AXIS
 
 
@@ -97,8 +97,9 @@ def resolve_devices(devices: int | str = "all") -> list[jax.Device]:
     available = jax.devices()
     if devices == "all":
         return list(available)
-    if isinstance(devices, bool) or not isinstance(devices, int) or devices < 1:
-        raise ShardingError(f"config field 'devices': must be 'all' or an integer >= 1 (got {devices!r})")
+    allowed = LEDGER["devices"].metadata["check"]  # the config field's own check (a direct call)
+    if not allowed(devices):
+        raise ShardingError(f"config field 'devices': must be {allowed.allowed} (got {devices!r})")
     if devices > len(available):
         raise ShardingError(f"config field 'devices': {devices} requested but only {len(available)} "
                             f"{available[0].platform} device(s) exist: use 'all' or 1..{len(available)}")
