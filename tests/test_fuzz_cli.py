@@ -213,26 +213,28 @@ def cases(draw) -> Case:
                                 "plot", "eval", "plot-options", "render", "config", "envs"]))
     if cmd == "envs":
         return Case(["envs"], {}, None)
-    sets, bad = [], None
+    sets, why = [], {}  # key -> why its value is bad (None: it may be fine); a key set twice: the last wins
     for _ in range(draw(st.integers(0, 2))):
         what = draw(st.sampled_from(["list", "timeout", "env", "value", "odd"]))
         if what == "list":
             text, ok = _list_text(draw)
             sets.append(f"hidden_sizes={text}")
-            bad = bad or (None if ok else f"malformed list {text}")
+            why["hidden_sizes"] = None if ok else f"malformed list {text}"
         elif what == "timeout":
             v = draw(st.sampled_from([0, 1e-9, 1e-3, 5, 60, 1e9, -1]))
             sets.append(f"host_step_timeout={v}")
-            bad = bad or (None if v == 0 or 1 <= v <= 86400 else f"host_step_timeout={v}")
+            why["host_step_timeout"] = None if v == 0 or 1 <= v <= 86400 else f"host_step_timeout={v}"
         elif what == "env":  # `config` prints the settings and builds no env
             e = draw(st.sampled_from(ENV_BAD))
             sets.append(f"env={e}")
-            bad = bad or (f"env {e}" if cmd != "config" or not e.startswith(("gym:", "pyflyt:"))
+            why["env"] = (f"env {e}" if cmd != "config" or not e.startswith(("gym:", "pyflyt:"))
                           else None)
-        elif what == "value":
-            sets.append(f"{draw(st.sampled_from(KEYS))}={draw(NUMS)!r}")
         else:
-            sets.append(f"{draw(st.sampled_from(KEYS))}={draw(st.sampled_from(ODD + TEX_BAD))}")
+            k = draw(st.sampled_from(KEYS))
+            sets.append(f"{k}={draw(NUMS)!r}" if what == "value"
+                        else f"{k}={draw(st.sampled_from(ODD + TEX_BAD))}")
+            why[k] = None
+    bad = next((w for w in why.values() if w), None)
     if cmd == "config":
         return Case(["config", "--set", *TINY_SET, *sets] if sets else ["config"], {}, bad)
     out = draw(st.sampled_from(["new", "ok/new", "afile", "mine", "run", "ro/new", *ODD[:4],

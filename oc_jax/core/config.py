@@ -680,7 +680,8 @@ def read_yaml(text: str, what: str, error: type[Exception] = None) -> Any:
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:
     """Parse ``KEY=VALUE`` strings (values read as YAML scalars/lists; text that is not YAML stays
-    a string, which the field's check then accepts or refuses). A key given twice is refused."""
+    a string, which the field's check then accepts or refuses). A key given twice takes its last value
+    (so a later `--set` overrides an earlier one)."""
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
