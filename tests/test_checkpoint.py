@@ -30,7 +30,7 @@ def final_state(run_dir, cfg):
     tr = make_train(cfg)
     abstract = jax.eval_shape(jax.vmap(tr.init, in_axes=(0, None)), seed_keys(0, cfg.num_seeds),
                               cfg.hparams())
-    return checkpoint.restore(run_dir, abstract)
+    return drivers.restore_device(run_dir, abstract)
 
 
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path):
@@ -44,13 +44,83 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path):
     rows_b = (tmp_path / "b/metrics.jsonl").read_text()
     assert rows_a == rows_b and len(rows_a.splitlines()) == 2 * 8
     (sa, ma), (sb, mb) = final_state(tmp_path / "a", cfg), final_state(tmp_path / "b", cfg)
-    assert ma["chunk"] == mb["chunk"] == 4
+    assert ma["step"] == mb["step"] == 4 and ma["format"] == checkpoint.FORMAT
     for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
     # --resume on the finished run: one line, exit 0, no file touched (no compile either)
     stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "a").rglob("*")}
     assert main(["train", "--resume", str(tmp_path / "a")]) == 0
     assert {p: p.stat().st_mtime_ns for p in (tmp_path / "a").rglob("*")} == stamps
+
+
+def as_legacy(run_dir, cfg):
+    """Rewrite the latest checkpoint of device run `run_dir` as the code before the schema wrote it:
+    the whole vmapped TrainState as one `state` item, array by array, the agent part beside it,
+    meta with "chunk" and "num_leaves" (no "format")."""
+    import shutil
+
+    import orbax.checkpoint as ocp
+
+    state, meta = final_state(run_dir, cfg)
+    host = jax.tree.map(np.asarray, state)
+    leaves = {str(i): x for i, x in enumerate(jax.tree.leaves(host)) if x.size > 0}
+    old = {"chunk": meta["step"], "env_steps": meta["env_steps"], "metric_rows": meta["metric_rows"],
+           "config": meta["config"], "num_leaves": len(jax.tree.leaves(host))}
+    ckpt = run_dir / checkpoint.CKPT_DIR
+    shutil.rmtree(ckpt)
+    options = ocp.CheckpointManagerOptions(create=True, enable_async_checkpointing=False)
+    with ocp.CheckpointManager(ckpt.absolute(), options=options) as m:
+        m.save(meta["step"], args=ocp.args.Composite(
+            state=ocp.args.StandardSave(leaves), meta=ocp.args.JsonSave(old),
+            agent=ocp.args.StandardSave(checkpoint.agent_part(host.params, host.actor.norm))))
+        m.wait_until_finished()
+    for f in ckpt.rglob("*"):  # written by oc-jax, as it was then
+        if f.is_file():
+            folders.record_file(f)
+
+
+def test_a_checkpoint_written_before_the_schema_resumes_bit_identically(tmp_path):
+    """A device run cut off by the code before the schema (its checkpoint in the legacy layout; a
+    sweep group's too) resumes through the legacy reader to the uninterrupted run, bit for bit."""
+    cfg = Config(**SMALL)
+    runner.run(cfg, tmp_path / "a", progress=False)
+    runner.run(cfg, tmp_path / "b", progress=False, stop_after=2)
+    as_legacy(tmp_path / "b", cfg)
+    assert checkpoint.is_legacy(checkpoint.read_meta(tmp_path / "b"))
+    assert main(["train", "--resume", str(tmp_path / "b"), "--no-progress"]) == 0
+    rows_a = (tmp_path / "a/metrics.jsonl").read_text()
+    assert rows_a == (tmp_path / "b/metrics.jsonl").read_text() and len(rows_a.splitlines()) == 2 * 8
+    (sa, _), (sb, mb) = final_state(tmp_path / "a", cfg), final_state(tmp_path / "b", cfg)
+    assert mb["format"] == checkpoint.FORMAT and mb["step"] == 4  # the resume writes the schema
+    for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_every_driver_writes_one_schema(tmp_path):
+    """agent, learner, extras and meta: the same items and learner fields, a seed axis on every leaf,
+    for the device driver (env states in its extras) and the host driver (its pool's record)."""
+    import orbax.checkpoint as ocp
+
+    cfg = Config(**SMALL)
+    runner.run(cfg, tmp_path / "dev", progress=False, stop_after=1)
+    host = Config(env="gym:Pendulum-v1", num_envs=2, horizon=32, total_steps=32 * 2, update_epochs=1,
+                  num_minibatches=2, hidden_sizes=(8,), episode_length=13, iters_per_chunk=1)
+    runner.run(host, tmp_path / "host", progress=False)
+    got = {}
+    for name, seeds in (("dev", cfg.num_seeds), ("host", 1)):
+        run = tmp_path / name
+        step = checkpoint.latest(run)
+        assert sorted(p.name for p in (run / checkpoint.CKPT_DIR / str(step)).iterdir()
+                      if p.is_dir()) == ["agent", "extras", "learner", "meta"]
+        meta = checkpoint.read_meta(run)
+        assert meta["format"] == checkpoint.FORMAT and meta["step"] == step
+        with ocp.CheckpointManager((run / checkpoint.CKPT_DIR).absolute()) as m:
+            out = m.restore(step, args=ocp.args.Composite(agent=ocp.args.StandardRestore()))
+        assert {len(x) for x in jax.tree.leaves(out["agent"])} == {seeds}
+        got[name] = meta
+    assert (got["dev"]["driver"], got["host"]["driver"]) == ("device", "host")
+    assert got["dev"]["items"]["learner"] == got["host"]["items"]["learner"]  # one structure
+    assert "pool" in got["host"] and "pool" not in got["dev"]
 
 
 def test_resume_without_checkpoint_and_with_corrupt_checkpoint_fail_clearly(tmp_path, capsys):
@@ -65,7 +135,7 @@ def test_resume_without_checkpoint_and_with_corrupt_checkpoint_fail_clearly(tmp_
     cfg = Config(**SMALL)
     runner.run(cfg, tmp_path / "c", progress=False, stop_after=1)
     for f in (tmp_path / "c" / checkpoint.CKPT_DIR).rglob("*"):
-        if f.is_file() and "state" in f.parts and f.stat().st_size > 0:
+        if f.is_file() and checkpoint.LEARNER in f.parts and f.stat().st_size > 0:
             f.write_bytes(b"garbage")
     # its manifest's hashes catch the corruption before the checkpoint library reads a byte
     with pytest.raises(folders.ForeignFileError, match="changed since oc-jax wrote it"):
@@ -149,8 +219,9 @@ def test_mjx_env_state_with_zero_size_arrays_round_trips(tmp_path):
     env = make_env("inverted_pendulum")
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), 2))
     assert any(x.size == 0 for x in jax.tree.leaves(state))
-    checkpoint.save(tmp_path, 1, state, {"chunk": 1})
-    restored, meta = checkpoint.restore(tmp_path, jax.eval_shape(lambda: state))
+    checkpoint.save(tmp_path, 1, {checkpoint.EXTRAS: state}, {"chunk": 1})
+    restored, meta = checkpoint.restore(tmp_path, {checkpoint.EXTRAS: jax.eval_shape(lambda: state)})
+    restored = restored[checkpoint.EXTRAS]
     assert meta["chunk"] == 1
     assert jax.tree.structure(restored) == jax.tree.structure(state)
     for x, y in zip(jax.tree.leaves(state), jax.tree.leaves(restored)):

@@ -59,7 +59,7 @@ def world(tmp_path_factory):
     _run_folder(root / "nockpt", Config(**TINY), checkpoint=False)
     _run_folder(root / "corrupt", Config(**TINY))
     for f in (root / "corrupt" / "checkpoints").rglob("*"):
-        if f.is_file() and "state" in f.parts and f.stat().st_size > 0:
+        if f.is_file() and {"a", "b"} & set(f.parts) and f.stat().st_size > 0:  # its two items
             f.write_bytes(b"garbage")
     from oc_jax.run import sweep_folder, sweep_spec
 

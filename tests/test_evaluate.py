@@ -31,7 +31,7 @@ def make_run(out, overrides):
     from oc_jax.core.analysis import option_stats
     from oc_jax.core.config import to_dict
     from oc_jax.core.train import make_train, seed_keys
-    from oc_jax.run import checkpoint
+    from oc_jax.run.drivers import save_device
     from oc_jax.run.metrics import metric_rows
 
     out.mkdir(parents=True)
@@ -39,9 +39,7 @@ def make_run(out, overrides):
     (out / "config.yaml").write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
     trainer = make_train(cfg)
     state = jax.jit(jax.vmap(trainer.init, in_axes=(0, None)))(seed_keys(0, 2), cfg.hparams())
-    checkpoint.save(out, 2, state, {"chunk": 2, "env_steps": 128, "metric_rows": 0,
-                                    "config": to_dict(cfg)},
-                    checkpoint.agent_part(state.params, state.actor.norm))
+    save_device(out, 2, state, {"env_steps": 128, "metric_rows": 0, "config": to_dict(cfg)})
     rng = np.random.default_rng(0)
     T, N, O, U = 16, 4, 2, 6
     per_update = []

@@ -54,7 +54,8 @@ def _run_folder(d: Path, config: Config, meta_config: Config | None = None, rows
     meta names `meta_config` (default: `config`; another one: a checkpoint copied from another
     run)."""
     from oc_jax.report.plots import duration_bin_labels
-    from oc_jax.run import checkpoint, folders
+    from oc_jax.run import folders
+    from oc_jax.run.drivers import save_device
 
     nbins = len(duration_bin_labels())
     d.mkdir(parents=True)
@@ -63,9 +64,9 @@ def _run_folder(d: Path, config: Config, meta_config: Config | None = None, rows
     (d / "metrics.jsonl").write_text("".join(
         json.dumps({"seed": s, "env_steps": 64 * (t + 1), "episode_return": float(t)}) + "\n"
         for t in range(rows) for s in range(config.seed, config.seed + config.num_seeds)))
-    checkpoint.save(d, 2, _zero_state(meta_config or config),
-                    {"chunk": 2, "env_steps": 128, "metric_rows": rows * config.num_seeds,
-                     "config": to_dict(meta_config or config)})
+    save_device(d, 2, _zero_state(meta_config or config),
+                {"env_steps": 128, "metric_rows": rows * config.num_seeds,
+                 "config": to_dict(meta_config or config)})
     e = d / "eval"
     e.mkdir()
     folders.write_marker(e, "eval")

@@ -282,9 +282,9 @@ PENDULUM = dict(env="gym:Pendulum-v1", num_options=2, num_envs=2, horizon=32, to
 
 def _final_host_state(run_dir, config):
     env = host_train.make_pool(config)
-    learner, env_arrays, meta = host_train.read(host_train.host_program(config, env), run_dir, config)
+    state, pool_arrays, meta = host_train.read(host_train.host_program(config, env), run_dir, config)
     env.close()
-    return (learner, env_arrays), meta
+    return (state, pool_arrays), meta
 
 
 def test_host_resume_is_bit_identical(tmp_path):
@@ -299,15 +299,44 @@ def test_host_resume_is_bit_identical(tmp_path):
     assert part["interrupted"] == 0 and part["env_steps_per_seed"] == 3 * 32
     assert checkpoint.latest(tmp_path / "b") == 3
     meta = checkpoint.read_meta(tmp_path / "b")
-    assert meta["env"]["max_actions"] > 0  # episodes of 13 steps: the envs are mid-episode
+    assert meta["pool"]["max_actions"] > 0  # episodes of 13 steps: the envs are mid-episode
     assert main(["train", "--resume", str(tmp_path / "b"), "--no-progress"]) == 0
     rows_a = (tmp_path / "a/metrics.jsonl").read_text()
     assert rows_a == (tmp_path / "b/metrics.jsonl").read_text() and len(rows_a.splitlines()) == 6
     (ta, ma), (tb, mb) = _final_host_state(tmp_path / "a", config), _final_host_state(tmp_path / "b",
                                                                                       config)
-    assert ma["iteration"] == mb["iteration"] == 6 and ma["env"] == mb["env"]
+    assert ma["step"] == mb["step"] == 6 and ma["pool"] == mb["pool"]
     for x, y in zip(jax.tree.leaves(ta), jax.tree.leaves(tb)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_a_host_checkpoint_written_before_the_schema_restores_through_the_legacy_reader(tmp_path):
+    """tests/data/main_2fb91cc_host_run (one `state` item: {"env", "learner"}, meta "iteration"
+    and "env"): restored with its pool replayed, the learner's parameters the agent's."""
+    import shutil
+    from pathlib import Path
+
+    from oc_jax.core.config import load
+    from oc_jax.report.agent import load_agent
+    from oc_jax.run import checkpoint
+
+    run = tmp_path / "host_run"
+    shutil.copytree(Path(__file__).parent / "data" / "main_2fb91cc_host_run", run)
+    config = load(run / "config.yaml")
+    assert checkpoint.is_legacy(checkpoint.read_meta(run))
+    pool = host_train.make_pool(config)
+    try:
+        prog = host_train.host_program(config, pool)
+        state, pool_arrays, meta = host_train.read(prog, run, config)
+        assert meta["step"] == int(state.iteration) == 2 and meta["env_steps"] == int(state.env_steps)
+        assert pool_arrays["actions"].shape[1] == meta["pool"]["max_actions"]
+        restored, _ = host_train.restore(prog, run, config)  # the pool replayed from its record
+    finally:
+        pool.close()
+    agent = load_agent(run)
+    for x, y in zip(jax.tree.leaves(restored.params), jax.tree.leaves(agent.params)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert restored.actor.env_state.obs.shape == (config.num_envs, 3)
 
 
 def test_env_snapshot_replays_exactly_and_a_diverging_replay_fails_loudly():

@@ -50,7 +50,7 @@ pytest.importorskip("mujoco")
 from oc_jax.core.config import Config  # noqa: E402
 from oc_jax.core.train import make_train, seed_keys  # noqa: E402
 from oc_jax.envs.native import NativeEnv  # noqa: E402
-from oc_jax.run import checkpoint, runner  # noqa: E402
+from oc_jax.run import checkpoint, drivers, runner  # noqa: E402
 
 
 # The equivalences below hold for any env by construction (tests/test_train.py checks them in the
@@ -92,8 +92,8 @@ def test_native_interrupted_then_resumed_equals_uninterrupted(tmp_path):
     assert a == b and len(a.splitlines()) == 2 * 6
     tr = make_train(cfg)
     abstract = jax.eval_shape(jax.vmap(tr.init, in_axes=(0, None)), seed_keys(0, 2), cfg.hparams())
-    (sa, _), (sb, _) = checkpoint.restore(tmp_path / "a", abstract), checkpoint.restore(tmp_path / "b",
-                                                                                          abstract)
+    (sa, _), (sb, _) = (drivers.restore_device(tmp_path / "a", abstract),
+                        drivers.restore_device(tmp_path / "b", abstract))
     inner = sa.actor.env_state.inner
     assert inner.dtype == jnp.uint32  # MuJoCo's float64 state, bit-cast
     for x, y in zip(jax.tree.leaves(sa), jax.tree.leaves(sb)):

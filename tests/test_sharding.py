@@ -33,7 +33,7 @@ def _worker(work: Path) -> None:
     from oc_jax.cli import main
     from oc_jax.core.config import Config
     from oc_jax.core.train import make_train, seed_keys
-    from oc_jax.run import checkpoint, runner, sharding
+    from oc_jax.run import drivers, runner, sharding
 
     assert jax.device_count() == 4, jax.devices()
     cfg = Config(**SMALL, num_seeds=4)
@@ -46,7 +46,7 @@ def _worker(work: Path) -> None:
         sharded = sharding.shard_trainer(make_train(c), mesh)
         target = sharded.abstract(seed_keys(c.seed, c.num_seeds), c.hparams())  # with shardings
         shardings = sharded.shardings(target)
-        state, _ = checkpoint.restore(work / name, target)
+        state, _ = drivers.restore_device(work / name, target)
         placed = [x.sharding.is_equivalent_to(s, x.ndim) for x, s in
                   zip(jax.tree.leaves(state), jax.tree.leaves(shardings)) if x.size]
         np.savez(work / f"{name}_params.npz", *[np.asarray(x) for x in jax.tree.leaves(state.params)])

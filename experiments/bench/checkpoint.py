@@ -6,7 +6,7 @@ runs one warm-up chunk, then alternates `--chunks` timed chunks with checkpoint 
 restore, and reports: state size, chunk seconds, save / restore seconds (median), and the share
 of wall time spent checkpointing at `checkpoint_every` (save / (checkpoint_every x chunk + save)).
 A host env (gym:/pyflyt:) is measured the same way with one host update per "chunk" and
-the host driver's `save` (learner state + the envs' replay record).
+the host driver's `save` (agent and learner + the envs' replay record).
 
     python -m experiments.bench checkpoint                               # tiny CPU default
     python -m experiments.bench checkpoint --config configs/inverted_pendulum.yaml --seeds 16 \\
@@ -30,7 +30,8 @@ import numpy as np
 from oc_jax.core.config import load, parse_overrides, to_dict
 from oc_jax.core.train import make_train, seed_keys
 from oc_jax.envs.registry import check_config, is_host_env
-from oc_jax.run import checkpoint, folders
+from oc_jax.run import folders
+from oc_jax.run.drivers import HostDriver, restore_device, save_device
 
 TINY = ["env=probe_counter", "num_envs=8", "horizon=512", "num_minibatches=8", "total_steps=51200",
         "iters_per_chunk=5", "hidden_sizes=[64,64]"]
@@ -50,7 +51,7 @@ def bench_device(config, chunks: int, tmp: Path) -> dict:
     compiled = chunk.lower(state, hp).compile()
     compile_s = time.perf_counter() - t0
     state, _ = jax.block_until_ready(compiled(state, hp))  # warm-up
-    meta = {"chunk": 0, "metric_rows": 0, "config": to_dict(config)}
+    meta = {"env_steps": 0, "metric_rows": 0, "config": to_dict(config)}
     chunk_s, save_s = [], []
     for i in range(1, chunks + 1):
         t = time.perf_counter()
@@ -59,10 +60,10 @@ def bench_device(config, chunks: int, tmp: Path) -> dict:
         jax.block_until_ready(state)
         chunk_s.append(time.perf_counter() - t)
         t = time.perf_counter()
-        checkpoint.save(tmp, i, state, {**meta, "chunk": i})
+        save_device(tmp, i, state, meta)  # as the device driver writes it
         save_s.append(time.perf_counter() - t)
     t = time.perf_counter()
-    checkpoint.restore(tmp, jax.eval_shape(init, seed_keys(config.seed, config.num_seeds), hp))
+    restore_device(tmp, jax.eval_shape(init, seed_keys(config.seed, config.num_seeds), hp))
     restore_s = time.perf_counter() - t
     return {"compile_s": compile_s, "chunk_s": chunk_s, "save_s": save_s, "restore_s": restore_s,
             "state_bytes": _nbytes(state), "updates_per_chunk": config.chunk_iterations}
@@ -70,9 +71,7 @@ def bench_device(config, chunks: int, tmp: Path) -> dict:
 
 def bench_host(config, chunks: int, tmp: Path) -> dict:
     """A host env through the host loop's driver (`oc_jax.run.drivers.HostDriver`): one update per
-    "chunk", `save` = learner state + the pool's replay record, restore = rebuild and replay."""
-    from oc_jax.run.drivers import HostDriver
-
+    "chunk", `save` = agent and learner + the pool's replay record, restore = rebuild and replay."""
     driver = HostDriver(config)
     t0 = time.perf_counter()
     driver.check(None)

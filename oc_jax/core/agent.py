@@ -3,7 +3,8 @@
 An `Agent` is what a trained run leaves behind, and all that acting needs: the networks (static),
 one seed's parameters and its observation normaliser statistics; the option width is the networks'.
 It is a pytree (the parameters and statistics are its leaves), restored from a checkpoint with no
-env built and no program compiled (oc_jax/run/checkpoint.py `restore_agent`).
+env built and no program compiled (oc_jax/run/checkpoint.py `read_agent`, oc_jax/report/agent.py
+`load_agent`).
 
 `make_policy(nets, deterministic)` (brax's `make_inference_fn(nets)(params, deterministic)`) is the
 policy of Algorithm 1 as pure functions of the parameters:

@@ -3,8 +3,9 @@
 `load_agent(run_dir)` reads the agent part of the run's last checkpoint (`checkpoint.read_agent`:
 parameters and observation normaliser statistics, the same for every driver) and its
 `config.yaml`; no env is built and no program compiled. A checkpoint written before the agent part
-existed is read by position from its whole state (`checkpoint.read_leaves`: the device driver's
-`TrainState`, the host driver's learner), its layout taken from the networks' structure.
+existed is read by the legacy reader, `legacy_agent_part`: by position from its whole state
+(`checkpoint.read_leaves`: the device driver's `TrainState`, the host driver's learner), its layout
+taken from the networks' structure.
 `with_env` points the agent at another env or engine with the same observation and action sizes
 (`oc-jax eval --env / --physics`). `EvalError` is the one-line error of everything evaluation
 refuses (no config, no checkpoint, unknown agent seed, other sizes, ...).
@@ -113,7 +114,7 @@ def legacy_agent_part(run_dir: Path, config: Config) -> tuple[dict, dict, dict[s
                                              f"leaves where this version expects them")
         return [leaves[j] for j in range(lo, lo + count)]
 
-    if "iteration" in meta and "env" in meta:  # host: {"env": ..., "learner": {sorted keys}}
+    if checkpoint.driver_of(meta) == "host":  # host: {"env": ..., "learner": {sorted keys}}
         from oc_jax.core.learner import init_opt_state  # start-up: legacy host checkpoints only
 
         n_opt = len(jax.tree.leaves(jax.eval_shape(lambda: init_opt_state(

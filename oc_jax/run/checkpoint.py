@@ -1,16 +1,39 @@
-"""Checkpoints of the whole training state with orbax (atomic: written to a temporary folder, then
-renamed), plus the host loop's position, for bit-identical resume.
+"""Checkpoints with orbax (atomic: written to a temporary folder, then renamed): one schema for every
+driver, for bit-identical resume, and the readers of the checkpoints older versions wrote.
 
-A checkpoint `RUN_DIR/checkpoints/<chunk>/` holds `agent` (what acting needs, the same for every
-driver: each seed's parameters and observation normaliser statistics, `agent_part`), `state` (the
-driver's whole state for resume: the device driver's vmapped `TrainState`, the host driver's
-learner and its pool's replay record) and `meta` (the chunk index, env steps, how many metric rows
-were written, and the static config it belongs to). `read_agent` reads the agent part alone, with
-no restore target, so an agent loads with no env built and no program compiled. Missing, partial or
-incompatible checkpoints raise `CheckpointError` with one line; nothing falls back to a fresh start.
-Reads run inside `oc_jax.quiet.silenced`, so the checkpoint library's own logging of a failed read
-stays off the terminal. `verify` reads the latest checkpoint whole without a restore target (no
-compile needed): the pre-flight check of `--resume`.
+A checkpoint `RUN_DIR/checkpoints/<step>/` (`step`: the loop steps done, `loop.Driver`: chunks on
+the device, updates on the host) holds three items and `meta`, the same for every driver:
+
+* `agent` -- what acting needs (`agent_part`): {"params": the networks' parameters, "norm": the
+  observation normaliser statistics as a nested dict}. Stored as a tree, so it is read back with no
+  restore target (`read_agent`): an agent loads with no env built and no program compiled.
+* `learner` -- the rest of the training state every driver has (`learner_part`): {"opt_state": the
+  per-option optimiser states, "rng": the key, "iteration" and "env_steps": the counters, "obs",
+  "option", "option_steps": each env's normalised observation, running option and how long it has
+  run}.
+* `extras` -- what only its driver has: the device driver's env states {"env_state": [S, N, ...]},
+  the host driver's replay record of its env pool {"pool": `HostVecEnv.snapshot`'s arrays}.
+* `meta` -- {"format": FORMAT, "driver": "device" | "host", "step", "env_steps", "metric_rows",
+  "config" (the static config it belongs to), "items": {item: its number of arrays}} and the
+  driver's own fields (the host's "pool": the snapshot's sizes; a sweep group's "cells" and
+  "train_seconds", its "metric_rows" one count per cell).
+
+Every leaf has a leading seed axis [S, ...] (the host driver's S is 1). `train_items(state, extras)`
+splits a `TrainState` into the items, `train_state(target, items, env_state)` joins them again.
+`learner` and `extras` are stored array by array in the order of their tree (orbax refuses
+zero-size arrays, which MJX data has; those are rebuilt from the restore target). `save` and
+`restore` write and read any items by name (a test's stand-in state too).
+
+Checkpoints written before this schema (no "format" in meta; `is_legacy`) hold one `state` item, the
+driver's whole state array by array (the device driver's vmapped `TrainState`; the host driver's
+{"env", "learner"}), and, once the agent part existed, an `agent` item. They still load and
+evaluate (`read_agent`; `read_leaves` where the agent part is missing) and resume
+(`restore_legacy`).
+
+Missing, partial or incompatible checkpoints raise `CheckpointError` with one line; nothing falls
+back to a fresh start. Reads run inside `oc_jax.quiet.silenced`, so the checkpoint library's own
+logging of a failed read stays off the terminal. `verify` reads the latest checkpoint whole without
+a restore target (no compile needed): the pre-flight check of `--resume`.
 """
 
 from __future__ import annotations
@@ -37,6 +60,10 @@ from oc_jax.run.metrics import METRICS_FILE
 
 CKPT_DIR = "checkpoints"
 WRITE_SETTLE_S = 30.0  # at most, after a failed checkpoint write (`_settle`)
+FORMAT = 2  # meta["format"] of the schema above; older checkpoints have none (`is_legacy`)
+AGENT, LEARNER, EXTRAS = "agent", "learner", "extras"
+TREES = (AGENT,)  # items stored as trees (read with no target); the others array by array
+LEGACY_STATE = "state"  # the one state item of a checkpoint before FORMAT
 
 
 class CheckpointError(ValueError):
@@ -75,24 +102,74 @@ def _host_or_global(x: Any) -> Any:
 
 def agent_part(params: Any, norm: Any) -> dict[str, Any]:
     """The agent part of a checkpoint: {"params": the networks' parameters, "norm": the observation
-    normaliser statistics as a nested dict}, each leaf with a leading seed axis [S, ...]. Saved
-    by every driver beside its own state, read back by `read_agent` with no restore target."""
+    normaliser statistics as a nested dict}, each leaf with a leading seed axis [S, ...]. Read back
+    by `read_agent` with no restore target."""
     return {"params": params, "norm": serialization.to_state_dict(norm)}
 
 
-def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any],
-         agent: dict[str, Any] | None = None) -> None:
-    """Write checkpoint `chunk` (host copies of the arrays; safe to donate `state` afterwards):
-    `state` (the driver's whole state, for resume), `meta`, and `agent` (`agent_part`) when given.
+def learner_part(state: Any) -> dict[str, Any]:
+    """The learner part of a `TrainState` (or of its abstract shapes): optimiser states, key,
+    counters and each env's option state (see the module docstring)."""
+    a = state.actor
+    return {"opt_state": state.opt_state, "rng": state.rng, "iteration": state.iteration,
+            "env_steps": state.env_steps, "obs": a.obs, "option": a.option,
+            "option_steps": a.option_steps}
+
+
+def train_items(state: Any, extras: dict[str, Any]) -> dict[str, Any]:
+    """The items of a checkpoint of `state` (a `TrainState` with leaves [S, ...], or its abstract
+    shapes: the restore targets) and the driver's `extras`."""
+    return {AGENT: agent_part(state.params, state.actor.norm), LEARNER: learner_part(state),
+            EXTRAS: extras}
+
+
+def train_state(target: Any, items: dict[str, Any], env_state: Any) -> Any:
+    """The `TrainState` of restored `items`, in the structure of `target` (the abstract state they
+    were restored into), its envs' state `env_state` (the device driver keeps it in its extras; the
+    host driver rebuilds it by replaying its pool)."""
+    agent, lr = items[AGENT], items[LEARNER]
+    actor = target.actor.replace(env_state=env_state, obs=lr["obs"], option=lr["option"],
+                                 option_steps=lr["option_steps"],
+                                 norm=serialization.from_state_dict(target.actor.norm, agent["norm"]))
+    return target.replace(params=agent["params"], opt_state=lr["opt_state"], actor=actor,
+                          rng=lr["rng"], env_steps=lr["env_steps"], iteration=lr["iteration"])
+
+
+def is_legacy(meta: dict[str, Any]) -> bool:
+    """A checkpoint written before the schema (one `state` item; see the module docstring)."""
+    return "format" not in meta
+
+
+def driver_of(meta: dict[str, Any]) -> str:
+    """Which driver wrote a checkpoint: "device" or "host" (a legacy host checkpoint's meta names
+    its update and its env pool)."""
+    if not is_legacy(meta):
+        return str(meta.get("driver", "device"))
+    return "host" if "iteration" in meta and "env" in meta else "device"
+
+
+def check_driver(meta: dict[str, Any], driver: str, run_dir: Path) -> None:
+    """A checkpoint was written by `driver` ("device" or "host"): else CheckpointError."""
+    if driver_of(meta) != driver:
+        raise CheckpointError(f"checkpoint in '{run_dir}' is not a {driver}-env checkpoint")
+
+
+def _stored(name: str, tree: Any) -> Any:
+    """Item `name` as orbax stores it: a tree (`TREES`) or its non-empty arrays (`_leaves`)."""
+    return tree if name in TREES else _leaves(tree)
+
+
+def save(run_dir: Path, step: int, items: dict[str, Any], meta: dict[str, Any]) -> None:
+    """Write checkpoint `step` (host copies of the arrays; safe to donate the state afterwards):
+    each of `items` ({name: tree}: `train_items` for a driver) and `meta` (with "format" and each
+    item's number of arrays added).
 
     With several processes every process must call it (orbax coordinates the write)."""
     import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
-    host = jax.tree.map(_host_or_global, state)
-    items = {}
-    if agent is not None:
-        items["agent"] = ocp.args.StandardSave(jax.tree.map(_host_or_global, agent))
-    meta = {**meta, "num_leaves": len(jax.tree.leaves(host))}
+    host = {k: jax.tree.map(_host_or_global, v) for k, v in items.items()}
+    meta = {**meta, "format": FORMAT, "items": {k: len(jax.tree.leaves(v)) for k, v in host.items()}}
+    args = {k: ocp.args.StandardSave(_stored(k, v)) for k, v in host.items()}
     failure = None
     # the library's output of a failed write stays off the terminal: what it prints and what it
     # logs (absl's handler may hold a stream of its own, which `silenced` does not see)
@@ -105,11 +182,10 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any],
             if record:  # all in checkpoints/ is ours until the write is recorded file by file
                 folders.record_open_folder(Path(run_dir) / CKPT_DIR)
             with _manager(run_dir, create=True) as mngr:
-                mngr.save(chunk, args=ocp.args.Composite(state=ocp.args.StandardSave(_leaves(host)),
-                                                         meta=ocp.args.JsonSave(meta), **items))
+                mngr.save(step, args=ocp.args.Composite(meta=ocp.args.JsonSave(meta), **args))
                 mngr.wait_until_finished()
             if record:
-                folders.record_tree(Path(run_dir) / CKPT_DIR / str(chunk))
+                folders.record_tree(Path(run_dir) / CKPT_DIR / str(step))
                 folders.record_open_folder(Path(run_dir) / CKPT_DIR, closed=True)
         except Exception as e:  # noqa: BLE001 - turned into one OSError line below
             failure = e
@@ -117,7 +193,7 @@ def save(run_dir: Path, chunk: int, state: Any, meta: dict[str, Any],
         finally:
             absl.setLevel(level)
     if failure is not None:
-        raise _write_error(failure, Path(run_dir) / CKPT_DIR, chunk) from None
+        raise _write_error(failure, Path(run_dir) / CKPT_DIR, step) from None
 
 
 def _settle() -> None:
@@ -173,6 +249,15 @@ def latest_or_raise(run_dir: Path) -> int:
     return step
 
 
+def _counts(meta: dict[str, Any]) -> dict[str, int | None]:
+    """{item: its number of arrays} of a checkpoint's meta (a legacy one: its one state item, of a
+    count its meta may not name)."""
+    if is_legacy(meta):
+        n = meta.get("num_leaves")
+        return {LEGACY_STATE: None if n is None else int(n)}
+    return {k: int(v) for k, v in meta.get("items", {}).items()}
+
+
 def verify(run_dir: Path) -> dict[str, Any]:
     """Read the latest checkpoint of `run_dir` whole (arrays as numpy, no restore target) -> its meta.
 
@@ -180,16 +265,23 @@ def verify(run_dir: Path) -> dict[str, Any]:
     number of arrays disagrees with its meta. Costs one read of the checkpoint, no compile."""
     import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
+    meta = read_meta(run_dir)
     step = latest_or_raise(run_dir)
     try:
+        if not isinstance(meta, dict):
+            raise ValueError("no meta item")
+        counts = _counts(meta)
+        if not counts:
+            raise ValueError("its meta names no items")
         with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
-            out = mngr.restore(step, args=ocp.args.Composite(state=ocp.args.StandardRestore(),
-                                                             meta=ocp.args.JsonRestore()))
-        meta, state = out["meta"], out["state"]
-        if not isinstance(meta, dict) or not isinstance(state, dict):
-            raise ValueError("no state/meta items")
-        if len(state) > int(meta.get("num_leaves", len(state))):
-            raise ValueError(f"{len(state)} arrays but meta names {meta.get('num_leaves')}")
+            out = mngr.restore(step, args=ocp.args.Composite(
+                **{k: ocp.args.StandardRestore() for k in counts}))
+        for k, want in counts.items():
+            if not isinstance(out[k], dict):
+                raise ValueError(f"no '{k}' item")
+            got = len(jax.tree.leaves(out[k]))
+            if want is not None and (got > want or (k in TREES and got != want)):
+                raise ValueError(f"{got} arrays in '{k}' but meta names {want}")
     except Exception as e:  # noqa: BLE001 - orbax raises many types for partial/corrupt trees
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be read (partial or corrupt): "
                               f"{_first_line(e)}") from None
@@ -209,32 +301,62 @@ def read_meta(run_dir: Path) -> dict[str, Any]:
                               f"{_first_line(e)}") from None
 
 
-def restore(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
-    """Restore the latest checkpoint into the structure/dtypes of `abstract_state`.
+def _target(x: Any) -> jax.ShapeDtypeStruct:
+    return jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=getattr(x, "sharding", None))
 
-    Leaves given as `jax.ShapeDtypeStruct(..., sharding=s)` are restored as jax.Arrays placed on `s`
-    (a checkpoint does not depend on the device layout that wrote it); others come back as numpy."""
+
+def _restore_items(run_dir: Path, targets: dict[str, Any],
+                   legacy: bool) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The latest checkpoint's items named in `targets`, each into its target's structure and
+    dtypes, and its meta. A legacy checkpoint only through `restore_legacy`, a new one only not."""
     import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
-    leaves, treedef = jax.tree.flatten(abstract_state)
-    target = {k: jax.ShapeDtypeStruct(v.shape, v.dtype, sharding=getattr(v, "sharding", None))
-              for k, v in _leaves(abstract_state).items()}
+    meta = read_meta(run_dir)
     try:
+        if is_legacy(meta) != legacy:
+            raise ValueError("written by an older version: it is read by `restore_legacy`" if not legacy
+                             else "written in the current format: it is read by `restore`")
+        counts = _counts(meta)
+        args = {k: ocp.args.StandardRestore(jax.tree.map(_target, v) if k in TREES else
+                                            {i: _target(x) for i, x in _leaves(v).items()})
+                for k, v in targets.items()}
         with silenced(drop_all=True), _manager(run_dir, create=False) as mngr:
-            out = mngr.restore(step, args=ocp.args.Composite(
-                state=ocp.args.StandardRestore(target), meta=ocp.args.JsonRestore()))
-        if out["meta"].get("num_leaves") != len(leaves):
-            raise ValueError("the training state has a different structure")
-        restored = [out["state"][str(i)] if str(i) in target else np.zeros(x.shape, x.dtype)
-                    for i, x in enumerate(leaves)]
-        for i, (r, x) in enumerate(zip(restored, leaves)):
-            if r.shape != x.shape or r.dtype != x.dtype:
-                raise ValueError(f"leaf {i} is {r.dtype}{list(r.shape)}, expected {x.dtype}{list(x.shape)}")
+            out = mngr.restore(step, args=ocp.args.Composite(**args))
+        restored = {}
+        for k, tree in targets.items():
+            leaves, treedef = jax.tree.flatten(tree)
+            if counts.get(k) != len(leaves):
+                raise ValueError(f"its '{k}' has a different structure")
+            got = jax.tree.leaves(out[k]) if k in TREES else [
+                out[k][str(i)] if str(i) in out[k] else np.zeros(x.shape, x.dtype)
+                for i, x in enumerate(leaves)]
+            for i, (r, x) in enumerate(zip(got, leaves)):
+                if r.shape != x.shape or r.dtype != x.dtype:
+                    raise ValueError(f"'{k}' leaf {i} is {r.dtype}{list(r.shape)}, expected "
+                                     f"{x.dtype}{list(x.shape)}")
+            restored[k] = jax.tree.unflatten(treedef, got)
     except Exception as e:  # orbax raises many types for partial/corrupt/mismatched trees
         raise CheckpointError(f"checkpoint {step} in '{run_dir}' cannot be restored "
                               f"(partial, corrupt or from a different config): {_first_line(e)}") from None
-    return jax.tree.unflatten(treedef, restored), out["meta"]
+    return restored, meta
+
+
+def restore(run_dir: Path, targets: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Restore the items named in `targets` ({name: abstract tree}: `train_items` of the abstract
+    state for a driver) of the latest checkpoint into their structures and dtypes -> (items, meta).
+
+    Leaves given as `jax.ShapeDtypeStruct(..., sharding=s)` are restored as jax.Arrays placed on `s`
+    (a checkpoint does not depend on the device layout that wrote it); others come back as numpy."""
+    return _restore_items(run_dir, targets, legacy=False)
+
+
+def restore_legacy(run_dir: Path, abstract_state: Any) -> tuple[Any, dict[str, Any]]:
+    """The legacy reader: the one state item of a checkpoint written before the schema (`is_legacy`)
+    restored into the structure of `abstract_state` (the driver's whole state as it was then) ->
+    (state, meta); leaves placed as `restore` places them."""
+    items, meta = _restore_items(run_dir, {LEGACY_STATE: abstract_state}, legacy=True)
+    return items[LEGACY_STATE], meta
 
 
 def read_agent(run_dir: Path) -> tuple[dict[str, Any] | None, dict[str, Any]]:
@@ -257,8 +379,9 @@ def read_agent(run_dir: Path) -> tuple[dict[str, Any] | None, dict[str, Any]]:
 
 
 def read_leaves(run_dir: Path) -> tuple[dict[int, np.ndarray], dict[str, Any]]:
-    """The latest checkpoint's state as {leaf index: numpy array} (zero-size leaves absent) and its
-    meta, without a restore target: what a checkpoint without an agent part is read from."""
+    """The legacy reader of an agent: a legacy checkpoint's state as {leaf index: numpy array}
+    (zero-size leaves absent) and its meta, without a restore target: what a checkpoint without an
+    agent part is read from."""
     import orbax.checkpoint as ocp  # start-up: orbax loads at the first checkpoint
 
     step = latest_or_raise(run_dir)
@@ -297,7 +420,7 @@ def check_metrics(run_dir: Path, meta: dict[str, Any], seeds: list[int]) -> None
     missing (a resume would otherwise leave a silent gap in the curve)."""
     want = int(meta.get("metric_rows", 0))
     path = Path(run_dir) / METRICS_FILE
-    where = f"checkpoint {meta.get('chunk', meta.get('iteration', meta.get('step', '?')))} in '{run_dir}'"
+    where = f"checkpoint {meta.get('step', meta.get('chunk', meta.get('iteration', '?')))} in '{run_dir}'"
     try:
         lines = path.read_text().splitlines()[:want] if want else []
     except FileNotFoundError:

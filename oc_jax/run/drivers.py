@@ -11,7 +11,10 @@
   `checkpoint_every * chunk_iterations` updates.
 
 Both implement `loop.Driver`: `check` (cheap, before any folder exists), `start` / `restore`
-(compile; run by the loop in a worker thread), `chunk`, `save`, `summary`, `close`.
+(compile; run by the loop in a worker thread), `chunk`, `save`, `summary`, `close`. Both write the
+one checkpoint schema of oc_jax/run/checkpoint.py (agent, learner, driver extras): the device
+driver's extras are its env states (`save_device` / `restore_device`), the host driver's its pool's
+replay record (oc_jax/run/host_train.py).
 """
 
 from __future__ import annotations
@@ -98,6 +101,25 @@ def _in_thread(fn: Any) -> Any:
     return join
 
 
+def save_device(out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
+    """Checkpoint `step` of the device driver's vmapped `TrainState` [B, ...]: the common items
+    (`checkpoint.train_items`), its env states the driver's extras."""
+    checkpoint.save(out, step, checkpoint.train_items(state, {"env_state": state.actor.env_state}),
+                    {"driver": "device", "step": step, **meta})
+
+
+def restore_device(out: Path, target: Any) -> tuple[Any, dict[str, Any]]:
+    """The device driver's `TrainState` of the latest checkpoint of `out`, restored into `target`
+    (its abstract state; leaves with shardings are placed on them) -> (state, meta with "step").
+    A checkpoint written before the schema is read by the legacy reader (its whole `TrainState`)."""
+    if checkpoint.is_legacy(checkpoint.read_meta(out)):
+        state, meta = checkpoint.restore_legacy(out, target)
+        return state, {**meta, "step": meta["chunk"]}
+    extras = {"env_state": target.actor.env_state}
+    items, meta = checkpoint.restore(out, checkpoint.train_items(target, extras))
+    return checkpoint.train_state(target, items, items[checkpoint.EXTRAS]["env_state"]), meta
+
+
 class DeviceDriver:
     """Seeds (or a sweep group's cells) vmapped in one compiled program on the device mesh.
 
@@ -143,8 +165,8 @@ class DeviceDriver:
 
     def restore(self, out: Path) -> tuple[Any, dict[str, Any]]:
         program = self.compile()
-        state, meta = checkpoint.restore(out, program.abstract_state)  # onto the mesh shardings
-        return program.sharded.place(state), {**meta, "step": meta["chunk"]}
+        state, meta = restore_device(out, program.abstract_state)  # onto the mesh shardings
+        return program.sharded.place(state), meta
 
     def chunk(self, state: Any) -> tuple[Any, dict[str, np.ndarray], dict[str, np.ndarray]]:
         state, metrics = self.program.chunk(state, self._hp)
@@ -153,9 +175,7 @@ class DeviceDriver:
             state.params)))
 
     def save(self, out: Path, step: int, state: Any, meta: dict[str, Any]) -> None:
-        checkpoint.save(out, step, state, {"chunk": step, "env_steps": step * self.steps_per_chunk,
-                                           **meta},
-                        checkpoint.agent_part(state.params, state.actor.norm))
+        save_device(out, step, state, {"env_steps": step * self.steps_per_chunk, **meta})
 
     def summary(self, start: int, resumed: bool) -> dict[str, Any]:
         return {"devices": int(self.mesh.devices.size), "mesh": sharding.mesh_shape(self.mesh),

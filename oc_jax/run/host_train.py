@@ -9,8 +9,9 @@ only what must be:
   cannot be vmapped; `check_host_config`), cached per static config and pool sizes so runs of one
   static config in a process (tests, resumed runs) trace and compile once; the cached `HostEnv` is
   re-attached to each run's pool;
-* `save` / `restore` -- the learner state and the pool's replay record (`HostVecEnv.snapshot`);
-  a restore rebuilds the envs by re-seeding and replaying their recorded actions.
+* `save` / `restore` -- the checkpoint every driver writes (oc_jax/run/checkpoint.py: agent,
+  learner, one seed), the pool's replay record (`HostVecEnv.snapshot`) its extras; a restore
+  rebuilds the envs by re-seeding and replaying their recorded actions.
 
 Keys are the device path's (`make_train`): init splits k_params, k_env, k_opt, rng (k_env seeds
 the pool's reset); each update splits rng, k_roll, k_upd; step t uses split(k_roll, T)[t].
@@ -26,7 +27,6 @@ from typing import Any, NamedTuple
 import jax
 import numpy as np
 
-from oc_jax.core.agent import ActorState
 from oc_jax.core.config import FIELD_KINDS, Config, ConfigError
 from oc_jax.core.train import Trainer, TrainState, make_train
 from oc_jax.envs.host_env import HostEnv
@@ -86,46 +86,67 @@ def host_program(config: Config, pool: HostVecEnv) -> HostProgram:
     return prog
 
 
-def _learner(state: TrainState) -> dict[str, Any]:
+def _one_seed(tree: Any) -> Any:
+    """A leading seed axis of 1 on every leaf (arrays or abstract shapes): the checkpoint's [S, ...]."""
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct((1, *x.shape), x.dtype)
+                        if isinstance(x, jax.ShapeDtypeStruct) else np.asarray(x)[None], tree)
+
+
+def save(prog: HostProgram, run_dir: Path, state: TrainState, meta: dict[str, Any]) -> None:
+    """Checkpoint update `state.iteration`: the common items (`checkpoint.train_items`, one seed),
+    the pool's replay record (`HostVecEnv.snapshot`) the driver's extras, its sizes in meta."""
+    pool_arrays, pool_meta = prog.env.pool.snapshot()
+    it = int(state.iteration)
+    items = checkpoint.train_items(_one_seed(state), {"pool": _one_seed(pool_arrays)})
+    checkpoint.save(run_dir, it, items, {**meta, "driver": "host", "step": it,
+                                         "env_steps": int(state.env_steps), "pool": pool_meta})
+
+
+def _legacy_learner(state: TrainState) -> dict[str, Any]:
+    """The learner record of a host checkpoint written before the schema (no seed axis)."""
     a = state.actor
     return {"params": state.params, "opt_state": state.opt_state, "rng": state.rng,
             "norm": a.norm, "obs": a.obs, "option": a.option, "option_steps": a.option_steps}
 
 
-def save(prog: HostProgram, run_dir: Path, state: TrainState, meta: dict[str, Any]) -> None:
-    """Checkpoint update `state.iteration`: learner state, normalisers, keys, current options and
-    counters, and the pool's replay record (`HostVecEnv.snapshot`)."""
-    env_arrays, env_meta = prog.env.pool.snapshot()
-    it = int(state.iteration)
-    one_seed = jax.tree.map(lambda x: np.asarray(x)[None], (state.params, state.actor.norm))
-    checkpoint.save(run_dir, it, {"learner": _learner(state), "env": env_arrays}, {
-        **meta, "iteration": it, "env_steps": int(state.env_steps), "env": env_meta},
-        checkpoint.agent_part(*one_seed))
-
-
-def read(prog: HostProgram, run_dir: Path, config: Config) -> tuple[dict[str, Any], dict, dict]:
-    """The latest host checkpoint of `run_dir` -> (learner, env arrays, meta), nothing rebuilt."""
+def read(prog: HostProgram, run_dir: Path, config: Config) -> tuple[Any, dict, dict]:
+    """The latest host checkpoint of `run_dir` -> (state without its env state (None: the pool's
+    replay rebuilds it), the pool's replay record, meta with "step", "env_steps" and the record's
+    sizes "pool"); nothing rebuilt. A checkpoint written before the schema is read by the legacy
+    reader."""
     meta = checkpoint.read_meta(run_dir)
-    if "env" not in meta or "iteration" not in meta:
-        raise checkpoint.CheckpointError(f"checkpoint in '{run_dir}' is not a host-env checkpoint")
+    checkpoint.check_driver(meta, "host", run_dir)
     abstract = jax.eval_shape(prog.trainer.init, jax.random.PRNGKey(0), config.hparams())
-    env_abs = {k: jax.ShapeDtypeStruct(shape, dtype)
-               for k, (shape, dtype) in prog.env.pool.snapshot_shapes(meta["env"]).items()}
-    tree, meta = checkpoint.restore(run_dir, {"learner": _learner(abstract), "env": env_abs})
-    return tree["learner"], tree["env"], meta
+    legacy = checkpoint.is_legacy(meta)
+    pool_meta = meta["env"] if legacy else meta["pool"]
+    pool_abs = {k: jax.ShapeDtypeStruct(shape, dtype)
+                for k, (shape, dtype) in prog.env.pool.snapshot_shapes(pool_meta).items()}
+    if legacy:
+        tree, meta = checkpoint.restore_legacy(run_dir, {"learner": _legacy_learner(abstract),
+                                                         "env": pool_abs})
+        lr = tree["learner"]
+        state = abstract.replace(
+            params=lr["params"], opt_state=lr["opt_state"], rng=lr["rng"],
+            actor=abstract.actor.replace(env_state=None, obs=lr["obs"], option=lr["option"],
+                                         option_steps=lr["option_steps"], norm=lr["norm"]),
+            env_steps=np.int32(meta["env_steps"]), iteration=np.int32(meta["iteration"]))
+        return state, tree["env"], {**meta, "step": meta["iteration"], "pool": pool_meta}
+    target = _one_seed(abstract)
+    items, meta = checkpoint.restore(run_dir, checkpoint.train_items(target,
+                                                                     {"pool": _one_seed(pool_abs)}))
+    state = checkpoint.train_state(target, items, None)  # the pool's replay rebuilds it
+    state, pool_arrays = jax.tree.map(lambda x: np.asarray(x)[0],
+                                      (state, items[checkpoint.EXTRAS]["pool"]))
+    return state, pool_arrays, meta
 
 
 def restore(prog: HostProgram, run_dir: Path, config: Config) -> tuple[TrainState, dict[str, Any]]:
     """The latest checkpoint of `run_dir` -> (state, meta); the pool is rebuilt by re-seeding and
     replaying its recorded actions (HostEnvError if that does not reproduce it)."""
-    lr, env_arrays, meta = read(prog, run_dir, config)
-    raw_obs = prog.env.pool.restore(env_arrays, meta["env"])
-    lr = jax.device_put(lr)
-    actor = ActorState(prog.env.initial_state(jax.numpy.asarray(raw_obs)), lr["obs"], lr["option"],
-                       lr["option_steps"], lr["norm"])
-    state = TrainState(params=lr["params"], opt_state=lr["opt_state"], actor=actor, rng=lr["rng"],
-                       env_steps=np.int32(meta["env_steps"]), iteration=np.int32(meta["iteration"]))
-    return jax.device_put(state), meta
+    state, pool_arrays, meta = read(prog, run_dir, config)
+    raw_obs = prog.env.pool.restore(pool_arrays, meta["pool"])
+    env_state = prog.env.initial_state(jax.numpy.asarray(raw_obs))
+    return jax.device_put(state.replace(actor=state.actor.replace(env_state=env_state))), meta
 
 
 def env_versions(name: str) -> dict[str, str]:

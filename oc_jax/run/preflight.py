@@ -209,8 +209,7 @@ def check_resume(run_dir: str | Path, config: Config) -> dict[str, Any]:
     meta = checkpoint.verify(Path(run_dir))
     checkpoint.check_config(meta, config, Path(run_dir))
     checkpoint.check_metrics(Path(run_dir), meta, list(range(config.seed, config.seed + config.num_seeds)))
-    if is_host_env(config.env) and ("env" not in meta or "iteration" not in meta):
-        raise checkpoint.CheckpointError(f"checkpoint in '{run_dir}' is not a host-env checkpoint")
+    checkpoint.check_driver(meta, "host" if is_host_env(config.env) else "device", Path(run_dir))
     return meta
 
 
