@@ -19,8 +19,9 @@ from oc_jax.core.config import load
 from oc_jax.report.agent import load_agent
 from oc_jax.report.evaluate import run_eval
 
-# Run folders written by `oc-jax train` at commit 2fb91cc (before checkpoints had an agent part),
-# with what that commit's `oc-jax eval` wrote of them:
+# Run folders written by `oc-jax train` at commit 2fb91cc (before checkpoints had an agent part) and
+# at 28901ac (the agent part beside the driver's whole state, before the one schema), with what that
+# commit's `oc-jax eval` wrote of them (the same commands at both):
 #   native_run: --set env=InvertedPendulum-v5 num_envs=2 horizon=64 num_minibatches=2 total_steps=128
 #               episode_length=30 hidden_sizes=[8] normalize_obs=true --seeds 2
 #               eval --agent 1 --episodes 3 --seed 4 [--deterministic]
@@ -42,17 +43,21 @@ def _same(got, want):
             and np.allclose(np.asarray(g, float), np.asarray(w, float), rtol=1e-4, atol=1e-6))
 
 
-def _copy(name, tmp_path):
+RELEASES = ["2fb91cc", "28901ac"]
+
+
+def _copy(name, tmp_path, commit="2fb91cc"):
     run = tmp_path / name
-    shutil.copytree(DATA / f"main_2fb91cc_{name}", run)
+    shutil.copytree(DATA / f"main_{commit}_{name}", run)
     return run
 
 
+@pytest.mark.parametrize("commit", RELEASES)
 @pytest.mark.parametrize("deterministic", [False, True])
-def test_a_run_written_before_the_agent_part_evaluates_as_it_did(tmp_path, deterministic):
+def test_a_run_written_by_an_earlier_release_evaluates_as_it_did(tmp_path, deterministic, commit):
     """The device driver's checkpoint (2 seeds, the C engine): seed 1's agent, the same returns, the
     same options and betas step by step (stochastic: the trace of that commit)."""
-    run = _copy("native_run", tmp_path)
+    run = _copy("native_run", tmp_path, commit)
     mode = "deterministic" if deterministic else "stochastic"
     want = json.loads((run / f"eval_{mode}.json").read_text())
     got = run_eval(run, episodes=3, deterministic=deterministic, seed=4, agent_seed=1,
@@ -67,8 +72,9 @@ def test_a_run_written_before_the_agent_part_evaluates_as_it_did(tmp_path, deter
         assert new_rows == old_rows  # episode, step, option, beta, terminated, reward, done
 
 
-def test_a_host_run_written_before_the_agent_part_evaluates_as_it_did(tmp_path):
-    run = _copy("host_run", tmp_path)
+@pytest.mark.parametrize("commit", RELEASES)
+def test_a_host_run_written_by_an_earlier_release_evaluates_as_it_did(tmp_path, commit):
+    run = _copy("host_run", tmp_path, commit)
     want = json.loads((run / "eval_stochastic.json").read_text())
     got = run_eval(run, episodes=2, seed=5, out=tmp_path / "ev")
     assert _same(got["returns"], want["returns"]) and _same(got["option_stats"], want["option_stats"])

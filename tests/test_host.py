@@ -310,9 +310,12 @@ def test_host_resume_is_bit_identical(tmp_path):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
-def test_a_host_checkpoint_written_before_the_schema_restores_through_the_legacy_reader(tmp_path):
-    """tests/data/main_2fb91cc_host_run (one `state` item: {"env", "learner"}, meta "iteration"
-    and "env"): restored with its pool replayed, the learner's parameters the agent's."""
+@pytest.mark.parametrize("commit", ["2fb91cc", "28901ac"])
+def test_a_host_checkpoint_written_before_the_schema_restores_through_the_legacy_reader(tmp_path,
+                                                                                       commit):
+    """tests/data/main_<commit>_host_run (one `state` item: {"env", "learner"}, meta "iteration"
+    and "env"; 28901ac's with the agent part beside it): restored with its pool replayed, the
+    learner's parameters the agent's."""
     import shutil
     from pathlib import Path
 
@@ -321,7 +324,7 @@ def test_a_host_checkpoint_written_before_the_schema_restores_through_the_legacy
     from oc_jax.run import checkpoint
 
     run = tmp_path / "host_run"
-    shutil.copytree(Path(__file__).parent / "data" / "main_2fb91cc_host_run", run)
+    shutil.copytree(Path(__file__).parent / "data" / f"main_{commit}_host_run", run)
     config = load(run / "config.yaml")
     assert checkpoint.is_legacy(checkpoint.read_meta(run))
     pool = host_train.make_pool(config)
