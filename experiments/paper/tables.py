@@ -1194,29 +1194,36 @@ def poi(x: list[float], y: list[float]) -> str:
     )
 
 
+OVP_HEADER = [
+    "| task | agent | seeds | final IQM [95 % CI] | IQM / PPO | P(> PPO) [95 % CI] | usage per option "
+    "| mean duration | distinct seeds |",
+    "|---|---|---|---|---|---|---|---|---|",
+]
+
+
 def _ovp_rows(folder: Path, tasks: list[tuple[str, str]], agents: list[str]) -> list[str]:
-    lines = [
-        "| task | agent | seeds | final IQM [95 % CI] | IQM / PPO | P(> PPO) [95 % CI] | usage per option "
-        "| mean duration | distinct seeds |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
-    for task, name in tasks:
-        ag = _agents(folder, task)
-        ppo = agent_finals(ag["PPO"])
-        for agent in agents:
-            if agent not in ag:
-                continue
-            a, fin = ag[agent], agent_finals(ag[agent])
-            o = a.get("options") or {}
-            if agent == "PPO":
-                rest = "– | – | – | – | –"
-            else:
-                ratio = point(fin, "iqm") / point(ppo, "iqm")
-                use = " / ".join(f"{u:.2f}" for u in o["usage"]) if o else "–"
-                dur = f"{o['duration']:.0f}" if o else "–"
-                dist = f"{o['distinct_seeds']}/{o['seeds']}" if o else "–"
-                rest = f"{ratio:.2f} | {poi(fin, ppo)} | {use} | {dur} | {dist}"
-            lines.append(f"| {name} | {agent} | {len(fin)} | {ci(fin, 'iqm', 0)} | {rest} |")
+    """The comparison's rows of each task of `folder`'s options_vs_ppo.json."""
+    return OVP_HEADER + [ln for task, name in tasks for ln in _ovp_task(name, _agents(folder, task), agents)]
+
+
+def _ovp_task(name: str, ag: dict[str, dict[str, Any]], agents: list[str]) -> list[str]:
+    """One task's rows: each of `agents` in `ag` (options_vs_ppo's per-agent results)."""
+    lines = []
+    ppo = agent_finals(ag["PPO"])
+    for agent in agents:
+        if agent not in ag:
+            continue
+        a, fin = ag[agent], agent_finals(ag[agent])
+        o = a.get("options") or {}
+        if agent == "PPO":
+            rest = "– | – | – | – | –"
+        else:
+            ratio = point(fin, "iqm") / point(ppo, "iqm")
+            use = " / ".join(f"{u:.2f}" for u in o["usage"]) if o else "–"
+            dur = f"{o['duration']:.0f}" if o else "–"
+            dist = f"{o['distinct_seeds']}/{o['seeds']}" if o else "–"
+            rest = f"{ratio:.2f} | {poi(fin, ppo)} | {use} | {dur} | {dist}"
+        lines.append(f"| {name} | {agent} | {len(fin)} | {ci(fin, 'iqm', 0)} | {rest} |")
     return lines
 
 
@@ -3185,7 +3192,24 @@ def readme_v5() -> str:
             f"(Figure 1 `--small`) | {' / '.join(ci(f) for f in fins)} | {hw} | "
             "`python -m experiments.paper.figures figure1 --small` |"
         )
-    for task, name in (("hopper", "Hopper-v5"), ("walker2d", "Walker2d-v5")):
+    for name in COMPARE_TASKS:  # the full-size comparison where it has run, else the 8 x 300k row
+        full = compare_results(name)
+        if full is not None:
+            oc = list(COMPARE_AGENTS)[1]
+            a, p = agent_finals(full[oc]), agent_finals(full["PPO"])
+            hwc = recorded([sweep_hardware(COMPARE / name / sub) for sub in COMPARE_AGENTS.values()])
+            hwc += f"; CPU time {compare_cpu_time(name, 'OC')} (OC), {compare_cpu_time(name, 'PPO')} (PPO)"
+            t = name.split("-")[0].lower()
+            lines.append(
+                f"| {sweep_task(COMPARE / name / 'oc')} | 2 options (`oc_mujoco`) vs our PPO, {len(a)} × "
+                f"{_steps(int(cells_of(COMPARE / name / 'oc')[0][0]['env_steps_per_seed']))}, final IQM | "
+                f"{ci(a, 'iqm', 0)} vs {ci(p, 'iqm', 0)} | {hwc} | "
+                f"`oc-jax sweep compare_oc_{t}` / `compare_ppo_{t}` (docs/options.md) |"
+            )
+            continue
+        if name not in ("Hopper-v5", "Walker2d-v5"):
+            continue
+        task = name.split("-")[0].lower()
         ag = _agents(OVP_CPU, task)
         rem, ppo = agent_finals(ag["OC 2 + remedy"]), agent_finals(ag["PPO"])
         prog = [json.loads(ln) for ln in (OVP_CPU / "programs.jsonl").read_text().splitlines() if ln.strip()]
@@ -3318,6 +3342,95 @@ def collapse_search_result() -> str:
 
 
 TABLES["collapse_search_cpu_time"] = lambda: figures_v5_cpu_time(CSEARCH / "cpu_time.jsonl")
+
+
+# ------------------------------------------- options.md, README: the full-size comparison on the CPU
+
+COMPARE = RES / "compare_v5_full"  # <Task>/ppo and <Task>/oc: the sweeps of configs/sweeps/compare_*
+COMPARE_TASKS = ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5")
+COMPARE_AGENTS = {"PPO": "ppo", "OC 2 (oc_mujoco)": "oc"}  # table label: sweep folder
+
+
+@cache
+def compare_results(task: str) -> dict[str, dict[str, Any]] | None:
+    """One task's comparison (options_vs_ppo's per-agent results: finals, P(> PPO), option
+    statistics) recomputed from the committed cells of its two sweeps; None while either is not
+    committed whole (every cell finished)."""
+    from experiments.studies import collapse_search as cs
+    from experiments.studies import options_vs_ppo as ovp
+
+    d = COMPARE / task
+    rows = {}
+    for label, sub in COMPARE_AGENTS.items():
+        cells = sorted((d / sub / "cells").glob("*"))
+        if not (d / sub / "cells.csv").is_file() or not cells or not all(
+                (c / "summary.json").is_file() for c in cells):
+            return None
+        rows[label] = cs.folder_rows(d / sub)
+    total = max(int(r["env_steps"]) for v in rows.values() for r in v)
+    out = {"PPO": ovp.agent_result(rows["PPO"], total, None)}
+    for label in list(COMPARE_AGENTS)[1:]:
+        out[label] = ovp.agent_result(rows[label], total, np.array(out["PPO"]["final"]))
+    return out
+
+
+def compare_cpu_time(task: str, agent: str) -> str:
+    """One job's CPU time from the comparison's cpu_time.jsonl rows whose panel starts with
+    `task agent` ('≥ ...' where a part of the job has no report, a panel that says it was lost)."""
+    path = COMPARE / "cpu_time.jsonl"
+    rows = [r for r in jsonl(path) if r["panel"].startswith(f"{task} {agent}")] if path.is_file() else []
+    if not rows:
+        return NOT_RECORDED
+    cpu = sum(r["user_s"] + r["sys_s"] for r in rows) / 60
+    return f"{'≥ ' if any('lost' in r['panel'] for r in rows) else ''}{cpu:.1f} CPU-min"
+
+
+@table
+def compare_v5_full() -> str:
+    """The full-size comparison: per task, PPO and the option agent from their committed cells, the
+    hardware the cells recorded; a task whose sweeps are not committed yet says so."""
+    lines = [OVP_HEADER[0] + " hardware (recorded) |", OVP_HEADER[1] + "---|"]
+    for name in COMPARE_TASKS:
+        res = compare_results(name)
+        if res is None:
+            lines.append(f"| {name} | not run to the end yet | – | – | – | – | – | – | – | – |")
+            continue
+        hw = recorded([sweep_hardware(COMPARE / name / sub) for sub in COMPARE_AGENTS.values()])
+        lines += [f"{ln} {hw} |" for ln in _ovp_task(name, res, list(COMPARE_AGENTS))]
+    return "\n".join(lines)
+
+
+@table
+def compare_v5_full_summary() -> str:
+    """The comparison against its targets: tasks where the option agent's IQM is at least PPO's, where
+    its CI is not below PPO's (its upper end, as the table prints it, at least PPO's lower end), and
+    where its options are distinct in at least 12 of 16 seeds."""
+    done = [(name, compare_results(name)) for name in COMPARE_TASKS]
+    done = [(n, r) for n, r in done if r is not None]
+    if not done:
+        return "No task's two sweeps are committed yet."
+    oc = list(COMPARE_AGENTS)[1]
+    ge, not_below, distinct = [], [], []
+    for name, r in done:
+        a, p = agent_finals(r[oc]), agent_finals(r["PPO"])
+        if point(a, "iqm") >= point(p, "iqm"):
+            ge.append(name)
+        if np.median(_draws(tuple(a), "iqm")[:, 1]) >= np.median(_draws(tuple(p), "iqm")[:, 0]):
+            not_below.append(name)
+        o = r[oc].get("options") or {}
+        if o and o["distinct_seeds"] >= 12 * o["seeds"] / 16:
+            distinct.append(name)
+    n = len(done)
+    names = lambda xs: ", ".join(xs) or "none"  # noqa: E731
+    return (f"Of the {n} task(s) run to the end ({names([d for d, _ in done])}): the option agent's "
+            f"final IQM is at least PPO's on {len(ge)} ({names(ge)}); its CI is not below PPO's on "
+            f"{len(not_below)} ({names(not_below)}); its options are distinct in at least 12 of 16 "
+            f"seeds on {len(distinct)} ({names(distinct)}).")
+
+
+TABLES["compare_v5_full_cpu_time"] = lambda: (figures_v5_cpu_time(COMPARE / "cpu_time.jsonl")
+                                              if (COMPARE / "cpu_time.jsonl").is_file()
+                                              else "No job of the comparison has finished yet.")
 
 
 # --------------------------------------------------------------------------------------------- CLI
