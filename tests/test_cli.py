@@ -240,6 +240,19 @@ def test_mjx_import_prints_no_warp_lines():
     assert "warp" not in r.stdout + r.stderr
 
 
+def test_the_first_import_of_any_module_prints_nothing():
+    """The Python API: whichever module of the package a program imports first (here the one that
+    first pulls in mujoco, through brax's running statistics, and evaluation's loader), and MJX
+    after it, print nothing: the package's own import installs the filter (oc_jax/__init__.py)."""
+    code = ("import importlib, sys; importlib.import_module(sys.argv[1]); import mujoco.mjx; "
+            "print('done', file=sys.stderr)")
+    for first in ("oc_jax.core.normalize", "oc_jax.report.evaluate"):
+        r = subprocess.run([sys.executable, "-c", code, first], capture_output=True, text=True,
+                           timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        assert r.returncode == 0, r.stderr
+        assert (r.stdout, r.stderr) == ("", "done\n"), (first, r.stdout, r.stderr)
+
+
 def test_pyflyt_host_env_prints_nothing(capfd):
     pytest.importorskip("PyFlyt")
     from oc_jax.envs.host_pool import HostVecEnv

@@ -18,9 +18,6 @@ import jax
 import jax.numpy as jnp
 
 from oc_jax.envs.base import Env, EnvState, RenderSpec, initial_state
-from oc_jax.quiet import install_import_filter
-
-install_import_filter()  # MJX's 'Failed to import warp' lines on a CPU (oc_jax/quiet.py): the Python API too
 
 # name -> (observation size, action size) of brax's default construction on MJX. Kept as data so
 # that listing the envs needs no MJX reset (brax's `observation_size` runs one, eagerly); checked

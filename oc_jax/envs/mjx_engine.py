@@ -24,9 +24,6 @@ import numpy as np
 from oc_jax.envs.base import Env, EnvState, RenderSpec, initial_state
 from oc_jax.envs.native import reset_noise
 from oc_jax.envs.tasks import TASK_SIZES, Task, bound, load_model, render_spec
-from oc_jax.quiet import install_import_filter
-
-install_import_filter()  # MJX's 'Failed to import warp' lines on a CPU (oc_jax/quiet.py): the Python API too
 
 
 class EngineUnsupported(ValueError):
