@@ -11,7 +11,12 @@
 # they finish; each finished task writes $OUT/options_vs_ppo/<task>/result.json and redraws
 # $OUT/options_vs_ppo/options_vs_ppo.{md,json,png}. Rerun the same command to resume (finished cells
 # are skipped): one task per python call, so a cut-off loses at most the program in flight.
-#   OUT=/path bash experiments/gpu/options.sh [compare|search|all]     # default: compare
+#   OUT=/path bash experiments/gpu/options.sh [compare|search|all|mjx]     # default: compare
+# mjx: the CPU comparison's own sweeps (configs/sweeps/compare_{ppo,oc}_<task>.yaml: PPO and the
+# option agent of configs/oc_mujoco.yaml, 16 seeds x 1M, 8 envs x 256 per seed) with physics=mjx,
+# into $OUT/compare_mjx/<Task>/{ppo,oc} (`--resume` where a folder exists), then each task's table
+# (experiments.studies.collapse_search compare) into $OUT/compare_mjx/report: the bonus MJX rows of
+# docs/options.md's full-size comparison.
 # search: the remedy search itself at full size (its rule as committed: Hopper-v5 and Walker2d-v5,
 # 16 seeds x 1M, 128 envs per seed) into $OUT/remedy_search; `all` runs it first.
 # Not run yet (no GPU came). Estimate from the earlier five-task comparison on one H100 (brax
@@ -24,6 +29,18 @@ mkdir -p "$OUT"
 if [ "$PART" = search ] || [ "$PART" = all ]; then
   python -m experiments.studies.option_search run --search remedies --tasks Hopper-v5 Walker2d-v5 \
       --steps 1000000 --seeds 16 --set num_envs=128 --out "$OUT/remedy_search"
+fi
+if [ "$PART" = mjx ]; then
+  for pair in hopper:Hopper-v5 walker2d:Walker2d-v5 halfcheetah:HalfCheetah-v5 ant:Ant-v5; do
+    t=${pair%%:*}; T=${pair#*:}
+    for a in ppo oc; do
+      d="$OUT/compare_mjx/$T/$a"
+      if [ -f "$d/sweep.yaml" ]; then python -m oc_jax sweep --resume "$d" --no-progress
+      else python -m oc_jax sweep "compare_${a}_$t" --set physics=mjx --out "$d" --no-progress; fi
+    done
+    python -m experiments.studies.collapse_search compare --task "$t" --ppo "$OUT/compare_mjx/$T/ppo" \
+        --agent "OC 2=$OUT/compare_mjx/$T/oc" --out "$OUT/compare_mjx/report"
+  done
 fi
 if [ "$PART" = compare ] || [ "$PART" = all ]; then
   # "diversity_coef=0.0, option_ent_floor=0.4" -> diversity_coef=0.0 option_ent_floor=0.4
