@@ -9,8 +9,14 @@ on stderr, never a traceback:
 - 0 and whatever `fn` returned: done; a stdout pipe closed by its reader (`oc-jax envs | head -1`)
   is also 0 and quiet, as coreutils do (the rest of stdout goes to /dev/null);
 - 2: bad input, one line: every class in `BAD_INPUT` (the project's input errors), an `OSError` (the
-  path and the reason: disk full, permission, a folder gone), out of memory (host or device), a
-  `SystemExit` with a message (the experiments' "folder X not found"), argparse's own exit 2;
+  path and the reason: permission, a name too long, a folder gone), out of memory (host or device),
+  a `SystemExit` with a message (the experiments' "folder X not found"), argparse's own exit 2;
+- 1 with one line `no space left writing 'PATH' (disk full | disk quota exceeded | file size limit
+  reached); nothing was lost: WHAT IS KEPT`: a write that failed for want of space (`NO_SPACE`,
+  found in the exception or in what it was raised from: `no_space`). Not bad input: the same
+  command succeeds once there is space. What is kept is said by the writer that knew most (an
+  `oc_jax.run.folders.NoSpaceError`: the run loop names the checkpoint to resume from), else by
+  the general rule that every file is written to a temporary and renamed (`NO_SPACE_KEPT`);
 - 128 + N: SIGINT / SIGTERM (the handlers exit by themselves; a `KeyboardInterrupt` that reached
   here gives 130);
 - 1: anything else. The line names the exception, the innermost frame of the project's code where
@@ -27,7 +33,9 @@ raised its error), so nothing is imported here to catch it.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import sys
 import tempfile
 import traceback
@@ -43,8 +51,18 @@ BAD_INPUT = (("oc_jax.core.config", "ConfigError"), ("oc_jax.envs.registry", "Un
              ("oc_jax.run.checkpoint", "CheckpointError"), ("oc_jax.run.sweep_spec", "SweepError"),
              ("oc_jax.report.agent", "EvalError"), ("oc_jax.report.evaluate", "EvalError"),
              ("oc_jax.run.preflight", "InputError"), ("oc_jax.run.sharding", "ShardingError"))
+# a write that failed for want of space: exit 1 with one line (`no_space_line`), not bad input
+NO_SPACE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG)
+NO_SPACE_REASON = {errno.ENOSPC: "disk full", errno.EDQUOT: "disk quota exceeded",
+                   errno.EFBIG: "file size limit reached"}
+NO_SPACE_TOLD = (("oc_jax.run.folders", "NoSpaceError"),)  # the class that says what is kept
+NO_SPACE_KEPT = ("oc-jax writes each file to a temporary and renames it into place, so the files "
+                 "there before are as they were or replaced whole; free space and run the command again")
 ROOTS = ("oc_jax", "experiments")  # the packages whose frames name "where" in an internal error
 QUIET_WARNINGS = (DeprecationWarning, PendingDeprecationWarning, FutureWarning)
+# jax's persistent compilation cache failing to write or read an entry: one note (`quiet_libraries`)
+CACHE_WARNING = re.compile(r"Error (writing|reading) persistent compilation cache entry for '[^']*': "
+                           r"(.*)", re.S)
 
 
 def errors(names: tuple[tuple[str, str], ...]) -> tuple[type[BaseException], ...]:
@@ -56,6 +74,39 @@ def errors(names: tuple[tuple[str, str], ...]) -> tuple[type[BaseException], ...
 def one_line(text: object) -> str:
     """`text` on one line: newlines and runs of white space become one space."""
     return " ".join(str(text).split())
+
+
+def no_space(e: BaseException | None) -> OSError | None:
+    """The OSError of a write that failed for want of space (`NO_SPACE`) that `e` is, or that it
+    was raised from or while handling (a wrapper's `raise ... from None` keeps it as the context),
+    or None."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, OSError) and e.errno in NO_SPACE:
+            return e
+        e = e.__cause__ or e.__context__
+    return None
+
+
+def no_space_line(e: BaseException) -> str | None:
+    """The one line of a write that failed for want of space (None: `e` is something else): the
+    file, the reason, and what state the output is in, from the outermost `NoSpaceError` of `e`'s
+    chain (oc_jax/run/folders.py: the writer that knew most), else the general rule."""
+    full = no_space(e)
+    if full is None:
+        return None
+    told = errors(NO_SPACE_TOLD)
+    outer = e
+    seen = set()
+    while outer is not None and id(outer) not in seen and not isinstance(outer, told):
+        seen.add(id(outer))
+        outer = outer.__cause__ or outer.__context__
+    said = outer if told and isinstance(outer, told) else full
+    name = said.filename
+    shown = f" '{os.fsdecode(name) if isinstance(name, bytes) else name}'" if name else ""
+    kept = getattr(said, "kept", None) or NO_SPACE_KEPT
+    return f"no space left writing{shown} ({NO_SPACE_REASON[full.errno]}); nothing was lost: {kept}"
 
 
 def is_out_of_memory(e: BaseException) -> bool:
@@ -122,6 +173,10 @@ def exit_status(e: BaseException, prog: str, argv: list[str] | None = None) -> i
         with contextlib.suppress(Exception):
             sys.stderr.write(f"{prog}: interrupted\n")
         return 130
+    full = no_space_line(e)
+    if full is not None:  # before the input errors: a wrapper may hold the failed write
+        _say(prog, one_line(full))
+        return 1
     if isinstance(e, errors(BAD_INPUT)):
         _say(prog, one_line(e))
         return 2
@@ -132,7 +187,7 @@ def exit_status(e: BaseException, prog: str, argv: list[str] | None = None) -> i
     if isinstance(e, RecursionError):
         _say(prog, f"input nested too deeply to read ({where(e)})")
         return 2
-    if isinstance(e, OSError):  # disk full, name too long, permission, a folder gone: the path
+    if isinstance(e, OSError):  # a name too long, permission, a folder gone: the path
         name = e.filename
         shown = f"'{os.fsdecode(name) if isinstance(name, bytes) else name}': " if name else ""
         _say(prog, f"{shown}{e.strerror or one_line(e)}")
@@ -154,7 +209,7 @@ def run_main(fn: Callable[[], int | None], prog: str, argv: list[str] | None = N
     try:
         with warnings.catch_warnings():
             configure_runtime()  # the XLA:CPU flag and the import noise filter, before jax loads
-            quiet_libraries()
+            quiet_libraries(prog)
             code = fn()
         sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's final flush
         return 0 if code is None else int(code)
@@ -165,18 +220,33 @@ def run_main(fn: Callable[[], int | None], prog: str, argv: list[str] | None = N
             restore_handlers(old)
 
 
-def quiet_libraries() -> None:
+def quiet_libraries(prog: str = "oc-jax") -> None:
     """What libraries would tell the user that is not the user's concern stays off the terminal:
     their deprecation warnings (gymnasium's "environment X is out of date", jax's and brax's API
     notices), and matplotlib's "created a temporary cache directory" warning under a HOME it
-    cannot write (its cache goes to a folder of ours in the system's temporary folder instead)."""
+    cannot write (its cache goes to a folder of ours in the system's temporary folder instead).
+    jax's warnings of a compilation cache entry it could not write or read (`--compile-cache` on
+    a full disk; a partial entry left by one, which jax never replaces) are one note for them all:
+    two lines each, several per command, and the command goes on without the cache."""
     for category in QUIET_WARNINGS:
         warnings.simplefilter("ignore", category)
     shown = warnings.showwarning
+    noted = []
 
     def show(message, category, *args, **kw):  # gymnasium re-adds a filter of its own on import
-        if not issubclass(category, QUIET_WARNINGS):
+        if issubclass(category, QUIET_WARNINGS):
+            return
+        cache = CACHE_WARNING.match(str(message))
+        if cache is None:
             shown(message, category, *args, **kw)
+        elif not noted:
+            noted.append(True)
+            with contextlib.suppress(Exception):
+                sys.stderr.write(
+                    f"{prog}: note: the compilation cache could not be "
+                    f"{'written' if cache[1] == 'writing' else 'read'} "
+                    f"({one_line(cache[2])[:120]}); the programs compile without it (an entry left "
+                    "partial by a full disk or a stop stays unreadable: empty the cache folder)\n")
 
     warnings.showwarning = show  # put back by run_main's `warnings.catch_warnings()`
     if "MPLCONFIGDIR" not in os.environ:

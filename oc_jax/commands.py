@@ -20,12 +20,12 @@ import sys
 import time
 from pathlib import Path
 
-from oc_jax.boundary import errors
+from oc_jax.boundary import errors, no_space
 from oc_jax.core import config as cfg
 from oc_jax.envs.registry import check_config
 from oc_jax.run import preflight
 from oc_jax.run.checkpoint import CKPT_DIR
-from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, SWEEP_FILE, RunDirError
+from oc_jax.run.folders import CONFIG_FILE, EVAL_DIR, PLOT_DIR, SWEEP_FILE, RunDirError, out_of_space
 from oc_jax.run.metrics import has_metrics
 
 CACHE_ENV = "OC_JAX_COMPILE_CACHE"
@@ -100,7 +100,13 @@ def sweep(args: argparse.Namespace) -> int:
             e.args = (f"{e}; unfinished cells rerun with: oc-jax sweep --resume {out}",)
         raise
     if s["done"]:
-        sweep_report.plot_sweep(s["out_dir"])
+        try:
+            sweep_report.plot_sweep(s["out_dir"])
+        except OSError as e:
+            if no_space(e) is None:
+                raise
+            raise out_of_space(e, f"the sweep's cells are kept; free space, then draw its curves "
+                               f"with: oc-jax sweep --resume {s['out_dir']}") from e
     print(f"sweep folder: {s['out_dir']}  ({s['cells']} cells: {s['done']} done, {s['failed']} failed, "
           f"{s['pending']} pending; this call ran {s['ran']}, skipped {s['skipped']} finished, "
           f"{s['wall_seconds']} s)")
@@ -255,8 +261,15 @@ def analysis(args: argparse.Namespace) -> int:
     if args.command == "plot-options":
         from oc_jax.report.plots import plot_options  # start-up: matplotlib
 
-        for path in plot_options(args.run_dir, eval_dir, args.episode):
-            print(path)
+        try:
+            for path in plot_options(args.run_dir, eval_dir, args.episode):
+                print(path)
+        except OSError as e:
+            if no_space(e) is None:
+                raise
+            raise out_of_space(e, f"each figure in '{Path(args.run_dir) / PLOT_DIR}' is the one "
+                               "there before or a whole new one; free space and run the command "
+                               "again") from e
         return 0
     from oc_jax.report.render import render_episode  # start-up: mujoco
 

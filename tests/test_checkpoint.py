@@ -260,3 +260,35 @@ def test_kill_9_loses_at_most_the_work_since_the_last_checkpoint(tmp_path):
     assert (out / "metrics.jsonl").read_text().splitlines()[:last] == before[:last]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["resumed_from_chunk"] == last and summary["env_steps_per_seed"] == 64 * n_chunks
+
+
+def test_the_leftover_tasks_of_a_failed_write_report_nothing(caplog):
+    """After a failed write the checkpoint library's pending writes fail too, in tasks nobody awaits
+    any more; asyncio reports each ("Task exception was never retrieved" and its traceback) when the
+    task is collected, which may be at the interpreter's exit, after the one line. From the first
+    failed write on (`checkpoint.save` settling it), such reports of tasks failing inside orbax or
+    tensorstore are dropped; any other task's report is kept."""
+    import asyncio
+    import gc
+
+    library = {}
+    exec(compile("async def write():\n    raise ValueError('NOT_FOUND: Error writing local file')\n",
+                 os.path.join(os.sep, "site-packages", "orbax", "checkpoint", "write.py"), "exec"), library)
+
+    async def ours():
+        raise ValueError("a task of oc-jax's own")
+
+    def leave(coro) -> None:  # run the task until it fails, then drop it unawaited
+        loop = asyncio.new_event_loop()
+        task = loop.create_task(coro)
+        loop.run_until_complete(asyncio.sleep(0.01))
+        loop.close()
+        del task
+        gc.collect()
+
+    checkpoint._settle()  # what a failed write does
+    with caplog.at_level("ERROR", logger="asyncio"):
+        leave(library["write"]())
+        leave(ours())
+    reports = [r for r in caplog.records if "never retrieved" in r.getMessage()]
+    assert len(reports) == 1 and "oc-jax's own" in str(reports[0].exc_info[1]), reports

@@ -15,11 +15,14 @@ what libraries print to the file descriptors or write into the working folder.
 
 `test_fuzz_cli_bounded` runs in the default suite (a fixed example budget); `test_fuzz_cli_long`
 runs the same property with many more examples: `python -m pytest -m fuzz tests/test_fuzz_cli.py`.
+A full disk, the one state in-process calls cannot make (the file size limit of a process), is
+tests/test_fuzz_full_disk.py: every command that writes, as a real process under a generated limit.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import io
 import json
 import os
@@ -482,6 +485,68 @@ def test_out_of_memory_and_recursion_are_one_line(raised, world, monkeypatch):
     monkeypatch.setattr(commands, "reference", broken)
     code, _, err, escaped = call(["envs"])
     assert code == 2 and escaped is None and len(err.splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("code, reason", [(errno.ENOSPC, "disk full"), (errno.EDQUOT, "disk quota exceeded"),
+                                          (errno.EFBIG, "file size limit reached")])
+@pytest.mark.parametrize("how", ["raised", "wrapped", "told"])
+def test_a_write_that_finds_no_space_is_exit_1_one_line_saying_what_is_kept(code, reason, how, world,
+                                                                           monkeypatch):
+    """Not bad input (the same command succeeds once there is space): exit 1 with one line naming
+    the file, the reason and what is kept; found in the exception itself, in what a wrapper was
+    raised from, or said by the writer that knew most (`folders.NoSpaceError`). A permission error
+    stays exit 2. (Every command under a generated size limit: tests/test_fuzz_full_disk.py.)"""
+    from oc_jax import commands
+    from oc_jax.run import folders
+
+    def broken(args):
+        e = OSError(code, os.strerror(code), "out/x.json")
+        if how == "raised":
+            raise e
+        if how == "told":
+            raise folders.NoSpaceError(code, "out/x.json", "'out/x.json' is as it was")
+        try:
+            raise e
+        except OSError:
+            raise folders.RunDirError("run folder 'out': cannot be written") from None
+
+    monkeypatch.setattr(commands, "reference", broken)
+    code_, _, err, escaped = call(["envs"])
+    lines = err.splitlines()
+    assert code_ == 1 and escaped is None and len(lines) == 1, err
+    assert lines[0].startswith(f"oc-jax: error: no space left writing 'out/x.json' ({reason}); "
+                               "nothing was lost: "), lines[0]
+    assert lines[0].endswith("'out/x.json' is as it was" if how == "told" else "run the command again")
+
+    def denied(args):
+        raise PermissionError(errno.EACCES, "Permission denied", "out/x.json")
+
+    monkeypatch.setattr(commands, "reference", denied)
+    code_, _, err, _ = call(["envs"])
+    assert code_ == 2 and err.strip() == "oc-jax: error: 'out/x.json': Permission denied", err
+
+
+def test_the_compilation_caches_failures_are_one_note(world, monkeypatch):
+    """jax warns (two lines each) for every cache entry it cannot write (`--compile-cache` on a full
+    disk) or read (an entry a full disk left partial, which jax never replaces): one note for
+    them all, and the command goes on."""
+    import warnings
+
+    from oc_jax import commands
+
+    def warns(args):
+        for what, why in (("writing", "OSError: [Errno 27] File too large"), ("reading", "error: "
+                          "Error -5 while decompressing data: incomplete or truncated stream")):
+            for module in ("jit_init", "jit_train_chunk"):
+                warnings.warn(f"Error {what} persistent compilation cache entry for '{module}': {why}",
+                              stacklevel=1)
+        return 0
+
+    monkeypatch.setattr(commands, "reference", warns)
+    code, _, err, escaped = call(["envs"])
+    assert code == 0 and escaped is None and len(err.splitlines()) == 1, err
+    assert err.startswith("oc-jax: note: the compilation cache could not be written (OSError: [Errno "
+                          "27] File too large); the programs compile without it"), err
 
 
 # --- real processes -------------------------------------------------------------------------------

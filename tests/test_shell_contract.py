@@ -265,74 +265,7 @@ def test_a_device_train_starts_no_child_process(env, tmp_path):
     assert "children: []" in r.stdout, r.stdout[-2000:]
 
 
-# --- a full disk ----------------------------------------------------------------------------------
-FULL_DISK = textwrap.dedent("""
-    import contextlib, io, json, resource, signal, sys, traceback
-    from oc_jax.cli import main
-    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails: EFBIG, an OSError
-    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
-    out = []
-    for limit, argv in json.loads(sys.argv[1]):
-        err = io.StringIO()
-        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
-        try:
-            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-                try:
-                    rc = main(argv)
-                except BaseException:
-                    rc, _ = 1, err.write(traceback.format_exc())
-        finally:
-            resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
-        out.append([rc, err.getvalue()])
-    print(json.dumps(out))
-""")
-
-
-def _full_disk(tmp_path: Path, limits: tuple[int, ...], more: bool) -> None:
-    sets = [*TINY, "total_steps=256", "checkpoint_every=1"]
-    cmds = [[lim, ["train", "--out", str(tmp_path / f"r{lim}"), "--no-progress", "--set", *sets]]
-            for lim in limits]
-    ok = str(tmp_path / "ok")
-    cmds += [[2**40, ["train", "--out", ok, "--no-progress", "--set", *sets]],
-             [10000, ["plot", ok, "--out", str(tmp_path / "c.png")]]]
-    if more:
-        cmds += [[2000, ["eval", ok, "--out", str(tmp_path / "e")]],
-                 [3000, ["sweep", "--out", str(tmp_path / "sw"), "--options", "1", "--no-progress",
-                         "--set", *sets]]]
-    # without the suite's compilation cache (tests/conftest.py): under the size limit its writes fail
-    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
-    r = subprocess.run([sys.executable, "-c", FULL_DISK, json.dumps(cmds)], capture_output=True,
-                       text=True, env={**env, "PYTHONPATH": str(ROOT)}, timeout=900)
-    assert r.returncode == 0, r.stderr[-3000:]
-    for (limit, argv), (rc, err) in zip(cmds, json.loads(r.stdout)):
-        if limit == 2**40:
-            assert rc == 0, err
-            continue
-        lines = [ln for ln in err.splitlines() if ln.strip()]
-        assert rc == 2 and len(lines) == 1 and "Traceback" not in err, (argv, rc, err[-3000:])
-        assert lines[0].startswith("oc-jax: error:") and f"'{tmp_path}/" in lines[0], lines
-        assert "too large" in lines[0], lines
-    left = sorted(p.name for p in tmp_path.iterdir())
-    assert set(left) <= {"ok", "sw", *(f"r{lim}" for lim in limits)}, left  # no temporaries, no c.png
-    for d in (tmp_path / f"r{lim}" for lim in limits):
-        if d.exists():  # a later write failed: the run resumes (or is finished but for its figure)
-            assert checkpoint.latest(d) is not None, sorted(os.listdir(d))
-            assert main(["train", "--resume", str(d), "--no-progress"]) == 0
-
-
-def test_a_full_disk_is_one_line_naming_the_path_and_loses_nothing(tmp_path):
-    """A checkpoint write and a figure fail: exit 2 with one line naming the path, and what is
-    left is no folder or a resumable one (a file-size limit stands in for a full disk: the same
-    OSError, EFBIG for ENOSPC, through the same code)."""
-    _full_disk(tmp_path, (1500,), more=False)
-
-
-@pytest.mark.slow
-def test_a_full_disk_at_every_stage(tmp_path):
-    """As above at every stage: config.yaml, a checkpoint, metrics/log, the curve, an evaluation
-    folder, a sweep."""
-    _full_disk(tmp_path, (300, 1500, 6000, 10000), more=True)
-
+# --- a full disk: tests/test_fuzz_full_disk.py (every command, a generated file size limit) -----
 
 # --- host runs ------------------------------------------------------------------------------------
 HOST_SET = ["env=gym:InvertedPendulum-v5", "host_vector=async", "num_envs=2", "horizon=32",

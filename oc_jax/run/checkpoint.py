@@ -46,6 +46,7 @@ import re
 import shutil
 import threading
 import time
+import traceback
 from pathlib import Path
 from typing import Any
 
@@ -171,22 +172,19 @@ def save(run_dir: Path, step: int, items: dict[str, Any], meta: dict[str, Any]) 
     meta = {**meta, "format": FORMAT, "items": {k: len(jax.tree.leaves(v)) for k, v in host.items()}}
     args = {k: ocp.args.StandardSave(_stored(k, v)) for k, v in host.items()}
     failure = None
+    record = jax.process_index() == 0
+    if record:  # all in checkpoints/ is ours until the write is recorded file by file
+        folders.record_open_folder(Path(run_dir) / CKPT_DIR)
     # the library's output of a failed write stays off the terminal: what it prints and what it
     # logs (absl's handler may hold a stream of its own, which `silenced` does not see)
     absl = logging.getLogger("absl")
     level = absl.level
     absl.setLevel(logging.CRITICAL + 1)
-    record = jax.process_index() == 0
     with silenced(drop_all=True):
         try:
-            if record:  # all in checkpoints/ is ours until the write is recorded file by file
-                folders.record_open_folder(Path(run_dir) / CKPT_DIR)
             with _manager(run_dir, create=True) as mngr:
                 mngr.save(step, args=ocp.args.Composite(meta=ocp.args.JsonSave(meta), **args))
                 mngr.wait_until_finished()
-            if record:
-                folders.record_tree(Path(run_dir) / CKPT_DIR / str(step))
-                folders.record_open_folder(Path(run_dir) / CKPT_DIR, closed=True)
         except Exception as e:  # noqa: BLE001 - turned into one OSError line below
             failure = e
             _settle()
@@ -194,12 +192,35 @@ def save(run_dir: Path, step: int, items: dict[str, Any], meta: dict[str, Any]) 
             absl.setLevel(level)
     if failure is not None:
         raise _write_error(failure, Path(run_dir) / CKPT_DIR, step) from None
+    if record:  # the checkpoint is whole; a failure here names the manifest, not the checkpoint
+        folders.record_tree(Path(run_dir) / CKPT_DIR / str(step))
+        folders.record_open_folder(Path(run_dir) / CKPT_DIR, closed=True)
+
+
+class _LeftoverWrites(logging.Filter):
+    """asyncio's report of a failed write of the checkpoint library that nobody awaited any more
+    ("Task exception was never retrieved" and a traceback through orbax or tensorstore), logged
+    whenever the task is collected, at the interpreter's exit too: the failure was the write's own,
+    already raised by `save` as one line. Every other record passes."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        first = str(record.msg).split("\n", 1)[0]
+        if not first.endswith(" exception was never retrieved") or not record.exc_info:
+            return True
+        frames = traceback.extract_tb(record.exc_info[2])
+        return not any(f"{os.sep}{lib}{os.sep}" in f.filename for f in frames
+                       for lib in ("orbax", "tensorstore"))
 
 
 def _settle() -> None:
     """After a failed write: the writes still pending end in the library's threads a moment later,
     each logging or printing a traceback ("Event loop is closed", "_SignalingThread.run() raised"):
-    wait, still silenced, until its threads are gone (at most WRITE_SETTLE_S) and a moment more."""
+    wait, still silenced, until its threads are gone (at most WRITE_SETTLE_S) and a moment more.
+    The tasks of those writes report their errors when they are collected, which may be after that
+    (at exit): asyncio's logger drops those reports from then on (`_LeftoverWrites`)."""
+    asyncio_log = logging.getLogger("asyncio")
+    if not any(isinstance(f, _LeftoverWrites) for f in asyncio_log.filters):
+        asyncio_log.addFilter(_LeftoverWrites())
     deadline = time.monotonic() + WRITE_SETTLE_S
     while time.monotonic() < deadline and any(
             type(t).__module__.startswith("orbax.") for t in threading.enumerate()

@@ -13,6 +13,10 @@ render) and by the experiments scripts:
   (orbax's checkpoints/) is recorded as open, then file by file. Deleting or replacing acts only on
   files listed and unchanged (`file_status`, `first_foreign`, `check_owned`, `remove_owned`);
   anything else is one line naming the first such file. `adopt` records an older output folder.
+  A record goes in before what it records (a temporary's content before the rename, a folder
+  before its `mkdir`, an appended file's open record before it is opened), and a batch of records
+  is appended whole or not at all, so a failed write (a full disk) never leaves a file of oc-jax's
+  unrecorded or a record half there.
 - **Paths.** `library_path` names a folder as `/proc/self/fd/<fd>`: no character a library
   misreads (orbax globs `[ ]` and splits at a backslash), and it follows the folder if renamed.
 
@@ -30,6 +34,10 @@ render) and by the experiments scripts:
   sibling and swapped in with one `renameat2(RENAME_EXCHANGE)` (`staged_folder`). A replace cut at
   any moment leaves the old output or the new one; temporaries are removed on a signal
   (oc_jax/run/signals.py) and a stale one (`kill -9`) is removed by the next writer of that name.
+
+A write that finds no space (`boundary.no_space`: a full disk, a quota, a file size limit) is raised
+as `NoSpaceError`, naming the file by its final name and saying what is kept (`atomic_file`: the
+file is as it was; `staged_folder`: the old folder is; a command that knows more says more).
 
 `claim_folder(out, overwrite)` creates `out`: an existing oc-jax folder is, with `overwrite`,
 renamed aside to the hidden sibling `.<name>.replaced-<pid>` and deleted by `Claim.commit()` once
@@ -53,6 +61,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from oc_jax.boundary import no_space
 from oc_jax.run import signals
 from oc_jax.run.metrics import METRICS_FILE
 
@@ -71,6 +80,40 @@ _TAG_SCAN_BYTES = 1 << 22
 
 class RunDirError(ValueError):
     """A run/sweep/output folder or file cannot be used (one line)."""
+
+
+# --- a full disk ----------------------------------------------------------------------------------
+class NoSpaceError(OSError):
+    """A write failed for want of space (`boundary.NO_SPACE`: a full disk, a quota, a file size
+    limit). `filename` names the file being written (the final name, never a temporary's); `kept`
+    says, as one clause, what state the output is in now that the write failed: what is kept and
+    how to go on (the error boundary prints it after "nothing was lost: "). The writer closest to
+    the failure says what it knows (`atomic_file`: the file is as it was); a command that knows
+    more (the run loop: which checkpoint is kept) raises a new one from it."""
+
+    def __init__(self, code: int, path: str | Path, kept: str):
+        super().__init__(code, os.strerror(code), str(path))
+        self.kept = kept
+
+
+def space_path(e: BaseException) -> str:
+    """The file a failed write named: the outermost `NoSpaceError`'s, else the OSError's."""
+    full = no_space(e)
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, NoSpaceError):
+            return str(e.filename)
+        e = e.__cause__ or e.__context__
+    return os.fsdecode(full.filename) if full is not None and full.filename else "?"
+
+
+def out_of_space(e: BaseException, kept: str, path: str | Path | None = None) -> NoSpaceError:
+    """`e` (a write that failed for want of space: `boundary.no_space(e)` is not None) as a
+    `NoSpaceError` saying `kept`; `path`: the file to name (default: the one `e` names)."""
+    full = no_space(e)
+    assert full is not None and full.errno is not None, e
+    return NoSpaceError(full.errno, space_path(e) if path is None else path, kept)
 
 
 # --- ownership ------------------------------------------------------------------------------------
@@ -226,19 +269,43 @@ def read_manifest(root: str | Path) -> dict[str, dict[str, Any]] | None:
 
 
 def _append(root: Path, records: list[dict[str, Any]], create: bool = False) -> None:
-    """Append `records` to `root`'s manifest (O_APPEND: concurrent appenders do not interleave
-    lines; each batch starts on a fresh line, so one cut by a kill spoils no other record). A
+    """Append `records` to `root`'s manifest, all of them or none: appenders take turns (an
+    `fcntl.flock` of the manifest), and a batch that fails part-way (a full disk) is cut off again,
+    so no record is half there and none is there without the rest (each batch also starts on a
+    fresh line, so one cut by a kill spoils no other record). A
     folder written before manifests (marked, or a run or sweep by its names) gets none: it keeps
     the rules it had (`file_status`), unless `create` (a folder oc-jax has just made)."""
     if not create and not os.path.lexists(root / MANIFEST) and (
             os.path.lexists(root / MARKER) or legacy_kind(root) is not None):
         return
     data = ("\n" + "".join(json.dumps(r, separators=(",", ":")) + "\n" for r in records)).encode()
-    fd = os.open(root / MANIFEST, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    path = root / MANIFEST
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT, 0o644)
     try:
-        os.write(fd, data)
+        fcntl.flock(fd, fcntl.LOCK_EX)  # appenders one at a time, so a failed batch can be cut off
+        end = os.fstat(fd).st_size
+        try:
+            done = 0
+            while done < len(data):  # a full disk writes part of it, then fails
+                n = os.pwrite(fd, data[done:], end + done)
+                if n <= 0:
+                    raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+                done += n
+        except BaseException as e:  # a full disk, or a signal's exit part-way
+            with contextlib.suppress(OSError):
+                os.ftruncate(fd, end)  # all of the batch or none of it
+            if isinstance(e, OSError):
+                raise OSError(e.errno, e.strerror, _shown(path)) from None
+            raise
     finally:
         os.close(fd)
+
+
+def _shown(path: Path) -> str:
+    """`path` as a line shows it: relative to the current folder when inside it."""
+    a = os.path.abspath(path)
+    here = os.getcwd()
+    return os.path.relpath(a, here) if a.startswith(here + os.sep) else a
 
 
 def _rel(path: str | Path, root: Path) -> str:
@@ -260,13 +327,15 @@ def digest(path: str | Path, size: int | None = None) -> str:
     return h.hexdigest()
 
 
-def record_file(path: str | Path, root: Path | None = None) -> None:
-    """Record file `path` (just written, closed) in its folder's manifest: size and hash."""
+def record_file(path: str | Path, root: Path | None = None, content: str | Path | None = None) -> None:
+    """Record file `path` (just written, closed) in its folder's manifest: size and hash (of file
+    `content` if given: a temporary about to be renamed to `path`)."""
     p = Path(path)
     if p.name in OWN_NAMES:
         return
     root = manifest_root(p) if root is None else root
-    _append(root, [{"p": _rel(p, root), "n": p.stat().st_size, "h": digest(p)}])
+    c = p if content is None else Path(content)
+    _append(root, [{"p": _rel(p, root), "n": c.stat().st_size, "h": digest(c)}])
 
 
 def record_tree(path: str | Path, root: Path | None = None) -> None:
@@ -284,6 +353,17 @@ def record_tree(path: str | Path, root: Path | None = None) -> None:
             f = Path(d) / n
             recs.append({"p": _rel(f, root), "n": f.stat().st_size, "h": digest(f)})
     _append(root, recs)
+
+
+def make_folder(path: str | Path, root: Path) -> None:
+    """Create folder `path` (and its missing parents) inside marked folder `root`, each recorded in
+    `root`'s manifest first, so that no folder of ours is ever there unrecorded (an empty folder
+    oc-jax did not make is never deleted)."""
+    p, top = Path(os.path.abspath(path)), Path(os.path.abspath(root))
+    new = [q for q in (p, *p.parents) if q.is_relative_to(top) and q != top and not q.exists()]
+    if new:
+        _append(root, [{"p": _rel(q, root), "d": 1} for q in reversed(new)])
+    p.mkdir(parents=True, exist_ok=True)
 
 
 def record_open_folder(path: str | Path, root: Path | None = None, closed: bool = False) -> None:
@@ -620,25 +700,53 @@ def atomic_file(path: str | Path) -> Iterator[Path]:
     p = Path(path)
     if p.name not in OWN_NAMES:
         check_file_owned(p, flag="")
+    existed = os.path.lexists(p)
     tmp = _tmp_sibling(p, "tmp")
     with signals.cleanup_on_signal(lambda: _remove(tmp)):
         try:
             yield tmp
             with signals.deferred():
-                os.replace(tmp, p)
-                record_file(p)
+                record_file(p, content=tmp)  # the record first: no file of ours is in place unrecorded
+                try:
+                    os.replace(tmp, p)
+                except OSError:
+                    _unrecord(p, existed)
+                    raise
         except OSError as e:
             _remove(tmp)
-            raise _naming(e, p) from None
+            kept = f"'{p}' is as it was" if existed else f"'{p}' was not written"
+            raise _naming(e, p, kept, {tmp: p}) from None
         except BaseException:
             _remove(tmp)
             raise
 
 
-def _naming(e: OSError, path: Path) -> OSError:
-    """`e`, naming `path` where it names no file (a library writing through a file object, e.g. a
-    full disk under matplotlib's savefig)."""
-    return e if e.filename else OSError(e.errno, e.strerror or str(e), str(path))
+def _unrecord(p: Path, existed: bool) -> None:
+    """A rename after its record failed: the record of what `p` still holds (an existing `p` was
+    oc-jax's: `atomic_file` checked), best effort."""
+    with contextlib.suppress(OSError):
+        if existed:
+            record_file(p)
+        else:
+            root = manifest_root(p)
+            _append(root, [{"p": _rel(p, root), "gone": 1}])
+
+
+def _naming(e: OSError, path: Path, kept: str | None = None,
+            renamed: dict[Path, Path] | None = None) -> OSError:
+    """`e`, naming `path` where it names no file (a library writing through a file object, e.g.
+    matplotlib's savefig) and a file under a temporary by its final name (`renamed`: {temporary:
+    final}); a write that failed for want of space becomes a `NoSpaceError` saying `kept` (None:
+    what an inner writer said, if any)."""
+    name = os.fsdecode(e.filename) if e.filename else str(path)
+    for tmp, final in (renamed or {}).items():
+        if name == str(tmp) or name.startswith(f"{tmp}{os.sep}"):
+            name = str(final) + name[len(str(tmp)):]
+    if no_space(e) is not None and (kept is not None or isinstance(e, NoSpaceError)):
+        return out_of_space(e, kept if kept is not None else getattr(e, "kept", ""), name)
+    if e.filename and name == os.fsdecode(e.filename):
+        return e
+    return OSError(e.errno, e.strerror or str(e), name)
 
 
 def write_text(path: str | Path, text: str) -> None:
@@ -712,16 +820,18 @@ class TrackedFile:
                 while b := f.read(_HASH_BLOCK):
                     self._hash.update(b)
                     self._size += len(b)
-        self._f = open(self.path, "ab" if append else "wb")  # noqa: SIM115 - closed by close()
         self._broken = False
-        self.mark()
+        self._record(True)  # before the file is opened (created): it is never there unrecorded
+        self._f = open(self.path, "ab" if append else "wb")  # noqa: SIM115 - closed by close()
 
     def write(self, text: str) -> None:
         b = text.encode()
         try:
             self._f.write(b)
-        except BaseException:
+        except BaseException as e:
             self._broken = True  # how much reached the file is unknown: the last mark stands
+            if isinstance(e, OSError):
+                raise _naming(e, self.path) from None
             raise
         self._hash.update(b)
         self._size += len(b)
@@ -729,8 +839,10 @@ class TrackedFile:
     def flush(self) -> None:
         try:
             self._f.flush()
-        except BaseException:
+        except BaseException as e:
             self._broken = True
+            if isinstance(e, OSError):
+                raise _naming(e, self.path) from None
             raise
 
     def _record(self, open_: bool) -> None:
@@ -856,7 +968,9 @@ def staged_folder(out: str | Path, kind: str, overwrite: bool, what: str = "eval
     `out`'s place in one atomic step (an existing `out` must be a marked `kind` folder and needs
     `overwrite`; the old one is then deleted). On failure or a signal only the temporary goes."""
     p = Path(out)
-    if p.exists() and (not p.is_dir() or any(p.iterdir())):
+    had = p.exists() and (not p.is_dir() or any(p.iterdir()))
+    kept = f"the {what} '{p}' is as it was" if had else f"no {what} was made"
+    if had:
         if not overwrite:
             raise error(f"{what} '{p}' already exists and is not empty: pass --out for another one "
                         "or --overwrite")
@@ -867,6 +981,8 @@ def staged_folder(out: str | Path, kind: str, overwrite: bool, what: str = "eval
         tmp = _tmp_sibling(p, "staged")
         tmp.mkdir()
     except OSError as e:
+        if no_space(e) is not None:
+            raise out_of_space(e, kept, p) from None
         raise error(f"{what} '{p}': cannot be created ({e.strerror})") from None
     lock = None
     with signals.cleanup_on_signal(lambda: _remove(tmp)):
@@ -890,7 +1006,7 @@ def staged_folder(out: str | Path, kind: str, overwrite: bool, what: str = "eval
                     os.rename(tmp, p)
         except OSError as e:  # e.g. a full disk while the block wrote into the temporary
             _remove(tmp)
-            raise _naming(e, p) from None
+            raise _naming(e, p, kept if no_space(e) is not None else None, {tmp: p}) from None
         except BaseException:
             _remove(tmp)
             raise
@@ -910,6 +1026,7 @@ class Claim:
         self.path, self._created, self.aside = path, created, aside
         self.lock, self._aside_lock = lock, aside_lock
         self.done = False
+        self.committed = False  # `commit()` ran: the new contents stay whatever comes
         self._identity = identity(path)
 
     def still_there(self) -> bool:
@@ -924,7 +1041,7 @@ class Claim:
     def commit(self) -> None:
         if self.done:
             return
-        self.done = True
+        self.done = self.committed = True
         with signals.deferred():
             if self.aside is not None:
                 self._release_aside()
@@ -1028,6 +1145,9 @@ def claim_folder(out_dir: str | Path, overwrite: bool = False, kinds: tuple[str,
                 aside_lock.release()
             if not out.exists():
                 os.rename(aside, out)
+        if no_space(e) is not None:
+            raise out_of_space(e, f"the {what} '{out}' is as it was" if aside is not None or created
+                               is None else f"no {what} was made") from None
         if isinstance(e, OSError):
             raise error(f"{what} '{out}': cannot be created ({e.strerror})") from None
         raise
@@ -1038,16 +1158,32 @@ def open_folder(path: str | Path, kind: str, what: str, error: type[Exception] =
     """A folder whose files a command regenerates (RUN_DIR/plots): created and marked if absent or
     empty, else it must be a marked `kind` folder; -> its writer's lock."""
     p = Path(path)
+    made = not os.path.lexists(p)
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        if no_space(e) is not None:
+            raise out_of_space(e, f"no {what} was made", p) from None
         raise error(f"{what} '{p}': cannot be created ({e.strerror})") from None
     if folder_kind(p) != kind:
         if any(c.name != LOCK for c in p.iterdir()):
             check_replaceable(p, (kind,), what, error=error)
     lock = FolderLock(p, what, error)
     if folder_kind(p) != kind:
-        write_marker(p, kind)
+        try:
+            write_marker(p, kind)
+        except BaseException as e:  # no half-made folder stays (its bookkeeping would be foreign)
+            lock.release()
+            if made:
+                for n in OWN_NAMES:
+                    with contextlib.suppress(OSError):
+                        (p / n).unlink()
+                with contextlib.suppress(OSError):
+                    p.rmdir()
+            if isinstance(e, OSError) and no_space(e) is not None:
+                raise out_of_space(e, f"no {what} was made" if made else
+                                   f"the {what} '{p}' is as it was") from None
+            raise
     return lock
 
 

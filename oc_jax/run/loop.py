@@ -22,9 +22,15 @@ in this order:
    one line: `RunDirError`); checkpoints through the driver every `driver.checkpoint_every` loop
    steps, at the end and at the loop-step boundary after a signal. The first checkpoint commits
    the claim (the replaced run is deleted only then); any failure before it rolls the claim back;
-6. summary.json (the writer's, atomic) and, through the `curve` callback the shell passes,
-   reward_curve.png (not on interruption: the folder stays resumable). A resume first checks that
-   metrics.jsonl agrees with the checkpoint (`checkpoint.check_metrics`) and drops its rows past it.
+6. through the `curve` callback the shell passes, reward_curve.png, then summary.json (the
+   writer's, atomic; last, so a folder with summary.json holds every file of the run; neither on
+   interruption: the folder stays resumable). A resume first checks that metrics.jsonl agrees with
+   the checkpoint (`checkpoint.check_metrics`) and drops its rows past it; a resume from the final
+   checkpoint trains nothing and writes the two.
+
+A write that finds no space (`boundary.no_space`) ends `train` with a `folders.NoSpaceError` saying
+what is kept, after the rollback (`_kept`): no folder or the replaced one put back before the first
+checkpoint, else the checkpoint to resume from.
 
 `drive` (the loop alone) is also what a sweep group runs, with its own per-cell writer.
 """
@@ -43,6 +49,7 @@ import numpy as np
 import yaml
 from tqdm import tqdm
 
+from oc_jax.boundary import no_space
 from oc_jax.core.config import Config, to_dict
 from oc_jax.run import checkpoint, provenance, sharding
 from oc_jax.run.folders import (
@@ -52,6 +59,7 @@ from oc_jax.run.folders import (
     check_resumable,
     claim_folder,
     lock_existing,
+    out_of_space,
     write_text,
 )
 from oc_jax.run.metrics import final_returns
@@ -267,7 +275,12 @@ def _claim_collectively(out: Path, overwrite: bool, config: Config) -> Claim | N
         except OSError as e:
             if claim is not None:
                 claim.rollback()
-            error = RunDirError(f"run folder '{out}': cannot be written ({e.strerror})")
+            if no_space(e) is None:
+                error = RunDirError(f"run folder '{out}': cannot be written ({e.strerror})")
+            elif claim is None:  # the folder could not be made: claim_folder says what is left
+                error = e
+            else:
+                error = out_of_space(e, f"no checkpoint had been written, so {_rolled_back(claim, out)}")
     if sharding.any_process(error is not None):
         raise error or RunDirError(f"process 0 could not prepare run folder '{out}'")
     return claim
@@ -315,9 +328,11 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
                 summary["interrupted"] = stop.signum  # the run is whole, and the exit says 128 + N
                 summary["finished"] = True
             return summary
-        except BaseException:
+        except BaseException as e:
             if claim is not None:
                 claim.rollback()  # no-op once committed (after the first checkpoint)
+            if no_space(e) is not None and (claim is not None or lock is not None):
+                raise out_of_space(e, _kept(out, claim, driver)) from e
             raise
         finally:
             if claim is not None:
@@ -325,6 +340,31 @@ def train(driver: Driver, out_dir: str | Path | None = None, overwrite: bool = F
             if lock is not None:
                 lock.release()
             driver.close()
+
+
+def _rolled_back(claim: Claim, out: Path) -> str:
+    """What a rolled-back claim left: the old folder put back, or the new one removed."""
+    if claim.aside is not None:
+        return f"the run folder '{out}' was put back as it was"
+    return "the new run folder was removed" if not out.exists() else f"'{out}' holds no checkpoint"
+
+
+def _kept(out: Path, claim: Claim | None, driver: Driver) -> str:
+    """After a write failed for want of space: what the run folder holds and how to go on (the
+    clause after "nothing was lost: ")."""
+    if claim is not None and not claim.committed:
+        return f"no checkpoint had been written, so {_rolled_back(claim, out)}"
+    try:
+        last = checkpoint.latest(out)
+    except checkpoint.CheckpointError:
+        last = None
+    go_on = f"free space, then: oc-jax train --resume {out}"
+    if last is None:
+        return f"the run folder '{out}' is kept; {go_on}"
+    if last >= driver.n_chunks:
+        return (f"the training is done and its final checkpoint ({driver.unit} {last}) is kept; "
+                f"{go_on} (it writes the rest)")
+    return f"checkpoint {driver.unit} {last} of {driver.n_chunks} is kept; {go_on}"
 
 
 def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, progress: bool,
@@ -364,9 +404,9 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
             except Exception:
                 writer.check(done)  # the folder went during the write: that is the one line
                 raise
-            writer.mark()  # the appended files' manifest records follow each checkpoint
             if claim is not None and main_process:
                 claim.commit()  # the new run is resumable now: the replaced one goes
+            writer.mark()  # the appended files' records follow (a failure leaves the last: still ours)
 
         loop = drive(driver, state, stop, on_chunk=on_chunk, start=start, save=save,
                      progress=progress, stop_after=stop_after)
@@ -385,9 +425,9 @@ def _train(driver: Driver, out: Path, claim: Claim | None, stop: StopSignal, pro
     if loop.interrupted is not None:
         summary["interrupted"] = int(loop.interrupted)
         return summary
-    writer.write_summary(summary)
     if curve is not None:
         curve(rows, out / "reward_curve.png", driver.title)
+    writer.write_summary(summary)  # last: a run with summary.json has every file it writes
     return summary
 
 

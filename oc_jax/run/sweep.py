@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from oc_jax.boundary import no_space
 from oc_jax.core.analysis import cut_options
 from oc_jax.core.config import to_dict
 from oc_jax.core.train import seed_keys
@@ -46,7 +47,15 @@ from oc_jax.envs.registry import is_host_env
 from oc_jax.quiet import configure_runtime
 from oc_jax.run import checkpoint, provenance
 from oc_jax.run.drivers import DeviceDriver
-from oc_jax.run.folders import Claim, TrackedFile, claim_folder, clear_folder, lock_existing, write_text
+from oc_jax.run.folders import (
+    Claim,
+    TrackedFile,
+    claim_folder,
+    clear_folder,
+    lock_existing,
+    out_of_space,
+    write_text,
+)
 from oc_jax.run.loop import Finished, Interrupted, NumericalError, drive, nonfinite_seeds, wait_for
 from oc_jax.run.metrics import final_returns, metric_rows, read_metrics
 from oc_jax.run.runner import run
@@ -269,14 +278,26 @@ def run_sweep(spec: SweepSpec | None, out_dir: str | Path, *, resume: bool = Fal
                 write_spec(spec, out)
             return _run_cells(spec, out, every, chosen, claim, stop, progress, compile_workers,
                               pack, on_cell_done or (lambda out, spec: None))
-        except BaseException:
+        except BaseException as e:
             if claim is not None:
                 claim.rollback()  # no-op once a cell has finished (committed)
+            if no_space(e) is not None:
+                raise out_of_space(e, _kept(out, claim)) from e
             raise
         finally:
             for held in (claim, lock):
                 if held is not None:
                     held.release()
+
+
+def _kept(out: Path, claim: Claim | None) -> str:
+    """After a write failed for want of space: what the sweep folder holds and how to go on."""
+    if claim is not None and not claim.committed:
+        return ("no cell had finished or checkpointed, so " + (
+            f"the sweep folder '{out}' was put back as it was" if claim.aside is not None else
+            "the new sweep folder was removed" if not out.exists() else f"'{out}' holds no cell"))
+    return (f"the sweep's finished cells and checkpoints are kept; free space, then: oc-jax sweep "
+            f"--resume {out}")
 
 
 def _run_cells(spec: SweepSpec, out: Path, every: list[Cell], chosen: list[Cell], claim: Claim | None,

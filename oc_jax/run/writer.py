@@ -27,11 +27,13 @@ from typing import Any
 import jax
 import numpy as np
 
+from oc_jax.boundary import no_space
 from oc_jax.run import checkpoint
 from oc_jax.run.folders import (
     RunDirError,
     TrackedFile,
     identity,
+    make_folder,
     read_marker,
     record_open_folder,
     record_tree,
@@ -48,7 +50,7 @@ class _ProcessLog:
 
     def __init__(self, out: Path):
         path = out / "logs" / f"process_{jax.process_index()}.log"
-        path.parent.mkdir(parents=True, exist_ok=True)
+        make_folder(path.parent, out)
         self._f = TrackedFile(path)
 
     def write(self, line: str) -> None:
@@ -93,6 +95,8 @@ class RunWriter:
         try:
             self._log = _ProcessLog(self.out)
         except OSError as e:
+            if no_space(e) is not None:  # the loop says what is kept
+                raise
             raise RunDirError(f"run folder '{out}': cannot be written ({e.strerror})") from None
         self._tb = None
         self._metrics: TrackedFile | _NullFile = _NullFile()
@@ -141,6 +145,8 @@ class RunWriter:
                 self._metrics.write(json.dumps(r) + "\n")
             self._metrics.flush()
         except OSError as e:
+            if no_space(e) is not None:  # the loop says what is kept
+                raise
             raise RunDirError(f"run folder '{self.out}': cannot be written ({e.strerror}); stopped "
                               f"after {self.unit} {done - 1}") from None
         self.rows += len(rows)
