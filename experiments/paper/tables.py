@@ -3428,6 +3428,25 @@ def compare_v5_full_summary() -> str:
             f"seeds on {len(distinct)} ({names(distinct)}).")
 
 
+# ------------------------------------------------------------ README: the test command's time
+
+SUITE_TIME = RES / "suite_time" / "rows.jsonl"  # experiments/paper/suite_time.py
+
+
+@table
+def readme_suite_time() -> str:
+    """The README's sentence on how long the test command took from a fresh clone (the last row)."""
+    rows = jsonl(SUITE_TIME) if SUITE_TIME.is_file() else []
+    if not rows:
+        return "How long the suite takes from a fresh clone is not recorded yet."
+    r = rows[-1]
+    m, sec = divmod(round(r["wall_s"]), 60)
+    return (f"From a fresh clone at {r['commit']} on {provenance.describe(r.get('runtime'))}, "
+            f"`{r['command']}` took {m} min {sec} s ({r['user_s'] / 60:.0f} CPU-min user time; "
+            f"{r['passed']} passed, {r['skipped']} skipped, {r['failed']} failed), beside {r['beside']} "
+            "(`python -m experiments.paper.suite_time` records it).")
+
+
 TABLES["compare_v5_full_cpu_time"] = lambda: (figures_v5_cpu_time(COMPARE / "cpu_time.jsonl")
                                               if (COMPARE / "cpu_time.jsonl").is_file()
                                               else "No job of the comparison has finished yet.")
