@@ -3357,21 +3357,15 @@ def compare_results(task: str) -> dict[str, dict[str, Any]] | None:
     statistics) recomputed from the committed cells of its two sweeps; None while either is not
     committed whole (every cell finished)."""
     from experiments.studies import collapse_search as cs
-    from experiments.studies import options_vs_ppo as ovp
 
     d = COMPARE / task
-    rows = {}
-    for label, sub in COMPARE_AGENTS.items():
+    for sub in COMPARE_AGENTS.values():
         cells = sorted((d / sub / "cells").glob("*"))
         if not (d / sub / "cells.csv").is_file() or not cells or not all(
                 (c / "summary.json").is_file() for c in cells):
             return None
-        rows[label] = cs.folder_rows(d / sub)
-    total = max(int(r["env_steps"]) for v in rows.values() for r in v)
-    out = {"PPO": ovp.agent_result(rows["PPO"], total, None)}
-    for label in list(COMPARE_AGENTS)[1:]:
-        out[label] = ovp.agent_result(rows[label], total, np.array(out["PPO"]["final"]))
-    return out
+    agents = {label: d / sub for label, sub in COMPARE_AGENTS.items() if label != "PPO"}
+    return cs.results(d / COMPARE_AGENTS["PPO"], agents)["agents"]
 
 
 def compare_cpu_time(task: str, agent: str) -> str:

@@ -217,11 +217,9 @@ def folder_rows(d: Path) -> list[dict[str, Any]]:
     return [r for rows in groups.values() for r in rows]
 
 
-def compare(task: str, ppo: Path, agents: dict[str, Path], out: Path) -> dict[str, Any]:
-    """The comparison's table for one task from any sweep folders (one agent each): writes
-    OUT/<task>/result.json in experiments/studies/options_vs_ppo.py's format (every seed's final
-    return, final IQM and mean with 95 % bootstrap CIs, P(> PPO) with its CI, option usage,
-    durations, distinct seeds) and redraws OUT/options_vs_ppo.{md,json,png} over every task there."""
+def results(ppo: Path, agents: dict[str, Path]) -> dict[str, Any]:
+    """{"total_steps", "agents": {"PPO" and each of `agents`: options_vs_ppo's per-agent result}}
+    of sweep folders holding one agent each (ValueError naming an agent with no finished cell)."""
     from experiments.studies import options_vs_ppo as ovp
 
     rows = {"PPO": folder_rows(ppo), **{k: folder_rows(v) for k, v in agents.items()}}
@@ -233,6 +231,17 @@ def compare(task: str, ppo: Path, agents: dict[str, Path], out: Path) -> dict[st
     ppo_final = np.array(res["agents"]["PPO"]["final"])
     for k in agents:
         res["agents"][k] = ovp.agent_result(rows[k], total, ppo_final)
+    return res
+
+
+def compare(task: str, ppo: Path, agents: dict[str, Path], out: Path) -> dict[str, Any]:
+    """The comparison's table for one task from any sweep folders (one agent each): writes
+    OUT/<task>/result.json in experiments/studies/options_vs_ppo.py's format (every seed's final
+    return, final IQM and mean with 95 % bootstrap CIs, P(> PPO) with its CI, option usage,
+    durations, distinct seeds) and redraws OUT/options_vs_ppo.{md,json,png} over every task there."""
+    from experiments.studies import options_vs_ppo as ovp
+
+    res = results(ppo, agents)
     (out / task).mkdir(parents=True, exist_ok=True)
     folders.write_text(out / task / "result.json", json.dumps(res, indent=1) + "\n")
     ovp.report(out)
