@@ -276,3 +276,39 @@ def test_the_isa_table_compares_hashes_between_settings_and_machines(tmp_path):
     c = _cells(tables.isa_table(tmp_path))[2]
     assert c[0].startswith("C (2 cores") and c[3:] == ["5.00", "—", "—", "one setting run",
                                                         "bit-identical on 2", "—"]
+
+
+# ------------------------------------------------- the full-size comparison: follow-up agents
+
+
+def test_a_follow_up_is_a_row_only_once_its_sweep_is_whole_and_leaves_the_targets(tmp_path, monkeypatch):
+    """compare_v5_full reads <Task>/{ppo,oc} and, where committed whole, a follow-up's folder: a copy
+    of the option agent's cells as the follow-up gives the option agent's numbers under the follow-up's
+    label, a follow-up missing one cell's summary gives no row, and the targets' summary counts the
+    selected agent only."""
+    import shutil
+
+    src = tables.COMPARE / "HalfCheetah-v5"
+    root = tmp_path / "compare"
+    for sub in ("ppo", "oc"):
+        shutil.copytree(src / sub, root / "HalfCheetah-v5" / sub)
+    monkeypatch.setattr(tables, "COMPARE", root)
+    monkeypatch.setattr(tables, "COMPARE_TASKS", ("HalfCheetah-v5",))
+
+    def rows():
+        tables.compare_results.cache_clear()
+        return _cells(tables.compare_v5_full()), tables.compare_v5_full_summary()
+
+    base, summary = rows()
+    assert [r[1] for r in base] == list(tables.COMPARE_AGENTS)
+    (label, sub), = tables.COMPARE_FOLLOW_UPS.items()
+    shutil.copytree(root / "HalfCheetah-v5" / "oc", root / "HalfCheetah-v5" / sub)
+    cut = sorted((root / "HalfCheetah-v5" / sub / "cells").glob("*"))[3] / "summary.json"
+    kept = cut.read_bytes()
+    cut.unlink()
+    assert rows() == (base, summary)  # unfinished: no row
+    cut.write_bytes(kept)
+    grown, grown_summary = rows()
+    assert grown[:2] == base and grown[2][1] == label and grown[2][2:] == base[1][2:]
+    assert grown_summary == summary
+    tables.compare_results.cache_clear()

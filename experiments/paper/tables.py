@@ -3349,6 +3349,14 @@ TABLES["collapse_search_cpu_time"] = lambda: figures_v5_cpu_time(CSEARCH / "cpu_
 COMPARE = RES / "compare_v5_full"  # <Task>/ppo and <Task>/oc: the sweeps of configs/sweeps/compare_*
 COMPARE_TASKS = ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5")
 COMPARE_AGENTS = {"PPO": "ppo", "OC 2 (oc_mujoco)": "oc"}  # table label: sweep folder
+# follow-ups, not picks of the search's rule: a row where the task's folder is committed whole
+COMPARE_FOLLOW_UPS = {"OC 2 + rate prior 10 (follow-up)": "oc_rate"}  # compare_oc_rate_<task>
+
+
+def _sweep_done(d: Path) -> bool:
+    """Whether sweep folder `d` is committed whole: its table and every cell's summary."""
+    cells = sorted((d / "cells").glob("*"))
+    return (d / "cells.csv").is_file() and bool(cells) and all((c / "summary.json").is_file() for c in cells)
 
 
 @cache
@@ -3359,12 +3367,10 @@ def compare_results(task: str) -> dict[str, dict[str, Any]] | None:
     from experiments.studies import collapse_search as cs
 
     d = COMPARE / task
-    for sub in COMPARE_AGENTS.values():
-        cells = sorted((d / sub / "cells").glob("*"))
-        if not (d / sub / "cells.csv").is_file() or not cells or not all(
-                (c / "summary.json").is_file() for c in cells):
-            return None
+    if not all(_sweep_done(d / sub) for sub in COMPARE_AGENTS.values()):
+        return None
     agents = {label: d / sub for label, sub in COMPARE_AGENTS.items() if label != "PPO"}
+    agents |= {label: d / sub for label, sub in COMPARE_FOLLOW_UPS.items() if _sweep_done(d / sub)}
     return cs.results(d / COMPARE_AGENTS["PPO"], agents)["agents"]
 
 
@@ -3389,8 +3395,10 @@ def compare_v5_full() -> str:
         if res is None:
             lines.append(f"| {name} | not run to the end yet | – | – | – | – | – | – | – | – |")
             continue
-        hw = recorded([sweep_hardware(COMPARE / name / sub) for sub in COMPARE_AGENTS.values()])
-        lines += [f"{ln} {hw} |" for ln in _ovp_task(name, res, list(COMPARE_AGENTS))]
+        subs = list(COMPARE_AGENTS.values()) + [s for a, s in COMPARE_FOLLOW_UPS.items() if a in res]
+        hw = recorded([sweep_hardware(COMPARE / name / sub) for sub in subs])
+        rows = _ovp_task(name, res, list(COMPARE_AGENTS) + list(COMPARE_FOLLOW_UPS))
+        lines += [f"{ln} {hw} |" for ln in rows]
     return "\n".join(lines)
 
 
