@@ -16,11 +16,14 @@
 # option agent of configs/oc_mujoco.yaml, 16 seeds x 1M, 8 envs x 256 per seed) with physics=mjx,
 # into $OUT/compare_mjx/<Task>/{ppo,oc} (`--resume` where a folder exists), then each task's table
 # (experiments.studies.collapse_search compare) into $OUT/compare_mjx/report: the bonus MJX rows of
-# docs/options.md's full-size comparison.
+# docs/options.md's full-size comparison. Measured (docs/options.md, "Rows that wait for a GPU";
+# experiments/results/compare_mjx/): at that layout compare_ppo_hopper ran at 2.8k env steps/s over
+# its 16 seeds on one H200, about 1.6 GPU-hours per sweep; each call resumes from the checkpoints.
 # search: the remedy search itself at full size (its rule as committed: Hopper-v5 and Walker2d-v5,
 # 16 seeds x 1M, 128 envs per seed) into $OUT/remedy_search; `all` runs it first.
-# Not run yet (no GPU came). Estimate from the earlier five-task comparison on one H100 (brax
-# ports, 16 seeds x 1M, walker2d: PPO + three option sweeps in 549 s): ~5-10 min per task.
+# compare and search: not run yet (no GPU came). Estimate from the earlier five-task comparison on
+# one H100 (brax ports, 16 seeds x 1M, walker2d: PPO + three option sweeps in 549 s): ~5-10 min per
+# task.
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 OUT=${OUT:-experiments/results/options_gpu}
