@@ -350,10 +350,17 @@ def test_every_shipped_sweep_spec_is_valid():
             assert spec.grid["num_options"] in ([1, 2, 4], [1, 2]), p.name
             assert (spec.base["lr"], spec.base["epsilon"], spec.base["horizon"]) == (1e-4, 0.15, 5000)
         elif p.stem.startswith("compare_oc"):  # the options comparison: the option agent, diagnosed
-            ppo = sweep_spec.make_spec(p.with_name(p.name.replace("compare_oc", "compare_ppo")))
+            task = p.stem.split("_")[-1]
+            ppo = sweep_spec.make_spec(p.with_name(f"compare_ppo_{task}.yaml"))
             assert spec.base["algo"] == "oc" and spec.base["diagnostics"], p.name
             assert {k: spec.base[k] for k in ("env", "total_steps", "horizon", "num_envs")} == \
                 {k: ppo.base[k] for k in ("env", "total_steps", "horizon", "num_envs")}, p.name
+            if p.stem.startswith("compare_oc_rate_"):  # a follow-up: the selected agent + the rate prior
+                oc = sweep_spec.make_spec(p.with_name(f"compare_oc_{task}.yaml"))
+                differ = {k for k in oc.base if oc.base[k] != spec.base[k]}
+                assert "beta_target_duration" in differ <= {"beta_target_duration", "beta_reg_coef"}, \
+                    (p.name, differ)
+                assert spec.base["beta_target_duration"] > 0 and spec.seeds == oc.seeds, p.name
         else:
             assert spec.base["algo"] == "ppo", p.name
 
