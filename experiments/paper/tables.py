@@ -3479,8 +3479,8 @@ def compare_mjx_rate() -> str:
             f"{done_k}k of {total_k}k steps per seed: it trained at {sps} env steps/s over its 16 seeds "
             f"({per_seed} per seed), so the sweep alone needs about {hours:.1f} GPU-hours. The same spec "
             f"on MuJoCo's C engine ran at {max(cpu):.0f} env steps/s on {cpu_hw}, beside other jobs. "
-            "The spec's layout is PPO's CPU layout, 8 envs per seed (128 in all); a GPU layout with more envs per "
-            "seed would be another experiment (`experiments/results/compare_mjx/`).")
+            "The spec's layout is PPO's CPU layout, 8 envs per seed (128 in all); a GPU layout with "
+            "more envs per seed would be another experiment (`experiments/results/compare_mjx/`).")
 
 
 # --------------------------------------------------------------------------------------------- CLI
