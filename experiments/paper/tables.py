@@ -3466,21 +3466,23 @@ def compare_mjx_rate() -> str:
     same spec's C-engine sweep on the CPU (its cells.csv)."""
     calls = [c for c in jsonl(COMPARE_MJX / "device_calls.jsonl") if c.get("device")]
     log = (COMPARE_MJX / "compare_ppo_hopper_mjx_call3.log").read_text().replace("\r", "\n")
-    bars = re.findall(r"(\d+)k/(\d+)k \[[^]]*?(\d+)step/s, ret=[-\d.]+, sps=(\d+)\]", log)
-    done_k, total_k, per_seed, sps = (int(x) for x in bars[-1])
+    bars = re.findall(r" x(\d+):.*?(\d+)k/(\d+)k \[[^]]*?(\d+)step/s, ret=[-\d.]+, sps=(\d+)\]", log)
+    seeds, done_k, total_k, per_seed, sps = (int(x) for x in bars[-1])
     with open(COMPARE / "Hopper-v5" / "ppo" / "cells.csv") as f:
         cpu = [float(r["steps_per_second"]) for r in csv.DictReader(f)]
     cpu_hw = sweep_hardware(COMPARE / "Hopper-v5" / "ppo")
+    envs = int(cells_of(COMPARE / "Hopper-v5" / "ppo")[0][1]["num_envs"])  # a cell's config
     gpu = calls[-1]["device"].split(" (")[0]
     jax = calls[-1]["jax"].split()[0]
-    hours = total_k * 1000 * 16 / sps / 3600
+    hours = total_k * 1000 * seeds / sps / 3600
     return (f"`oc-jax sweep compare_ppo_hopper --set physics=mjx` ran on one {gpu} (jax {jax}) in "
             f"{len(calls)} calls of at most 10 minutes, resuming from its checkpoints, and stopped at "
-            f"{done_k}k of {total_k}k steps per seed: it trained at {sps} env steps/s over its 16 seeds "
+            f"{done_k}k of {total_k}k steps per seed: it trained at {sps} env steps/s over its {seeds} seeds "
             f"({per_seed} per seed), so the sweep alone needs about {hours:.1f} GPU-hours. The same spec "
             f"on MuJoCo's C engine ran at {max(cpu):.0f} env steps/s on {cpu_hw}, beside other jobs. "
-            "The spec's layout is PPO's CPU layout, 8 envs per seed (128 in all); a GPU layout with "
-            "more envs per seed would be another experiment (`experiments/results/compare_mjx/`).")
+            f"The spec's layout is PPO's CPU layout, {envs} envs per seed ({envs * seeds} in all); a "
+            "GPU layout with more envs per seed would be another experiment "
+            "(`experiments/results/compare_mjx/`).")
 
 
 # --------------------------------------------------------------------------------------------- CLI
