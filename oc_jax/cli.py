@@ -48,8 +48,20 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(2, f"oc-jax: error: {self.prog}: {message} (see {self.prog} --help)\n")
 
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse, and an empty value given to any argument (`--out ''`, a path, a name, one of
+        `--set`'s items) is an error naming it: the commands read an empty string as "not given"."""
+        ns, rest = super().parse_known_args(args, namespace)
+        for a in self._actions:
+            v = getattr(ns, a.dest, None)
+            if v != a.default and (v == "" or (isinstance(v, list) and "" in v)):
+                name = a.option_strings[-1] if a.option_strings else (a.metavar or a.dest)
+                self.error(f"argument {name}: an empty value (give a non-empty one, or leave it out)")
+        return ns, rest
 
-def _parser() -> argparse.ArgumentParser:
+
+def parser() -> argparse.ArgumentParser:
+    """The `oc-jax` argument parser: one subcommand each, one-line errors (exit 2)."""
     p = _Parser(prog="oc-jax", description="Option-Critic with intra-option PPO in JAX")
     sub = p.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train (seeds vmapped) and write a run folder")
@@ -144,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
     handlers in place before are put back on return; the `oc-jax` script keeps ours to its exit."""
 
     def command() -> int:
-        args = _parser().parse_args(argv)
+        args = parser().parse_args(argv)
         # The one function-local import of the CLI: jax, orbax and matplotlib load only after the
         # signal handling is in place (a Ctrl-C during these imports exits 130, no traceback).
         from oc_jax import commands  # start-up: jax and the commands load after the arguments parse

@@ -291,3 +291,40 @@ def test_small_training_run_prints_no_third_party_noise(tmp_path):
     assert r.stderr.splitlines() == ["oc-jax: note: total_steps=150 is not a multiple of horizon=64: "
                                      "rounded down to 128 (2 updates), the value written to config.yaml"]
     assert yaml.safe_load((tmp_path / "r/config.yaml").read_text())["total_steps"] == 128
+
+
+def _string_arguments() -> list[tuple[str, str, int]]:
+    """(subcommand, the argument's option string or '' for a positional, how many positionals the
+    subcommand requires) for every argument of `oc-jax` that takes a string, read from the parser."""
+    import argparse
+
+    from oc_jax.cli import parser
+
+    sub = next(a for a in parser()._actions if isinstance(a, argparse._SubParsersAction))
+    out = []
+    for cmd, p in sub.choices.items():
+        need = sum(1 for a in p._actions if not a.option_strings and a.nargs not in ("?", "*"))
+        for a in p._actions:
+            if a.type is None and a.nargs != 0 and not isinstance(a, argparse._HelpAction):
+                out.append((cmd, a.option_strings[-1] if a.option_strings else "", need))
+    return out
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(arg=st.sampled_from(_string_arguments()))
+def test_an_empty_value_for_any_string_argument_exits_2_naming_it_before_any_folder(arg, tmp_path,
+                                                                                    capsys, monkeypatch):
+    """`--out ''` once read as "not given" and wrote the default output; every string argument of
+    every subcommand now refuses an empty value by name, before anything is written."""
+    cmd, opt, need = arg
+    monkeypatch.chdir(tmp_path)
+    before = sorted(tmp_path.rglob("*"))
+    argv = [cmd, ""] if not opt else [cmd, *["x"] * need, opt, ""]
+    try:
+        code = main(argv)
+    except SystemExit as e:
+        code = e.code
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(err) == 1 and "empty value" in err[0], (argv, err)
+    assert f"argument {opt}" in err[0] if opt else "argument " in err[0]
+    assert sorted(tmp_path.rglob("*")) == before
